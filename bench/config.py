@@ -1,0 +1,339 @@
+"""Scenario configuration: frozen dataclasses, one per parameter group.
+
+Every field carries its unit and the source of its default value (a paper equation or
+table, or "assumed") in its metadata; `rtht run --set section.field=value` and TOML files
+address fields by these names. Validation happens in ``__post_init__`` and raises
+:class:`bench.errors.ConfigError` naming the key. Parsing of TOML and ``--set`` strings lives
+in :mod:`bench.scenarios`, the one place that turns text into a :class:`Scenario`.
+
+Angles are radians, lengths metres, forces newtons, times seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+from bench.errors import ConfigError
+
+#: Control period of the bench, Δt = 2⁻¹¹ s (2048 Hz, paper Sec. 2.2); exact in binary.
+CONTROL_RATE_HZ = 2048
+DT = 1.0 / CONTROL_RATE_HZ
+
+DOF_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+CELL_NAMES = ("1", "2", "3", "4")
+
+
+def param(
+    default: Any,
+    *,
+    unit: str,
+    source: str,
+    doc: str,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    length: int | None = None,
+) -> Any:
+    """A configuration field with its unit, source and admissible range."""
+    meta = dict(unit=unit, source=source, doc=doc, gt=gt, ge=ge, lt=lt, le=le,
+                choices=choices, length=length)
+    if isinstance(default, (list, dict)):
+        raise TypeError("mutable defaults are not allowed; use a tuple")
+    return field(default=default, metadata=meta)
+
+
+def _check_number(key: str, value: Any, want: type) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(key, f"must be a number, got {value!r}")
+    if want is int:
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise ConfigError(key, f"must be an integer, got {value!r}")
+            value = int(value)
+        return value
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(key, f"must be finite, got {value!r}")
+    return value
+
+
+def _check_range(key: str, value: float, meta: dict) -> None:
+    if meta["gt"] is not None and not value > meta["gt"]:
+        raise ConfigError(key, f"must be > {meta['gt']:g}, got {value:g}")
+    if meta["ge"] is not None and not value >= meta["ge"]:
+        raise ConfigError(key, f"must be >= {meta['ge']:g}, got {value:g}")
+    if meta["lt"] is not None and not value < meta["lt"]:
+        raise ConfigError(key, f"must be < {meta['lt']:g}, got {value:g}")
+    if meta["le"] is not None and not value <= meta["le"]:
+        raise ConfigError(key, f"must be <= {meta['le']:g}, got {value:g}")
+
+
+def coerce(key: str, value: Any, annotation: Any, meta: dict) -> Any:
+    """Check ``value`` against a field's type and range; return it in canonical form."""
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin is typing.Union or origin is types.UnionType:
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return coerce(key, value, inner[0], meta)
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(key, f"must be true or false, got {value!r}")
+        return value
+    if annotation in (int, float):
+        number = _check_number(key, value, annotation)
+        _check_range(key, number, meta)
+        return number
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(key, f"must be a string, got {value!r}")
+        if meta["choices"] is not None and value not in meta["choices"]:
+            raise ConfigError(key, f"must be one of {', '.join(meta['choices'])}; got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, (tuple, list)):
+            raise ConfigError(key, f"must be a list, got {value!r}")
+        if meta["length"] is not None and len(value) != meta["length"]:
+            raise ConfigError(key, f"must have {meta['length']} entries, got {len(value)}")
+        item = args[0]
+        return tuple(coerce(f"{key}[{i}]", v, item, meta) for i, v in enumerate(value))
+    raise TypeError(f"unsupported field type {annotation!r} for {key}")
+
+
+class Section:
+    """Base of every configuration group: validates fields against their metadata."""
+
+    #: The TOML table / ``--set`` prefix of this group.
+    KEY: typing.ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        hints = typing.get_type_hints(type(self))
+        for f in dataclasses.fields(self):
+            key = f"{self.KEY}.{f.name}"
+            value = coerce(key, getattr(self, f.name), hints[f.name], f.metadata)
+            object.__setattr__(self, f.name, value)
+        self.check()
+
+    def check(self) -> None:
+        """Cross-field checks of a group; raise ConfigError naming the key."""
+
+    @classmethod
+    def describe(cls) -> list[tuple[str, str, str, str]]:
+        """(key, unit, source, doc) of every field, for documentation and `rtht list`."""
+        return [(f"{cls.KEY}.{f.name}", f.metadata["unit"], f.metadata["source"],
+                 f.metadata["doc"]) for f in dataclasses.fields(cls)]
+
+
+@dataclass(frozen=True)
+class NSConfig(Section):
+    """Numerical substructure: the 6-DOF rigid box, paper eqs (1)-(5), App. A."""
+
+    KEY = "ns"
+    mass: float = param(550.0, unit="kg", source="paper eq. (5)", doc="mass m of the box", gt=0)
+    gravity: float = param(9.81, unit="m/s^2", source="paper eq. (5)", doc="gravitational acceleration g", ge=0)
+    damping_translational: float = param(300.0, unit="N/(m/s)", source="paper eq. (5)",
+                                         doc="added translational damping c_t", ge=0)
+    damping_rotational: float = param(30.0, unit="N m/(rad/s)", source="paper eq. (5)",
+                                      doc="added rotational damping c_r", ge=0)
+    yaw_stiffness: float = param(800.0, unit="N m/rad", source="paper eq. (5)",
+                                 doc="added yaw stiffness k_psi", ge=0)
+    width: float = param(1.0, unit="m", source="load-cell layout 1000 x 1100 mm, paper Sec. 2.2",
+                         doc="box extent w along a_x (P1..P4 spacing in x)", gt=0)
+    depth: float = param(1.1, unit="m", source="load-cell layout 1000 x 1100 mm, paper Sec. 2.2",
+                         doc="box extent b along a_y (P1..P4 spacing in y)", gt=0)
+    height: float = param(0.5, unit="m", source="assumed", doc="box extent h along a_z", gt=0)
+    support_height: float = param(0.91, unit="m", source="support 910 mm above the table, paper Sec. 2.2",
+                                  doc="height l of the cord support point O above the top face", gt=0)
+    load_x: float = param(300.0, unit="N", source="paper eq. (5)", doc="amplitude of f_x(t)")
+    load_y: float = param(150.0, unit="N", source="paper eq. (5)", doc="amplitude of f_y(t)")
+    pulse_center: float = param(2.0, unit="s", source="paper eq. (5)", doc="centre of the pulse Gamma(t)")
+    pulse_width: float = param(0.25, unit="s", source="assumed",
+                               doc="standard deviation of the Gaussian pulse Gamma(t)", gt=0)
+    integrator: str = param("rk2", unit="-", source="paper eqs (33)-(34)",
+                            doc="fixed-step NS integrator", choices=("rk2", "rk4"))
+
+
+@dataclass(frozen=True)
+class CordsConfig(Section):
+    """The plant's bungee cords (the physical substructure)."""
+
+    KEY = "cords"
+    stiffness: float = param(1.0e4, unit="N/m", source="assumed (modes 0.44-2.4 Hz)",
+                             doc="axial stiffness k of one cord", gt=0)
+    pretension: float | None = param(None, unit="N", source="paper eq. (8): m g l0 / (4 l)",
+                                     doc="pretension f0 of one cord; empty = balance gravity at q = 0",
+                                     gt=0)
+    law: str = param("linear", unit="-", source="assumed",
+                     doc="cord force law of the plant",
+                     choices=("linear", "tension_only", "hysteretic"))
+    damping: float = param(0.0, unit="N/(m/s)", source="assumed",
+                           doc="axial viscous damping of one cord (tension_only, hysteretic)", ge=0)
+    hysteresis: float = param(0.3, unit="-", source="assumed",
+                              doc="share of the stiffness carried by the hysteretic (Bouc-Wen) branch",
+                              ge=0, le=1)
+    yield_elongation: float = param(0.004, unit="m", source="assumed",
+                                    doc="Bouc-Wen characteristic elongation of the hysteretic branch", gt=0)
+
+
+@dataclass(frozen=True)
+class TransferConfig(Section):
+    """Transfer system: the actuators that move the table."""
+
+    KEY = "transfer"
+    tau: float = param(0.045, unit="s", source="assumed (about the identified delay, paper Table 4)",
+                       doc="time constant of the ideal plant's first-order lag, eq. (28)", gt=0)
+    delay_steps: tuple[int, ...] = param((0, 0, 0, 0, 0, 0), unit="control steps", source="calibrated so "
+                                         "that identification gives paper Table 4",
+                                         doc="per-DOF transport delay of the mujoco plant", ge=0,
+                                         length=6)
+
+
+@dataclass(frozen=True)
+class SensorsConfig(Section):
+    """Load cells, pose measurement and the conditioning filter (paper Sec. 5.1)."""
+
+    KEY = "sensors"
+    enabled: bool = param(True, unit="-", source="assumed", doc="add noise, hum and quantization")
+    force_noise: float = param(2.0, unit="N", source="assumed", doc="white-noise std of a load cell", ge=0)
+    hum_amplitude: float = param(5.0, unit="N", source="assumed", doc="50 Hz mains hum amplitude on a load cell",
+                                 ge=0)
+    hum_frequency: float = param(50.0, unit="Hz", source="paper Sec. 5.1", doc="mains frequency", gt=0)
+    force_resolution: float = param(0.1, unit="N", source="assumed", doc="load-cell quantization step", ge=0)
+    pose_noise: float = param(2.0e-5, unit="m or rad", source="assumed",
+                              doc="white-noise std of the measured table pose", ge=0)
+    filter: bool = param(True, unit="-", source="paper Sec. 5.1", doc="apply the Chebyshev II conditioning filter")
+    filter_pass: float = param(20.0, unit="Hz", source="paper Sec. 5.1", doc="filter passband edge", gt=0)
+    filter_stop: float = param(30.0, unit="Hz", source="paper Sec. 5.1", doc="filter stopband edge", gt=0)
+    filter_ripple: float = param(1.0, unit="dB", source="assumed", doc="max passband loss", gt=0)
+    filter_attenuation: float = param(40.0, unit="dB", source="assumed", doc="min stopband attenuation", gt=0)
+
+    def check(self) -> None:
+        if self.filter_stop <= self.filter_pass:
+            raise ConfigError("sensors.filter_stop", f"must exceed sensors.filter_pass "
+                              f"({self.filter_pass:g} Hz), got {self.filter_stop:g}")
+        if self.filter_stop >= CONTROL_RATE_HZ / 2:
+            raise ConfigError("sensors.filter_stop", f"must be below the Nyquist frequency "
+                              f"{CONTROL_RATE_HZ / 2:g} Hz, got {self.filter_stop:g}")
+
+
+@dataclass(frozen=True)
+class ControllerConfig(Section):
+    """The MPC coordinator, paper Sec. 3 and its reduced closed form, Sec. 5.2."""
+
+    KEY = "controller"
+    backend: str = param("closed_form", unit="-", source="paper eq. (46) / eq. (27)",
+                         doc="closed_form (unconstrained, eq. 46) or a QP solver for eq. (27)",
+                         choices=("closed_form", "osqp", "daqp"))
+    horizon: int = param(1, unit="prediction steps", source="paper Sec. 5.2 (N = 1)",
+                         doc="prediction horizon N", ge=1, le=200)
+    prediction_steps: int = param(92, unit="control steps", source="paper Sec. 5.1 (n = 92)",
+                                  doc="prediction step n, dt_pred = n dt", ge=1)
+    ts_model: str = param("delay", unit="-", source="paper Sec. 5.1 / eq. (29)",
+                          doc="transfer-system prediction model: n-step delay or first-order lag",
+                          choices=("delay", "lag"))
+    tau_model: float = param(0.045, unit="s", source="assumed (equal to transfer.tau)",
+                             doc="time constant of the lag model (ts_model = lag)", gt=0)
+    stiffness_scale: float = param(1.0, unit="-", source="paper Table 3",
+                                   doc="k_model / k_plant of the predictive PS model", gt=0)
+    weight_state: float = param(1.0e6, unit="-", source="paper Sec. 4.2",
+                                doc="Q = weight_state I on the residuals of eq. (19)", gt=0)
+    weight_velocity: float = param(1.0, unit="-", source="assumed",
+                                   doc="extra factor on the velocity entries of Q", ge=0)
+    weight_force: float = param(1.0, unit="-", source="assumed",
+                                doc="extra factor on the force entries of Q", ge=0)
+    weight_increment: float = param(0.0, unit="-", source="paper Sec. 5.2 (W = 0)",
+                                    doc="W = weight_increment I on input increments", ge=0)
+    bound_displacement: float = param(0.2, unit="m", source="assumed",
+                                      doc="|u_PS| bound of the translational commands", gt=0)
+    bound_rotation: float = param(0.35, unit="rad", source="assumed",
+                                  doc="|u_PS| bound of the rotational commands", gt=0)
+    bound_force: float = param(2.0e4, unit="N", source="assumed", doc="|u_NS| bound", gt=0)
+
+
+@dataclass(frozen=True)
+class RunConfig(Section):
+    """What to run and for how long."""
+
+    KEY = "run"
+    plant: str = param("mujoco", unit="-", source="DESIGN.md §1", doc="the PS + TS stand-in",
+                       choices=("ideal", "mujoco", "twin", "reference", "reference-linear"))
+    duration: float = param(10.0, unit="s", source="assumed", doc="simulated time", gt=0, le=3600)
+    seed: int = param(0, unit="-", source="assumed", doc="seed of every random stream", ge=0)
+    compare_reference: bool = param(True, unit="-", source="DESIGN.md §3",
+                                    doc="also run the plant's monolithic truth for reference_error")
+
+
+@dataclass(frozen=True)
+class InterlocksConfig(Section):
+    """Limits of the table controller; tripping one aborts the test safely."""
+
+    KEY = "interlocks"
+    max_displacement: float = param(0.15, unit="m", source="assumed", doc="|q_PS| per translational DOF", gt=0)
+    max_rotation: float = param(0.3, unit="rad", source="assumed", doc="|q_PS| per rotational DOF", gt=0)
+
+
+SECTIONS: dict[str, type[Section]] = {
+    cls.KEY: cls for cls in (NSConfig, CordsConfig, TransferConfig, SensorsConfig,
+                             ControllerConfig, RunConfig, InterlocksConfig)
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole resolved configuration: one instance of every section."""
+
+    name: str = "custom"
+    description: str = ""
+    ns: NSConfig = field(default_factory=NSConfig)
+    cords: CordsConfig = field(default_factory=CordsConfig)
+    transfer: TransferConfig = field(default_factory=TransferConfig)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    interlocks: InterlocksConfig = field(default_factory=InterlocksConfig)
+
+    def __post_init__(self) -> None:
+        steps = round(self.run.duration * CONTROL_RATE_HZ)
+        if steps < 1:
+            raise ConfigError("run.duration", f"must be at least one control step, got {self.run.duration:g}")
+        if self.controller.prediction_steps * self.controller.horizon > 64 * steps and self.run.plant in ("ideal", "mujoco"):
+            raise ConfigError("controller.prediction_steps",
+                              f"horizon x prediction step ({self.controller.horizon} x "
+                              f"{self.controller.prediction_steps} steps) is far longer than the run "
+                              f"({steps} steps)")
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps of the run (time is k dt, k an integer)."""
+        return round(self.run.duration * CONTROL_RATE_HZ)
+
+    @property
+    def cord_rest_length(self) -> float:
+        """Cord length l0 at q = 0, paper eq. (9)."""
+        ns = self.ns
+        return math.sqrt((ns.width / 2) ** 2 + (ns.depth / 2) ** 2 + ns.support_height ** 2)
+
+    @property
+    def pretension(self) -> float:
+        """Pretension f0 of one cord; by default it balances gravity at q = 0, paper eq. (8)."""
+        if self.cords.pretension is not None:
+            return self.cords.pretension
+        ns = self.ns
+        return ns.mass * ns.gravity * self.cord_rest_length / (4 * ns.support_height)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved configuration as plain data (for metrics.json and TOML round trips)."""
+        out: dict[str, Any] = {"name": self.name, "description": self.description}
+        for key in SECTIONS:
+            section = getattr(self, key)
+            out[key] = {f.name: (list(v) if isinstance(v := getattr(section, f.name), tuple) else v)
+                        for f in dataclasses.fields(section)}
+        return out

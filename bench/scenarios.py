@@ -1,0 +1,183 @@
+"""Built-in scenarios, TOML scenario files and ``--set`` overrides: the one place where text
+becomes a :class:`bench.config.Scenario`.
+
+A TOML scenario file may start from a built-in and override any field::
+
+    base = "mujoco"
+    description = "softer cords"
+    [cords]
+    stiffness = 8000.0
+
+``--set section.field=value`` takes a TOML value (``1.5``, ``true``, ``"osqp"``, ``[1, 2]``);
+a bare word that is not TOML is taken as a string (``--set controller.backend=osqp``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from pathlib import Path
+from typing import Any
+
+from bench.config import SECTIONS, Scenario
+from bench.errors import ConfigError, ScenarioNotFound
+
+#: name -> (one-line description, overrides as {section: {field: value}}).
+BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
+    "mujoco": (
+        "reduced closed-form MPC (N = 1, n = 92, W = 0) on the MuJoCo hexapod plant, paper Sec. 5",
+        {
+            "run": {"plant": "mujoco"},
+            "cords": {"law": "hysteretic", "damping": 40.0},
+            "controller": {"backend": "closed_form", "horizon": 1, "prediction_steps": 92,
+                           "ts_model": "delay", "weight_increment": 0.0},
+        },
+    ),
+    "ideal": (
+        "general MPC on the ideal plant (first-order-lag TS, linear cords), paper Sec. 4 vRTHT",
+        {
+            "run": {"plant": "ideal"},
+            "sensors": {"enabled": False, "filter": False},
+            "controller": {"backend": "closed_form", "horizon": 4, "prediction_steps": 8,
+                           "ts_model": "lag", "weight_increment": 1.0},
+        },
+    ),
+    "twin": (
+        "monolithic truth of the mujoco plant: the box hanging in MuJoCo from the same cords",
+        {"run": {"plant": "twin"}, "cords": {"law": "hysteretic", "damping": 40.0}},
+    ),
+    "reference": (
+        "monolithic nonlinear system (NS + linear-elastic cords) under the pulse load of eq. (5)",
+        {"run": {"plant": "reference"}},
+    ),
+    "reference-linear": (
+        "monolithic system linearized about q = 0 under the pulse load of eq. (5)",
+        {"run": {"plant": "reference-linear"}},
+    ),
+}
+
+DEFAULT_SCENARIO = "mujoco"
+
+
+def builtin_names() -> list[str]:
+    return list(BUILTIN)
+
+
+def _merge(base: dict[str, dict[str, Any]], extra: dict[str, Any], origin: str) -> None:
+    """Merge section tables of ``extra`` into ``base`` in place, rejecting unknown keys."""
+    for section, table in extra.items():
+        if section in ("base", "name", "description"):
+            continue
+        if section not in SECTIONS:
+            raise ConfigError(section, f"unknown section in {origin}; known: {', '.join(SECTIONS)}")
+        if not isinstance(table, dict):
+            raise ConfigError(section, f"must be a table of fields in {origin}, got {table!r}")
+        names = {f.name for f in dataclasses.fields(SECTIONS[section])}
+        for name, value in table.items():
+            if name not in names:
+                raise ConfigError(f"{section}.{name}",
+                                  f"unknown field in {origin}; {section} has: {', '.join(sorted(names))}")
+            base.setdefault(section, {})[name] = value
+
+
+def build(name: str, description: str, tables: dict[str, dict[str, Any]]) -> Scenario:
+    """Construct a validated Scenario from section tables."""
+    sections = {key: cls(**tables.get(key, {})) for key, cls in SECTIONS.items()}
+    return Scenario(name=name, description=description, **sections)
+
+
+def _builtin_tables(name: str) -> tuple[str, dict[str, dict[str, Any]]]:
+    description, overrides = BUILTIN[name]
+    tables: dict[str, dict[str, Any]] = {}
+    _merge(tables, overrides, f"built-in scenario {name!r}")
+    return description, tables
+
+
+def _file_tables(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, str, dict[str, dict[str, Any]]]:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError("scenario", f"cannot read {path}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("scenario", f"{path} is not valid TOML: {exc}") from None
+    for key in data:
+        if key not in ("base", "name", "description") and key not in SECTIONS:
+            raise ConfigError(key, f"unknown key in {path}; top level takes base, name, description "
+                                   f"and the sections {', '.join(SECTIONS)}")
+    tables: dict[str, dict[str, Any]] = {}
+    description = ""
+    base = data.get("base")
+    if base is not None:
+        if not isinstance(base, str):
+            raise ConfigError("base", f"must be a scenario name or path in {path}, got {base!r}")
+        if base in BUILTIN:
+            description, tables = _builtin_tables(base)
+        else:
+            base_path = (path.parent / base).resolve()
+            if base_path in seen:
+                raise ConfigError("base", f"circular base chain through {base_path}")
+            _, description, tables = _file_tables(base_path, seen + (base_path,))
+    for key in ("name", "description"):
+        if key in data and not isinstance(data[key], str):
+            raise ConfigError(key, f"must be a string in {path}, got {data[key]!r}")
+    _merge(tables, data, str(path))
+    return data.get("name", path.stem), data.get("description", description), tables
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: TOML syntax, or a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_overrides(items: typing.Iterable[str]) -> dict[str, dict[str, Any]]:
+    """``["ns.mass=600", ...]`` -> ``{"ns": {"mass": 600}}``; the key is checked later."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep:
+            raise ConfigError(key or item, "an override takes the form section.field=value")
+        section, dot, name = key.partition(".")
+        if not dot or not name or "." in name:
+            raise ConfigError(key, "an override key takes the form section.field")
+        out.setdefault(section, {})[name] = parse_value(value.strip())
+    return out
+
+
+def load(name_or_path: str | None = None, overrides: typing.Iterable[str] = (),
+         extra: dict[str, dict[str, Any]] | None = None) -> Scenario:
+    """Resolve a built-in name or a TOML path, then apply ``--set`` strings and ``extra`` tables."""
+    name_or_path = name_or_path or DEFAULT_SCENARIO
+    if name_or_path in BUILTIN:
+        name = name_or_path
+        description, tables = _builtin_tables(name)
+    else:
+        path = Path(name_or_path)
+        if path.suffix != ".toml" and not path.exists():
+            raise ScenarioNotFound(name_or_path, builtin_names())
+        name, description, tables = _file_tables(path.resolve(), (path.resolve(),))
+    _merge(tables, parse_overrides(overrides), "--set")
+    if extra:
+        _merge(tables, extra, "overrides")
+    return build(name, description, tables)
+
+
+def replace(scenario: Scenario, tables: dict[str, dict[str, Any]]) -> Scenario:
+    """A copy of ``scenario`` with some fields changed (validated like any other input)."""
+    current = {key: dataclasses.asdict(getattr(scenario, key)) for key in SECTIONS}
+    _merge(current, tables, "overrides")
+    return build(scenario.name, scenario.description, current)
+
+
+def from_dict(data: dict[str, Any]) -> Scenario:
+    """Inverse of :meth:`Scenario.to_dict` (used to reload a run's metrics.json)."""
+    tables = {key: value for key, value in data.items() if key in SECTIONS}
+    checked: dict[str, dict[str, Any]] = {}
+    _merge(checked, tables, "metrics.json")
+    return build(data.get("name", "custom"), data.get("description", ""), checked)

@@ -1,0 +1,1 @@
+"""Coordinators for RTHT: prediction models, condensing, QP backends, regulation MPC, closed form."""
