@@ -89,6 +89,11 @@ class ChebyshevLowpass:
         self._y[:] = initial
 
     @property
+    def state(self) -> np.ndarray:
+        """Section states (n_channels, n_sections, 2), for kernels that fuse ``sos_step``."""
+        return self._zi
+
+    @property
     def output(self) -> np.ndarray:
         """The last output (n_channels,) (the initial value right after ``reset``)."""
         return self._y
