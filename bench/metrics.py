@@ -1,0 +1,184 @@
+"""Coordination error indices of a hybrid test, paper eqs (36)-(38), and timing figures.
+
+All indices are computed per channel (DOF x..yaw of q, load cell 1..4 of lambda) and
+"overall", which stacks the channels:
+
+- **J1** (eq. (36)), in control steps: the lag k in [-max_lag, max_lag] maximising the
+  cross-correlation R(k) = sum_i q_NS[i] q_PS[i + k] of the raw signals (no mean removed,
+  as printed). Sign: **positive when the PS lags the NS** (q_PS[i] = q_NS[i - d] gives
+  J1 = d). Eq. (36) as printed correlates q_NS[i] with q_PS[i - k], whose maximiser is
+  -d for that signal; we report the lag with the sign that reads "the PS is d steps late",
+  like the identified delays of Table 4. Ties go to the lag nearest zero. A channel
+  constant on either side has no defined lag and gives 0.
+  *Overall J1*: the argmax of the sum over channels of R(k) normalised per channel by
+  sqrt(sum q_NS^2 sum q_PS^2) (so channels in metres and radians weigh alike; each term
+  lies in [-1, 1]); constant channels are left out. Paper Table 5 reports such a single
+  figure (9) beside the per-DOF lags.
+- **J2** (eq. (37)), percent: sqrt(sum (q_NS - q_PS)^2 / sum q_NS^2) x 100.
+- **J3** (eq. (38)), percent: sqrt(sum (lam_NS + lam_PS)^2 / sum lam_NS^2) x 100, on the
+  total forces as printed (the pretension f0 dominates the denominator).
+- **J3_dynamic**: eq. (38) on lam - lam[0] of each side (pretension removed).
+- **reference_error**, percent: sqrt(sum (q_NS - q_ref)^2 / sum q_ref^2) x 100 against the
+  plant's monolithic truth, over the samples both records have (an aborted run is shorter).
+
+"Overall" J2/J3 sums numerators and denominators over the channels (NRMS of the stacked
+record). A channel whose denominator is zero, or whose data are not finite, gets None
+(JSON null) and is left out of "overall"; an "overall" with no channel left is None.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy import signal
+
+from bench.config import CELL_NAMES, DOF_NAMES, DT
+
+#: Half-width of the J1 lag search window, control steps (assumed; 146 ms, above the
+#: largest identified delay of paper Table 4, 103 steps).
+MAX_LAG_STEPS = 300
+#: The control period as a deadline, microseconds (2048 Hz, paper Sec. 5.2: 488.3 us).
+DEADLINE_US = DT * 1e6
+
+OVERALL = "overall"
+
+
+def cross_correlation(q_ns: np.ndarray, q_ps: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lags k (2 max_lag + 1,) and R(k) = sum_i q_NS[i] q_PS[i + k] over the overlap.
+
+    q_ns, q_ps: (T,) one channel. ``max_lag`` is clipped to T - 1.
+    """
+    n = len(q_ns)
+    max_lag = int(min(max_lag, n - 1))
+    full = signal.correlate(q_ps, q_ns, mode="full")
+    lags = signal.correlation_lags(len(q_ps), n, mode="full")
+    keep = np.abs(lags) <= max_lag
+    return lags[keep], full[keep]
+
+
+def _argmax_nearest_zero(lags: np.ndarray, values: np.ndarray) -> int:
+    best = values.max()
+    candidates = lags[values == best]
+    return int(candidates[np.argmin(np.abs(candidates))])
+
+
+def _usable(*channels: np.ndarray) -> bool:
+    return all(np.all(np.isfinite(c)) for c in channels)
+
+
+def lag_steps(q_ns: np.ndarray, q_ps: np.ndarray, max_lag: int = MAX_LAG_STEPS) -> int | None:
+    """J1 of one channel (T,), eq. (36): positive when q_PS lags q_NS; None if not finite."""
+    if not _usable(q_ns, q_ps):
+        return None
+    if len(q_ns) == 0 or np.ptp(q_ns) == 0 or np.ptp(q_ps) == 0:
+        return 0
+    lags, r = cross_correlation(q_ns, q_ps, max_lag)
+    return _argmax_nearest_zero(lags, r)
+
+
+def overall_lag_steps(q_ns: np.ndarray, q_ps: np.ndarray, max_lag: int = MAX_LAG_STEPS) -> int:
+    """Overall J1 of (T, C) records: argmax of the per-channel normalised R(k) summed."""
+    total = None
+    lags = None
+    for c in range(q_ns.shape[1]):
+        a, b = q_ns[:, c], q_ps[:, c]
+        if not _usable(a, b) or np.ptp(a) == 0 or np.ptp(b) == 0:
+            continue
+        lags, r = cross_correlation(a, b, max_lag)
+        r = r / np.sqrt(np.dot(a, a) * np.dot(b, b))
+        total = r if total is None else total + r
+    if total is None:
+        return 0
+    return _argmax_nearest_zero(lags, total)
+
+
+def _nrms_parts(error: np.ndarray, scale: np.ndarray) -> tuple[float, float] | None:
+    """(sum error^2, sum scale^2) of one channel, or None when degenerate or not finite."""
+    num = float(np.dot(error, error))
+    den = float(np.dot(scale, scale))
+    if not (np.isfinite(num) and np.isfinite(den)) or den == 0.0:
+        return None
+    return num, den
+
+
+def nrms_percent(error: np.ndarray, scale: np.ndarray,
+                 names: tuple[str, ...]) -> dict[str, float | None]:
+    """100 sqrt(sum error^2 / sum scale^2) per column of (T, C) arrays and "overall"."""
+    out: dict[str, float | None] = {}
+    num_total = den_total = 0.0
+    any_channel = False
+    for c, name in enumerate(names):
+        parts = _nrms_parts(error[:, c], scale[:, c])
+        if parts is None:
+            out[name] = None
+            continue
+        num, den = parts
+        out[name] = 100.0 * float(np.sqrt(num / den))
+        num_total += num
+        den_total += den
+        any_channel = True
+    out[OVERALL] = 100.0 * float(np.sqrt(num_total / den_total)) if any_channel else None
+    return out
+
+
+def _check(name: str, array: np.ndarray | None, width: int, length: int | None) -> np.ndarray:
+    a = np.asarray(array, dtype=float)
+    if a.ndim != 2 or a.shape[1] != width or (length is not None and a.shape[0] != length):
+        want = f"({length if length is not None else 'T'}, {width})"
+        raise ValueError(f"{name} must have shape {want}, got {a.shape}")
+    return a
+
+
+def compute_metrics(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray, lam_ns: np.ndarray,
+                    lam_ps: np.ndarray, q_ref: np.ndarray | None = None,
+                    max_lag: int = MAX_LAG_STEPS) -> dict[str, dict[str, Any]]:
+    """The indices of DESIGN.md §3: {"J1", "J2", "J3", "J3_dynamic", "reference_error"}.
+
+    t: (T,) s; q_ns, q_ps: (T, 6) m/rad; lam_ns, lam_ps: (T, 4) N with the paper's signs
+    (lam_ns + lam_ps = 0 at equilibrium); q_ref: (T_ref, 6) or None (then every
+    reference_error entry is None). J1 in steps (int), the others in percent (float).
+    """
+    length = len(np.asarray(t))
+    q_ns = _check("q_ns", q_ns, len(DOF_NAMES), length)
+    q_ps = _check("q_ps", q_ps, len(DOF_NAMES), length)
+    lam_ns = _check("lam_ns", lam_ns, len(CELL_NAMES), length)
+    lam_ps = _check("lam_ps", lam_ps, len(CELL_NAMES), length)
+
+    j1: dict[str, int | None] = {name: lag_steps(q_ns[:, c], q_ps[:, c], max_lag)
+                                 for c, name in enumerate(DOF_NAMES)}
+    j1[OVERALL] = overall_lag_steps(q_ns, q_ps, max_lag) if length else 0
+
+    if length:
+        dyn_ns = lam_ns - lam_ns[0]
+        dyn_ps = lam_ps - lam_ps[0]
+    else:
+        dyn_ns = dyn_ps = lam_ns
+    if q_ref is None:
+        reference = {name: None for name in (*DOF_NAMES, OVERALL)}
+    else:
+        q_ref = _check("q_ref", q_ref, len(DOF_NAMES), None)
+        common = min(length, len(q_ref))
+        reference = nrms_percent(q_ns[:common] - q_ref[:common], q_ref[:common], DOF_NAMES)
+    return {
+        "J1": j1,
+        "J2": nrms_percent(q_ns - q_ps, q_ns, DOF_NAMES),
+        "J3": nrms_percent(lam_ns + lam_ps, lam_ns, CELL_NAMES),
+        "J3_dynamic": nrms_percent(dyn_ns + dyn_ps, dyn_ns, CELL_NAMES),
+        "reference_error": reference,
+    }
+
+
+def timing_summary(controller_time_us: np.ndarray,
+                   deadline_us: float = DEADLINE_US) -> tuple[dict[str, float | None], int]:
+    """({"median", "p99", "max"} in microseconds, number of steps over ``deadline_us``).
+
+    controller_time_us: (T,) the controller's evaluation time of every step.
+    """
+    times = np.asarray(controller_time_us, dtype=float)
+    times = times[np.isfinite(times)]
+    if times.size == 0:
+        return {"median": None, "p99": None, "max": None}, 0
+    summary = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
+               "max": float(times.max())}
+    return summary, int(np.count_nonzero(times > deadline_us))
