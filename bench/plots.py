@@ -1,0 +1,260 @@
+"""Headless PNG figures of a run, after the paper's Figs 7-9 and 13-16.
+
+Figures are built on :class:`matplotlib.figure.Figure` objects rendered by the Agg canvas
+(no pyplot, no change to matplotlib's global backend), so they work without a display and
+leave the caller's matplotlib state alone. Translations are drawn in millimetres and angles
+in degrees (the data stay SI / radians). Every function takes the run's series (the keys of
+``timeseries.npz``, see :mod:`bench.results`) and returns the path written, or None when
+the series it needs are missing.
+
+Optional series: ``q_ref`` (T, 6) reference motion; ``lam_ref`` (T, 4) reference interface
+force; ``elongation`` (T, 4) m, cord elongation for the hysteresis loops (otherwise lam_PS
+is drawn against the table's z); ``controller_time_us`` (T,) for the timing histogram.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench.config import CELL_NAMES, DOF_NAMES, DT
+from bench.metrics import DEADLINE_US
+
+#: Most points drawn per line; longer records are thinned by a constant stride.
+MAX_POINTS = 6000
+DPI = 110
+
+_DOF_TITLES = ("a) longitudinal x", "b) lateral y", "c) vertical z", "d) roll", "e) pitch",
+               "f) yaw")
+_TRANSLATIONS = 3
+_MM = 1e3
+_DEG = 180.0 / np.pi
+
+
+def _figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, out_dir: str | os.PathLike, name: str) -> Path:
+    path = Path(out_dir) / name
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def _get(series: Mapping[str, Any], key: str, width: int | None = None) -> np.ndarray | None:
+    value = series.get(key)
+    if value is None:
+        return None
+    value = np.asarray(value, dtype=float)
+    if width is not None and (value.ndim != 2 or value.shape[1] != width):
+        return None
+    return value
+
+
+def _stride(n: int) -> int:
+    return max(1, -(-n // MAX_POINTS))
+
+
+def _time(series: Mapping[str, Any], n: int) -> np.ndarray:
+    t = _get(series, "t")
+    return t[:n] if t is not None and len(t) >= n else np.arange(n) * DT
+
+
+def _dof_scale(dof: int) -> tuple[float, str]:
+    return (_MM, "mm") if dof < _TRANSLATIONS else (_DEG, "deg")
+
+
+def plot_coordinates(out_dir: str | os.PathLike, series: Mapping[str, Any],
+                     name: str = "coordinates.png", ns_label: str = "$q_{NS}$",
+                     title: str | None = None) -> Path | None:
+    """Six panels of q_NS, q_PS, u_PS and q_ref per DOF (Figs 7, 13); needs ``q_ns``.
+
+    Also for reference runs, whose series hold only t, q_ns, qd_ns and lam_ns.
+    """
+    q_ns = _get(series, "q_ns", len(DOF_NAMES))
+    if q_ns is None:
+        return None
+    lines = [("q_ref", "reference", dict(color="0.2", ls=(0, (4, 2)), lw=1.0)),
+             ("u_ps", "$u_{PS}$", dict(color="0.6", lw=0.8)),
+             ("q_ns", ns_label, dict(color="C0", lw=1.2)),
+             ("q_ps", "$q_{PS}$", dict(color="C1", ls="--", lw=1.0))]
+    n = len(q_ns)
+    t = _time(series, n)
+    s = _stride(n)
+    fig = _figure(11, 8)
+    axes = fig.subplots(3, 2, sharex=True).T.ravel()
+    for dof, ax in enumerate(axes):
+        scale, unit = _dof_scale(dof)
+        for key, label, style in lines:
+            values = _get(series, key, len(DOF_NAMES))
+            if values is None:
+                continue
+            m = min(n, len(values))
+            ax.plot(t[:m:s], scale * values[:m:s, dof], label=label, **style)
+        ax.set_title(_DOF_TITLES[dof], loc="left", fontsize=10)
+        ax.set_ylabel(f"{DOF_NAMES[dof]} [{unit}]")
+        ax.grid(alpha=0.3)
+    for ax in (axes[2], axes[5]):
+        ax.set_xlabel("t [s]")
+    axes[0].legend(fontsize=8, loc="upper right")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save(fig, out_dir, name)
+
+
+def plot_forces(out_dir: str | os.PathLike, series: Mapping[str, Any],
+                name: str = "forces.png", title: str | None = None) -> Path | None:
+    """Four panels of lam_NS against -lam_PS (and the reference) per load cell (Figs 8, 14)."""
+    lam_ns = _get(series, "lam_ns", len(CELL_NAMES))
+    lam_ps = _get(series, "lam_ps", len(CELL_NAMES))
+    lam_ref = _get(series, "lam_ref", len(CELL_NAMES))
+    if lam_ns is None and lam_ps is None:
+        return None
+    n = len(lam_ns if lam_ns is not None else lam_ps)
+    t = _time(series, n)
+    s = _stride(n)
+    fig = _figure(11, 6)
+    axes = fig.subplots(2, 2, sharex=True).ravel()
+    for cell, ax in enumerate(axes):
+        if lam_ref is not None:
+            m = min(n, len(lam_ref))
+            ax.plot(t[:m:s], lam_ref[:m:s, cell], color="0.2", ls=(0, (4, 2)), lw=1.0,
+                    label="reference")
+        if lam_ns is not None:
+            ax.plot(t[::s], lam_ns[::s, cell], color="C0", lw=1.2, label=r"$\lambda_{NS}$")
+        if lam_ps is not None:
+            ax.plot(t[::s], -lam_ps[::s, cell], color="C1", ls="--", lw=1.0,
+                    label=r"$-\lambda_{PS}$")
+        ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left", fontsize=10)
+        ax.set_ylabel("force [N]")
+        ax.grid(alpha=0.3)
+    for ax in axes[2:]:
+        ax.set_xlabel("t [s]")
+    axes[0].legend(fontsize=8, loc="upper right")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save(fig, out_dir, name)
+
+
+def plot_residuals(out_dir: str | os.PathLike, series: Mapping[str, Any],
+                   name: str = "residuals.png") -> Path | None:
+    """eps_q = q_PS - q_NS (translational, rotational) and eps_lam = lam_PS + lam_NS
+    (Figs 9, 16); needs q_ns and q_ps, or lam_ns and lam_ps."""
+    q_ns, q_ps = _get(series, "q_ns", 6), _get(series, "q_ps", 6)
+    lam_ns, lam_ps = _get(series, "lam_ns", 4), _get(series, "lam_ps", 4)
+    have_q = q_ns is not None and q_ps is not None
+    have_lam = lam_ns is not None and lam_ps is not None
+    if not (have_q or have_lam):
+        return None
+    fig = _figure(10, 8)
+    axes = fig.subplots(3, 1, sharex=True)
+    if have_q:
+        n = min(len(q_ns), len(q_ps))
+        t, s = _time(series, n), _stride(n)
+        eps = q_ps[:n] - q_ns[:n]
+        for dof in range(6):
+            ax = axes[0] if dof < _TRANSLATIONS else axes[1]
+            scale, _ = _dof_scale(dof)
+            ax.plot(t[::s], scale * eps[::s, dof], lw=1.0, label=DOF_NAMES[dof])
+    if have_lam:
+        n = min(len(lam_ns), len(lam_ps))
+        t, s = _time(series, n), _stride(n)
+        eps = lam_ps[:n] + lam_ns[:n]
+        for cell in range(4):
+            axes[2].plot(t[::s], eps[::s, cell], lw=1.0, label=f"cell {CELL_NAMES[cell]}")
+    labels = (r"a) $\varepsilon_q$ translational [mm]", r"b) $\varepsilon_q$ rotational [deg]",
+              r"c) $\varepsilon_\lambda$ [N]")
+    for ax, label in zip(axes, labels):
+        ax.set_title(label, loc="left", fontsize=10)
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=8, loc="upper right", ncol=4)
+    axes[2].set_xlabel("t [s]")
+    return _save(fig, out_dir, name)
+
+
+def plot_hysteresis(out_dir: str | os.PathLike, series: Mapping[str, Any],
+                    name: str = "hysteresis.png") -> Path | None:
+    """lam_PS against cord elongation (or the table's z) per load cell (Fig. 15)."""
+    lam_ps = _get(series, "lam_ps", 4)
+    if lam_ps is None:
+        return None
+    elongation = _get(series, "elongation", 4)
+    if elongation is not None:
+        x, xlabel = elongation, "cord elongation [mm]"
+    else:
+        q_ps = _get(series, "q_ps", 6)
+        if q_ps is None:
+            return None
+        x, xlabel = np.repeat(q_ps[:, 2:3], 4, axis=1), "table z [mm]"
+    n = min(len(lam_ps), len(x))
+    s = _stride(n)
+    fig = _figure(9, 7)
+    axes = fig.subplots(2, 2).ravel()
+    for cell, ax in enumerate(axes):
+        ax.plot(_MM * x[:n:s, cell], lam_ps[:n:s, cell], color="C3", lw=0.8)
+        ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left", fontsize=10)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(r"$\lambda_{PS}$ [N]")
+        ax.grid(alpha=0.3)
+    return _save(fig, out_dir, name)
+
+
+def plot_timing(out_dir: str | os.PathLike, series: Mapping[str, Any],
+                name: str = "timing.png") -> Path | None:
+    """Histogram of the controller's evaluation time with the 488.3 us deadline."""
+    times = _get(series, "controller_time_us")
+    if times is None or times.size == 0:
+        return None
+    times = times[np.isfinite(times)]
+    if times.size == 0:
+        return None
+    fig = _figure(7, 4)
+    ax = fig.subplots()
+    upper = max(float(times.max()), DEADLINE_US) * 1.05
+    ax.hist(times, bins=np.linspace(0.0, upper, 120), color="C0", log=True)
+    ax.axvline(DEADLINE_US, color="C3", ls="--", label=f"deadline {DEADLINE_US:.1f} µs")
+    ax.set_title(f"controller time: median {np.median(times):.1f} µs, "
+                 f"p99 {np.percentile(times, 99):.1f} µs, max {times.max():.1f} µs",
+                 loc="left", fontsize=10)
+    ax.set_xlabel("controller evaluation time [µs]")
+    ax.set_ylabel("steps")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    return _save(fig, out_dir, name)
+
+
+def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
+             metrics: Mapping[str, Any] | None = None) -> list[Path]:
+    """Every figure the series allow, written into ``out_dir``; the paths written.
+
+    ``metrics`` (the DESIGN.md §3 dict, optional) titles the coordinate and force figures
+    with the run's status and overall J1, J2 and J3.
+    """
+    title = summary_title(metrics) if metrics else None
+    written = [plot_coordinates(out_dir, series, title=title),
+               plot_forces(out_dir, series, title=title),
+               plot_residuals(out_dir, series), plot_hysteresis(out_dir, series),
+               plot_timing(out_dir, series)]
+    return [path for path in written if path is not None]
+
+
+def summary_title(metrics: Mapping[str, Any]) -> str:
+    """One line: status, overall J1 [steps], J2 [%], J3 [%] and J3 dynamic [%]."""
+    def overall(key: str, fmt: str) -> str:
+        value = (metrics.get(key) or {}).get("overall")
+        return "-" if value is None else format(value, fmt)
+
+    parts = [str(metrics["status"])] if metrics.get("status") else []
+    parts += [f"J1 = {overall('J1', 'd')}", f"J2 = {overall('J2', '.3f')} %",
+              f"J3 = {overall('J3', '.3f')} %", f"J3 dyn = {overall('J3_dynamic', '.3f')} %"]
+    return ", ".join(parts)
