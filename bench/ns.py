@@ -1,0 +1,152 @@
+"""The numerical substructure: the generated Kane model, its loads and its fixed-step integrator.
+
+State x = [q (6), qd (6)]. The NS is driven by its interface force lam_ns (4,) with the
+paper's sign (eq. (14)): ``M qdd + f + J^T lam_ns = 0``. Over one control step the interface
+force moves linearly from lam_ns(t_i) to u_ns (eq. (32): lam_{i+1} = u_i), which is what the
+RK2 prediction of eqs (33)-(34) assumes; RK4 is available for reference runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from bench import ns_generated as gen
+from bench.config import DT, NSConfig, Scenario
+from bench.kane import CORD_PARAMETERS, NS_PARAMETERS
+
+
+def ns_parameters(cfg: NSConfig) -> np.ndarray:
+    """Parameter vector ``p`` of the generated NS code, in the order of NS_PARAMETERS."""
+    names = {"mass": cfg.mass, "gravity": cfg.gravity,
+             "damping_translational": cfg.damping_translational,
+             "damping_rotational": cfg.damping_rotational, "yaw_stiffness": cfg.yaw_stiffness,
+             "width": cfg.width, "depth": cfg.depth, "height": cfg.height,
+             "support_height": cfg.support_height}
+    return np.array([names[n] for n in NS_PARAMETERS], dtype=float)
+
+
+def cord_parameters(scenario: Scenario, stiffness: float) -> np.ndarray:
+    """Parameter vector ``pc`` of the generated cord code for cords of ``stiffness`` (N/m)."""
+    ns = scenario.ns
+    names = {"width": ns.width, "depth": ns.depth, "support_height": ns.support_height,
+             "stiffness": stiffness, "pretension": scenario.pretension,
+             "rest_length": scenario.cord_rest_length}
+    return np.array([names[n] for n in CORD_PARAMETERS], dtype=float)
+
+
+def load_parameters(cfg: NSConfig) -> np.ndarray:
+    """[load_x, load_y, pulse_center, pulse_width] of the external load, eq. (5)."""
+    return np.array([cfg.load_x, cfg.load_y, cfg.pulse_center, cfg.pulse_width], dtype=float)
+
+
+@njit(cache=True, nogil=True)
+def external_load(lp, t):
+    """(f_x, f_y) in N at time t: amplitudes times the Gaussian pulse Gamma(t), eq. (5)."""
+    s = (t - lp[2]) / lp[3]
+    gamma = math.exp(-0.5 * s * s)
+    return lp[0] * gamma, lp[1] * gamma
+
+
+@njit(cache=True, nogil=True)
+def acceleration(p, q, u, lam, fx, fy, M, f, J, out):
+    """qdd (6,) from eq. (14): M qdd = -(f + J^T lam), solved numerically."""
+    gen.ns_terms(p, q, u, fx, fy, M, f, J)
+    rhs = -(f + J.T @ lam)
+    out[:] = np.linalg.solve(M, rhs)
+
+
+@njit(cache=True, nogil=True)
+def _derivative(p, x, lam, fx, fy, M, f, J, out):
+    out[:6] = x[6:]
+    acceleration(p, x[:6], x[6:], lam, fx, fy, M, f, J, out[6:])
+
+
+@njit(cache=True, nogil=True)
+def step_rk2(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt):
+    """Heun's RK2 over [t0, t0 + dt], lam from lam0 to lam1; x updated in place (eqs (33)-(34))."""
+    fx, fy = external_load(lp, t0)
+    _derivative(p, x, lam0, fx, fy, M, f, J, k1)
+    xt[:] = x + dt * k1
+    fx, fy = external_load(lp, t0 + dt)
+    _derivative(p, xt, lam1, fx, fy, M, f, J, k2)
+    x += 0.5 * dt * (k1 + k2)
+
+
+@njit(cache=True, nogil=True)
+def step_rk4(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt):
+    """Classical RK4 over [t0, t0 + dt], lam linear from lam0 to lam1; x updated in place."""
+    lam_mid = 0.5 * (lam0 + lam1)
+    acc = np.zeros_like(x)
+    fx, fy = external_load(lp, t0)
+    _derivative(p, x, lam0, fx, fy, M, f, J, k1)
+    acc[:] = k1
+    xt[:] = x + 0.5 * dt * k1
+    fx, fy = external_load(lp, t0 + 0.5 * dt)
+    _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2)
+    acc += 2.0 * k2
+    xt[:] = x + 0.5 * dt * k2
+    _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2)
+    acc += 2.0 * k2
+    xt[:] = x + dt * k2
+    fx, fy = external_load(lp, t0 + dt)
+    _derivative(p, xt, lam1, fx, fy, M, f, J, k2)
+    acc += k2
+    x += dt / 6.0 * acc
+
+
+@njit(cache=True, nogil=True)
+def prediction_terms(p, lp, q, u, lam, t, M, f, J, K, C, a):
+    """Everything the NS prediction model (eqs (33)-(35)) needs at the current state.
+
+    Fills M (6,6), f (6,), J (4,6), the current acceleration a (6,), K (6,6) and C (6,6).
+    """
+    fx, fy = external_load(lp, t)
+    acceleration(p, q, u, lam, fx, fy, M, f, J, a)
+    gen.ns_linear(p, q, u, fx, fy, a, lam, K, C)
+
+
+class NumericalSubstructure:
+    """The 6-DOF NS box in its own fixed-step integrator at the control period DT.
+
+    Attributes updated in place: ``x`` (12,) = [q, qd], views ``q`` and ``qd``, ``lam`` (4,)
+    the current interface force (paper sign), and the prediction terms ``M``, ``f``, ``J``,
+    ``K``, ``C``, ``a`` after :meth:`linearize`.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.p = ns_parameters(scenario.ns)
+        self.lp = load_parameters(scenario.ns)
+        self._stepper = step_rk4 if scenario.ns.integrator == "rk4" else step_rk2
+        self.x = np.zeros(12)
+        self.q = self.x[:6]
+        self.qd = self.x[6:]
+        self.lam = np.zeros(4)
+        self.M = np.zeros((6, 6))
+        self.f = np.zeros(6)
+        self.J = np.zeros((4, 6))
+        self.K = np.zeros((6, 6))
+        self.C = np.zeros((6, 6))
+        self.a = np.zeros(6)
+        self._k1 = np.zeros(12)
+        self._k2 = np.zeros(12)
+        self._xt = np.zeros(12)
+        self._initial_lam = -np.full(4, scenario.pretension)
+
+    def reset(self) -> None:
+        """At rest at q = 0 with the interface force that balances gravity (-f0 per cord)."""
+        self.x[:] = 0.0
+        self.lam[:] = self._initial_lam
+
+    def step(self, k: int, u_ns: np.ndarray) -> None:
+        """Advance from t_k to t_{k+1}, interface force from ``lam`` to ``u_ns`` (4,)."""
+        self._stepper(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT,
+                      self.M, self.f, self.J, self._k1, self._k2, self._xt)
+        self.lam[:] = u_ns
+
+    def linearize(self, k: int) -> None:
+        """Fill M, f, J, a, K, C at the current state and time t_k (eqs (33)-(35))."""
+        prediction_terms(self.p, self.lp, self.q, self.qd, self.lam, k * DT,
+                         self.M, self.f, self.J, self.K, self.C, self.a)

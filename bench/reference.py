@@ -1,0 +1,150 @@
+"""The monolithic (emulated) system: the NS box hanging from linear-elastic cords.
+
+Nonlinear: M qdd + f(q, qd, F(t)) + J(q)^T lam = 0 with lam = -tension(q) (eqs (8), (14), (18)).
+Linearized about q = 0, qd = 0: M0 qdd + C0 qd + K0 q + (f(0, 0, F(t)) + J0^T lam0) = 0 with
+K0 = d f/dq (0) + K_ps(0) (K_ns at a = 0, lam = 0: the cords' geometric stiffness is in K_ps),
+C0 = C_ns(0), lam0 = -f0. These are the curves the paper
+compares against (Fig. 7) and the `reference` / `reference-linear` scenarios.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from bench import ns_generated as gen
+from bench.config import DT, Scenario
+from bench.ns import cord_parameters, external_load, load_parameters, ns_parameters
+
+
+@njit(cache=True, nogil=True)
+def _monolithic_derivative(p, pc, lp, x, t, M, f, J, Jc, T, D, Kc, out):
+    q = x[:6]
+    u = x[6:]
+    fx, fy = external_load(lp, t)
+    gen.ns_terms(p, q, u, fx, fy, M, f, J)
+    gen.cord_terms(pc, q, Jc, T, D, Kc)
+    out[:6] = u
+    out[6:] = np.linalg.solve(M, -(f - J.T @ T))
+
+
+@njit(cache=True, nogil=True)
+def simulate_nonlinear(p, pc, lp, steps, dt, q_out, qd_out, lam_out):
+    """RK4 at dt; row k of the outputs is the state at t = k dt; lam_out = -tension."""
+    x = np.zeros(12)
+    M = np.zeros((6, 6))
+    f = np.zeros(6)
+    J = np.zeros((4, 6))
+    Jc = np.zeros((4, 6))
+    T = np.zeros(4)
+    D = np.zeros((4, 6))
+    Kc = np.zeros((6, 6))
+    k1 = np.zeros(12)
+    k2 = np.zeros(12)
+    k3 = np.zeros(12)
+    k4 = np.zeros(12)
+    for k in range(steps):
+        t = k * dt
+        q_out[k] = x[:6]
+        qd_out[k] = x[6:]
+        gen.cord_terms(pc, x[:6], Jc, T, D, Kc)
+        lam_out[k] = -T
+        _monolithic_derivative(p, pc, lp, x, t, M, f, J, Jc, T, D, Kc, k1)
+        _monolithic_derivative(p, pc, lp, x + 0.5 * dt * k1, t + 0.5 * dt, M, f, J, Jc, T, D, Kc, k2)
+        _monolithic_derivative(p, pc, lp, x + 0.5 * dt * k2, t + 0.5 * dt, M, f, J, Jc, T, D, Kc, k3)
+        _monolithic_derivative(p, pc, lp, x + dt * k3, t + dt, M, f, J, Jc, T, D, Kc, k4)
+        x += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """M0 qdd + C0 qd + K0 q + r0 + B_load [f_x, f_y] = 0 about q = 0 (shapes (6,6), (6,), (6,2))."""
+
+    M0: np.ndarray
+    C0: np.ndarray
+    K0: np.ndarray
+    r0: np.ndarray
+    B_load: np.ndarray
+
+    def modal_frequencies(self) -> np.ndarray:
+        """Undamped natural frequencies (Hz), ascending, of M0 qdd + K0 q = 0."""
+        eig = np.linalg.eigvals(np.linalg.solve(self.M0, self.K0))
+        return np.sort(np.sqrt(np.abs(eig.real))) / (2 * np.pi)
+
+    def state_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """First-order form xd = A x + B [f_x, f_y] + c (x = [q, qd])."""
+        Minv = np.linalg.inv(self.M0)
+        A = np.block([[np.zeros((6, 6)), np.eye(6)], [-Minv @ self.K0, -Minv @ self.C0]])
+        B = np.vstack([np.zeros((6, 2)), -Minv @ self.B_load])
+        c = np.concatenate([np.zeros(6), -Minv @ self.r0])
+        return A, B, c
+
+
+def linearize(scenario: Scenario) -> LinearModel:
+    """The monolithic system linearized about the rest pose q = 0 (predictive stiffness = plant)."""
+    p = ns_parameters(scenario.ns)
+    pc = cord_parameters(scenario, scenario.cords.stiffness)
+    z6 = np.zeros(6)
+    M, f, J = np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6))
+    K, C = np.zeros((6, 6)), np.zeros((6, 6))
+    Jc, T, D, Kc = np.zeros((4, 6)), np.zeros(4), np.zeros((4, 6)), np.zeros((6, 6))
+    gen.cord_terms(pc, z6, Jc, T, D, Kc)
+    lam0 = -T.copy()
+    gen.ns_linear(p, z6, z6, 0.0, 0.0, z6, np.zeros(4), K, C)
+    gen.ns_terms(p, z6, z6, 0.0, 0.0, M, f, J)
+    r0 = f + J.T @ lam0
+    B_load = np.zeros((6, 2))
+    f_unit = np.zeros(6)
+    for column in range(2):  # f is affine in (f_x, f_y): one evaluation per load is exact
+        loads = [0.0, 0.0]
+        loads[column] = 1.0
+        gen.ns_terms(p, z6, z6, loads[0], loads[1], M, f_unit, J)
+        B_load[:, column] = f_unit - f
+    return LinearModel(M0=M.copy(), C0=C.copy(), K0=K + Kc, r0=r0, B_load=B_load)
+
+
+def simulate_linear(scenario: Scenario, steps: int) -> dict[str, np.ndarray]:
+    """RK4 of the linearized monolithic system; same outputs as :func:`simulate`."""
+    model = linearize(scenario)
+    A, B, c = model.state_matrices()
+    lp = load_parameters(scenario.ns)
+    pc = cord_parameters(scenario, scenario.cords.stiffness)
+    x = np.zeros(12)
+    out_q = np.zeros((steps, 6))
+    out_qd = np.zeros((steps, 6))
+
+    def rhs(x, t):
+        fx, fy = external_load(lp, t)
+        return A @ x + B @ np.array([fx, fy]) + c
+
+    for k in range(steps):
+        t = k * DT
+        out_q[k] = x[:6]
+        out_qd[k] = x[6:]
+        k1 = rhs(x, t)
+        k2 = rhs(x + 0.5 * DT * k1, t + 0.5 * DT)
+        k3 = rhs(x + 0.5 * DT * k2, t + 0.5 * DT)
+        k4 = rhs(x + DT * k3, t + DT)
+        x = x + DT / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # Linearized interface force: lam = -(f0 - D0 q), D0 = d tension / dq at q = 0.
+    Jc, T, D, Kc = np.zeros((4, 6)), np.zeros(4), np.zeros((4, 6)), np.zeros((6, 6))
+    gen.cord_terms(pc, np.zeros(6), Jc, T, D, Kc)
+    lam = -(T[None, :] + out_q @ D.T)
+    return {"t": np.arange(steps) * DT, "q": out_q, "qd": out_qd, "lam": lam}
+
+
+def simulate(scenario: Scenario, steps: int | None = None, linear: bool = False) -> dict[str, np.ndarray]:
+    """Monolithic reference motion: t (T,), q (T,6), qd (T,6), lam (T,4) = -tension (paper sign)."""
+    steps = scenario.steps if steps is None else steps
+    if linear:
+        return simulate_linear(scenario, steps)
+    p = ns_parameters(scenario.ns)
+    pc = cord_parameters(scenario, scenario.cords.stiffness)
+    lp = load_parameters(scenario.ns)
+    q = np.zeros((steps, 6))
+    qd = np.zeros((steps, 6))
+    lam = np.zeros((steps, 4))
+    simulate_nonlinear(p, pc, lp, steps, DT, q, qd, lam)
+    return {"t": np.arange(steps) * DT, "q": q, "qd": qd, "lam": lam}
