@@ -1,0 +1,250 @@
+"""Condensed prediction over the horizon, eqs (39)-(41), and the dense regulation QP, eq. (42).
+
+For one substructure with model z_{j+1} = A z_j + B u_j + c (prediction.py), the stacked
+predictions Z = [z_1; ...; z_N] over the horizon N are affine in the stacked inputs
+U = [u_0; ...; u_{N-1}], eq. (39): ``Z = calA z_0 + calB U + calC`` with the matrices of
+eq. (41). :func:`condense` builds them by O(N) recursion (A^k B and the partial sums of
+A^k c are each obtained from the previous one with one product).
+
+The regulation cost of eqs (22)/(42)-(45) on the residuals
+``y_j = [x_PS_j - x_NS_j; lam_PS_j + lam_NS_j] = z_PS_j + S z_NS_j``, S = diag(-I_12, I_4)
+(the diagonal block of S-/+ in eq. (43)), is a dense QP in the inputs. Here it is written as
+
+    minimize  1/2 v^T H v + g^T v     (= J / 2 + const, the same minimiser as eq. (42))
+
+in *time-major, scaled* variables: v[10 j : 10 j + 6] = u_PS_j / s_PS and
+v[10 j + 6 : 10 j + 10] = u_NS_j / s_NS, with ``scale`` = (s_PS (6), s_NS (4)) (in this
+bench the box bounds, so that the bounds become |v| <= 1), and H, g divided by
+``sigma = max diag`` of the scaled Hessian so that solver tolerances see a unit-scaled
+problem. :func:`regulation_qp_reference` is the literal, unscaled, paper-ordered
+([U_PS; U_NS]) eqs (42)-(46), kept as the oracle that the fast kernel is tested against.
+
+The fast kernel exploits the block-Toeplitz structure of eq. (41): with
+P_m = [A_PS^m B_PS D_PS, S A_NS^m B_NS D_NS] (16, 10) the sensitivity of y_{j+1} to input
+block j - m, the Hessian blocks obey ``H_{a,b} = H_{a+1,b+1} + P_{N-1-a}^T Q P_{N-1-b}``,
+so H costs O(N^2) block products instead of the O(N^3) of forming calB^T Q calB.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from controllers.prediction import NLAM, NQ, NX, NZ
+
+#: Inputs per prediction step: u_PS (6 displacements) and u_NS (4 interface forces).
+NU_PS = NQ
+NU_NS = NLAM
+NU = NU_PS + NU_NS
+
+#: Diagonal of S in eq. (43): -1 on the state rows, +1 on the force rows of z_NS.
+RESIDUAL_SIGN = np.concatenate([-np.ones(NX), np.ones(NLAM)])
+
+
+@njit(cache=True)
+def condense_into(a: np.ndarray, b: np.ndarray, c: np.ndarray, cal_a: np.ndarray,
+                  cal_b: np.ndarray, cal_c: np.ndarray) -> None:
+    """Condensed prediction matrices of eq. (41) for the horizon N = cal_a.shape[0] // nz.
+
+    ``a`` (nz, nz), ``b`` (nz, nu), ``c`` (nz,) -> ``cal_a`` (N nz, nz), ``cal_b`` (N nz, N nu)
+    (block lower-triangular Toeplitz), ``cal_c`` (N nz,). O(N) recursion: row block j of
+    cal_a is A times row block j-1; the first block column of cal_b is [B; A B; A^2 B; ...];
+    cal_c_j = A cal_c_{j-1} + c.
+    """
+    nz = a.shape[0]
+    nu = b.shape[1]
+    n_h = cal_a.shape[0] // nz
+    cal_b[:, :] = 0.0
+    cal_a[0:nz, :] = a
+    cal_b[0:nz, 0:nu] = b
+    cal_c[0:nz] = c
+    for j in range(1, n_h):
+        r0 = (j - 1) * nz
+        r1 = j * nz
+        for r in range(nz):
+            for s in range(nz):
+                v = 0.0
+                for k in range(nz):
+                    v += a[r, k] * cal_a[r0 + k, s]
+                cal_a[r1 + r, s] = v
+            for s in range(nu):
+                v = 0.0
+                for k in range(nz):
+                    v += a[r, k] * cal_b[r0 + k, s]
+                cal_b[r1 + r, s] = v
+            v = c[r]
+            for k in range(nz):
+                v += a[r, k] * cal_c[r0 + k]
+            cal_c[r1 + r] = v
+    for j in range(1, n_h):  # Toeplitz: block (j, k) = block (j - k, 0)
+        for k in range(1, j + 1):
+            cal_b[j * nz:(j + 1) * nz, k * nu:(k + 1) * nu] = cal_b[(j - k) * nz:(j - k + 1) * nz, 0:nu]
+
+
+def condense(a: np.ndarray, b: np.ndarray, c: np.ndarray, horizon: int
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(calA (N nz, nz), calB (N nz, N nu), calC (N nz,)) of eqs (39)-(41)."""
+    nz, nu = b.shape
+    cal_a = np.empty((horizon * nz, nz))
+    cal_b = np.empty((horizon * nz, horizon * nu))
+    cal_c = np.empty(horizon * nz)
+    condense_into(np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float),
+                  np.ascontiguousarray(c, dtype=float), cal_a, cal_b, cal_c)
+    return cal_a, cal_b, cal_c
+
+
+@njit(cache=True)
+def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_ps: np.ndarray,
+                       a_ns: np.ndarray, b_ns: np.ndarray, c_ns: np.ndarray, z_ns: np.ndarray,
+                       qdiag: np.ndarray, wdiag: np.ndarray, scale: np.ndarray, h: np.ndarray,
+                       g: np.ndarray, p_blk: np.ndarray, r0: np.ndarray, tmp: np.ndarray) -> float:
+    """Scaled, normalized dense QP of eq. (42) into ``h`` (10N, 10N) and ``g`` (10N,); returns sigma.
+
+    Models (16, 16) / (16, 6|4) / (16,) of PS and NS, their initial states ``z_ps``, ``z_ns``
+    (16,), ``qdiag`` (16,) the diagonal of Q, ``wdiag`` (10,) of W, ``scale`` (10,) the input
+    scaling. Scratch: ``p_blk`` (N, 16, 10), ``r0`` (N, 16) (left holding the free residuals
+    y_j for zero input), ``tmp`` (4, 16). The unscaled problem is recovered as
+    H_u = sigma D^-1 H D^-1, g_u = sigma D^-1 g.
+    """
+    n_h = g.shape[0] // NU
+    sgn = tmp[2]
+    for r in range(NZ):
+        sgn[r] = -1.0 if r < NX else 1.0
+    # P_0 = [B_PS D_PS, S B_NS D_NS]; P_m = [A_PS P_{m-1}^PS, S A_NS S P_{m-1}^NS]
+    for r in range(NZ):
+        for s in range(NU_PS):
+            p_blk[0, r, s] = b_ps[r, s] * scale[s]
+        for s in range(NU_NS):
+            p_blk[0, r, NU_PS + s] = sgn[r] * b_ns[r, s] * scale[NU_PS + s]
+    for m in range(1, n_h):
+        for r in range(NZ):
+            for s in range(NU_PS):
+                v = 0.0
+                for k in range(NZ):
+                    v += a_ps[r, k] * p_blk[m - 1, k, s]
+                p_blk[m, r, s] = v
+            for s in range(NU_NS):
+                v = 0.0
+                for k in range(NZ):
+                    v += a_ns[r, k] * sgn[k] * p_blk[m - 1, k, NU_PS + s]
+                p_blk[m, r, NU_PS + s] = sgn[r] * v
+    # free response (zero input) and its residual r0_j = y_{j+1}
+    zp = tmp[0]
+    zn = tmp[1]
+    zq = tmp[3]
+    zp[:] = z_ps
+    zn[:] = z_ns
+    for j in range(n_h):
+        for r in range(NZ):
+            v = c_ps[r]
+            for k in range(NZ):
+                v += a_ps[r, k] * zp[k]
+            zq[r] = v
+        zp[:] = zq
+        for r in range(NZ):
+            v = c_ns[r]
+            for k in range(NZ):
+                v += a_ns[r, k] * zn[k]
+            zq[r] = v
+        zn[:] = zq
+        for r in range(NZ):
+            r0[j, r] = zp[r] + sgn[r] * zn[r]
+    # Hessian blocks, upper triangle by diagonals, H_{a,b} = H_{a+1,b+1} + P^T Q P
+    for d in range(n_h):
+        for a in range(n_h - 1 - d, -1, -1):
+            b = a + d
+            pa = p_blk[n_h - 1 - a]
+            pb = p_blk[n_h - 1 - b]
+            for i in range(NU):
+                for k in range(NU):
+                    v = 0.0
+                    for r in range(NZ):
+                        v += pa[r, i] * qdiag[r] * pb[r, k]
+                    if b + 1 < n_h:
+                        v += h[NU * (a + 1) + i, NU * (b + 1) + k]
+                    h[NU * a + i, NU * b + k] = v
+        for a in range(n_h - d):
+            b = a + d
+            if d > 0:
+                for i in range(NU):
+                    for k in range(NU):
+                        h[NU * b + k, NU * a + i] = h[NU * a + i, NU * b + k]
+    # gradient g_a = sum_{j >= a} P_{j-a}^T Q r0_j
+    for a in range(n_h):
+        for i in range(NU):
+            v = 0.0
+            for j in range(a, n_h):
+                p = p_blk[j - a]
+                for r in range(NZ):
+                    v += p[r, i] * qdiag[r] * r0[j, r]
+            g[NU * a + i] = v
+    # increment penalty of eq. (22), j = 1 .. N-1 (none for N = 1)
+    for j in range(1, n_h):
+        for i in range(NU):
+            w = wdiag[i] * scale[i] * scale[i]
+            h[NU * j + i, NU * j + i] += w
+            h[NU * (j - 1) + i, NU * (j - 1) + i] += w
+            h[NU * j + i, NU * (j - 1) + i] -= w
+            h[NU * (j - 1) + i, NU * j + i] -= w
+    sigma = 0.0
+    for i in range(NU * n_h):
+        if h[i, i] > sigma:
+            sigma = h[i, i]
+    if sigma > 0.0:
+        inv = 1.0 / sigma
+        for i in range(NU * n_h):
+            g[i] *= inv
+            for k in range(NU * n_h):
+                h[i, k] *= inv
+    return sigma
+
+
+def regulation_qp(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_ps: np.ndarray,
+                  a_ns: np.ndarray, b_ns: np.ndarray, c_ns: np.ndarray, z_ns: np.ndarray,
+                  qdiag: np.ndarray, wdiag: np.ndarray, scale: np.ndarray, horizon: int
+                  ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Allocating wrapper of :func:`regulation_qp_into`: (H (10N, 10N), g (10N,), sigma)."""
+    h = np.empty((NU * horizon, NU * horizon))
+    g = np.empty(NU * horizon)
+    f = [np.ascontiguousarray(x, dtype=float) for x in
+         (a_ps, b_ps, c_ps, z_ps, a_ns, b_ns, c_ns, z_ns, qdiag, wdiag, scale)]
+    sigma = regulation_qp_into(*f, h, g, np.empty((horizon, NZ, NU)), np.empty((horizon, NZ)),
+                               np.empty((4, NZ)))
+    return h, g, sigma
+
+
+def time_major_to_paper(horizon: int) -> np.ndarray:
+    """Index array ``p`` with U_paper = v_time_major[p] ([U_PS (6N); U_NS (4N)], eq. (40))."""
+    ps = [NU * j + i for j in range(horizon) for i in range(NU_PS)]
+    ns = [NU * j + NU_PS + i for j in range(horizon) for i in range(NU_NS)]
+    return np.array(ps + ns)
+
+
+def regulation_qp_reference(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray,
+                            z_ps: np.ndarray, a_ns: np.ndarray, b_ns: np.ndarray,
+                            c_ns: np.ndarray, z_ns: np.ndarray, q: np.ndarray, w: float,
+                            horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Literal eqs (42)-(46): unscaled (H, g) of J/2 in the paper's order [U_PS; U_NS].
+
+    ``q`` (16, 16) is Q; W = ``w`` I (with W a multiple of the identity the ordering of the
+    increments in eq. (44) is immaterial). The closed form (46) is ``-solve(H, g)``.
+    Dense and slow; an oracle for tests.
+    """
+    n = horizon
+    cal = [condense(a, b, c, n) for a, b, c in ((a_ps, b_ps, c_ps), (a_ns, b_ns, c_ns))]
+    (ca_ps, cb_ps, cc_ps), (ca_ns, cb_ns, cc_ns) = cal
+    s_mp = np.kron(np.eye(n), np.diag(RESIDUAL_SIGN))                    # eq. (43)
+    e = np.hstack([np.eye(NZ * n), s_mp])
+    b_blk = np.block([[cb_ps, np.zeros((NZ * n, NU_NS * n))],
+                      [np.zeros((NZ * n, NU_PS * n)), cb_ns]])
+    free = np.concatenate([ca_ps @ z_ps + cc_ps, ca_ns @ z_ns + cc_ns])
+    cal_q = np.kron(np.eye(n), q)                                         # eq. (45)
+    d_n = np.zeros((max(n - 1, 0), n))                                    # eq. (44)
+    for i in range(n - 1):
+        d_n[i, i], d_n[i, i + 1] = -1.0, 1.0
+    delta = np.block([[np.kron(d_n, np.eye(NU_PS)), np.zeros((NU_PS * (n - 1), NU_NS * n))],
+                      [np.zeros((NU_NS * (n - 1), NU_PS * n)), np.kron(d_n, np.eye(NU_NS))]])
+    eb = e @ b_blk
+    h = eb.T @ cal_q @ eb + w * delta.T @ delta
+    g = eb.T @ cal_q @ (e @ free)
+    return h, g
