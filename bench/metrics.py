@@ -12,8 +12,11 @@ All indices are computed per channel (DOF x..yaw of q, load cell 1..4 of lambda)
   constant on either side has no defined lag and gives 0.
   *Overall J1*: the argmax of the sum over channels of R(k) normalised per channel by
   sqrt(sum q_NS^2 sum q_PS^2) (so channels in metres and radians weigh alike; each term
-  lies in [-1, 1]); constant channels are left out. Paper Table 5 reports such a single
-  figure (9) beside the per-DOF lags.
+  lies in [-1, 1]); constant channels are left out. It is a compromise of the per-channel
+  lags weighted by the sharpness of each correlation peak. Paper Table 5 reports a single
+  figure (9) beside per-DOF lags 10, 4, 3, -9, -4, -1 without defining it; a figure that
+  close to x's looks amplitude-weighted, which is what ``normalise_overall_j1=False``
+  gives (R(k) of the raw stacked record, dominated by the largest channels).
 - **J2** (eq. (37)), percent: sqrt(sum (q_NS - q_PS)^2 / sum q_NS^2) x 100.
 - **J3** (eq. (38)), percent: sqrt(sum (lam_NS + lam_PS)^2 / sum lam_NS^2) x 100, on the
   total forces as printed (the pretension f0 dominates the denominator).
@@ -77,16 +80,25 @@ def lag_steps(q_ns: np.ndarray, q_ps: np.ndarray, max_lag: int = MAX_LAG_STEPS) 
     return _argmax_nearest_zero(lags, r)
 
 
-def overall_lag_steps(q_ns: np.ndarray, q_ps: np.ndarray, max_lag: int = MAX_LAG_STEPS) -> int:
-    """Overall J1 of (T, C) records: argmax of the per-channel normalised R(k) summed."""
+def overall_lag_steps(q_ns: np.ndarray, q_ps: np.ndarray, max_lag: int = MAX_LAG_STEPS,
+                      normalise: bool = True) -> int:
+    """Overall J1 of (T, C) records: argmax of the sum of the channels' R(k).
+
+    With ``normalise`` (the default) each R(k) is divided by sqrt(sum q_NS^2 sum q_PS^2),
+    so the result is a compromise of the per-channel lags weighted by how sharp each
+    channel's correlation peak is, independent of units. Without it the raw R(k) are
+    summed (the correlation of the stacked record, like "overall" J2): the channels of
+    largest amplitude dominate.
+    """
     total = None
     lags = None
     for c in range(q_ns.shape[1]):
         a, b = q_ns[:, c], q_ps[:, c]
-        if not _usable(a, b) or np.ptp(a) == 0 or np.ptp(b) == 0:
+        if not _usable(a, b) or len(a) == 0 or np.ptp(a) == 0 or np.ptp(b) == 0:
             continue
         lags, r = cross_correlation(a, b, max_lag)
-        r = r / np.sqrt(np.dot(a, a) * np.dot(b, b))
+        if normalise:
+            r = r / np.sqrt(np.dot(a, a) * np.dot(b, b))
         total = r if total is None else total + r
     if total is None:
         return 0
@@ -132,12 +144,15 @@ def _check(name: str, array: np.ndarray | None, width: int, length: int | None) 
 
 def compute_metrics(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray, lam_ns: np.ndarray,
                     lam_ps: np.ndarray, q_ref: np.ndarray | None = None,
-                    max_lag: int = MAX_LAG_STEPS) -> dict[str, dict[str, Any]]:
+                    max_lag: int = MAX_LAG_STEPS,
+                    normalise_overall_j1: bool = True) -> dict[str, dict[str, Any]]:
     """The indices of DESIGN.md §3: {"J1", "J2", "J3", "J3_dynamic", "reference_error"}.
 
     t: (T,) s; q_ns, q_ps: (T, 6) m/rad; lam_ns, lam_ps: (T, 4) N with the paper's signs
     (lam_ns + lam_ps = 0 at equilibrium); q_ref: (T_ref, 6) or None (then every
     reference_error entry is None). J1 in steps (int), the others in percent (float).
+    ``max_lag``: half-width of the J1 search, steps; ``normalise_overall_j1``: see
+    :func:`overall_lag_steps`.
     """
     length = len(np.asarray(t))
     q_ns = _check("q_ns", q_ns, len(DOF_NAMES), length)
@@ -147,7 +162,7 @@ def compute_metrics(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray, lam_ns: n
 
     j1: dict[str, int | None] = {name: lag_steps(q_ns[:, c], q_ps[:, c], max_lag)
                                  for c, name in enumerate(DOF_NAMES)}
-    j1[OVERALL] = overall_lag_steps(q_ns, q_ps, max_lag) if length else 0
+    j1[OVERALL] = overall_lag_steps(q_ns, q_ps, max_lag, normalise_overall_j1)
 
     if length:
         dyn_ns = lam_ns - lam_ns[0]
