@@ -1,0 +1,52 @@
+"""Run figures: written, non-empty PNGs, tolerant of missing series. Kept short."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.config import DT
+from bench.plots import plot_coordinates, plot_run, summary_title
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+T = 600
+
+
+def _series() -> dict[str, np.ndarray]:
+    t = np.arange(T) * DT
+    q = np.stack([0.01 * np.sin(2 * np.pi * (1 + c) * t) for c in range(6)], axis=1)
+    lam = 1742.0 + 100.0 * q[:, :4]
+    return {"t": t, "q_ns": q, "q_ps": np.roll(q, 5, axis=0), "u_ps": np.roll(q, -90, axis=0),
+            "q_ref": 1.01 * q, "qd_ns": np.gradient(q, DT, axis=0), "lam_ns": -lam,
+            "lam_ps": lam + 1.0, "elongation": 0.01 * q[:, :4],
+            "controller_time_us": np.full(T, 12.0)}
+
+
+def _is_png(path) -> bool:
+    data = path.read_bytes()
+    return data.startswith(PNG_SIGNATURE) and len(data) > 5000
+
+
+def test_plot_run_writes_every_figure(tmp_path):
+    metrics = {"status": "completed", "J1": {"overall": 0}, "J2": {"overall": 0.02},
+               "J3": {"overall": None}}
+    paths = plot_run(tmp_path, _series(), metrics)
+    assert sorted(p.name for p in paths) == ["coordinates.png", "forces.png", "hysteresis.png",
+                                            "residuals.png", "timing.png"]
+    assert all(_is_png(p) for p in paths)
+    assert "J3 = -" in summary_title(metrics)
+
+
+def test_missing_optional_series_are_tolerated(tmp_path):
+    series = _series()
+    for key in ("q_ref", "u_ps", "elongation", "controller_time_us"):
+        del series[key]
+    names = sorted(p.name for p in plot_run(tmp_path, series))
+    assert names == ["coordinates.png", "forces.png", "hysteresis.png", "residuals.png"]
+
+
+def test_reference_run_coordinates(tmp_path):
+    full = _series()
+    series = {key: full[key] for key in ("t", "q_ns", "qd_ns", "lam_ns")}
+    path = plot_coordinates(tmp_path, series, ns_label="reference")
+    assert path is not None and _is_png(path)
+    assert plot_coordinates(tmp_path, {"t": full["t"]}) is None
