@@ -197,6 +197,75 @@ class TransferConfig(Section):
 
 
 @dataclass(frozen=True)
+class HexapodConfig(Section):
+    """The six-actuator hexapod table of the mujoco plant (MTS 353.20-like; numbers assumed).
+
+    Geometry of a Stewart platform: base joints (universal) on a circle of ``base_radius`` at
+    ``base_joint_height`` above the floor, platform joints (spherical) on a circle of
+    ``platform_radius`` at ``platform_joint_height``; joints come in three pairs spread by
+    ``base_spread`` / ``platform_spread`` about directions 120 degrees apart, the platform
+    pairs turned by 60 degrees against the base pairs. The table surface (the plane of the
+    load cells' cord anchors, P1..P4) is ``surface_height`` above the floor.
+    """
+
+    KEY = "hexapod"
+    base_radius: float = param(1.25, unit="m", source="assumed (MTS 353.20-like footprint)",
+                               doc="radius of the circle of base (universal) joints", gt=0)
+    platform_radius: float = param(0.85, unit="m", source="assumed",
+                                   doc="radius of the circle of platform (spherical) joints", gt=0)
+    base_spread: float = param(0.35, unit="rad", source="assumed",
+                               doc="angle between the two base joints of a pair", gt=0, lt=2.0)
+    platform_spread: float = param(0.35, unit="rad", source="assumed",
+                                   doc="angle between the two platform joints of a pair", gt=0, lt=2.0)
+    base_joint_height: float = param(0.25, unit="m", source="assumed",
+                                     doc="height of the base joint centres above the floor", gt=0)
+    platform_joint_height: float = param(1.25, unit="m", source="assumed",
+                                         doc="height of the platform joint centres above the floor at "
+                                             "the neutral pose", gt=0)
+    surface_height: float = param(1.45, unit="m", source="assumed",
+                                  doc="height of the table surface above the floor at the neutral pose",
+                                  gt=0)
+    stroke: float = param(0.125, unit="m", source="assumed (MTS 353.20-like, +-125 mm)",
+                          doc="leg stroke about the neutral length, each way", gt=0)
+    table_mass: float = param(900.0, unit="kg", source="assumed",
+                              doc="moving mass of the table plate and the test bench on it", gt=0)
+    cylinder_mass: float = param(60.0, unit="kg", source="assumed",
+                                 doc="mass of one leg's cylinder (swings on the base joint)", gt=0)
+    rod_mass: float = param(25.0, unit="kg", source="assumed",
+                            doc="moving mass of one leg's piston rod", gt=0)
+    load_cell_mass: float = param(0.1, unit="kg", source="assumed",
+                                  doc="live mass of a load cell above its sensing element (tared)", gt=0)
+    servo_frequency: float = param(20.0, unit="Hz", source="assumed",
+                                   doc="natural frequency of the leg position loop (sets kp)", gt=0)
+    servo_damping: float = param(0.8, unit="-", source="assumed",
+                                 doc="damping ratio of the leg position loop (sets kv)", gt=0)
+    servo_integral: float = param(4.0, unit="1/s", source="assumed",
+                                  doc="integral rate of the leg position loop, ki = kp * servo_integral",
+                                  ge=0)
+    timestep: float = param(DT, unit="s", source="assumed (one physics step per control step: loop gap "
+                                                  "< 5 um, the cost budget of DESIGN.md §5)",
+                            doc="physics timestep; must divide the control period DT", gt=0)
+    loop_timeconst: float = param(2.0, unit="physics steps", source="DESIGN.md §6 (solref about 2 dt)",
+                                  doc="solref time constant of the loop-closure connects, in timesteps",
+                                  ge=2.0)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step (DT / timestep, an integer)."""
+        return round(DT / self.timestep)
+
+    def check(self) -> None:
+        ratio = DT / self.timestep
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ConfigError("hexapod.timestep", f"must divide the control period DT = 1/"
+                              f"{CONTROL_RATE_HZ} s an integer number of times, got {self.timestep:g} s "
+                              f"(DT/timestep = {ratio:g})")
+        if not self.base_joint_height < self.platform_joint_height < self.surface_height:
+            raise ConfigError("hexapod.platform_joint_height",
+                              "must lie between hexapod.base_joint_height and hexapod.surface_height")
+
+
+@dataclass(frozen=True)
 class SensorsConfig(Section):
     """Load cells, pose measurement and the conditioning filter (paper Sec. 5.1)."""
 
@@ -281,7 +350,7 @@ class InterlocksConfig(Section):
 
 
 SECTIONS: dict[str, type[Section]] = {
-    cls.KEY: cls for cls in (NSConfig, CordsConfig, TransferConfig, SensorsConfig,
+    cls.KEY: cls for cls in (NSConfig, CordsConfig, TransferConfig, HexapodConfig, SensorsConfig,
                              ControllerConfig, RunConfig, InterlocksConfig)
 }
 
@@ -295,6 +364,7 @@ class Scenario:
     ns: NSConfig = field(default_factory=NSConfig)
     cords: CordsConfig = field(default_factory=CordsConfig)
     transfer: TransferConfig = field(default_factory=TransferConfig)
+    hexapod: HexapodConfig = field(default_factory=HexapodConfig)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     run: RunConfig = field(default_factory=RunConfig)

@@ -1,0 +1,106 @@
+"""Force laws of the bungee cords, selected by ``cords.law`` (the plant's cords and the twin's).
+
+With elongation delta = L - l0 (paper eq. (9)), stiffness k, pretension f0 and damping c
+(all per cord, from :class:`bench.config.CordsConfig` and ``Scenario.pretension``):
+
+- ``linear``: T = k delta + f0, the predictive model of paper eqs (8)-(9); can push.
+- ``tension_only``: T = max(0, k delta + f0 + c d(delta)/dt); never pushes when slack.
+- ``hysteretic``: T = max(0, f0 + (1 - a) k delta + a k z + c d(delta)/dt), a =
+  ``cords.hysteresis``, with a Bouc-Wen hysteretic elongation z (A = 1, n = 1,
+  beta = gamma = 1 / (2 delta_y), delta_y = ``cords.yield_elongation``)::
+
+      dz = d(delta) - beta |d(delta)| z - gamma d(delta) |z|,   |z| <= delta_y,
+
+  stepped with the elongation increment of each control step. For small motions z follows
+  delta and the stiffness is k (the predictive model's); beyond delta_y the branch saturates,
+  the loop opens and each cycle dissipates energy (a force-elongation loop like the paper's
+  Fig. 15). MuJoCo's own ``springyield`` is ideal elasto-plasticity (a permanent set, no
+  loop), so the Bouc-Wen branch is ours.
+
+In MuJoCo (models/hexapod.py, models/twin.py) a cord is a tendon driven by a ``general``
+actuator of force ``ctrl + k l0 - k L - c dL/dt`` (c = 0 for ``linear``), clamped to <= 0 for
+the tension-only laws: the elastic and viscous parts and the clamp act at every physics step,
+and once per control step the law sets ``ctrl = -offset``, the part of the tension MuJoCo does
+not carry: f0 for ``linear`` and ``tension_only``, f0 + a k (z - delta) for ``hysteretic``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from bench.config import Scenario
+
+LAWS = ("linear", "tension_only", "hysteretic")
+
+
+class CordLaw:
+    """The cord force law of a scenario for ``n`` cords, with its internal (Bouc-Wen) state.
+
+    ``reset()`` returns to the rest state (z = 0 at delta = 0). ``step(delta, delta_dot)``
+    advances the law by one sample of elongation (m) and elongation rate (m/s), arrays (n,),
+    updates :attr:`tension` (n,) and :attr:`offset` (n,) in place (N) and returns
+    :attr:`tension`. :attr:`stiffness` and :attr:`damping` are the parts MuJoCo's actuator
+    carries natively; :attr:`clamped` says whether the law is tension-only.
+    """
+
+    def __init__(self, scenario: Scenario, n: int = 4) -> None:
+        cords = scenario.cords
+        self.law = cords.law
+        self.stiffness = cords.stiffness
+        self.damping = 0.0 if cords.law == "linear" else cords.damping
+        self.pretension = scenario.pretension
+        self.rest_length = scenario.cord_rest_length
+        self.clamped = cords.law != "linear"
+        self._share = cords.hysteresis if cords.law == "hysteretic" else 0.0
+        self._yield = cords.yield_elongation
+        self._beta = 0.5 / cords.yield_elongation
+        self._gamma = 0.5 / cords.yield_elongation
+        self.z = np.zeros(n)
+        self.tension = np.zeros(n)
+        self.offset = np.zeros(n)
+        self._last = np.zeros(n)
+        self.reset()
+
+    def reset(self) -> None:
+        """Rest state: z = 0, previous elongation 0, tension f0."""
+        self.z[:] = 0.0
+        self._last[:] = 0.0
+        self.tension[:] = self.pretension
+        self.offset[:] = self.pretension
+
+    def step(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
+        """Advance one sample; return the tension (n,), N (an internal buffer)."""
+        cord_step(delta, delta_dot, self.z, self._last, self.offset, self.tension, self.stiffness,
+                  self.damping, self.pretension, self._share, self._beta, self._gamma,
+                  self._yield, self.clamped)
+        return self.tension
+
+
+@numba.njit(cache=True, nogil=True)
+def cord_step(delta, delta_dot, z, last, offset, tension, k, c, f0, share, beta, gamma,
+              z_max, clamped):
+    """One sample of the cord law for every cord, in place (see the module docstring).
+
+    ``z``, ``last`` (n,): Bouc-Wen state and previous elongation; ``offset``, ``tension`` (n,)
+    outputs, N. ``share`` = 0 turns the hysteretic branch off.
+    """
+    for i in range(delta.shape[0]):
+        d = delta[i]
+        if share > 0.0:
+            inc = d - last[i]
+            last[i] = d
+            zi = z[i]
+            zi += inc - beta * abs(inc) * zi - gamma * inc * abs(zi)
+            if zi > z_max:
+                zi = z_max
+            elif zi < -z_max:
+                zi = -z_max
+            z[i] = zi
+            offset[i] = f0 + share * k * (zi - d)
+        else:
+            offset[i] = f0
+        t = k * d + c * delta_dot[i] + offset[i]
+        if clamped and t < 0.0:
+            t = 0.0
+        tension[i] = t

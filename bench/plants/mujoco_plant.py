@@ -1,0 +1,329 @@
+"""The mujoco plant: the hexapod table, test bench, cords and load cells of models/hexapod.py,
+behind the transfer system and the measurement chains (DESIGN.md §1, plant 2).
+
+One control step (DT) of :meth:`MujocoPlant.step`, in this order:
+
+1. transport delay: the commanded pose u_ps (6,) enters a ring buffer; DOF i leaves it
+   ``transfer.delay_steps[i]`` control steps later (zero-order held in between);
+2. leg inverse kinematics turn the delayed pose into leg extensions, clamped to the stroke
+   (``stroke_clamped`` counts the clamped legs) and sent to the six PID leg servos;
+3. the cord law (bench/cordlaw.py) is stepped on the cord elongations and sets the cord
+   actuators' controls;
+4. ``hexapod.substeps`` MuJoCo steps;
+5. truth: ``q_true`` the table pose from its free joint, ``lam_true`` the load cells' axial
+   force (positive in tension) from the MuJoCo force sensors, tared for the cells' own weight;
+6. measurement: ``q``, ``qd`` through :class:`bench.sensors.PoseSensor`, ``lam`` through
+   :class:`bench.sensors.LoadCells` (noise, hum, quantization, Chebyshev II filter).
+
+The force sensors and the tendon quantities of the last physics step are those MuJoCo computed
+at the start of that step (one physics step, DT / substeps, before the control instant).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numba
+import numpy as np
+
+from bench.config import CELL_NAMES, DT, Scenario
+from bench.cordlaw import CordLaw, cord_step
+from bench.sensors import LoadCells, PoseSensor
+from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz,
+                            hexapod_geometry)
+
+#: Simulated time the rig settles at construction, from the home keyframe to the rest state
+#: (the leg servos' integrators take up the table weight), s (assumed; leaves < 1 um of sag).
+SETTLE_TIME = 3.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _command(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext):
+    """Steps 1-2 of a control step: delay line, leg inverse kinematics, stroke clamp.
+
+    Writes ``u`` (6,) into row k of ``ring`` (R, 6), reads DOF i from row k - delays[i] into
+    ``u_applied``; leg extensions (6,) of that pose into ``ext``, clamped to +-stroke.
+    Returns the number of clamped legs.
+    """
+    return _command_impl(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext)
+
+
+@numba.njit(cache=True, nogil=True)
+def _pre_step(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext, ctrl,
+              leg0, cord0, ten_length, ten_velocity, ten0, rest_length, delta, z, last, offset,
+              tension, stiffness, damping, f0, share, beta, gamma, z_max, clamped):
+    """Steps 1-3 of a control step: delay, IK, clamp, leg servo setpoints and the cord law into
+    ``ctrl``. Returns the number of clamped legs."""
+    n_clamped = _command_impl(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke,
+                              ext)
+    for j in range(6):
+        ctrl[leg0 + j] = ext[j]
+    n = delta.shape[0]
+    for i in range(n):
+        delta[i] = ten_length[ten0 + i] - rest_length
+    cord_step(delta, ten_velocity[ten0:ten0 + n], z, last, offset, tension, stiffness, damping, f0,
+              share, beta, gamma, z_max, clamped)
+    for i in range(n):
+        ctrl[cord0 + i] = -offset[i]
+    return n_clamped
+
+
+@numba.njit(cache=True, nogil=True)
+def _command_impl(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext):
+    n = ring.shape[0]
+    for i in range(6):
+        ring[k % n, i] = u[i]
+    for i in range(6):
+        u_applied[i] = ring[(k - delays[i]) % n, i]
+    cf, sf = math.cos(u_applied[3]), math.sin(u_applied[3])
+    ct, st = math.cos(u_applied[4]), math.sin(u_applied[4])
+    cp, sp = math.cos(u_applied[5]), math.sin(u_applied[5])
+    r00, r01, r02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+    r10, r11, r12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+    r20, r21, r22 = -st, sf * ct, cf * ct
+    clamped = 0
+    for j in range(6):
+        px, py, pz = plat[j, 0], plat[j, 1], plat[j, 2]
+        lx = r00 * px + r01 * py + r02 * pz + surface[0] + u_applied[0] - base[j, 0]
+        ly = r10 * px + r11 * py + r12 * pz + surface[1] + u_applied[1] - base[j, 1]
+        lz = r20 * px + r21 * py + r22 * pz + surface[2] + u_applied[2] - base[j, 2]
+        e = math.sqrt(lx * lx + ly * ly + lz * lz) - neutral[j]
+        if e > stroke:
+            e = stroke
+            clamped += 1
+        elif e < -stroke:
+            e = -stroke
+            clamped += 1
+        ext[j] = e
+    return clamped
+
+
+@numba.njit(cache=True, nogil=True)
+def _truth(qpos, adr, surface, sensordata, sensor_adr, site_xmat, site_xpos, cell_sites,
+           anchor_sites, support_site, tare, q, lam):
+    """Step 5: table pose ``q`` (6,) from the free joint; axial load-cell forces ``lam`` (4,).
+
+    The force sensor gives the force of the table on a cell in the cell's site frame; rotated
+    to the world, minus the tare (the cell's weight), projected on the unit cord direction from
+    the anchor to O and negated, it is the cord tension.
+    """
+    q[0] = qpos[adr] - surface[0]
+    q[1] = qpos[adr + 1] - surface[1]
+    q[2] = qpos[adr + 2] - surface[2]
+    qw, qx, qy, qz = qpos[adr + 3], qpos[adr + 4], qpos[adr + 5], qpos[adr + 6]
+    r20 = 2.0 * (qx * qz - qw * qy)
+    r21 = 2.0 * (qy * qz + qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    r10 = 2.0 * (qx * qy + qw * qz)
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    q[3] = math.atan2(r21, r22)
+    q[4] = -math.asin(max(-1.0, min(1.0, r20)))
+    q[5] = math.atan2(r10, r00)
+    for i in range(cell_sites.shape[0]):
+        s = cell_sites[i]
+        a = sensor_adr + 3 * i
+        f0, f1, f2 = sensordata[a], sensordata[a + 1], sensordata[a + 2]
+        fx = site_xmat[s, 0] * f0 + site_xmat[s, 1] * f1 + site_xmat[s, 2] * f2 - tare[i, 0]
+        fy = site_xmat[s, 3] * f0 + site_xmat[s, 4] * f1 + site_xmat[s, 5] * f2 - tare[i, 1]
+        fz = site_xmat[s, 6] * f0 + site_xmat[s, 7] * f1 + site_xmat[s, 8] * f2 - tare[i, 2]
+        an = anchor_sites[i]
+        dx = site_xpos[support_site, 0] - site_xpos[an, 0]
+        dy = site_xpos[support_site, 1] - site_xpos[an, 1]
+        dz = site_xpos[support_site, 2] - site_xpos[an, 2]
+        lam[i] = -(fx * dx + fy * dy + fz * dz) / math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+class MujocoPlant:
+    """PS + TS stand-in on the MuJoCo hexapod; implements :class:`bench.plants.base.Plant`.
+
+    Attributes (updated in place): ``q`` (6,), ``qd`` (6,), ``lam`` (4,) the measurement;
+    ``q_true`` (6,), ``lam_true`` (4,) the truth; ``u_applied`` (6,) the delayed command;
+    ``leg_setpoint`` (6,) the servo setpoints (m, about the neutral lengths); ``stroke_clamped``
+    the number of leg setpoints clamped to the stroke so far; ``k`` the control step index.
+    ``model`` and ``data`` are the MuJoCo model and data.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        hx = scenario.hexapod
+        self.substeps = hx.substeps
+        if abs(self.substeps * hx.timestep - DT) > 1e-15:
+            raise ValueError(f"hexapod.timestep {hx.timestep:g} s does not divide DT = {DT:g} s")
+        self.model = build_model(scenario)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        if abs(m.opt.timestep * self.substeps - DT) > 1e-15:
+            raise ValueError(f"model timestep {m.opt.timestep:g} s x {self.substeps} != DT")
+        self.geometry = hexapod_geometry(hx)
+        self.kinematics = HexapodKinematics(self.geometry)
+        self.cord_law = CordLaw(scenario, len(CELL_NAMES))
+        self.rest_length = scenario.cord_rest_length
+
+        # Ids, resolved once.
+        self._table_qpos = int(m.jnt_qposadr[m.joint("table").id])
+        self._leg_qpos = np.array([m.jnt_qposadr[m.joint(f"leg_{n}_stroke").id] for n in LEG_NAMES])
+        self._leg_act = np.array([m.actuator(f"leg_{n}").id for n in LEG_NAMES])
+        self._cord_act = np.array([m.actuator(f"cord_{n}").id for n in CELL_NAMES])
+        self._cord_ten = np.array([m.tendon(f"cord_{n}").id for n in CELL_NAMES])
+        if not (np.all(np.diff(self._leg_act) == 1) and np.all(np.diff(self._cord_act) == 1)
+                and np.all(np.diff(self._cord_ten) == 1)):
+            raise RuntimeError("leg and cord actuators / tendons must be contiguous in the model")
+        self._leg_slice = slice(int(self._leg_act[0]), int(self._leg_act[-1]) + 1)
+        self._cord_slice = slice(int(self._cord_act[0]), int(self._cord_act[-1]) + 1)
+        self._ten_slice = slice(int(self._cord_ten[0]), int(self._cord_ten[-1]) + 1)
+        sens = [m.sensor(f"load_cell_{n}") for n in CELL_NAMES]
+        adr = [int(m.sensor_adr[s.id]) for s in sens]
+        if adr != list(range(adr[0], adr[0] + 3 * len(adr), 3)):
+            raise RuntimeError("load-cell force sensors must be contiguous in the model")
+        self._sens_slice = slice(adr[0], adr[0] + 3 * len(adr))
+        self._cell_site = np.array([m.site(f"load_cell_{n}").id for n in CELL_NAMES])
+        self._anchor_site = np.array([m.site(f"cord_anchor_{n}").id for n in CELL_NAMES])
+        self._support_site = int(m.site("support_point").id)
+        self._tip_site = np.array([m.site(f"leg_{n}_tip").id for n in LEG_NAMES])
+        self._joint_site = np.array([m.site(f"table_joint_{n}").id for n in LEG_NAMES])
+        self._table_body = m.body("table").id
+        cell_bodies = [m.body(f"load_cell_{n}").id for n in CELL_NAMES]
+        # Tare: the cells' own weight, as the world-frame force the table exerts on them at rest.
+        self._tare = np.zeros((len(CELL_NAMES), 3))
+        self._tare[:, 2] = -m.body_mass[cell_bodies] * m.opt.gravity[2]
+
+        # Views of the MjData buffers used every step (MjData never reallocates them).
+        d = self.data
+        self._qpos, self._ctrl, self._sensordata = d.qpos, d.ctrl, d.sensordata
+        self._site_xmat, self._site_xpos = d.site_xmat, d.site_xpos
+        self._ten_length, self._ten_velocity = d.ten_length, d.ten_velocity
+
+        # Transport delay ring buffer (per DOF).
+        self.delay_steps = np.array(scenario.transfer.delay_steps, dtype=np.int64)
+        self._ring_len = int(self.delay_steps.max()) + 1
+        self._ring = np.zeros((self._ring_len, 6))
+
+        # Preallocated buffers.
+        self.q = np.zeros(6)
+        self.qd = np.zeros(6)
+        self.lam = np.zeros(4)
+        self.q_true = np.zeros(6)
+        self.lam_true = np.zeros(4)
+        self.u_applied = np.zeros(6)
+        self.leg_setpoint = np.zeros(6)
+        self._delta = np.zeros(4)
+        self.stroke_clamped = 0
+        self.k = 0
+
+        self.load_cells = LoadCells(scenario.sensors, scenario.run.seed)
+        self.pose_sensor = PoseSensor(scenario.sensors, scenario.run.seed)
+        self._rest_state = self._settle()
+        self.reset(scenario.run.seed)
+
+    # -- construction --------------------------------------------------------------------
+    def _settle(self) -> np.ndarray:
+        """Full physics state at rest: home keyframe, then SETTLE_TIME at the neutral command."""
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+        self.cord_law.reset()
+        d.ctrl[self._cord_slice] = -self.cord_law.offset
+        mujoco.mj_step(m, d, round(SETTLE_TIME / m.opt.timestep))
+        spec = mujoco.mjtState.mjSTATE_PHYSICS
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        d.qvel[:] = 0.0
+        mujoco.mj_getState(m, d, state, spec)
+        return state
+
+    # -- protocol ------------------------------------------------------------------------
+    def reset(self, seed: int = 0) -> None:
+        """Rest at the neutral pose, t = 0, empty delay line, reseeded sensors."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        mujoco.mj_setState(m, d, self._rest_state, mujoco.mjtState.mjSTATE_PHYSICS)
+        d.time = 0.0
+        self.cord_law.reset()
+        d.ctrl[self._leg_slice] = 0.0
+        d.ctrl[self._cord_slice] = -self.cord_law.offset
+        mujoco.mj_forward(m, d)
+        self._ring[:] = 0.0
+        self.u_applied[:] = 0.0
+        self.leg_setpoint[:] = 0.0
+        self.stroke_clamped = 0
+        self.k = 0
+        self._update_truth()
+        self.load_cells.reset(seed, self.lam_true)
+        self.pose_sensor.reset(seed, self.q_true)
+        self.q[:] = self.q_true
+        self.qd[:] = 0.0
+        self.lam[:] = self.lam_true
+
+    def step(self, u_ps: np.ndarray) -> None:
+        """Advance one control period DT holding the command ``u_ps`` (6,)."""
+        k = self.k
+        g, law = self.geometry, self.cord_law
+        self.stroke_clamped += _pre_step(
+            k, u_ps, self._ring, self.delay_steps, self.u_applied, g.base_points, g.platform_points,
+            g.surface_centre, g.neutral_lengths, g.stroke, self.leg_setpoint, self._ctrl,
+            self._leg_slice.start, self._cord_slice.start, self._ten_length, self._ten_velocity,
+            self._ten_slice.start, self.rest_length, self._delta, law.z, law._last, law.offset,
+            law.tension, law.stiffness, law.damping, law.pretension, law._share, law._beta,
+            law._gamma, law._yield, law.clamped)
+        mujoco.mj_step(self.model, self.data, self.substeps)
+        self.k = k + 1
+        self._update_truth()
+        q, qd = self.pose_sensor.read(self.k, self.q_true)
+        self.q[:] = q
+        self.qd[:] = qd
+        self.lam[:] = self.load_cells.read(self.k, self.lam_true)
+
+    # -- truth ---------------------------------------------------------------------------
+    def _update_truth(self) -> None:
+        _truth(self._qpos, self._table_qpos, self.geometry.surface_centre, self._sensordata,
+               self._sens_slice.start, self._site_xmat, self._site_xpos, self._cell_site,
+               self._anchor_site, self._support_site, self._tare, self.q_true, self.lam_true)
+
+    # -- named accessors (rendering, tests) ------------------------------------------------
+    def table_pose(self) -> np.ndarray:
+        """True table pose (6,) [x y z roll pitch yaw] relative to the neutral pose (a copy)."""
+        return self.q_true.copy()
+
+    def table_pose_from_body(self) -> np.ndarray:
+        """Table pose (6,) from the table body's xpos / xmat (MuJoCo's kinematics, a copy)."""
+        d = self.data
+        b = self._table_body
+        out = np.empty(6)
+        out[:3] = d.xpos[b] - self.geometry.surface_centre
+        out[3:] = euler_xyz(d.xmat[b])
+        return out
+
+    def leg_lengths(self) -> np.ndarray:
+        """Leg lengths (6,), m: neutral lengths plus the stroke joints' positions."""
+        return self.geometry.neutral_lengths + self.data.qpos[self._leg_qpos]
+
+    def leg_extensions(self) -> np.ndarray:
+        """Stroke joint positions (6,), m, about the neutral leg lengths."""
+        return self.data.qpos[self._leg_qpos].copy()
+
+    def cord_lengths(self) -> np.ndarray:
+        """Cord (tendon) lengths (4,), m, at the last physics step."""
+        return self.data.ten_length[self._ten_slice].copy()
+
+    def cord_elongations(self) -> np.ndarray:
+        """Cord elongations delta (4,) = L - l0, m, at the last physics step (paper eq. (9))."""
+        return self.data.ten_length[self._ten_slice] - self.rest_length
+
+    def cord_tensions(self) -> np.ndarray:
+        """Cord tensions (4,), N, from the cord actuators (minus their force), last physics step."""
+        return -self.data.actuator_force[self._cord_slice]
+
+    def loop_gap(self) -> float:
+        """Largest loop-closure gap (m) between a leg tip and its table joint."""
+        d = self.data
+        gap = d.site_xpos[self._tip_site] - d.site_xpos[self._joint_site]
+        return float(np.sqrt(np.max(np.einsum("ij,ij->i", gap, gap))))
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised so far, by name (empty when none)."""
+        return {mujoco.mjtWarning(i).name: int(w.number)
+                for i, w in enumerate(self.data.warning) if w.number}
+
+    @property
+    def time(self) -> float:
+        """Simulated time k DT, s."""
+        return self.k * DT
