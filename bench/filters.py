@@ -115,7 +115,10 @@ class ChebyshevLowpass:
         x = np.asarray(signal_in, dtype=float)
         if x.shape[0] == 0:
             return x.copy()
-        start = x[0] if initial is None else np.broadcast_to(np.asarray(initial, float), x.shape[1:])
+        if initial is None:
+            start = x[0]
+        else:
+            start = np.broadcast_to(np.asarray(initial, dtype=float), x.shape[1:])
         # scipy's zi for axis 0: (n_sections, 2, *x.shape[1:]).
         zi = self._zi_unit.reshape(self._zi_unit.shape + (1,) * (x.ndim - 1))
         zi = zi * np.asarray(start)[None, None, ...]

@@ -47,7 +47,8 @@ DEADLINE_US = DT * 1e6
 OVERALL = "overall"
 
 
-def cross_correlation(q_ns: np.ndarray, q_ps: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+def cross_correlation(q_ns: np.ndarray, q_ps: np.ndarray,
+                      max_lag: int) -> tuple[np.ndarray, np.ndarray]:
     """Lags k (2 max_lag + 1,) and R(k) = sum_i q_NS[i] q_PS[i + k] over the overlap.
 
     q_ns, q_ps: (T,) one channel. ``max_lag`` is clipped to T - 1.

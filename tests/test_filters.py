@@ -67,7 +67,8 @@ def test_streaming_equals_sosfilt_offline(cfg):
     offline, _ = signal.sosfilt(lowpass.sos, x, axis=0, zi=zi)
     np.testing.assert_allclose(streamed, offline, rtol=0, atol=TOL_STREAM * 1742)
     np.testing.assert_allclose(lowpass.apply(x), offline, rtol=0, atol=TOL_STREAM * 1742)
-    np.testing.assert_allclose(lowpass.apply(x[:, 2]), offline[:, 2], rtol=0, atol=TOL_STREAM * 1742)
+    np.testing.assert_allclose(lowpass.apply(x[:, 2]), offline[:, 2], rtol=0,
+                               atol=TOL_STREAM * 1742)
 
 
 def test_steady_state_reset_gives_no_transient(cfg):
