@@ -147,6 +147,7 @@ class LoadCells:
         self.hum_phase = np.zeros(N_CELLS)
         self.raw = np.zeros(N_CELLS)
         self._out = np.zeros(N_CELLS)
+        self.read(0, self._out)  # load the compiled kernel now, not in the first step
         self.reset(seed)
 
     def reset(self, seed: int, initial: np.ndarray | None = None) -> None:
@@ -192,6 +193,7 @@ class PoseSensor:
         self._pose = np.zeros(N_POSE)
         self._velocity = np.zeros(N_POSE)
         self._out = (self._pose, self._velocity)
+        self.read(0, self._pose)  # load the compiled kernel now, not in the first step
         self.reset(seed)
 
     def reset(self, seed: int, initial: np.ndarray | None = None) -> None:
