@@ -125,8 +125,10 @@ def _initial(initial: np.ndarray | None, n: int, what: str) -> np.ndarray:
 
 
 def _as_input(value: np.ndarray, n: int, what: str) -> np.ndarray:
-    if not (isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (n,)):
-        value = np.asarray(value, dtype=np.float64)
+    """``value`` as a contiguous float64 (n,) array (the kernels' compiled signature)."""
+    if not (isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (n,)
+            and value.flags.c_contiguous):
+        value = np.ascontiguousarray(value, dtype=np.float64)
         if value.shape != (n,):
             raise ValueError(f"{what} must have shape ({n},), got {value.shape}")
     return value
