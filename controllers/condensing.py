@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from controllers.linalg import FAST
 from controllers.prediction import NLAM, NQ, NX, NZ
 
 #: Inputs per prediction step: u_PS (6 displacements) and u_NS (4 interface forces).
@@ -93,7 +94,7 @@ def condense(a: np.ndarray, b: np.ndarray, c: np.ndarray, horizon: int
     return cal_a, cal_b, cal_c
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_ps: np.ndarray,
                        a_ns: np.ndarray, b_ns: np.ndarray, c_ns: np.ndarray, z_ns: np.ndarray,
                        qdiag: np.ndarray, wdiag: np.ndarray, scale: np.ndarray, h: np.ndarray,
@@ -101,34 +102,38 @@ def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_p
     """Scaled, normalized dense QP of eq. (42) into ``h`` (10N, 10N) and ``g`` (10N,); returns sigma.
 
     Models (16, 16) / (16, 6|4) / (16,) of PS and NS, their initial states ``z_ps``, ``z_ns``
-    (16,), ``qdiag`` (16,) the diagonal of Q, ``wdiag`` (10,) of W, ``scale`` (10,) the input
-    scaling. Scratch: ``p_blk`` (N, 16, 10), ``r0`` (N, 16) (left holding the free residuals
-    y_j for zero input), ``tmp`` (4, 16). The unscaled problem is recovered as
-    H_u = sigma D^-1 H D^-1, g_u = sigma D^-1 g.
+    (16,), ``qdiag`` (16,) the diagonal of Q (>= 0), ``wdiag`` (10,) of W, ``scale`` (10,)
+    the input scaling. Scratch: ``p_blk`` (N, 10, 16) (left holding P_m^T Q^1/2),
+    ``r0`` (N, 16) (left holding Q^1/2 y_j of the free response), ``tmp`` (4, 16). The
+    unscaled problem is H_u = sigma D^-1 H D^-1, g_u = sigma D^-1 g.
     """
     n_h = g.shape[0] // NU
     sgn = tmp[2]
     for r in range(NZ):
         sgn[r] = -1.0 if r < NX else 1.0
+    # P_m^T, stored transposed so that the inner loops run along contiguous rows:
     # P_0 = [B_PS D_PS, S B_NS D_NS]; P_m = [A_PS P_{m-1}^PS, S A_NS S P_{m-1}^NS]
     for r in range(NZ):
         for s in range(NU_PS):
-            p_blk[0, r, s] = b_ps[r, s] * scale[s]
+            p_blk[0, s, r] = b_ps[r, s] * scale[s]
         for s in range(NU_NS):
-            p_blk[0, r, NU_PS + s] = sgn[r] * b_ns[r, s] * scale[NU_PS + s]
+            p_blk[0, NU_PS + s, r] = sgn[r] * b_ns[r, s] * scale[NU_PS + s]
     for m in range(1, n_h):
-        for r in range(NZ):
-            for s in range(NU_PS):
+        prev = p_blk[m - 1]
+        cur = p_blk[m]
+        for s in range(NU_PS):
+            for r in range(NZ):
                 v = 0.0
                 for k in range(NZ):
-                    v += a_ps[r, k] * p_blk[m - 1, k, s]
-                p_blk[m, r, s] = v
-            for s in range(NU_NS):
+                    v += a_ps[r, k] * prev[s, k]
+                cur[s, r] = v
+        for s in range(NU_PS, NU):
+            for r in range(NZ):
                 v = 0.0
                 for k in range(NZ):
-                    v += a_ns[r, k] * sgn[k] * p_blk[m - 1, k, NU_PS + s]
-                p_blk[m, r, NU_PS + s] = sgn[r] * v
-    # free response (zero input) and its residual r0_j = y_{j+1}
+                    v += a_ns[r, k] * sgn[k] * prev[s, k]
+                cur[s, r] = sgn[r] * v
+    # free response (zero input) and its residual y_{j+1}
     zp = tmp[0]
     zn = tmp[1]
     zq = tmp[3]
@@ -149,6 +154,15 @@ def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_p
         zn[:] = zq
         for r in range(NZ):
             r0[j, r] = zp[r] + sgn[r] * zn[r]
+    # weight with Q^1/2 so that every product below is a plain dot product
+    for r in range(NZ):
+        zq[r] = np.sqrt(qdiag[r])
+    for m in range(n_h):
+        for r in range(NZ):
+            r0[m, r] *= zq[r]
+        for s in range(NU):
+            for r in range(NZ):
+                p_blk[m, s, r] *= zq[r]
     # Hessian blocks, upper triangle by diagonals, H_{a,b} = H_{a+1,b+1} + P^T Q P
     for d in range(n_h):
         for a in range(n_h - 1 - d, -1, -1):
@@ -159,24 +173,24 @@ def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_p
                 for k in range(NU):
                     v = 0.0
                     for r in range(NZ):
-                        v += pa[r, i] * qdiag[r] * pb[r, k]
+                        v += pa[i, r] * pb[k, r]
                     if b + 1 < n_h:
                         v += h[NU * (a + 1) + i, NU * (b + 1) + k]
                     h[NU * a + i, NU * b + k] = v
-        for a in range(n_h - d):
-            b = a + d
-            if d > 0:
+        if d > 0:
+            for a in range(n_h - d):
+                b = a + d
                 for i in range(NU):
                     for k in range(NU):
                         h[NU * b + k, NU * a + i] = h[NU * a + i, NU * b + k]
-    # gradient g_a = sum_{j >= a} P_{j-a}^T Q r0_j
+    # gradient g_a = sum_{j >= a} P_{j-a}^T Q y_j
     for a in range(n_h):
         for i in range(NU):
             v = 0.0
             for j in range(a, n_h):
                 p = p_blk[j - a]
                 for r in range(NZ):
-                    v += p[r, i] * qdiag[r] * r0[j, r]
+                    v += p[i, r] * r0[j, r]
             g[NU * a + i] = v
     # increment penalty of eq. (22), j = 1 .. N-1 (none for N = 1)
     for j in range(1, n_h):
@@ -208,7 +222,7 @@ def regulation_qp(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_ps: np
     g = np.empty(NU * horizon)
     f = [np.ascontiguousarray(x, dtype=float) for x in
          (a_ps, b_ps, c_ps, z_ps, a_ns, b_ns, c_ns, z_ns, qdiag, wdiag, scale)]
-    sigma = regulation_qp_into(*f, h, g, np.empty((horizon, NZ, NU)), np.empty((horizon, NZ)),
+    sigma = regulation_qp_into(*f, h, g, np.empty((horizon, NU, NZ)), np.empty((horizon, NZ)),
                                np.empty((4, NZ)))
     return h, g, sigma
 

@@ -15,8 +15,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+#: LLVM fast-math flags for the kernels: reassociation lets reductions vectorize; no
+#: 'nnan'/'ninf', so that the positive-definiteness checks still see NaN.
+FAST = {"reassoc", "contract", "nsz"}
 
-@njit(cache=True)
+
+@njit(cache=True, fastmath=FAST)
 def cholesky_inplace(a: np.ndarray) -> bool:
     """Overwrite the lower triangle of the SPD matrix ``a`` (n, n) with its Cholesky factor L.
 
@@ -42,7 +46,7 @@ def cholesky_inplace(a: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def cholesky_solve_vec(l: np.ndarray, b: np.ndarray) -> None:
     """Solve (L L^T) x = b in place; ``l`` (n, n) from :func:`cholesky_inplace`, ``b`` (n,)."""
     n = l.shape[0]
@@ -58,7 +62,7 @@ def cholesky_solve_vec(l: np.ndarray, b: np.ndarray) -> None:
         b[i] = s / l[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def cholesky_solve_mat(l: np.ndarray, b: np.ndarray) -> None:
     """Solve (L L^T) X = B in place for every column of ``b`` (n, m)."""
     n = l.shape[0]
@@ -75,3 +79,23 @@ def cholesky_solve_mat(l: np.ndarray, b: np.ndarray) -> None:
             for k in range(i + 1, n):
                 s -= l[k, i] * b[k, c]
             b[i, c] = s / l[i, i]
+
+
+@njit(cache=True, fastmath=FAST)
+def lower_inverse(l: np.ndarray, y: np.ndarray) -> None:
+    """Y = L^-1 (n, n) of the lower-triangular factor ``l`` (strict upper triangle of Y zeroed).
+
+    Row by row, Y[i, :i+1] = (e_i - sum_k L[i, k] Y[k, :]) / L[i, i], so that the inner
+    loops run along contiguous rows.
+    """
+    n = l.shape[0]
+    y[:, :] = 0.0
+    for i in range(n):
+        for k in range(i):
+            lik = l[i, k]
+            for c in range(k + 1):
+                y[i, c] -= lik * y[k, c]
+        y[i, i] += 1.0
+        inv = 1.0 / l[i, i]
+        for c in range(i + 1):
+            y[i, c] *= inv

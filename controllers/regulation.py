@@ -132,7 +132,7 @@ def assemble(q_ps: np.ndarray, qd_ps: np.ndarray, lam_ps: np.ndarray, q_ns: np.n
     z_ns = ws[O_Z_NS:O_Z_NS + NZ]
     tmp = ws[O_TMP:O_TMP + 4 * NZ].reshape((4, NZ))
     o = FIXED_SIZE
-    p_blk = ws[o:o + n_h * NZ * NU].reshape((n_h, NZ, NU))
+    p_blk = ws[o:o + n_h * NZ * NU].reshape((n_h, NU, NZ))
     o += n_h * NZ * NU
     r0 = ws[o:o + n_h * NZ].reshape((n_h, NZ))
 
