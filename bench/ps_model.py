@@ -2,12 +2,22 @@
 
 Paper eqs (7)-(9) and (16): F^PS* = 0 and each cord pulls P_i towards O with the tension
 k delta_i + f0, delta_i = |P_i O| - l0. What the coordinator needs at the measured table pose
-q_ps is the gain G (4,6) of eq. (30), lam_{j+1} = lam_j - G (q_{j+1} - q_j), from the
-equilibrium relation (16): G = (J^T)^+ K_ps with K_ps = -d(J^T tension)/dq the (positive)
-tangent stiffness of the cords and (J^T)^+ = (J J^T)^-1 J the pseudo-inverse of the 6x4 J^T.
+q_ps is the gain G (4,6) of eq. (30), lam_{j+1} = lam_j - G (q_{j+1} - q_j).
 
-With lam_ps the load-cell tension (bench.plants.base), the sign of eq. (30) holds as printed;
-eq. (31) as printed carries the opposite sign on its K block, which absorbs the sign.
+Eq. (30) writes G = (J^T)^-T K^PS. Two facts fix what that must mean here:
+
+- J^T is 6x4, so its "inverse" is a pseudo-inverse, and J J^T is *singular* at q = 0: all
+  four cords meet at O, their wrench is a pure force through O, and J has rank 3
+  (rows 1 + 3 = rows 2 + 4). (J J^T)^-1 J K does not exist there.
+- Differentiating the equilibrium (16), J^T lam + (PS forces) = 0, consistently, the
+  geometric-stiffness part of K^PS cancels against d(J^T) lam, and what remains is the
+  material stiffness k J^T J. With it, (J^T)^+ k J^T J = k J for any rank of J, and that is
+  exactly -d tension/dq of the linear-elastic cords (d delta_i/dq = -J_i).
+
+So G = k J(q) = -d tension/dq, computed from the generated cord model; it is eq. (30) with
+K^PS the material stiffness and (J^T)^+ the Moore-Penrose pseudo-inverse, and it is the
+exact first-order tension increment of the predictive cords. With lam_ps the load-cell
+tension (bench.plants.base), the minus sign of eq. (30) holds as printed.
 """
 
 from __future__ import annotations
@@ -22,9 +32,11 @@ from bench.ns import cord_parameters
 
 @njit(cache=True, nogil=True)
 def equilibrium_gain(pc, q, J, tension, D, K, G):
-    """G = (J J^T)^-1 J K_ps (4,6) at pose q (eq. (30)); J, tension, D, K filled on the way."""
+    """G = -d tension/dq = k J (4,6) at pose q (eq. (30)); J, tension, D, K filled on the way."""
     gen.cord_terms(pc, q, J, tension, D, K)
-    G[:, :] = np.linalg.solve(J @ J.T, J @ K)
+    for r in range(4):
+        for c in range(6):
+            G[r, c] = -D[r, c]
 
 
 class PredictiveCords:

@@ -43,8 +43,12 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
         {
             "run": {"plant": "ideal"},
             "sensors": {"enabled": False, "filter": False},
-            "controller": {"backend": "closed_form", "horizon": 4, "prediction_steps": 8,
-                           "ts_model": "lag", "weight_increment": 1.0},
+            # Paper Sec. 4.2: Q = 1e6 I; horizon and prediction step are not given (assumed
+            # N = 5, n = 1). The velocity and increment weights are 0: with the literal
+            # Q = 1e6 I and W = I the one-input-per-DOF lag model cannot match position and
+            # velocity at once and J2 rises to 0.55 % (N = 1) and J1_z to -2 (see README).
+            "controller": {"backend": "daqp", "horizon": 5, "prediction_steps": 1,
+                           "ts_model": "lag", "weight_velocity": 0.0, "weight_increment": 0.0},
         },
     ),
     "twin": (

@@ -1,0 +1,51 @@
+"""The ideal plant of the paper's vRTHT (Sec. 4.1): a first-order-lag transfer system,
+eq. (28), sampled exactly at the control period, carrying linear-elastic cords equal to the
+predictive model, eqs (8)-(9). No noise, no filter: the idealized baseline of Tables 1-3.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bench import ns_generated as gen
+from bench.config import DT, Scenario
+from bench.ns import cord_parameters
+
+
+class IdealPlant:
+    """First-order lag per DOF with time constant ``transfer.tau``; cords of ``cords.stiffness``.
+
+    Implements :class:`bench.plants.base.Plant`; the measurement equals the truth.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.tau = scenario.transfer.tau
+        self.decay = math.exp(-DT / self.tau)  # exact sampling of eq. (28), cf. eq. (29)
+        self.pc = cord_parameters(scenario, scenario.cords.stiffness)
+        self.q_true = np.zeros(6)
+        self.lam_true = np.zeros(4)
+        self.q = self.q_true
+        self.qd = np.zeros(6)
+        self.lam = self.lam_true
+        self._J = np.zeros((4, 6))
+        self._D = np.zeros((4, 6))
+        self._K = np.zeros((6, 6))
+
+    def reset(self, seed: int = 0) -> None:
+        self.q_true[:] = 0.0
+        self.qd[:] = 0.0
+        self._measure()
+
+    def _measure(self) -> None:
+        gen.cord_terms(self.pc, self.q_true, self._J, self.lam_true, self._D, self._K)
+
+    def step(self, u_ps: np.ndarray) -> None:
+        # q(t + dt) = u + e^{-dt/tau} (q(t) - u); qd = (u - q) / tau at the end of the step.
+        self.q_true -= u_ps
+        self.q_true *= self.decay
+        self.q_true += u_ps
+        np.subtract(u_ps, self.q_true, out=self.qd)
+        self.qd /= self.tau
+        self._measure()

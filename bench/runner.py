@@ -1,0 +1,110 @@
+"""Run a scenario end to end: simulate, score, write the run directory, plot.
+
+This is what ``rtht run`` does; scripts and sweeps call :func:`execute` too.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench import metrics as metrics_mod
+from bench import reference, results
+from bench.config import DOF_NAMES, Scenario
+from bench.loop import LoopResult, run_hybrid
+
+Progress = Callable[[int, int, float], None]
+
+#: Plants that are monolithic simulations, not hybrid tests.
+MONOLITHIC = ("reference", "reference-linear", "twin")
+
+
+def truth_of(scenario: Scenario, steps: int | None = None) -> dict[str, np.ndarray] | None:
+    """The plant's monolithic truth: the reference (ideal plant) or the twin (mujoco plant)."""
+    if scenario.run.plant == "ideal":
+        return reference.simulate(scenario, steps)
+    if scenario.run.plant == "mujoco":
+        from bench.plants.twin import simulate_twin
+
+        return simulate_twin(scenario)
+    return None
+
+
+def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, Any], float]:
+    import time
+
+    start = time.perf_counter()
+    plant = scenario.run.plant
+    if plant == "twin":
+        from bench.plants.twin import simulate_twin
+
+        motion = simulate_twin(scenario)
+        lam_ns = -np.asarray(motion["lam"])  # tension -> the NS interface force (paper sign)
+    else:
+        motion = reference.simulate(scenario, linear=plant == "reference-linear")
+        lam_ns = motion["lam"]
+    wall = time.perf_counter() - start
+    series = {"t": motion["t"], "q_ns": motion["q"], "qd_ns": motion["qd"], "lam_ns": lam_ns}
+    empty = {name: None for name in (*DOF_NAMES, "overall")}
+    cells = {name: None for name in ("1", "2", "3", "4", "overall")}
+    scores: dict[str, Any] = {"J1": dict(empty), "J2": dict(empty), "J3": dict(cells),
+                              "J3_dynamic": dict(cells), "reference_error": dict(empty)}
+    if plant == "reference-linear" and scenario.run.compare_reference:
+        truth = reference.simulate(scenario)
+        series["q_ref"] = truth["q"]
+        scores["reference_error"] = metrics_mod.nrms_percent(
+            series["q_ns"] - truth["q"], truth["q"], DOF_NAMES)
+    return series, scores, wall
+
+
+def score(scenario: Scenario, result: LoopResult,
+          truth: dict[str, np.ndarray] | None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Series for timeseries.npz and the metrics of DESIGN.md §3 for a hybrid run."""
+    series = result.series()
+    q_ref = None
+    if truth is not None:
+        q_ref = truth["q"][: result.completed_steps]
+        series["q_ref"] = q_ref
+    scores = metrics_mod.compute_metrics(series["t"], series["q_ns"], series["q_ps"],
+                                         series["lam_ns"], series["lam_ps"], q_ref=q_ref)
+    timing, misses = metrics_mod.timing_summary(series["controller_time_us"])
+    scores["controller_time_us"] = timing
+    scores["deadline_misses"] = misses
+    scores["solver_failures"] = result.solver_failures
+    return series, scores
+
+
+def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
+            progress: Progress | None = None, plots: bool = True) -> dict[str, Any]:
+    """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
+
+    Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
+    """
+    if scenario.run.plant in MONOLITHIC:
+        series, scores, wall = _monolithic(scenario)
+        status, steps = "completed", scenario.steps
+    else:
+        result = run_hybrid(scenario, progress=progress)
+        truth = truth_of(scenario) if scenario.run.compare_reference else None
+        series, scores = score(scenario, result, truth)
+        status, steps, wall = result.status, result.completed_steps, result.wall_s
+    simulated = steps * (scenario.run.duration / scenario.steps)
+    out: dict[str, Any] = {"status": status, "scenario": scenario.to_dict(), **scores,
+                           "wall_s": wall,
+                           "realtime_factor": simulated / wall if wall > 0 else None}
+    if out_dir is not None:
+        results.write_run(out_dir, out, series)
+        if plots:
+            from bench import plots as plots_mod
+
+            plots_mod.plot_run(out_dir, series, out)
+    return out
+
+
+def default_out_dir(scenario: Scenario) -> Path:
+    """``runs/<scenario name>`` under the working directory."""
+    return Path("runs") / scenario.name
