@@ -100,14 +100,17 @@ class LoopResult:
 
 
 ProgressCallback = Callable[[int, int, float], None]
+#: Called once per step after both substructures advanced: ``hook(k, plant, ns)``.
+StepHook = Callable[[int, Plant, NumericalSubstructure], None]
 
 
 def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                progress_every: int = 2048, plant: Plant | None = None,
-               coordinator=None) -> LoopResult:
+               coordinator=None, on_step: StepHook | None = None) -> LoopResult:
     """Run the coupled NS + plant + coordinator for ``scenario.steps`` control steps.
 
-    ``progress(k, steps, wall_s)`` is called every ``progress_every`` steps.
+    ``progress(k, steps, wall_s)`` is called every ``progress_every`` steps; ``on_step``
+    (a video recorder, a real-time pacer) after every step, with k the step just completed.
     """
     steps = scenario.steps
     plant = make_plant(scenario) if plant is None else plant
@@ -147,6 +150,8 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             # 4. apply the first inputs
             plant.step(u_ps)
             ns.step(k, u_ns)
+            if on_step is not None:
+                on_step(k, plant, ns)
             if progress is not None and (k + 1) % progress_every == 0:
                 progress(k + 1, steps, time.perf_counter() - start)
         k = steps
