@@ -298,7 +298,8 @@ def hexapod_xml(scenario: Scenario) -> str:
     add(f'        <joint type="hinge" armature="0.1" damping="10"/>')
     add(f'      </default>')
     add(f'      <default class="stroke">')
-    add(f'        <joint type="slide" axis="0 0 1" range="{_f(-hx.stroke)} {_f(hx.stroke)}" armature="0.1"/>')
+    add(f'        <joint type="slide" axis="0 0 1" range="{_f(-hx.stroke)} {_f(hx.stroke)}" armature="0.1" '
+        f'solreflimit="{_f(hx.loop_timeconst * dt)} 1"/>')
     add(f'      </default>')
     add(f'      <default class="loop_closure">')
     add(f'        <equality solref="{_f(hx.loop_timeconst * dt)} 1" solimp="0.95 0.99 0.001 0.5 2"/>')

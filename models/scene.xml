@@ -21,7 +21,7 @@
         <joint type="hinge" armature="0.1" damping="10"/>
       </default>
       <default class="stroke">
-        <joint type="slide" axis="0 0 1" range="-0.125 0.125" armature="0.1"/>
+        <joint type="slide" axis="0 0 1" range="-0.125 0.125" armature="0.1" solreflimit="0.0009765625 1"/>
       </default>
       <default class="loop_closure">
         <equality solref="0.0009765625 1" solimp="0.95 0.99 0.001 0.5 2"/>

@@ -1,0 +1,193 @@
+"""Behaviour of the mujoco plant: tracking, loop closure, stroke, load cells, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.config import DT
+from bench.plants.mujoco_plant import MujocoPlant
+from bench.scenarios import load
+
+QUIET = ["sensors.enabled=false", "sensors.filter=false"]
+
+
+def multisine(steps: int, seed: int, amplitude: np.ndarray,
+              freqs=(0.3, 0.7, 1.3, 2.1)) -> np.ndarray:
+    """(steps, 6) multi-sine command, peak ``amplitude`` per DOF, faded in over 0.5 s."""
+    t = np.arange(steps) * DT
+    rng = np.random.default_rng(seed)
+    u = np.zeros((steps, 6))
+    for i in range(6):
+        phases = rng.uniform(0, 2 * np.pi, len(freqs))
+        s = sum(np.sin(2 * np.pi * f * t + p) for f, p in zip(freqs, phases))
+        u[:, i] = amplitude[i] * s / np.max(np.abs(s))
+    return u * np.minimum(t / 0.5, 1.0)[:, None]
+
+
+def run(plant: MujocoPlant, u: np.ndarray, record=("q_true",)):
+    out = {key: np.empty((len(u), np.size(getattr(plant, key)))) for key in record}
+    out["gap"] = np.empty(len(u))
+    out["delta"] = np.empty((len(u), 4))
+    for k in range(len(u)):
+        plant.step(u[k])
+        for key in record:
+            out[key][k] = getattr(plant, key)
+        out["gap"][k] = plant.loop_gap()
+        out["delta"][k] = plant.cord_elongations()
+    return out
+
+
+@pytest.fixture(scope="module")
+def tracking():
+    scenario = load("mujoco", QUIET)
+    plant = MujocoPlant(scenario)
+    amp = np.array([0.02, 0.02, 0.02, np.radians(1), np.radians(1), np.radians(1)])
+    u = multisine(4 * 2048, 0, amp)
+    out = run(plant, u)
+    return scenario, plant, u, out
+
+
+def test_pose_tracking_after_the_delay(tracking):
+    scenario, plant, u, out = tracking
+    q = out["q_true"]
+    delays = np.array(scenario.transfer.delay_steps)
+    skip = 2048
+    rms = []
+    for i in range(6):
+        # q after step k is the pose at k + 1; the command of step k - d_i acts on it.
+        err = q[skip:, i] - u[skip - delays[i]:len(u) - delays[i], i]
+        rms.append(np.sqrt(np.mean(err ** 2)))
+    rms = np.array(rms)
+    print("tracking RMS after the transport delay (mm, mm, mm, deg, deg, deg):",
+          np.round(np.r_[1e3 * rms[:3], np.degrees(rms[3:])], 4))
+    # The leg servos' lag (about 13 ms, 2 zeta / omega_s) remains: ~1 mm on +-20 mm at 2 Hz.
+    assert np.all(rms[:3] < 1.5e-3) and np.all(rms[3:] < np.radians(0.06))
+    # With the servo lag aligned as well (best shift), the residual is far smaller.
+    best = []
+    for i in range(6):
+        errs = [np.sqrt(np.mean((q[skip:, i] - u[skip - s:len(u) - s, i]) ** 2)) for s in range(20, 70)]
+        best.append(min(errs) / np.max(np.abs(u[:, i])))
+    print("relative RMS error with the best shift:", np.round(best, 4))
+    # The servo's gain droop at 2 Hz is ~2-3 %: the response is not a pure delay.
+    assert max(best) < 0.04
+
+
+def test_loop_closure_gap_and_warnings(tracking):
+    _, plant, _, out = tracking
+    print(f"max loop-closure gap {1e6 * out['gap'].max():.2f} um")
+    assert out["gap"].max() < 1e-4
+    assert plant.warnings() == {}
+    assert plant.stroke_clamped == 0
+
+
+def test_fk_of_leg_lengths_matches_table_pose(tracking):
+    _, plant, _, _ = tracking
+    fk = plant.kinematics.forward(plant.leg_lengths(), plant.q_true)
+    # The loop closures give a little (a few um): FK of the legs is the table pose to 1e-5.
+    np.testing.assert_allclose(fk, plant.q_true, atol=1e-5)
+    np.testing.assert_allclose(plant.table_pose_from_body(), plant.q_true, atol=1e-4)
+
+
+def test_stroke_limit_is_respected():
+    plant = MujocoPlant(load("mujoco", QUIET + ["transfer.delay_steps=[0,0,0,0,0,0]"]))
+    steps = 2048
+    u = np.zeros((steps, 6))
+    u[:, 2] = 0.4 * np.minimum(np.arange(steps) * DT / 0.5, 1.0)    # far beyond the stroke
+    ext = np.empty((steps, 6))
+    for k in range(steps):
+        plant.step(u[k])
+        ext[k] = plant.leg_extensions()
+    stroke = plant.geometry.stroke
+    assert plant.stroke_clamped > 0
+    assert np.all(np.abs(plant.leg_setpoint) <= stroke)
+    # The end stops (stiff joint limits) give a little at the impact of a 0.8 m/s run-in.
+    print(f"largest leg extension {1e3 * np.max(np.abs(ext)):.2f} mm, stroke {1e3 * stroke:.0f} mm")
+    assert np.max(np.abs(ext)) <= stroke + 1e-3
+    assert plant.warnings() == {}
+
+
+def test_static_cord_tension_shows_in_the_force_sensors():
+    for f0 in (1000.0, 1741.0):
+        plant = MujocoPlant(load("mujoco", QUIET + [f"cords.pretension={f0}", "cords.law=linear"]))
+        np.testing.assert_allclose(plant.lam_true, f0, atol=0.2)
+        # The raw sensor (site frame, force of the table on the cell) carries the tension.
+        raw = plant.data.sensordata[:12].reshape(4, 3)
+        weight = plant.model.body("load_cell_1").mass[0] * 9.81
+        np.testing.assert_allclose(np.linalg.norm(raw, axis=1), f0, atol=weight + 0.2)
+
+
+def test_linear_cord_reads_k_delta_plus_f0_while_moving():
+    scenario = load("mujoco", QUIET + ["cords.law=linear"])
+    plant = MujocoPlant(scenario)
+    amp = np.array([0.02, 0.02, 0.02, np.radians(1), np.radians(1), np.radians(1)])
+    out = run(plant, multisine(3 * 2048, 1, amp), record=("lam_true",))
+    expected = scenario.cords.stiffness * out["delta"] + scenario.pretension
+    err = np.abs(out["lam_true"] - expected).max()
+    swing = np.ptp(out["lam_true"], axis=0).min()
+    print(f"linear cord: |lam - (k delta + f0)| <= {err:.3f} N over a {swing:.0f} N swing")
+    assert swing > 100.0 and err < 0.5
+
+
+def test_tension_only_cord_never_reads_compression():
+    # Low pretension so that lifting the table by 60 mm slacks the cords (delta < -f0/k = -20 mm).
+    extra = ["cords.pretension=200", "transfer.delay_steps=[0,0,0,0,0,0]"]
+    steps = 3 * 2048
+    t = np.arange(steps) * DT
+    u = np.zeros((steps, 6))
+    u[:, 2] = 0.06 * np.sin(2 * np.pi * 0.8 * t) * np.minimum(t / 0.5, 1)
+    results = {}
+    for law in ("tension_only", "linear"):
+        plant = MujocoPlant(load("mujoco", QUIET + extra + [f"cords.law={law}", "cords.damping=50"]))
+        results[law] = run(plant, u, record=("lam_true",))["lam_true"]
+    print(f"tension-only min reading {results['tension_only'].min():.4f} N; "
+          f"linear min {results['linear'].min():.1f} N")
+    assert results["linear"].min() < -100.0          # the same motion pushes a linear cord
+    assert results["tension_only"].min() > -0.05     # live mass 0.1 kg x table acceleration
+    assert np.mean(results["tension_only"] < 1.0) > 0.1   # slack part of the time
+
+
+def test_hysteretic_cord_loop_on_the_load_cell():
+    extra = ["transfer.delay_steps=[0,0,0,0,0,0]", "cords.law=hysteretic", "cords.damping=0"]
+    plant = MujocoPlant(load("mujoco", QUIET + extra))
+    steps = 4 * 2048
+    t = np.arange(steps) * DT
+    u = np.zeros((steps, 6))
+    u[:, 2] = -0.03 * np.sin(2 * np.pi * 1.0 * t)
+    out = run(plant, u, record=("lam_true",))
+    last = slice(2 * 2048, 3 * 2048)                 # one whole period (1 Hz)
+    delta, lam = out["delta"][last, 0], out["lam_true"][last, 0]
+    # Work done on the cord over a cycle, the closed integral of T d(delta): > 0 dissipates.
+    area = np.sum(0.5 * (lam[1:] + lam[:-1]) * np.diff(delta))
+    print(f"hysteretic load-cell loop area {area:.2f} J per cycle")
+    # Saturated Bouc-Wen branch: about 4 a k delta_y (delta_amp - delta_y) = 0.9 J here.
+    assert area > 0.4
+
+
+def test_same_seed_bit_identical_and_seed_matters():
+    scenario = load("mujoco")
+    amp = np.array([0.005, 0.005, 0.005, 0.005, 0.005, 0.005])
+    u = multisine(1024, 2, amp)
+    runs = []
+    for seed in (7, 7, 8):
+        plant = MujocoPlant(scenario)
+        plant.reset(seed)
+        runs.append(run(plant, u, record=("q", "qd", "lam", "q_true", "lam_true")))
+    for key in ("q", "qd", "lam", "q_true", "lam_true"):
+        assert np.array_equal(runs[0][key], runs[1][key]), key
+    assert not np.array_equal(runs[0]["lam"], runs[2]["lam"])
+    # reset() restores the start: a second pass on the same plant repeats the first.
+    plant.reset(7)
+    again = run(plant, u, record=("lam",))
+    assert np.array_equal(again["lam"], runs[0]["lam"])
+
+
+def test_noisy_command_two_seconds_no_warning():
+    plant = MujocoPlant(load("mujoco"))
+    rng = np.random.default_rng(4)
+    u = np.zeros(6)
+    for _ in range(2 * 2048):
+        u[:] = rng.normal(0, 1e-3, 6)
+        plant.step(u)
+    assert plant.warnings() == {}
+    assert np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.lam))
