@@ -1,4 +1,4 @@
-"""Symbolic model of the numerical substructure and of the predictive cords, by Kane's method.
+r"""Symbolic model of the numerical substructure and of the predictive cords, by Kane's method.
 
 The system (paper Sec. 2.3, Fig. 4, App. A)::
 

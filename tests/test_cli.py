@@ -1,0 +1,126 @@
+"""End-to-end tests of the rtht CLI contract (DESIGN.md §3): exit codes, messages, outputs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bench import results
+from bench.cli import main
+
+
+def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    """Run ``python -m bench.cli`` in a subprocess (a real exit status and real stderr)."""
+    return subprocess.run([sys.executable, "-m", "bench.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def test_list_names_every_builtin_scenario(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("mujoco", "ideal", "twin", "reference", "reference-linear"):
+        assert f"  {name} " in out
+
+
+@pytest.mark.parametrize("override, key", [
+    ("ns.mass=-1", "ns.mass"),            # out of range
+    ("ns.mass=heavy", "ns.mass"),         # not a number
+    ("ns.colour=1", "ns.colour"),         # unknown field
+    ("nosuch.field=1", "nosuch"),         # unknown section
+    ("controller.backend=gurobi", "controller.backend"),  # not a choice
+    ("run.seed=1.5", "run.seed"),         # not an integer
+    ("controller.horizon", "controller.horizon"),  # no value
+])
+def test_bad_input_exits_2_with_one_line_naming_the_key(override, key, tmp_path):
+    proc = run_cli("run", "reference", "--set", override, "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert key in lines[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()  # nothing was run or written
+
+
+def test_unknown_scenario_exits_2(capsys):
+    assert main(["run", "no-such-scenario"]) == 2
+    err = capsys.readouterr().err
+    assert "no-such-scenario" in err and "mujoco" in err
+
+
+def test_bad_toml_file_exits_2(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text('base = "ideal"\n[cords]\nstiffnes = 5000.0\n')
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "cords.stiffnes" in capsys.readouterr().err
+
+
+def test_toml_scenario_inherits_from_builtin(tmp_path):
+    from bench import scenarios
+
+    path = tmp_path / "soft.toml"
+    path.write_text('base = "ideal"\ndescription = "softer cords"\n[cords]\nstiffness = 8000.0\n')
+    s = scenarios.load(str(path), ["controller.horizon=3"])
+    assert s.name == "soft" and s.cords.stiffness == 8000.0 and s.controller.horizon == 3
+    assert s.run.plant == "ideal"  # from the base
+
+
+def test_design_contract_keys_exist():
+    """DESIGN.md §3 names these --set keys; scripts outside the code rely on them."""
+    from bench import scenarios
+
+    s = scenarios.load("mujoco", [
+        "ns.mass=500", "cords.stiffness=9000", "transfer.tau=0.05", "controller.horizon=2",
+        "controller.prediction_steps=50", "controller.tau_model=0.04",
+        "controller.stiffness_scale=0.5", "controller.backend=osqp", "run.duration=2",
+        "run.seed=3", "interlocks.max_displacement=0.1"])
+    assert (s.ns.mass, s.cords.stiffness, s.transfer.tau, s.controller.horizon) == (500, 9000, 0.05, 2)
+    assert s.controller.backend == "osqp" and s.interlocks.max_displacement == 0.1
+
+
+def test_reference_run_writes_contract_outputs(tmp_path):
+    out = tmp_path / "ref"
+    proc = run_cli("run", "reference", "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    run = results.load(out)
+    assert run.metrics["status"] == "completed"
+    assert run.metrics["scenario"]["run"]["plant"] == "reference"
+    t, q = run.arrays["t"], run.arrays["q_ns"]
+    assert t.shape == (20480,) and q.shape == (20480, 6)
+    assert np.array_equal(t, np.arange(20480) / 2048)  # t = k dt, integer steps
+    # The pulse of eq. (5) (300 N in x) moves the box by centimetres, not metres.
+    assert 0.01 < np.abs(q[:, 0]).max() < 0.2
+    assert (out / "coordinates.png").stat().st_size > 10_000
+    json.loads((out / "metrics.json").read_text())  # strict JSON
+
+
+def test_ideal_run_end_to_end(tmp_path):
+    """The paper's vRTHT (Sec. 4): Tables 1-2 report J1 = 0, J2 0.017 %, J3 0.011 %."""
+    out = tmp_path / "ideal"
+    assert main(["run", "ideal", "--out", str(out), "--quiet"]) == 0
+    m = results.load(out).metrics
+    assert all(m["J1"][dof] == 0 for dof in ("x", "y", "z", "roll", "pitch", "yaw"))
+    assert m["J2"]["overall"] <= 0.05  # issue 4 acceptance bound
+    assert m["J3"]["overall"] <= 0.05
+    assert m["reference_error"]["overall"] <= 1.0
+    assert m["deadline_misses"] >= 0 and m["controller_time_us"]["median"] > 0
+    # Fig. 7c, 7f: in z and yaw (no load there, pure coupling) the NS follows the nonlinear
+    # reference, not the linearized one, which stays at zero in those DOFs.
+    from bench import metrics, reference, scenarios
+
+    q_ns = results.load(out).arrays["q_ns"]
+    linear = reference.simulate(scenarios.load("ideal"), linear=True)["q"]
+    to_linear = metrics.nrms_percent(q_ns - linear, q_ns, ("x", "y", "z", "roll", "pitch", "yaw"))
+    for dof in ("z", "yaw"):
+        assert m["reference_error"][dof] < 1.0 < 50.0 < to_linear[dof]
+
+
+def test_existing_output_is_not_overwritten_without_force(tmp_path, capsys):
+    out = tmp_path / "ref"
+    out.mkdir()
+    (out / "keep.txt").write_text("lab notes")
+    assert main(["run", "reference", "--out", str(out), "--quiet"]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert (out / "keep.txt").read_text() == "lab notes"
