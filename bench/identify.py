@@ -1,7 +1,8 @@
 """Open-loop identification of the transfer-system delay, paper Sec. 5.1.
 
-Each DOF is commanded alone with a band-limited random signal (seeded Gaussian noise through a
-low-pass, ``IDENT_BAND_HZ``, of amplitude ``IDENT_AMPLITUDE``), the others held at zero; the
+Each DOF is commanded alone with a band-limited random-phase multi-sine (``IDENT_LINES`` lines up
+to ``IDENT_BAND_HZ``, phases from the seed, of amplitude ``IDENT_AMPLITUDE``), the others held at
+zero; the
 commanded signal u[k] (the command issued at control instant k) and the filtered measured
 displacement y[k] (the conditioned pose the coordinator sees at instant k, before the command
 of instant k acts) are recorded, and the lag L >= 0 maximizing their cross-correlation
@@ -29,9 +30,11 @@ from bench.config import DOF_NAMES, DT, Scenario
 IDENT_DURATION = 4.0
 #: Fade-in / fade-out of the test signal, s (assumed).
 IDENT_FADE = 0.25
-#: Band of the random test signal: 4th-order Butterworth low-pass corner, Hz (assumed; inside
-#: the 20 Hz passband of the conditioning filter, paper Sec. 5.1).
+#: Highest frequency of the multi-sine test signal, Hz (assumed; inside the 20 Hz passband of
+#: the conditioning filter, paper Sec. 5.1).
 IDENT_BAND_HZ = 4.0
+#: Number of sine lines of the test signal, evenly spaced up to IDENT_BAND_HZ (assumed).
+IDENT_LINES = 16
 #: Standard deviation of the test signal per DOF: 2 mm, 0.2 degree (assumed, "a few mm /
 #: tenths of a degree").
 IDENT_AMPLITUDE = (2e-3, 2e-3, 2e-3, np.radians(0.2), np.radians(0.2), np.radians(0.2))
@@ -40,11 +43,18 @@ IDENT_MAX_LAG = 400
 
 
 def command_signal(seed: int, dof: int, steps: int) -> np.ndarray:
-    """Band-limited random command (steps,) of DOF ``dof``, faded in and out, zero mean."""
+    """Random-phase multi-sine command (steps,) of DOF ``dof``: equal amplitudes at
+    ``IDENT_LINES`` frequencies spread evenly up to ``IDENT_BAND_HZ``, phases drawn from the
+    seed, scaled to the standard deviation ``IDENT_AMPLITUDE[dof]``, faded in and out.
+
+    A flat, fixed amplitude spectrum makes the identified lag depend on the plant, not on the
+    draw: only the phases are random.
+    """
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0x1D, dof)))
-    white = rng.standard_normal(steps + 4096)
-    sos = signal.butter(4, IDENT_BAND_HZ, fs=1.0 / DT, output="sos")
-    x = signal.sosfilt(sos, white)[4096:]
+    phases = rng.uniform(0.0, 2 * np.pi, IDENT_LINES)
+    freqs = IDENT_BAND_HZ * np.arange(1, IDENT_LINES + 1) / IDENT_LINES
+    t = np.arange(steps) * DT
+    x = np.sin(2 * np.pi * freqs[None, :] * t[:, None] + phases[None, :]).sum(axis=1)
     x *= IDENT_AMPLITUDE[dof] / np.std(x)
     fade = round(IDENT_FADE / DT)
     window = np.ones(steps)

@@ -32,8 +32,8 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
             "cords": {"law": "hysteretic", "damping": 40.0},
             # Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps, commanded -> filtered) minus
             # the lag of the plant without transport delay (servo + filter + one sample:
-            # 73, 75, 70, 70, 70, 70 steps, measured by bench.identify; models/README.md).
-            "transfer": {"delay_steps": (30, 22, 22, 14, 19, 20)},
+            # 71, 71, 70, 70, 70, 70 steps, measured by bench.identify; models/README.md).
+            "transfer": {"delay_steps": (32, 26, 22, 14, 19, 20)},
             "controller": {"backend": "closed_form", "horizon": 1, "prediction_steps": 92,
                            "ts_model": "delay", "weight_increment": 0.0},
         },
