@@ -175,12 +175,14 @@ class HexapodKinematics:
         raise RuntimeError(f"forward kinematics did not converge (residual {np.max(np.abs(residual)):.3g} m)")
 
 
-def _f(x: float) -> str:
+def fmt(x: float) -> str:
+    """A number as MJCF text (10 significant digits)."""
     return f"{x:.10g}"
 
 
-def _v(values) -> str:
-    return " ".join(_f(float(x)) for x in values)
+def fmt_vec(values) -> str:
+    """A vector as MJCF text."""
+    return " ".join(fmt(float(x)) for x in values)
 
 
 def _quat_z_to(direction: np.ndarray) -> np.ndarray:
@@ -195,14 +197,14 @@ def _quat_z_to(direction: np.ndarray) -> np.ndarray:
     return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
 
 
-def _look_at(pos, target) -> str:
+def look_at(pos, target) -> str:
     """xyaxes of a camera at ``pos`` looking at ``target`` with z up."""
     fwd = np.asarray(target, float) - np.asarray(pos, float)
     fwd /= np.linalg.norm(fwd)
     x = np.cross(fwd, [0.0, 0.0, 1.0])
     x /= np.linalg.norm(x)
     y = np.cross(x, fwd)
-    return _v(np.concatenate([x, y]))
+    return fmt_vec(np.concatenate([x, y]))
 
 
 def cord_anchor_points(scenario: Scenario) -> np.ndarray:
@@ -227,8 +229,8 @@ def cord_actuator_xml(scenario: Scenario) -> tuple[str, str]:
     c = 0.0 if cords.law == "linear" else cords.damping
     l0 = scenario.cord_rest_length
     limited = "false" if cords.law == "linear" else "true"
-    attrs = (f'gainprm="1" biastype="affine" biasprm="{_f(k * l0)} {_f(-k)} {_f(-c)}" '
-             f'ctrllimited="false" forcelimited="{limited}" forcerange="{_f(-CORD_FORCE_BOUND)} 0"')
+    attrs = (f'gainprm="1" biastype="affine" biasprm="{fmt(k * l0)} {fmt(-k)} {fmt(-c)}" '
+             f'ctrllimited="false" forcelimited="{limited}" forcerange="{fmt(-CORD_FORCE_BOUND)} 0"')
     return attrs, ""
 
 
@@ -277,7 +279,7 @@ def hexapod_xml(scenario: Scenario) -> str:
     add = lines.append
     add(f'<mujoco model="hexapod_rig">')
     add(f'  <compiler angle="radian" autolimits="true"/>')
-    add(f'  <option timestep="{_f(dt)}" integrator="implicitfast" gravity="0 0 {_f(-ns.gravity)}">')
+    add(f'  <option timestep="{fmt(dt)}" integrator="implicitfast" gravity="0 0 {fmt(-ns.gravity)}">')
     add(f'    <flag contact="disable"/>')
     add(f'  </option>')
     add(f'  <statistic center="0 0 1.3" extent="3.5"/>')
@@ -298,15 +300,15 @@ def hexapod_xml(scenario: Scenario) -> str:
     add(f'        <joint type="hinge" armature="0.1" damping="10"/>')
     add(f'      </default>')
     add(f'      <default class="stroke">')
-    add(f'        <joint type="slide" axis="0 0 1" range="{_f(-hx.stroke)} {_f(hx.stroke)}" armature="0.1" '
-        f'solreflimit="{_f(hx.loop_timeconst * dt)} 1"/>')
+    add(f'        <joint type="slide" axis="0 0 1" range="{fmt(-hx.stroke)} {fmt(hx.stroke)}" armature="0.1" '
+        f'solreflimit="{fmt(hx.loop_timeconst * dt)} 1"/>')
     add(f'      </default>')
     add(f'      <default class="loop_closure">')
-    add(f'        <equality solref="{_f(hx.loop_timeconst * dt)} 1" solimp="0.95 0.99 0.001 0.5 2"/>')
+    add(f'        <equality solref="{fmt(hx.loop_timeconst * dt)} 1" solimp="0.95 0.99 0.001 0.5 2"/>')
     add(f'      </default>')
     add(f'      <default class="leg_servo">')
-    add(f'        <pid kp="{_f(kp)}" kv="{_f(kv)}" ki="{_f(ki)}" input="pos" '
-        f'ctrlrange="{_f(-hx.stroke)} {_f(hx.stroke)}"/>')
+    add(f'        <pid kp="{fmt(kp)}" kv="{fmt(kv)}" ki="{fmt(ki)}" input="pos" '
+        f'ctrlrange="{fmt(-hx.stroke)} {fmt(hx.stroke)}"/>')
     add(f'      </default>')
     add(f'      <default class="cord">')
     add(f'        <general {cord_attrs}/>')
@@ -334,47 +336,47 @@ def hexapod_xml(scenario: Scenario) -> str:
     add(f'    <light name="key" pos="3 -3 6" dir="-0.45 0.45 -0.77" directional="true" castshadow="false"/>')
     add(f'    <light name="fill" pos="-3 3 5" dir="0.5 -0.5 -0.7" directional="true" diffuse="0.3 0.3 0.3" '
         f'castshadow="false"/>')
-    add(f'    <camera name="overview" pos="{_v(cam_pos)}" xyaxes="{_look_at(cam_pos, cam_target)}"/>')
+    add(f'    <camera name="overview" pos="{fmt_vec(cam_pos)}" xyaxes="{look_at(cam_pos, cam_target)}"/>')
     side = (0.0, -5.5, 1.8)
-    add(f'    <camera name="side" pos="{_v(side)}" xyaxes="{_look_at(side, (0, 0, 1.6))}"/>')
+    add(f'    <camera name="side" pos="{fmt_vec(side)}" xyaxes="{look_at(side, (0, 0, 1.6))}"/>')
     add(f'    <geom name="floor" class="collision" type="plane" size="0 0 0.05" material="floor"/>')
-    add(f'    <site name="support_point" pos="{_v(o_point)}" size="0.03" rgba="0.9 0.9 0.2 1"/>')
+    add(f'    <site name="support_point" pos="{fmt_vec(o_point)}" size="0.03" rgba="0.9 0.9 0.2 1"/>')
     for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1)), start=1):
         add(f'    <geom name="support_post_{i}" class="visual" type="box" material="support" '
-            f'size="0.05 0.05 {_f(top_z / 2)}" pos="{_f(sx * post)} {_f(sy * post)} {_f(top_z / 2)}"/>')
+            f'size="0.05 0.05 {fmt(top_z / 2)}" pos="{fmt(sx * post)} {fmt(sy * post)} {fmt(top_z / 2)}"/>')
     diag = math.hypot(post, post)
     for i, yaw in enumerate((math.pi / 4, -math.pi / 4), start=1):
         add(f'    <geom name="support_beam_{i}" class="visual" type="box" material="support" '
-            f'size="{_f(diag)} 0.05 0.05" pos="0 0 {_f(top_z + 0.05)}" euler="0 0 {_f(yaw)}"/>')
+            f'size="{fmt(diag)} 0.05 0.05" pos="0 0 {fmt(top_z + 0.05)}" euler="0 0 {fmt(yaw)}"/>')
     add(f'    <geom name="support_hanger" class="visual" type="cylinder" material="support" size="0.03 0.06" '
-        f'pos="{_f(o_point[0])} {_f(o_point[1])} {_f(o_point[2] + 0.06)}"/>')
+        f'pos="{fmt(o_point[0])} {fmt(o_point[1])} {fmt(o_point[2] + 0.06)}"/>')
     for j, name in enumerate(LEG_NAMES):
         bp = geo.base_points[j]
-        add(f'    <geom name="base_mount_{name}" class="visual" type="cylinder" size="0.1 {_f(bp[2] / 2)}" '
-            f'pos="{_f(bp[0])} {_f(bp[1])} {_f(bp[2] / 2)}" material="cylinder"/>')
+        add(f'    <geom name="base_mount_{name}" class="visual" type="cylinder" size="0.1 {fmt(bp[2] / 2)}" '
+            f'pos="{fmt(bp[0])} {fmt(bp[1])} {fmt(bp[2] / 2)}" material="cylinder"/>')
     # The table: a free body; its frame is the table surface (origin at the surface centre).
-    add(f'    <body name="table" pos="{_v(surface)}">')
+    add(f'    <body name="table" pos="{fmt_vec(surface)}">')
     add(f'      <freejoint name="table"/>')
-    add(f'      <inertial pos="0 0 {_f(-tb_h / 2)}" mass="{_f(hx.table_mass)}" '
-        f'diaginertia="{_f(i_tab_x)} {_f(i_tab_x)} {_f(i_tab_z)}"/>')
+    add(f'      <inertial pos="0 0 {fmt(-tb_h / 2)}" mass="{fmt(hx.table_mass)}" '
+        f'diaginertia="{fmt(i_tab_x)} {fmt(i_tab_x)} {fmt(i_tab_z)}"/>')
     add(f'      <geom name="table_plate" class="visual" type="box" material="table" '
-        f'size="{_f(PLATE_HALF)} {_f(PLATE_HALF)} {_f(PLATE_THICKNESS / 2)}" pos="0 0 {_f(plate_z)}"/>')
+        f'size="{fmt(PLATE_HALF)} {fmt(PLATE_HALF)} {fmt(PLATE_THICKNESS / 2)}" pos="0 0 {fmt(plate_z)}"/>')
     w2, b2 = ns.width / 2, ns.depth / 2
     add(f'      <geom name="bench_rail_x_pos" class="visual" type="box" material="bench" '
-        f'size="0.04 {_f(b2 + 0.06)} {_f(BENCH_HEIGHT / 2 - 0.02)}" pos="{_f(w2)} 0 {_f(-BENCH_HEIGHT / 2 - 0.02)}"/>')
+        f'size="0.04 {fmt(b2 + 0.06)} {fmt(BENCH_HEIGHT / 2 - 0.02)}" pos="{fmt(w2)} 0 {fmt(-BENCH_HEIGHT / 2 - 0.02)}"/>')
     add(f'      <geom name="bench_rail_x_neg" class="visual" type="box" material="bench" '
-        f'size="0.04 {_f(b2 + 0.06)} {_f(BENCH_HEIGHT / 2 - 0.02)}" pos="{_f(-w2)} 0 {_f(-BENCH_HEIGHT / 2 - 0.02)}"/>')
+        f'size="0.04 {fmt(b2 + 0.06)} {fmt(BENCH_HEIGHT / 2 - 0.02)}" pos="{fmt(-w2)} 0 {fmt(-BENCH_HEIGHT / 2 - 0.02)}"/>')
     add(f'      <geom name="bench_cross" class="visual" type="box" material="bench" '
-        f'size="{_f(w2)} 0.04 {_f(BENCH_HEIGHT / 2 - 0.02)}" pos="0 0 {_f(-BENCH_HEIGHT / 2 - 0.02)}"/>')
+        f'size="{fmt(w2)} 0.04 {fmt(BENCH_HEIGHT / 2 - 0.02)}" pos="0 0 {fmt(-BENCH_HEIGHT / 2 - 0.02)}"/>')
     add(f'      <site name="table_surface" pos="0 0 0" size="0.02" rgba="0.2 0.9 0.2 1" group="4"/>')
     for j, name in enumerate(LEG_NAMES):
         pp = geo.platform_points[j]
-        add(f'      <site name="table_joint_{name}" pos="{_v(pp)}" size="0.03" group="4"/>')
-        add(f'      <geom name="table_clevis_{name}" class="visual" type="sphere" size="0.06" pos="{_v(pp)}"/>')
+        add(f'      <site name="table_joint_{name}" pos="{fmt_vec(pp)}" size="0.03" group="4"/>')
+        add(f'      <geom name="table_clevis_{name}" class="visual" type="sphere" size="0.06" pos="{fmt_vec(pp)}"/>')
     for i, name in enumerate(CELL_NAMES):
         p = anchors[i]
-        add(f'      <body name="load_cell_{name}" pos="{_v(p)}">')
-        add(f'        <inertial pos="0 0 0" mass="{_f(lc)}" diaginertia="{_f(i_lc)} {_f(i_lc)} {_f(i_lc)}"/>')
+        add(f'      <body name="load_cell_{name}" pos="{fmt_vec(p)}">')
+        add(f'        <inertial pos="0 0 0" mass="{fmt(lc)}" diaginertia="{fmt(i_lc)} {fmt(i_lc)} {fmt(i_lc)}"/>')
         add(f'        <geom name="load_cell_{name}" class="visual" type="cylinder" size="0.045 0.03" '
             f'pos="0 0 -0.03" material="load_cell"/>')
         add(f'        <site name="load_cell_{name}" class="load_cell"/>')
@@ -388,20 +390,20 @@ def hexapod_xml(scenario: Scenario) -> str:
         tip = surface + geo.platform_points[j]
         quat = _quat_z_to(tip - bp)
         length = float(kinem[j])
-        add(f'    <body name="leg_{name}_cylinder" pos="{_v(bp)}" quat="{_v(quat)}">')
+        add(f'    <body name="leg_{name}_cylinder" pos="{fmt_vec(bp)}" quat="{fmt_vec(quat)}">')
         add(f'      <joint name="leg_{name}_base_x" class="universal" axis="1 0 0"/>')
         add(f'      <joint name="leg_{name}_base_y" class="universal" axis="0 1 0"/>')
-        add(f'      <inertial pos="0 0 {_f(cyl_len / 2)}" mass="{_f(hx.cylinder_mass)}" '
-            f'diaginertia="{_f(i_cyl_tr)} {_f(i_cyl_tr)} {_f(i_cyl_ax)}"/>')
+        add(f'      <inertial pos="0 0 {fmt(cyl_len / 2)}" mass="{fmt(hx.cylinder_mass)}" '
+            f'diaginertia="{fmt(i_cyl_tr)} {fmt(i_cyl_tr)} {fmt(i_cyl_ax)}"/>')
         add(f'      <geom name="leg_{name}_cylinder" class="visual" type="cylinder" material="cylinder" '
-            f'size="{_f(cyl_r)} {_f(cyl_len / 2)}" pos="0 0 {_f(cyl_len / 2)}"/>')
+            f'size="{fmt(cyl_r)} {fmt(cyl_len / 2)}" pos="0 0 {fmt(cyl_len / 2)}"/>')
         add(f'      <body name="leg_{name}_rod">')
         add(f'        <joint name="leg_{name}_stroke" class="stroke"/>')
-        add(f'        <inertial pos="0 0 {_f(length - rod_len / 2)}" mass="{_f(hx.rod_mass)}" '
-            f'diaginertia="{_f(i_rod_tr)} {_f(i_rod_tr)} {_f(i_rod_ax)}"/>')
+        add(f'        <inertial pos="0 0 {fmt(length - rod_len / 2)}" mass="{fmt(hx.rod_mass)}" '
+            f'diaginertia="{fmt(i_rod_tr)} {fmt(i_rod_tr)} {fmt(i_rod_ax)}"/>')
         add(f'        <geom name="leg_{name}_rod" class="visual" type="cylinder" material="rod" '
-            f'size="{_f(rod_r)} {_f(rod_len / 2)}" pos="0 0 {_f(length - rod_len / 2)}"/>')
-        add(f'        <site name="leg_{name}_tip" pos="0 0 {_f(length)}" size="0.02" group="4"/>')
+            f'size="{fmt(rod_r)} {fmt(rod_len / 2)}" pos="0 0 {fmt(length - rod_len / 2)}"/>')
+        add(f'        <site name="leg_{name}_tip" pos="0 0 {fmt(length)}" size="0.02" group="4"/>')
         add(f'      </body>')
         add(f'    </body>')
     add(f'  </worldbody>')
@@ -431,7 +433,7 @@ def hexapod_xml(scenario: Scenario) -> str:
     add(f'  </sensor>')
     home_ctrl = [0.0] * len(LEG_NAMES) + [-scenario.pretension] * len(CELL_NAMES)
     add(f'  <keyframe>')
-    add(f'    <key name="home" ctrl="{_v(home_ctrl)}"/>')
+    add(f'    <key name="home" ctrl="{fmt_vec(home_ctrl)}"/>')
     add(f'  </keyframe>')
     add(f'</mujoco>')
     return "\n".join(lines) + "\n"

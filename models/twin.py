@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from bench.config import CELL_NAMES, DT, Scenario
-from models.hexapod import _f, _look_at, _v, cord_actuator_xml, cord_anchor_points
+from models.hexapod import cord_actuator_xml, cord_anchor_points, fmt, fmt_vec, look_at
 
 #: Physics steps of the twin per control step (assumed; the twin is cheap, so it is stepped
 #: finer than the plant: DT / 4).
@@ -47,8 +47,8 @@ def twin_xml(scenario: Scenario) -> str:
     add = L.append
     add('<mujoco model="hexapod_twin">')
     add('  <compiler angle="radian" autolimits="true"/>')
-    add(f'  <option timestep="{_f(DT / TWIN_SUBSTEPS)}" integrator="implicitfast" '
-        f'gravity="0 0 {_f(-ns.gravity)}">')
+    add(f'  <option timestep="{fmt(DT / TWIN_SUBSTEPS)}" integrator="implicitfast" '
+        f'gravity="0 0 {fmt(-ns.gravity)}">')
     add('    <flag contact="disable"/>')
     add('  </option>')
     add('  <statistic center="0 0 1.4" extent="3"/>')
@@ -76,20 +76,20 @@ def twin_xml(scenario: Scenario) -> str:
     add('  </asset>')
     add('  <worldbody>')
     add('    <light name="key" pos="3 -3 6" dir="-0.45 0.45 -0.77" directional="true" castshadow="false"/>')
-    add(f'    <camera name="overview" pos="{_v(cam)}" xyaxes="{_look_at(cam, (0, 0, 1.4))}"/>')
+    add(f'    <camera name="overview" pos="{fmt_vec(cam)}" xyaxes="{look_at(cam, (0, 0, 1.4))}"/>')
     add('    <geom name="floor" class="collision" type="plane" size="0 0 0.05" material="floor"/>')
-    add(f'    <site name="support_point" pos="{_v(o_point)}" size="0.03" rgba="0.9 0.9 0.2 1"/>')
+    add(f'    <site name="support_point" pos="{fmt_vec(o_point)}" size="0.03" rgba="0.9 0.9 0.2 1"/>')
     for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1)), start=1):
         add(f'    <geom name="support_post_{i}" class="visual" type="box" material="support" '
-            f'size="0.05 0.05 {_f(top_z / 2)}" pos="{_f(sx * post)} {_f(sy * post)} {_f(top_z / 2)}"/>')
-    add(f'    <body name="box" pos="{_v(top)}">')
+            f'size="0.05 0.05 {fmt(top_z / 2)}" pos="{fmt(sx * post)} {fmt(sy * post)} {fmt(top_z / 2)}"/>')
+    add(f'    <body name="box" pos="{fmt_vec(top)}">')
     add('      <freejoint name="box"/>')
-    add(f'      <inertial pos="0 0 {_f(-h / 2)}" mass="{_f(m)}" diaginertia="{_v(inertia)}"/>')
-    add(f'      <geom name="box" class="visual" type="box" material="box" size="{_f(w / 2)} {_f(b / 2)} '
-        f'{_f(h / 2)}" pos="0 0 {_f(-h / 2)}"/>')
+    add(f'      <inertial pos="0 0 {fmt(-h / 2)}" mass="{fmt(m)}" diaginertia="{fmt_vec(inertia)}"/>')
+    add(f'      <geom name="box" class="visual" type="box" material="box" size="{fmt(w / 2)} {fmt(b / 2)} '
+        f'{fmt(h / 2)}" pos="0 0 {fmt(-h / 2)}"/>')
     add('      <site name="top_face" pos="0 0 0" size="0.02" group="4"/>')
     for i, name in enumerate(CELL_NAMES):
-        add(f'      <site name="cord_anchor_{name}" pos="{_v(anchors[i])}" size="0.015"/>')
+        add(f'      <site name="cord_anchor_{name}" pos="{fmt_vec(anchors[i])}" size="0.015"/>')
     add('    </body>')
     add('  </worldbody>')
     add('  <tendon>')
@@ -104,7 +104,7 @@ def twin_xml(scenario: Scenario) -> str:
         add(f'    <general name="cord_{name}" class="cord" tendon="cord_{name}"/>')
     add('  </actuator>')
     add('  <keyframe>')
-    add(f'    <key name="home" ctrl="{_v(home_ctrl)}"/>')
+    add(f'    <key name="home" ctrl="{fmt_vec(home_ctrl)}"/>')
     add('  </keyframe>')
     add('</mujoco>')
     return "\n".join(L) + "\n"

@@ -47,7 +47,9 @@ def test_model_steps_noisy_command_without_warnings(name):
 def test_mjcf_style(name):
     build, text_of = BUILDERS[name]
     text = text_of(SCENARIO)
-    assert re.search(r"^  <", text, re.M) and not re.search(r"^ <|^   <(?!/)", text.split("<worldbody>")[0], re.M)
+    indents = [len(line) - len(line.lstrip(" ")) for line in text.splitlines()]
+    assert all(i % 2 == 0 for i in indents), "2-space indentation"
+    assert all(b - a <= 2 for a, b in zip(indents, indents[1:])), "one level at a time"
     top = [tag for tag in re.findall(r"^  <(\w+)", text, re.M)]
     present = [t for t in ORDER if t in top]
     assert [t for t in top if t in ORDER] == present, "element order compiler..keyframe"
