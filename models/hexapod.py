@@ -272,7 +272,7 @@ def hexapod_xml(scenario: Scenario) -> str:
     post = 0.95
     top_z = float(o_point[2]) + 0.12
     cord_attrs, _ = cord_actuator_xml(scenario)
-    cam_pos = (4.6, -4.2, 3.0)
+    cam_pos = (5.2, -2.1, 2.9)
     cam_target = (0.0, 0.0, 1.3)
 
     lines: list[str] = []
@@ -339,7 +339,7 @@ def hexapod_xml(scenario: Scenario) -> str:
     add(f'    <camera name="overview" pos="{fmt_vec(cam_pos)}" xyaxes="{look_at(cam_pos, cam_target)}"/>')
     side = (0.0, -5.5, 1.8)
     add(f'    <camera name="side" pos="{fmt_vec(side)}" xyaxes="{look_at(side, (0, 0, 1.6))}"/>')
-    add(f'    <geom name="floor" class="collision" type="plane" size="0 0 0.05" material="floor"/>')
+    add(f'    <geom name="floor" class="collision" group="0" type="plane" size="0 0 0.05" material="floor"/>')
     add(f'    <site name="support_point" pos="{fmt_vec(o_point)}" size="0.03" rgba="0.9 0.9 0.2 1"/>')
     for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1)), start=1):
         add(f'    <geom name="support_post_{i}" class="visual" type="box" material="support" '

@@ -52,9 +52,9 @@
   <worldbody>
     <light name="key" pos="3 -3 6" dir="-0.45 0.45 -0.77" directional="true" castshadow="false"/>
     <light name="fill" pos="-3 3 5" dir="0.5 -0.5 -0.7" directional="true" diffuse="0.3 0.3 0.3" castshadow="false"/>
-    <camera name="overview" pos="4.6 -4.2 3" xyaxes="0.674269364 0.7384854939 -0 -0.1944352231 0.1775278124 0.9647169636"/>
+    <camera name="overview" pos="5.2 -2.1 2.9" xyaxes="0.3744630496 0.9272418371 -0 -0.2543956527 0.1027367059 0.9616277976"/>
     <camera name="side" pos="0 -5.5 1.8" xyaxes="1 -0 0 0 0.03633961811 0.9993394979"/>
-    <geom name="floor" class="collision" type="plane" size="0 0 0.05" material="floor"/>
+    <geom name="floor" class="collision" group="0" type="plane" size="0 0 0.05" material="floor"/>
     <site name="support_point" pos="0 0 2.36" size="0.03" rgba="0.9 0.9 0.2 1"/>
     <geom name="support_post_1" class="visual" type="box" material="support" size="0.05 0.05 1.24" pos="-0.95 -0.95 1.24"/>
     <geom name="support_post_2" class="visual" type="box" material="support" size="0.05 0.05 1.24" pos="0.95 -0.95 1.24"/>

@@ -39,7 +39,7 @@ def twin_xml(scenario: Scenario) -> str:
     o_point = top + np.array([0.0, 0.0, ns.support_height])
     anchors = cord_anchor_points(scenario)
     cord_attrs, _ = cord_actuator_xml(scenario)
-    cam = (3.6, -3.4, 2.4)
+    cam = (4.6, -1.9, 2.6)
     post = 0.95
     top_z = float(o_point[2]) + 0.12
     home_ctrl = [-scenario.pretension] * len(CELL_NAMES)
@@ -52,6 +52,10 @@ def twin_xml(scenario: Scenario) -> str:
     add('    <flag contact="disable"/>')
     add('  </option>')
     add('  <statistic center="0 0 1.4" extent="3"/>')
+    add('  <visual>')
+    add('    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>')
+    add('    <global azimuth="135" elevation="-20" offwidth="1280" offheight="720"/>')
+    add('  </visual>')
     add('  <default>')
     add('    <default class="twin">')
     add('      <geom contype="0" conaffinity="0"/>')
@@ -67,6 +71,8 @@ def twin_xml(scenario: Scenario) -> str:
     add('    </default>')
     add('  </default>')
     add('  <asset>')
+    add('    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.8" rgb2="0.1 0.12 0.15" '
+        'width="512" height="512"/>')
     add('    <texture name="grid" type="2d" builtin="checker" rgb1="0.32 0.34 0.36" rgb2="0.26 0.28 0.3" '
         'width="512" height="512"/>')
     add('    <material name="floor" texture="grid" texrepeat="8 8"/>')
@@ -77,11 +83,15 @@ def twin_xml(scenario: Scenario) -> str:
     add('  <worldbody>')
     add('    <light name="key" pos="3 -3 6" dir="-0.45 0.45 -0.77" directional="true" castshadow="false"/>')
     add(f'    <camera name="overview" pos="{fmt_vec(cam)}" xyaxes="{look_at(cam, (0, 0, 1.4))}"/>')
-    add('    <geom name="floor" class="collision" type="plane" size="0 0 0.05" material="floor"/>')
+    add('    <geom name="floor" class="collision" group="0" type="plane" size="0 0 0.05" material="floor"/>')
     add(f'    <site name="support_point" pos="{fmt_vec(o_point)}" size="0.03" rgba="0.9 0.9 0.2 1"/>')
     for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1)), start=1):
         add(f'    <geom name="support_post_{i}" class="visual" type="box" material="support" '
             f'size="0.05 0.05 {fmt(top_z / 2)}" pos="{fmt(sx * post)} {fmt(sy * post)} {fmt(top_z / 2)}"/>')
+    diag = float(np.hypot(post, post))
+    for i, yaw in enumerate((np.pi / 4, -np.pi / 4), start=1):
+        add(f'    <geom name="support_beam_{i}" class="visual" type="box" material="support" '
+            f'size="{fmt(diag)} 0.05 0.05" pos="0 0 {fmt(top_z + 0.05)}" euler="0 0 {fmt(yaw)}"/>')
     add(f'    <body name="box" pos="{fmt_vec(top)}">')
     add('      <freejoint name="box"/>')
     add(f'      <inertial pos="0 0 {fmt(-h / 2)}" mass="{fmt(m)}" diaginertia="{fmt_vec(inertia)}"/>')
