@@ -191,3 +191,19 @@ def test_noisy_command_two_seconds_no_warning():
         plant.step(u)
     assert plant.warnings() == {}
     assert np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.lam))
+
+
+def test_finer_physics_step_also_closes_the_loops():
+    plant = MujocoPlant(load("mujoco", QUIET + [f"hexapod.timestep={DT / 4!r}"]))
+    assert plant.substeps == 4
+    amp = np.array([0.02, 0.02, 0.02, np.radians(1), np.radians(1), np.radians(1)])
+    out = run(plant, multisine(1024, 3, amp))
+    assert out["gap"].max() < 1e-5 and plant.warnings() == {}
+
+
+def test_benchmark_smoke():
+    from bench.plants.mujoco_plant import benchmark
+
+    numbers = benchmark(load("mujoco"), calls=50, warmup=10)
+    assert set(numbers) == {"plant_step_us", "mj_step_us", "ratio", "realtime_factor"}
+    assert all(v > 0 for v in numbers.values())

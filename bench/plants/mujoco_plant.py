@@ -327,3 +327,34 @@ class MujocoPlant:
     def time(self) -> float:
         """Simulated time k DT, s."""
         return self.k * DT
+
+
+def benchmark(scenario: Scenario, calls: int = 3000, warmup: int = 500) -> dict[str, float]:
+    """Median wall time of one plant step and of one bare ``mj_step`` of the same rig, in
+    microseconds, after ``warmup`` steps; for ``rtht bench`` (timings are not asserted in tests).
+
+    Returns ``plant_step_us``, ``mj_step_us``, ``ratio`` (plant step / (substeps x mj_step))
+    and ``realtime_factor`` of the plant alone (DT / plant step).
+    """
+    import time
+
+    plant = MujocoPlant(scenario)
+    rng = np.random.default_rng(0)
+    commands = rng.normal(0.0, 1e-3, (warmup + calls, 6))
+    for k in range(warmup):
+        plant.step(commands[k])
+    times = np.empty(calls)
+    for k in range(calls):
+        start = time.perf_counter_ns()
+        plant.step(commands[warmup + k])
+        times[k] = time.perf_counter_ns() - start
+    plant_us = float(np.median(times)) / 1e3
+    m, d = plant.model, plant.data
+    for k in range(calls):
+        start = time.perf_counter_ns()
+        mujoco.mj_step(m, d)
+        times[k] = time.perf_counter_ns() - start
+    step_us = float(np.median(times)) / 1e3
+    return {"plant_step_us": plant_us, "mj_step_us": step_us,
+            "ratio": plant_us / (plant.substeps * step_us),
+            "realtime_factor": DT * 1e6 / plant_us}
