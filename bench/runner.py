@@ -15,7 +15,7 @@ import numpy as np
 from bench import metrics as metrics_mod
 from bench import reference, results
 from bench.config import DOF_NAMES, Scenario
-from bench.loop import LoopResult, run_hybrid
+from bench.loop import LoopResult, StepHook, run_hybrid
 
 Progress = Callable[[int, int, float], None]
 
@@ -79,8 +79,12 @@ def score(scenario: Scenario, result: LoopResult,
 
 
 def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
-            progress: Progress | None = None, plots: bool = True) -> dict[str, Any]:
+            progress: Progress | None = None, plots: bool = True,
+            on_step: StepHook | None = None) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
+
+    ``on_step(k, plant, ns)`` is passed to :func:`bench.loop.run_hybrid` (e.g. a video
+    recorder); monolithic plants have no loop and never call it.
 
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
@@ -88,7 +92,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
         series, scores, wall = _monolithic(scenario)
         status, steps = "completed", scenario.steps
     else:
-        result = run_hybrid(scenario, progress=progress)
+        result = run_hybrid(scenario, progress=progress, on_step=on_step)
         truth = truth_of(scenario) if scenario.run.compare_reference else None
         series, scores = score(scenario, result, truth)
         status, steps, wall = result.status, result.completed_steps, result.wall_s
