@@ -81,6 +81,17 @@ def test_loop_closure_gap_and_warnings(tracking):
     assert plant.stroke_clamped == 0
 
 
+def test_compiled_ik_and_delay_line(tracking):
+    scenario, plant, u, _ = tracking
+    # The plant's compiled IK (leg servo setpoints) equals HexapodKinematics on the command of
+    # k - d_i; sensors off: the measurement is the truth, bit for bit.
+    k = plant.k - 1
+    delayed = np.array([u[k - d, i] for i, d in enumerate(scenario.transfer.delay_steps)])
+    np.testing.assert_array_equal(plant.u_applied, delayed)
+    np.testing.assert_allclose(plant.leg_setpoint, plant.kinematics.extension(delayed), atol=1e-14)
+    assert np.array_equal(plant.q, plant.q_true) and np.array_equal(plant.lam, plant.lam_true)
+
+
 def test_fk_of_leg_lengths_matches_table_pose(tracking):
     _, plant, _, _ = tracking
     fk = plant.kinematics.forward(plant.leg_lengths(), plant.q_true)

@@ -39,24 +39,12 @@ SETTLE_TIME = 3.0
 
 
 @numba.njit(cache=True, nogil=True)
-def _command(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext):
-    """Steps 1-2 of a control step: delay line, leg inverse kinematics, stroke clamp.
-
-    Writes ``u`` (6,) into row k of ``ring`` (R, 6), reads DOF i from row k - delays[i] into
-    ``u_applied``; leg extensions (6,) of that pose into ``ext``, clamped to +-stroke.
-    Returns the number of clamped legs.
-    """
-    return _command_impl(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext)
-
-
-@numba.njit(cache=True, nogil=True)
 def _pre_step(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext, ctrl,
               leg0, cord0, ten_length, ten_velocity, ten0, rest_length, delta, z, last, offset,
               tension, stiffness, damping, f0, share, beta, gamma, z_max, clamped):
     """Steps 1-3 of a control step: delay, IK, clamp, leg servo setpoints and the cord law into
     ``ctrl``. Returns the number of clamped legs."""
-    n_clamped = _command_impl(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke,
-                              ext)
+    n_clamped = _command(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext)
     for j in range(6):
         ctrl[leg0 + j] = ext[j]
     n = delta.shape[0]
@@ -70,7 +58,13 @@ def _pre_step(k, u, ring, delays, u_applied, base, plat, surface, neutral, strok
 
 
 @numba.njit(cache=True, nogil=True)
-def _command_impl(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext):
+def _command(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext):
+    """Steps 1-2 of a control step: delay line, leg inverse kinematics, stroke clamp.
+
+    Writes ``u`` (6,) into row k of ``ring`` (R, 6), reads DOF i from row k - delays[i] into
+    ``u_applied``; leg extensions (6,) of that pose into ``ext``, clamped to +-stroke.
+    Returns the number of clamped legs.
+    """
     n = ring.shape[0]
     for i in range(6):
         ring[k % n, i] = u[i]
