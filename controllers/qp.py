@@ -41,11 +41,11 @@ from controllers.linalg import FAST, cholesky_inplace, cholesky_solve_vec, lower
 #: refines to the exact KKT point of the detected active set. DAQP: primal_tol on bound
 #: violation of the scaled variables (|u| <= 1), the library default.
 TOLERANCES = {
-    "osqp": dict(eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, polishing=False,
+    "osqp": dict(eps_abs=1e-6, eps_rel=1e-6, max_iter=500, polishing=False,
                  warm_starting=True, verbose=False),
     # active-set refinement of the OSQP iterate (see OsqpBackend): bound activity and
     # primal feasibility in scaled units (|u| <= 1), dual sign relative to max |g|, 1.
-    "refine": dict(active_tol=1e-5, primal_tol=1e-9, dual_tol=1e-9, max_iter=10),
+    "refine": dict(active_tol=1e-5, primal_tol=1e-9, dual_tol=1e-9, max_iter=30),
     "daqp": dict(primal_tol=1e-8, iter_limit=1000),
 }
 
