@@ -6,9 +6,9 @@ q_ps is the gain G (4,6) of eq. (30), lam_{j+1} = lam_j - G (q_{j+1} - q_j).
 
 Eq. (30) writes G = (J^T)^-T K^PS. Two facts fix what that must mean here:
 
-- J^T is 6x4, so its "inverse" is a pseudo-inverse, and J J^T is *singular* at q = 0: all
-  four cords meet at O, their wrench is a pure force through O, and J has rank 3
-  (rows 1 + 3 = rows 2 + 4). (J J^T)^-1 J K does not exist there.
+- J^T is 6x4, so its "inverse" is a pseudo-inverse, and J J^T is *singular* at every pose:
+  all four cords meet at O, their wrench is always a pure force through O, and J has rank 3
+  (at q = 0 rows 1 + 3 = rows 2 + 4). (J J^T)^-1 J K never exists.
 - Differentiating the equilibrium (16), J^T lam + (PS forces) = 0, consistently, the
   geometric-stiffness part of K^PS cancels against d(J^T) lam, and what remains is the
   material stiffness k J^T J. With it, (J^T)^+ k J^T J = k J for any rank of J, and that is
