@@ -1,0 +1,451 @@
+"""Offscreen mp4 videos of a hybrid test: the plant in MuJoCo and a translucent ghost of the NS.
+
+What a frame shows:
+
+- the **physical substructure** as the plant has it: for the ``mujoco`` plant the whole rig of
+  models/hexapod.py (legs, table, test bench, load cells, cords, support); for the ``ideal``
+  plant, which has no MuJoCo model, the twin's box (models/twin.py) posed kinematically at the
+  table pose q_PS, with its cords up to O;
+- the **numerical substructure** as a translucent green ghost box (and its four cords to O),
+  drawn as scene user geoms at the NS pose mapped onto the table frame: its top face sits at
+  the neutral table-surface centre moved by the NS q (space-fixed XYZ Euler angles);
+- optionally a bottom panel with the residual eps_q = q_PS - q_NS over the whole run
+  (translations in mm, rotations in mrad) and a cursor at the frame's time, plus a text
+  overlay with the time and the current |eps_q|.
+
+Pacing is by simulation time: frame i shows the state at t_i = i / fps (the nearest control
+step; the first frame is taken after step 1), so a run of duration T gives round(T fps)
+frames whatever the wall clock does. A :class:`FrameRecorder` attached to the loop's
+``on_step`` hook copies the few numbers a frame needs (MuJoCo qpos, q_NS, q_PS) at those steps;
+the frames are rendered after the run, so the loop itself is slowed by one integer compare per
+step only, and a run without a recorder not at all.
+
+Rendering is headless on the CPU through EGL (``MUJOCO_GL=egl``, set here when unset; Mesa's
+software rasterizer works), with shadows, reflections, skybox and multisampling off.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import math  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bench.config import DOF_NAMES, DT, Scenario  # noqa: E402
+from bench.errors import ConfigError  # noqa: E402
+
+VIDEO_FILE = "video.mp4"
+DEFAULT_FPS = 30
+DEFAULT_WIDTH = 640
+DEFAULT_HEIGHT = 480
+#: Plants that can be rendered (the others are monolithic simulations without a PS).
+RENDERABLE_PLANTS = ("mujoco", "ideal")
+#: Colour of the NS ghost (RGBA; translucent green, a colour found nowhere else in the scene).
+GHOST_RGBA = np.array([0.1, 0.95, 0.2, 0.4], dtype=np.float32)
+#: The ghost is drawn this much larger than the NS box (m per half extent), so that it wraps a
+#: PS body in the same pose instead of fighting it for the same pixels.
+GHOST_MARGIN = 0.006
+#: Width of the ghost's cord lines, m.
+GHOST_CORD_WIDTH = 0.008
+#: Share of the frame height given to the eps_q panel.
+PANEL_SHARE = 0.25
+#: Free cameras besides the model's own (lookat, distance m, azimuth deg, elevation deg).
+FREE_CAMERAS = {
+    "close": ((0.0, 0.0, 1.4), 3.6, 112.0, -20.0),
+    "front": ((0.0, 0.0, 1.45), 3.6, 90.0, -8.0),
+    "top": ((0.0, 0.0, 1.45), 3.8, 90.0, -89.0),
+}
+DEFAULT_CAMERA = "close"
+
+
+def camera_names(model: mujoco.MjModel) -> list[str]:
+    """Names accepted by ``--camera``: the built-in free cameras, then the model's cameras."""
+    return list(FREE_CAMERAS) + [model.camera(i).name for i in range(model.ncam)]
+
+
+# -- recording during the run ---------------------------------------------------------------
+@dataclass
+class Frames:
+    """States of the recorded frames: ``t`` (F,) s, ``qpos`` (F, nq) the scene's MuJoCo qpos
+    (empty columns for the ideal plant), ``q_ns`` and ``q_ps`` (F, 6) poses relative to the
+    neutral pose [x y z roll pitch yaw] (m, rad); ``count`` frames are filled."""
+
+    t: np.ndarray
+    qpos: np.ndarray
+    q_ns: np.ndarray
+    q_ps: np.ndarray
+    count: int = 0
+
+    @property
+    def eps_q(self) -> np.ndarray:
+        """Residual q_PS - q_NS (count, 6) of the recorded frames."""
+        return self.q_ps[: self.count] - self.q_ns[: self.count]
+
+
+class FrameRecorder:
+    """``on_step(k, plant, ns)`` hook of :func:`bench.loop.run_hybrid` that records frame states.
+
+    Frame i is recorded after the control step that ends at max(1, round(i / (fps DT))) steps,
+    for i < round(duration fps): the video is paced by simulation time.
+    """
+
+    def __init__(self, scenario: Scenario, fps: float = DEFAULT_FPS) -> None:
+        check_fps(fps)
+        self.scenario = scenario
+        self.fps = float(fps)
+        n = round(scenario.run.duration * fps)
+        if n < 1:
+            raise ConfigError("--duration", f"gives no frame at {fps:g} fps "
+                                            f"(run.duration = {scenario.run.duration:g} s)")
+        self.frame_steps = np.maximum(1, np.rint(np.arange(n) / (fps * DT)).astype(np.int64))
+        self.frame_steps = np.minimum(self.frame_steps, scenario.steps)
+        self.frames: Frames | None = None
+        self._next_step = int(self.frame_steps[0])
+
+    def __call__(self, k: int, plant, ns) -> None:
+        if k + 1 != self._next_step:
+            return
+        frames = self.frames
+        if frames is None:
+            data = getattr(plant, "data", None)
+            nq = 0 if data is None else data.qpos.shape[0]
+            n = self.frame_steps.shape[0]
+            frames = self.frames = Frames(t=self.frame_steps * DT, qpos=np.zeros((n, nq)),
+                                          q_ns=np.zeros((n, 6)), q_ps=np.zeros((n, 6)))
+        i = frames.count
+        while i < self.frame_steps.shape[0] and self.frame_steps[i] == k + 1:
+            if frames.qpos.shape[1]:
+                frames.qpos[i] = plant.data.qpos
+            frames.q_ns[i] = ns.q
+            frames.q_ps[i] = plant.q_true
+            i += 1
+        frames.count = i
+        self._next_step = int(self.frame_steps[i]) if i < self.frame_steps.shape[0] else -1
+
+
+def check_fps(fps: float) -> None:
+    if not (isinstance(fps, (int, float)) and 1 <= fps <= 240):
+        raise ConfigError("--fps", f"must be between 1 and 240 frames per second, got {fps!r}")
+
+
+def check_size(width: int, height: int) -> None:
+    for key, value in (("--width", width), ("--height", height)):
+        if not isinstance(value, int) or value < 64 or value > 4096 or value % 2:
+            raise ConfigError(key, f"must be an even number of pixels in [64, 4096], got {value!r}")
+
+
+def check_plant(scenario: Scenario) -> None:
+    """Refuse (ConfigError, exit 2) a plant without a physical substructure to draw."""
+    if scenario.run.plant not in RENDERABLE_PLANTS:
+        raise ConfigError("run.plant", f"{scenario.run.plant!r} is a monolithic simulation, not a "
+                                       f"hybrid test; videos are made of the "
+                                       f"{' and '.join(RENDERABLE_PLANTS)} plants")
+
+
+def check_camera(scenario: Scenario, camera: str) -> None:
+    """Refuse (ConfigError, exit 2) a camera name the scene of ``scenario`` does not have."""
+    check_plant(scenario)
+    if camera in FREE_CAMERAS:
+        return
+    if scenario.run.plant == "mujoco":
+        from models.hexapod import build_model as build
+    else:
+        from models.twin import build_twin as build
+    known = camera_names(build(scenario))
+    if camera not in known:
+        raise ConfigError("--camera", f"unknown camera {camera!r}; known: {', '.join(known)}")
+
+
+# -- the scenes -----------------------------------------------------------------------------
+class _RigScene:
+    """The mujoco plant's rig; a frame sets the whole qpos the plant had."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        from models.hexapod import build_model, hexapod_geometry
+
+        self.model = build_model(scenario)
+        self.data = mujoco.MjData(self.model)
+        self.neutral_top = np.array(hexapod_geometry(scenario.hexapod).surface_centre, float)
+        self._support = self.model.site("support_point").id
+
+    def pose(self, frames: Frames, i: int) -> None:
+        self.data.qpos[:] = frames.qpos[i]
+        mujoco.mj_fwdPosition(self.model, self.data)
+
+    def support_point(self) -> np.ndarray:
+        return self.data.site_xpos[self._support]
+
+
+class _TwinScene:
+    """For the ideal plant: the twin's box posed kinematically at the table pose q_PS."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        from models.twin import TOP_FACE_HEIGHT, build_twin
+
+        self.model = build_twin(scenario)
+        self.data = mujoco.MjData(self.model)
+        self.neutral_top = np.array([0.0, 0.0, TOP_FACE_HEIGHT])
+        self._adr = int(self.model.jnt_qposadr[self.model.joint("box").id])
+        self._support = self.model.site("support_point").id
+        self._quat = np.zeros(4)
+
+    def pose(self, frames: Frames, i: int) -> None:
+        from models.hexapod import rotation_xyz
+
+        q = frames.q_ps[i]
+        a = self._adr
+        self.data.qpos[a:a + 3] = self.neutral_top + q[:3]
+        mujoco.mju_mat2Quat(self._quat, rotation_xyz(q[3:]).reshape(9))
+        self.data.qpos[a + 3:a + 7] = self._quat
+        mujoco.mj_fwdPosition(self.model, self.data)
+
+    def support_point(self) -> np.ndarray:
+        return self.data.site_xpos[self._support]
+
+
+def _gl_context(width: int, height: int):
+    """An offscreen OpenGL context of the backend MUJOCO_GL names (EGL unless told otherwise)."""
+    backend = os.environ.get("MUJOCO_GL", "egl").strip().lower()
+    if backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    elif backend in ("glfw", "glx"):
+        from mujoco.glfw import GLContext
+    else:
+        from mujoco.egl import GLContext
+    return GLContext(width, height)
+
+
+# -- the renderer ---------------------------------------------------------------------------
+class VideoRenderer:
+    """Renders the frames of a recorded run: ``frame(i)`` -> (height, width, 3) uint8.
+
+    ``camera`` is a name of :func:`camera_names`; ``panel`` adds the eps_q strip at the bottom
+    (the 3-D view then takes the upper 1 - PANEL_SHARE of the frame).
+    """
+
+    def __init__(self, scenario: Scenario, frames: Frames, camera: str = DEFAULT_CAMERA,
+                 width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT,
+                 panel: bool = True) -> None:
+        check_plant(scenario)
+        check_size(width, height)
+        from models.hexapod import cord_anchor_points
+
+        self.scenario = scenario
+        self.frames = frames
+        self.scene = _RigScene(scenario) if scenario.run.plant == "mujoco" else _TwinScene(scenario)
+        model = self.scene.model
+        if camera not in camera_names(model):
+            raise ConfigError("--camera", f"unknown camera {camera!r}; known: "
+                                          f"{', '.join(camera_names(model))}")
+        self.width, self.height = width, height
+        self.panel_height = 2 * round(height * PANEL_SHARE / 2) if panel else 0
+        self.view_height = height - self.panel_height
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        model.vis.quality.offsamples = 0
+        self._gl = _gl_context(width, height)
+        self._gl.make_current()
+        self._scn = mujoco.MjvScene(model, maxgeom=model.ngeom + model.ntendon * 8 + 64)
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+                     mujoco.mjtRndFlag.mjRND_SKYBOX):
+            self._scn.flags[flag] = 0
+        self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        self._opt = mujoco.MjvOption()
+        self._cam = self._camera(model, camera)
+        self._rect = mujoco.MjrRect(0, 0, width, self.view_height)
+        self._rgb = np.empty((self.view_height, width, 3), dtype=np.uint8)
+        self._out = np.empty((height, width, 3), dtype=np.uint8)
+        ns = scenario.ns
+        self._half = np.array([ns.width / 2, ns.depth / 2, ns.height / 2]) + GHOST_MARGIN
+        self._anchors = cord_anchor_points(scenario)
+        self._panel = self._panel_image() if panel else None
+
+    @staticmethod
+    def _camera(model: mujoco.MjModel, name: str) -> mujoco.MjvCamera:
+        cam = mujoco.MjvCamera()
+        if name in FREE_CAMERAS:
+            lookat, distance, azimuth, elevation = FREE_CAMERAS[name]
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.lookat[:] = lookat
+            cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
+        else:
+            cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            cam.fixedcamid = model.camera(name).id
+        return cam
+
+    def close(self) -> None:
+        if self._con is not None:
+            self._con.free()
+            self._con = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+    def __enter__(self) -> "VideoRenderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- pieces of a frame ----------------------------------------------------------------
+    def _add_ghost(self, q_ns: np.ndarray) -> None:
+        from models.hexapod import rotation_xyz
+
+        scn = self._scn
+        if scn.ngeom + 5 > scn.maxgeom:
+            return
+        rot = rotation_xyz(q_ns[3:])
+        top = self.scene.neutral_top + q_ns[:3]
+        centre = top + rot @ np.array([0.0, 0.0, GHOST_MARGIN - self._half[2]])
+        geom = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_BOX, self._half, centre,
+                            rot.reshape(9), GHOST_RGBA)
+        scn.ngeom += 1
+        support = self.scene.support_point()
+        for anchor in self._anchors:
+            geom = scn.geoms[scn.ngeom]
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
+                                np.eye(3).reshape(9), GHOST_RGBA)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, GHOST_CORD_WIDTH,
+                                 top + rot @ anchor, support)
+            scn.ngeom += 1
+
+    def _panel_image(self) -> np.ndarray:
+        """The eps_q strip of the whole run (panel_height, width, 3), drawn once; sets the
+        pixel columns of the time axis (``_x0``, ``_x1``)."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        dpi = 100
+        fig = Figure(figsize=(self.width / dpi, self.panel_height / dpi), dpi=dpi)
+        canvas = FigureCanvasAgg(fig)
+        fig.patch.set_facecolor("#1b1e22")
+        ax = fig.add_axes((0.08, 0.2, 0.74, 0.72))
+        ax2 = ax.twinx()
+        frames = self.frames
+        t = frames.t[: frames.count]
+        eps = frames.eps_q
+        colours = ("#ff6b6b", "#ffd93d", "#6bcBff", "#ff6b6b", "#ffd93d", "#6bcbff")
+        for i, name in enumerate(DOF_NAMES):
+            target, scale, style = (ax, 1e3, "-") if i < 3 else (ax2, 1e3, ":")
+            target.plot(t, eps[:, i] * scale, style, color=colours[i], lw=1.0, label=name)
+        for a, label in ((ax, "eps_q [mm] (solid)"), (ax2, "[mrad] (dotted)")):
+            a.set_facecolor("#1b1e22")
+            a.tick_params(colors="#d0d0d0", labelsize=6, length=2)
+            a.yaxis.get_offset_text().set(color="#d0d0d0", fontsize=6)
+            a.set_ylabel(label, color="#d0d0d0", fontsize=6)
+            for spine in a.spines.values():
+                spine.set_color("#707070")
+        end = max(float(self.scenario.run.duration), float(t[-1]) if t.size else 1.0)
+        ax.set_xlim(0.0, end)
+        ax.set_xlabel("t [s]", color="#d0d0d0", fontsize=6, labelpad=1)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.11, 1.0), fontsize=6, frameon=False,
+                  labelcolor="#d0d0d0", ncol=1, handlelength=1.2)
+        canvas.draw()
+        image = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+        box = ax.get_window_extent()
+        self._x0, self._x1 = float(box.x0), float(box.x1)
+        self._y0 = int(round(self.panel_height - box.y1))
+        self._y1 = int(round(self.panel_height - box.y0))
+        self._t_end = end
+        return image
+
+    def frame(self, i: int, ghost: bool = True) -> np.ndarray:
+        """Frame ``i`` of the recording (height, width, 3) uint8; a view shared between calls."""
+        frames = self.frames
+        self._gl.make_current()
+        self.scene.pose(frames, i)
+        mujoco.mjv_updateScene(self.scene.model, self.scene.data, self._opt, None, self._cam,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scn)
+        if ghost:
+            self._add_ghost(frames.q_ns[i])
+        mujoco.mjr_render(self._rect, self._scn, self._con)
+        eps = frames.q_ps[i] - frames.q_ns[i]
+        left = "t\n|eps_q| translation\n|eps_q| rotation"
+        right = (f"{frames.t[i]:.2f} s\n{np.linalg.norm(eps[:3]) * 1e3:.3f} mm\n"
+                 f"{np.linalg.norm(eps[3:]) * 1e3:.3f} mrad")
+        mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT,
+                           self._rect, left, right, self._con)
+        legend = ("green ghost: numerical substructure\n"
+                  + ("rig: hexapod plant (PS + TS)" if self.scenario.run.plant == "mujoco"
+                     else "blue box: table pose q_PS (ideal plant)"))
+        mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPRIGHT,
+                           self._rect, legend, "", self._con)
+        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
+        out = self._out
+        out[: self.view_height] = self._rgb[::-1]
+        if self._panel is not None:
+            strip = out[self.view_height:]
+            strip[:] = self._panel
+            x = self._x0 + (self._x1 - self._x0) * frames.t[i] / self._t_end
+            col = min(self.width - 1, max(0, int(round(x))))
+            strip[self._y0:self._y1, col] = (255, 255, 255)
+        return out
+
+
+def write_video(path: str | os.PathLike, renderer: VideoRenderer, fps: float,
+                quiet: bool = True) -> dict[str, float]:
+    """Render every recorded frame into the mp4 ``path`` (written beside, then moved in).
+
+    Returns {"frames", "seconds", "frames_per_s"} of the rendering.
+    """
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".mp4")
+    os.close(fd)
+    count = renderer.frames.count
+    start = time.perf_counter()
+    try:
+        with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                                pixelformat="yuv420p", macro_block_size=2, quality=7,
+                                ffmpeg_log_level="error") as writer:
+            for i in range(count):
+                writer.append_data(renderer.frame(i))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    seconds = time.perf_counter() - start
+    return {"frames": count, "seconds": seconds,
+            "frames_per_s": count / seconds if seconds > 0 else math.inf}
+
+
+def render_recording(scenario: Scenario, recorder: FrameRecorder, out_dir: str | os.PathLike,
+                     camera: str = DEFAULT_CAMERA, width: int = DEFAULT_WIDTH,
+                     height: int = DEFAULT_HEIGHT, panel: bool = True) -> dict[str, float]:
+    """Write ``out_dir/video.mp4`` from the frames ``recorder`` collected during a run."""
+    frames = recorder.frames
+    if frames is None or frames.count == 0:
+        raise ConfigError("--video", "the run ended before its first frame; nothing to render")
+    with VideoRenderer(scenario, frames, camera, width, height, panel) as renderer:
+        info = write_video(Path(out_dir) / VIDEO_FILE, renderer, recorder.fps)
+    return {**info, "path": str(Path(out_dir) / VIDEO_FILE)}
+
+
+def render_run(scenario: Scenario, out_dir: str | os.PathLike, camera: str = DEFAULT_CAMERA,
+               width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT, fps: float = DEFAULT_FPS,
+               panel: bool = True, progress=None) -> dict[str, float]:
+    """Run ``scenario``'s hybrid test (no scoring, no reference) and write ``out_dir/video.mp4``.
+
+    Returns the rendering info of :func:`write_video` plus "status" of the run and "path".
+    """
+    from bench.loop import run_hybrid
+
+    check_plant(scenario)
+    check_size(width, height)
+    recorder = FrameRecorder(scenario, fps)
+    result = run_hybrid(scenario, progress=progress, on_step=recorder)
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    info = render_recording(scenario, recorder, out_dir, camera, width, height, panel)
+    return {**info, "status": result.status}
