@@ -4,7 +4,8 @@ Public entry points::
 
     from controllers import make_coordinator, NSTerms
     coord = make_coordinator(scenario.controller)      # closed form, or the QP MPC
-    u_ps, u_ns = coord.step(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, NSTerms(M, f, J, K_ns, C_ns), G)
+    terms = NSTerms(M, f, J, K_ns, C_ns)                 # the NS at its current state
+    u_ps, u_ns = coord.step(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, terms, G)
 
 Modules: prediction (eqs (29)-(35)), condensing (eqs (39)-(45)), regulation (assembly of
 the QP of eq. (27) in one compiled call), qp (OSQP / DAQP / quadprog backends), mpc

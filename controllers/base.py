@@ -24,6 +24,6 @@ class Coordinator(Protocol):
         """Forget every internal state (warm starts, last inputs, failure counts)."""
         ...
 
-    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> tuple[np.ndarray, np.ndarray]:  # noqa: E501
         """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
         ...

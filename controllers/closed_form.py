@@ -91,7 +91,7 @@ class ClosedFormCoordinator:
         self.solver_failures = 0
         self.last_status = "solved"
 
-    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> tuple[np.ndarray, np.ndarray]:  # noqa: E501
         """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
         m, f, j, k_ns, c_ns = _ns_arrays(ns_terms)
         status = closed_form_step(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns,

@@ -79,7 +79,8 @@ def condense_into(a: np.ndarray, b: np.ndarray, c: np.ndarray, cal_a: np.ndarray
             cal_c[r1 + r] = v
     for j in range(1, n_h):  # Toeplitz: block (j, k) = block (j - k, 0)
         for k in range(1, j + 1):
-            cal_b[j * nz:(j + 1) * nz, k * nu:(k + 1) * nu] = cal_b[(j - k) * nz:(j - k + 1) * nz, 0:nu]
+            src = cal_b[(j - k) * nz:(j - k + 1) * nz, 0:nu]
+            cal_b[j * nz:(j + 1) * nz, k * nu:(k + 1) * nu] = src
 
 
 def condense(a: np.ndarray, b: np.ndarray, c: np.ndarray, horizon: int
@@ -99,7 +100,7 @@ def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_p
                        a_ns: np.ndarray, b_ns: np.ndarray, c_ns: np.ndarray, z_ns: np.ndarray,
                        qdiag: np.ndarray, wdiag: np.ndarray, scale: np.ndarray, h: np.ndarray,
                        g: np.ndarray, p_blk: np.ndarray, r0: np.ndarray, tmp: np.ndarray) -> float:
-    """Scaled, normalized dense QP of eq. (42) into ``h`` (10N, 10N) and ``g`` (10N,); returns sigma.
+    """Scaled, normalized dense QP of eq. (42) into ``h`` (10N, 10N), ``g`` (10N,); returns sigma.
 
     Models (16, 16) / (16, 6|4) / (16,) of PS and NS, their initial states ``z_ps``, ``z_ns``
     (16,), ``qdiag`` (16,) the diagonal of Q (>= 0), ``wdiag`` (10,) of W, ``scale`` (10,)

@@ -27,7 +27,7 @@ from controllers.base import Coordinator
 from controllers.closed_form import ClosedFormCoordinator, _ns_arrays
 from controllers.condensing import NU, NU_PS
 from controllers.qp import QPBackend, QPStatus, make_backend
-from controllers.regulation import MASS_NOT_PD, OK, assemble, input_scale, parameters, workspace
+from controllers.regulation import MASS_NOT_PD, assemble, input_scale, parameters, workspace
 
 
 class RegulationMPC:
@@ -38,7 +38,8 @@ class RegulationMPC:
     time-major input sequence v (10N,), u = scale * v), ``H``, ``g`` (the last QP, scaled).
     """
 
-    def __init__(self, cfg: ControllerConfig, dt: float = DT, backend: QPBackend | None = None) -> None:
+    def __init__(self, cfg: ControllerConfig, dt: float = DT,
+                 backend: QPBackend | None = None) -> None:
         self.cfg = cfg
         self.horizon = n_h = cfg.horizon
         self._par = parameters(cfg, dt)
@@ -75,7 +76,7 @@ class RegulationMPC:
         self.solution[:] = np.linalg.solve(chol.T, y)
         return bool(np.all(np.isfinite(self.solution)))
 
-    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> tuple[np.ndarray, np.ndarray]:  # noqa: E501
         """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
         m, f, j, k_ns, c_ns = _ns_arrays(ns_terms)
         status = assemble(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, G,
@@ -125,4 +126,4 @@ def make_coordinator(cfg: ControllerConfig, dt: float = DT) -> Coordinator:
     return RegulationMPC(cfg, dt)
 
 
-__all__ = ["RegulationMPC", "make_coordinator", "OK"]
+__all__ = ["RegulationMPC", "make_coordinator"]

@@ -76,7 +76,8 @@ def fill_ps_lag(g_ps: np.ndarray, dtp: float, tau: float, a: np.ndarray, b: np.n
 
 
 @njit(cache=True)
-def fill_ps_delay(g_ps: np.ndarray, dtp: float, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> None:
+def fill_ps_delay(g_ps: np.ndarray, dtp: float, a: np.ndarray, b: np.ndarray,
+                  c: np.ndarray) -> None:
     """Pure-delay PS-TS model of the reduced form (Sec. 5.1) into ``a``, ``b``, ``c``.
 
     q_{j+1} = u_j, qdot_{j+1} = (u_j - q_j) / dtp, lam_{j+1} = lam_j - G (u_j - q_j).
@@ -169,7 +170,8 @@ def fill_ns_rk2(at: np.ndarray, bt: np.ndarray, ct: np.ndarray, dtp: float, a: n
         b[NX + s, s] = 1.0
 
 
-def ps_lag_model(g_ps: np.ndarray, dtp: float, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ps_lag_model(g_ps: np.ndarray, dtp: float, tau: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(A (16, 16), B (16, 6), c (16,)) of the first-order-lag PS-TS model, eqs (29)-(30)."""
     a, b, c = np.empty((NZ, NZ)), np.empty((NZ, NQ)), np.empty(NZ)
     fill_ps_lag(np.ascontiguousarray(g_ps, dtype=float), float(dtp), float(tau), a, b, c)
@@ -196,7 +198,8 @@ def ns_continuous_model(m: np.ndarray, f: np.ndarray, j: np.ndarray, k_ns: np.nd
 
 
 def ns_model(m: np.ndarray, f: np.ndarray, j: np.ndarray, k_ns: np.ndarray, c_ns: np.ndarray,
-             q: np.ndarray, qd: np.ndarray, dtp: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             q: np.ndarray, qd: np.ndarray, dtp: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(A_NS (16, 16), B_NS (16, 4), c_NS (16,)) of eqs (33)-(35) at prediction step ``dtp``."""
     at, bt, ct = ns_continuous_model(m, f, j, k_ns, c_ns, q, qd)
     a, b, c = np.empty((NZ, NZ)), np.empty((NZ, NLAM)), np.empty(NZ)

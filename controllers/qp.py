@@ -205,7 +205,7 @@ def refine_active_set(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarr
 
 
 class OsqpBackend:
-    """OSQP 1.x with a dense upper-triangular P (CSC) updated in place, plus active-set refinement."""
+    """OSQP 1.x, dense upper-triangular P (CSC) updated in place, plus active-set refinement."""
 
     name = "osqp"
 
@@ -250,7 +250,9 @@ class OsqpBackend:
             if kkt:
                 return x, QPStatus.SOLVED
             # the refinement failed to certify a KKT point: never apply the raw iterate
-            return res.x, QPStatus.MAX_ITER if status == st.OSQP_MAX_ITER_REACHED else QPStatus.INACCURATE
+            failed = (QPStatus.MAX_ITER if status == st.OSQP_MAX_ITER_REACHED
+                      else QPStatus.INACCURATE)
+            return res.x, failed
         if status in (st.OSQP_PRIMAL_INFEASIBLE, st.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
             return res.x, QPStatus.INFEASIBLE
         if status in (st.OSQP_DUAL_INFEASIBLE, st.OSQP_DUAL_INFEASIBLE_INACCURATE, st.OSQP_NON_CVX):

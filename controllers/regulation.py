@@ -72,7 +72,7 @@ class NSTerms(NamedTuple):
 
 
 def input_scale(cfg: ControllerConfig) -> np.ndarray:
-    """Box bounds (10,): bound_displacement (x, y, z), bound_rotation (angles), bound_force (u_NS)."""
+    """Box bounds (10,): bound_displacement (x, y, z), bound_rotation (angles), bound_force."""
     return np.array([cfg.bound_displacement] * 3 + [cfg.bound_rotation] * 3
                     + [cfg.bound_force] * NU_NS)
 
@@ -83,7 +83,8 @@ def parameters(cfg: ControllerConfig, dt: float = DT) -> np.ndarray:
     par[PAR_DTP] = cfg.prediction_steps * dt
     par[PAR_TAU] = cfg.tau_model
     par[PAR_MODEL] = TS_MODELS[cfg.ts_model]
-    q = np.concatenate([np.ones(NQ), np.full(NQ, cfg.weight_velocity), np.full(NLAM, cfg.weight_force)])
+    q = np.concatenate([np.ones(NQ), np.full(NQ, cfg.weight_velocity),
+                        np.full(NLAM, cfg.weight_force)])
     par[PAR_Q:PAR_Q + NZ] = cfg.weight_state * q
     par[PAR_W:PAR_W + NU] = cfg.weight_increment
     par[PAR_SCALE:PAR_SCALE + NU] = input_scale(cfg)

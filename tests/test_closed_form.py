@@ -1,4 +1,4 @@
-"""The reduced closed form, eq. (46): agreement with the literal formula, nonsingularity, failures."""
+"""The reduced closed form, eq. (46): the literal formula, nonsingularity, failures."""
 
 from __future__ import annotations
 
@@ -25,8 +25,10 @@ def inputs(seed: int):
 PAPER = ControllerConfig()       # N = 1, n = 92, delay model, W = 0 (paper Sec. 5.2)
 
 
-@pytest.mark.parametrize("cfg", [PAPER, ControllerConfig(horizon=4, prediction_steps=8, ts_model="lag",
-                                                         weight_increment=1.0)])
+IDEAL_LIKE = ControllerConfig(horizon=4, prediction_steps=8, ts_model="lag", weight_increment=1.0)
+
+
+@pytest.mark.parametrize("cfg", [PAPER, IDEAL_LIKE])
 def test_closed_form_equals_eq46(cfg):
     states, ns, g_ps = inputs(0)
     coord = ClosedFormCoordinator(cfg)

@@ -1,4 +1,4 @@
-"""Condensed prediction (eqs (39)-(41)) and the structured dense QP against the literal eqs (42)-(46)."""
+"""Condensed prediction (eqs (39)-(41)); the structured dense QP vs the literal eqs (42)-(46)."""
 
 from __future__ import annotations
 
@@ -47,7 +47,8 @@ def _assembled(cfg: ControllerConfig, seed: int):
 def test_structured_qp_equals_the_literal_eq42(horizon, model, w):
     """O(N^2) block recursion == calB^T E^T Q E calB + Delta^T W Delta of eqs (42)-(45)."""
     cfg = ControllerConfig(horizon=horizon, prediction_steps=8 if model == "lag" else 92,
-                           ts_model=model, weight_increment=w, weight_velocity=0.5, weight_force=2.0)
+                           ts_model=model, weight_increment=w, weight_velocity=0.5,
+                           weight_force=2.0)
     par, ws, h, g = _assembled(cfg, horizon)
     v = model_views(ws)
     q = np.diag(par[PAR_Q:PAR_Q + 16])

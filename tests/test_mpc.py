@@ -49,8 +49,10 @@ def test_active_bounds_are_respected(backend):
 def test_backends_agree_with_active_bounds():
     cfg = dict(**IDEAL, bound_force=1000.0, bound_displacement=0.002)
     states, ns, g_ps = inputs(2)
-    out = {b: [x.copy() for x in RegulationMPC(ControllerConfig(**cfg, backend=b)).step(*states, ns, g_ps)]
-           for b in ("daqp", "osqp")}
+    out = {}
+    for b in ("daqp", "osqp"):
+        mpc = RegulationMPC(ControllerConfig(**cfg, backend=b))
+        out[b] = [x.copy() for x in mpc.step(*states, ns, g_ps)]
     np.testing.assert_allclose(out["osqp"][0], out["daqp"][0], atol=1e-6 * 0.002)
     np.testing.assert_allclose(out["osqp"][1], out["daqp"][1], atol=1e-6 * 1000.0)
 

@@ -61,14 +61,15 @@ def test_rk2_model_is_one_heun_step_with_linear_lambda(seed):
 
 @pytest.mark.parametrize("tau", [0.0225, 0.045, 0.09])
 def test_lag_model_is_the_exact_solution_of_eq28(tau):
-    """Eq. (29) against a tight numerical solution of qdot = (u - q)/tau over dtp; eq. (30) for lam."""
+    """Eq. (29) against a tight numerical solution of qdot = (u - q)/tau; eq. (30) for lam."""
     rng = np.random.default_rng(5)
     g_ps = rng.normal(size=(4, 6)) * 1e4
     a, b, c = ps_lag_model(g_ps, DTP, tau)
     q0, u, lam0 = rng.normal(size=6) * 0.01, rng.normal(size=6) * 0.01, 1742 + rng.normal(size=4)
     sol = solve_ivp(lambda t, q: (u - q) / tau, (0.0, DTP), q0, rtol=1e-12, atol=1e-15)
     q1 = sol.y[:, -1]
-    z1 = a @ np.concatenate([q0, rng.normal(size=6), lam0]) + b @ u + c   # qdot_j is not a state input
+    # qdot_j does not enter the lag's update: any value will do
+    z1 = a @ np.concatenate([q0, rng.normal(size=6), lam0]) + b @ u + c
     np.testing.assert_allclose(z1[:6], q1, rtol=0, atol=1e-12)             # integrator tolerance
     np.testing.assert_allclose(z1[6:12], (u - q1) / tau, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(z1[12:], lam0 - g_ps @ (q1 - q0), rtol=1e-12, atol=1e-8)
@@ -102,7 +103,7 @@ def test_delay_model_realises_the_command_one_prediction_step_later():
 def test_tension_falls_when_the_table_rises_toward_the_support():
     """Sign convention: with G = k J (J = -dl/dq), raising the table shortens the cords."""
     dl_dq = np.tile([0.0, 0.0, -0.78, 0.0, 0.0, 0.0], (4, 1))   # cords shorten as z rises
-    j = -dl_dq                                                   # J = -dl/dq (J^T lam pulls toward O)
+    j = -dl_dq                   # J = -dl/dq (J^T lam pulls toward O)
     g_ps = 1e4 * j
     a, b, c = ps_delay_model(g_ps, DTP)
     u = np.array([0, 0, 0.01, 0, 0, 0.0])

@@ -42,7 +42,8 @@ def kkt_violation(h, g, lb, ub, u) -> float:
 
 
 def mpc_qp(horizon: int, seed: int):
-    cfg = ControllerConfig(horizon=horizon, prediction_steps=8, ts_model="lag", weight_increment=1.0)
+    cfg = ControllerConfig(horizon=horizon, prediction_steps=8, ts_model="lag",
+                           weight_increment=1.0)
     _, _, h, g = _assembled(cfg, seed)
     return h, g
 
