@@ -117,3 +117,18 @@ def test_indefinite_hessian_is_reported_as_a_failure(name):
 def test_unknown_backend_name():
     with pytest.raises(ValueError, match="unknown QP backend"):
         make_backend("gurobi")
+
+
+def test_osqp_px_follows_the_csc_order_of_the_upper_triangle():
+    """update(Px=...) must list the upper triangle column by column, as scipy's CSC does."""
+    import scipy.sparse as sp
+
+    from controllers.qp import OsqpBackend
+
+    h, _ = random_qp(7, 5)
+    rows, indptr, flat = OsqpBackend.triu_csc_pattern(7)
+    ref = sp.triu(sp.csc_matrix(h), format="csc")
+    ref.sort_indices()
+    np.testing.assert_array_equal(indptr, ref.indptr)
+    np.testing.assert_array_equal(rows, ref.indices)
+    np.testing.assert_array_equal(h.ravel()[flat], ref.data)
