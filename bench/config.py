@@ -245,6 +245,9 @@ class HexapodConfig(Section):
     timestep: float = param(DT, unit="s", source="assumed (one physics step per control step: loop gap "
                                                   "< 5 um, the cost budget of DESIGN.md §5)",
                             doc="physics timestep; must divide the control period DT", gt=0)
+    pose_from: str = param("legs", unit="-", source="assumed (the table controller measures its legs)",
+                           doc="the measured table pose: forward kinematics of the leg lengths, or "
+                               "the plate's own pose", choices=("legs", "plate"))
     loop_timeconst: float = param(2.0, unit="physics steps", source="DESIGN.md §6 (solref about 2 dt)",
                                   doc="solref time constant of the loop-closure connects, in timesteps",
                                   ge=2.0)

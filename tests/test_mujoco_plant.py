@@ -89,7 +89,16 @@ def test_compiled_ik_and_delay_line(tracking):
     delayed = np.array([u[k - d, i] for i, d in enumerate(scenario.transfer.delay_steps)])
     np.testing.assert_array_equal(plant.u_applied, delayed)
     np.testing.assert_allclose(plant.leg_setpoint, plant.kinematics.extension(delayed), atol=1e-14)
-    assert np.array_equal(plant.q, plant.q_true) and np.array_equal(plant.lam, plant.lam_true)
+    assert np.array_equal(plant.q, plant.q_legs) and np.array_equal(plant.lam, plant.lam_true)
+
+
+def test_pose_from_leg_lengths(tracking):
+    _, plant, _, _ = tracking
+    # The compiled warm-started Newton FK agrees with HexapodKinematics.forward to 1e-10, and
+    # with the plate's pose to the loop closures' give (a few um).
+    exact = plant.kinematics.forward(plant.leg_lengths(), plant.q_true)
+    np.testing.assert_allclose(plant.q_legs, exact, atol=1e-10)
+    np.testing.assert_allclose(plant.q_legs, plant.q_true, atol=1e-5)
 
 
 def test_fk_of_leg_lengths_matches_table_pose(tracking):

@@ -12,7 +12,9 @@ One control step (DT) of :meth:`MujocoPlant.step`, in this order:
 4. ``hexapod.substeps`` MuJoCo steps;
 5. truth: ``q_true`` the table pose from its free joint, ``lam_true`` the load cells' axial
    force (positive in tension) from the MuJoCo force sensors, tared for the cells' own weight;
-6. measurement: ``q``, ``qd`` through :class:`bench.sensors.PoseSensor`, ``lam`` through
+6. measurement: the table pose ``q_legs`` from the leg lengths by forward kinematics (Newton
+   iteration, warm-started; ``hexapod.pose_from = "plate"`` takes the plate's pose instead),
+   then ``q``, ``qd`` through :class:`bench.sensors.PoseSensor`; ``lam`` through
    :class:`bench.sensors.LoadCells` (noise, hum, quantization, Chebyshev II filter).
 
 The force sensors and the tendon quantities of the last physics step are those MuJoCo computed
@@ -36,6 +38,9 @@ from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz
 #: Simulated time the rig settles at construction, from the home keyframe to the rest state
 #: (the leg servos' integrators take up the table weight), s (assumed; leaves < 1 um of sag).
 SETTLE_TIME = 3.0
+#: Newton steps of the forward kinematics per control step (warm start; assumed, see
+#: tests/test_mujoco_plant.py for the residual).
+FK_ITERATIONS = 2
 
 
 @numba.njit(cache=True, nogil=True)
@@ -128,11 +133,78 @@ def _truth(qpos, adr, surface, sensordata, sensor_adr, site_xmat, site_xpos, cel
         lam[i] = -(fx * dx + fy * dy + fz * dz) / math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+@numba.njit(cache=True, nogil=True)
+def _leg_pose(qpos, leg_adr, neutral, base, plat, surface, q, jac, res, iterations):
+    """Table pose from the leg lengths (the stroke joints), by Newton iteration from ``q`` (6,),
+    updated in place: ``iterations`` steps of q -= J^-1 (l(q) - l_measured), J = d l / d q
+    (rows n_j^T [I, ((R p_j) x n_j)^T E(q)], as :meth:`models.hexapod.HexapodKinematics.jacobian`).
+    """
+    for _ in range(iterations):
+        cf, sf = math.cos(q[3]), math.sin(q[3])
+        ct, st = math.cos(q[4]), math.sin(q[4])
+        cp, sp = math.cos(q[5]), math.sin(q[5])
+        r00, r01, r02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+        r10, r11, r12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+        r20, r21, r22 = -st, sf * ct, cf * ct
+        # E: omega = E d(angles)/dt, columns Rz Ry x, Rz y, z.
+        e00, e01 = ct * cp, -sp
+        e10, e11 = ct * sp, cp
+        e20 = -st
+        for j in range(6):
+            px, py, pz = plat[j, 0], plat[j, 1], plat[j, 2]
+            ax = r00 * px + r01 * py + r02 * pz
+            ay = r10 * px + r11 * py + r12 * pz
+            az = r20 * px + r21 * py + r22 * pz
+            lx = ax + surface[0] + q[0] - base[j, 0]
+            ly = ay + surface[1] + q[1] - base[j, 1]
+            lz = az + surface[2] + q[2] - base[j, 2]
+            length = math.sqrt(lx * lx + ly * ly + lz * lz)
+            nx, ny, nz = lx / length, ly / length, lz / length
+            res[j] = length - (neutral[j] + qpos[leg_adr[j]])
+            cx = ay * nz - az * ny
+            cy = az * nx - ax * nz
+            cz = ax * ny - ay * nx
+            jac[j, 0], jac[j, 1], jac[j, 2] = nx, ny, nz
+            jac[j, 3] = cx * e00 + cy * e10 + cz * e20
+            jac[j, 4] = cx * e01 + cy * e11
+            jac[j, 5] = cz
+        _solve6(jac, res)
+        for i in range(6):
+            q[i] -= res[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def _solve6(a, b):
+    """Solve a x = b in place (b <- x, a destroyed), Gaussian elimination with partial
+    pivoting; no allocation."""
+    n = b.shape[0]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > abs(a[p, c]):
+                p = r
+        if p != c:
+            for j in range(n):
+                a[c, j], a[p, j] = a[p, j], a[c, j]
+            b[c], b[p] = b[p], b[c]
+        for r in range(c + 1, n):
+            f = a[r, c] / a[c, c]
+            for j in range(c, n):
+                a[r, j] -= f * a[c, j]
+            b[r] -= f * b[c]
+    for r in range(n - 1, -1, -1):
+        acc = b[r]
+        for j in range(r + 1, n):
+            acc -= a[r, j] * b[j]
+        b[r] = acc / a[r, r]
+
+
 class MujocoPlant:
     """PS + TS stand-in on the MuJoCo hexapod; implements :class:`bench.plants.base.Plant`.
 
     Attributes (updated in place): ``q`` (6,), ``qd`` (6,), ``lam`` (4,) the measurement;
-    ``q_true`` (6,), ``lam_true`` (4,) the truth; ``u_applied`` (6,) the delayed command;
+    ``q_true`` (6,), ``lam_true`` (4,) the truth; ``q_legs`` (6,) the pose from the leg lengths
+    (before noise and filter); ``u_applied`` (6,) the delayed command;
     ``leg_setpoint`` (6,) the servo setpoints (m, about the neutral lengths); ``stroke_clamped``
     the number of leg setpoints clamped to the stroke so far; ``k`` the control step index.
     ``model`` and ``data`` are the MuJoCo model and data.
@@ -150,6 +222,7 @@ class MujocoPlant:
         if abs(m.opt.timestep * self.substeps - DT) > 1e-15:
             raise ValueError(f"model timestep {m.opt.timestep:g} s x {self.substeps} != DT")
         self.geometry = hexapod_geometry(hx)
+        self.pose_from_legs = hx.pose_from == "legs"
         self.kinematics = HexapodKinematics(self.geometry)
         self.cord_law = CordLaw(scenario, len(CELL_NAMES))
         self.rest_length = scenario.cord_rest_length
@@ -198,6 +271,9 @@ class MujocoPlant:
         self.qd = np.zeros(6)
         self.lam = np.zeros(4)
         self.q_true = np.zeros(6)
+        self.q_legs = np.zeros(6)
+        self._jac = np.zeros((6, 6))
+        self._res = np.zeros(6)
         self.lam_true = np.zeros(4)
         self.u_applied = np.zeros(6)
         self.leg_setpoint = np.zeros(6)
@@ -242,8 +318,10 @@ class MujocoPlant:
         self.k = 0
         self._update_truth()
         self.load_cells.reset(seed, self.lam_true)
-        self.pose_sensor.reset(seed, self.q_true)
-        self.q[:] = self.q_true
+        self.q_legs[:] = self.q_true
+        self._measure_pose()
+        self.pose_sensor.reset(seed, self.q_legs)
+        self.q[:] = self.q_legs
         self.qd[:] = 0.0
         self.lam[:] = self.lam_true
 
@@ -261,12 +339,24 @@ class MujocoPlant:
         mujoco.mj_step(self.model, self.data, self.substeps)
         self.k = k + 1
         self._update_truth()
-        q, qd = self.pose_sensor.read(self.k, self.q_true)
+        self._measure_pose()
+        q, qd = self.pose_sensor.read(self.k, self.q_legs)
         self.q[:] = q
         self.qd[:] = qd
         self.lam[:] = self.load_cells.read(self.k, self.lam_true)
 
     # -- truth ---------------------------------------------------------------------------
+    def _measure_pose(self) -> None:
+        """``q_legs``: the table pose from the leg lengths (as the table controller measures it),
+        warm-started from the previous one; two Newton steps reach ~1e-12 m at these speeds."""
+        if self.pose_from_legs:
+            g = self.geometry
+            _leg_pose(self._qpos, self._leg_qpos, g.neutral_lengths, g.base_points,
+                      g.platform_points, g.surface_centre, self.q_legs, self._jac, self._res,
+                      FK_ITERATIONS)
+        else:
+            self.q_legs[:] = self.q_true
+
     def _update_truth(self) -> None:
         _truth(self._qpos, self._table_qpos, self.geometry.surface_centre, self._sensordata,
                self._sens_slice.start, self._site_xmat, self._site_xpos, self._cell_site,
