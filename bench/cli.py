@@ -36,6 +36,21 @@ def _scenario_args(parser: argparse.ArgumentParser, out: bool = True) -> None:
     parser.add_argument("--quiet", action="store_true", help="print only the final line")
 
 
+def _video_args(parser: argparse.ArgumentParser) -> None:
+    # Defaults are filled in from bench.render when a video is made (it imports MuJoCo).
+    parser.add_argument("--camera", default=None,
+                        help="camera: close, front, top (free views) or a model camera such as "
+                             "overview, side (default: close)")
+    parser.add_argument("--width", type=int, default=None,
+                        help="video width in pixels, even (default: 640)")
+    parser.add_argument("--height", type=int, default=None,
+                        help="video height in pixels, even (default: 480)")
+    parser.add_argument("--fps", type=float, default=None,
+                        help="frames per second of simulated time (default: 30)")
+    parser.add_argument("--no-panel", dest="panel", action="store_false",
+                        help="leave out the eps_q strip at the bottom of the video")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="rtht", description="Virtual real-time hybrid testing bench.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -43,8 +58,32 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario and write its results")
     _scenario_args(run)
     run.add_argument("--video", action="store_true", help="also render DIR/video.mp4")
+    _video_args(run)
     identify = sub.add_parser("identify", help="open-loop delay identification (paper Sec. 5.1)")
     _scenario_args(identify)
+    render = sub.add_parser("render", help="offscreen mp4 of a run: the plant and a ghost of the NS")
+    _scenario_args(render)
+    _video_args(render)
+    render.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="simulated seconds to run and film (default: run.duration)")
+    sweep = sub.add_parser("sweep", help="robustness sweeps: a built-in name or a sweep TOML file")
+    sweep.add_argument("sweep", help="built-in sweep (see rtht list) or a .toml file")
+    sweep.add_argument("--out", type=Path, default=None,
+                       help="output directory (default: runs/sweep-<name>)")
+    sweep.add_argument("--force", action="store_true",
+                       help="write into an existing, non-empty output directory")
+    sweep.add_argument("--workers", type=int, default=2,
+                       help="parallel runs (processes, or Dask workers of a local cluster)")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS|local",
+                       help="run the cases on Dask: a scheduler address (tcp://host:8786) or "
+                            "'local' for a LocalCluster on 127.0.0.1 (needs the dask extra)")
+    sweep.add_argument("--duration", type=float, default=None, metavar="S",
+                       help="override run.duration of every case")
+    sweep.add_argument("--quiet", action="store_true", help="print only the final line")
+    view = sub.add_parser("view", help="MuJoCo's interactive viewer on a running test")
+    _scenario_args(view, out=False)
+    view.add_argument("--speed", type=float, default=1.0,
+                      help="simulated seconds per wall-clock second (default: 1, real time)")
     return parser
 
 
@@ -76,31 +115,115 @@ def _progress_printer(quiet: bool):
 
 
 def cmd_list(args) -> int:
-    from bench import scenarios
+    from bench import scenarios, sweeps
 
     print("scenarios:")
     for name, (description, _) in scenarios.BUILTIN.items():
         print(f"  {name:<18} {description}")
+    print("sweeps:")
+    for name, description in sweeps.builtin_descriptions().items():
+        print(f"  {name:<18} {description}")
     return EXIT_OK
+
+
+def _check_video(args, scenario) -> None:
+    """Fill in the video defaults and check the options before anything runs (exit 2)."""
+    from bench import render
+
+    for key, default in (("camera", render.DEFAULT_CAMERA), ("width", render.DEFAULT_WIDTH),
+                         ("height", render.DEFAULT_HEIGHT), ("fps", render.DEFAULT_FPS)):
+        if getattr(args, key) is None:
+            setattr(args, key, default)
+    render.check_plant(scenario)
+    render.check_size(args.width, args.height)
+    render.check_fps(args.fps)
+
+
+def _video_line(info: dict) -> str:
+    return (f"video: {info['path']} ({info['frames']} frames, rendered at "
+            f"{info['frames_per_s']:.1f} frames/s)")
 
 
 def cmd_run(args) -> int:
     from bench import results, runner
 
     scenario = _load(args)
+    recorder = None
+    if args.video:
+        from bench import render
+
+        _check_video(args, scenario)
+        render.check_camera(scenario, args.camera)
+        recorder = render.FrameRecorder(scenario, args.fps)
     out = _out_dir(args, scenario)
     if not args.quiet:
         print(f"rtht run {scenario.name}: plant {scenario.run.plant}, {scenario.run.duration:g} s, "
               f"controller {scenario.controller.backend} -> {out}", file=sys.stderr)
-    metrics = runner.execute(scenario, out, progress=_progress_printer(args.quiet))
-    if args.video:
-        from bench import render
-
-        render.render_run(scenario, out)
+    metrics = runner.execute(scenario, out, progress=_progress_printer(args.quiet),
+                             on_step=recorder)
     if not args.quiet:
         print(results.format_metrics_table(metrics))
+    if recorder is not None:
+        info = render.render_recording(scenario, recorder, out, args.camera, args.width,
+                                       args.height, args.panel)
+        if not args.quiet:
+            print(_video_line(info))
     print(f"{metrics['status']}: results in {out}")
     return EXIT_OK if metrics["status"] == "completed" else EXIT_ABORTED
+
+
+def cmd_render(args) -> int:
+    from bench import render
+
+    scenario = _load(args)
+    if args.duration is not None:
+        from bench import scenarios
+
+        scenario = scenarios.replace(scenario, {"run": {"duration": args.duration}})
+    _check_video(args, scenario)
+    render.check_camera(scenario, args.camera)
+    out = _out_dir(args, scenario, "-render")
+    if not args.quiet:
+        print(f"rtht render {scenario.name}: plant {scenario.run.plant}, "
+              f"{scenario.run.duration:g} s at {args.fps:g} fps, camera {args.camera}, "
+              f"{args.width}x{args.height} -> {out}", file=sys.stderr)
+    info = render.render_run(scenario, out, args.camera, args.width, args.height, args.fps,
+                             args.panel, progress=_progress_printer(args.quiet))
+    if not args.quiet:
+        print(_video_line(info))
+    print(f"{info['status']}: video in {info['path']}")
+    return EXIT_OK if info["status"] == "completed" else EXIT_ABORTED
+
+
+def cmd_sweep(args) -> int:
+    from bench import results, sweeps
+
+    sweep = sweeps.load(args.sweep, duration=args.duration)
+    if args.workers < 1:
+        raise ConfigError("--workers", f"must be at least 1, got {args.workers}")
+    out = args.out if args.out is not None else Path("runs") / f"sweep-{sweep.name}"
+    out = results.prepare_out_dir(out, force=args.force)
+    log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    if log is not None:
+        where = (f"Dask scheduler {args.scheduler}" if args.scheduler
+                 else f"{args.workers} worker processes")
+        log(f"rtht sweep {sweep.name}: {len(sweep.cases)} cases on {where} -> {out}")
+    rows = sweeps.run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, log=log)
+    if not args.quiet:
+        print(sweeps.format_markdown(sweep, rows))
+    failed = sum(1 for row in rows if row["status"] != "completed")
+    print(f"completed: {len(rows)} cases ({failed} not completed) in {out}")
+    return EXIT_OK
+
+
+def cmd_view(args) -> int:
+    from bench import viewer
+
+    viewer.require_display()
+    scenario = _load(args)
+    status = viewer.view(scenario, speed=args.speed)
+    print(status)
+    return EXIT_OK if status == "completed" else EXIT_ABORTED
 
 
 def cmd_identify(args) -> int:
@@ -116,7 +239,8 @@ def cmd_identify(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"list": cmd_list, "run": cmd_run, "identify": cmd_identify}
+COMMANDS = {"list": cmd_list, "run": cmd_run, "identify": cmd_identify, "render": cmd_render,
+            "sweep": cmd_sweep, "view": cmd_view}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -128,6 +252,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except BenchError as exc:
         print(f"rtht: error: {exc}", file=sys.stderr)
+        return EXIT_ABORTED
+    except KeyboardInterrupt:
+        print("rtht: interrupted", file=sys.stderr)
         return EXIT_ABORTED
 
 

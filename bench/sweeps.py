@@ -1,0 +1,650 @@
+"""Robustness sweeps: many runs of one scenario with some fields changed, and their summary.
+
+A sweep is a base scenario and a list of cases, each a set of field overrides; every case is
+validated by the scenario machinery (:mod:`bench.scenarios`) before anything runs, so a bad
+key or value is a ConfigError (exit 2) naming it. The cases run through
+:func:`bench.runner.execute` in a process pool (``workers``), or on Dask (``scheduler`` an
+address, or ``"local"`` for a LocalCluster on 127.0.0.1; the optional ``dask`` extra). Each case
+writes its own run directory ``DIR/cases/<id>/``; the sweep writes ``DIR/sweep.json`` (the
+definition), ``DIR/summary.csv``, ``DIR/summary.md`` (a table like the paper's Table 3) and
+``DIR/summary.png`` (J2 and J3 over the swept values, unstable cases marked). A case that
+raises, aborts or ends with non-finite metrics is recorded as such and never stops the sweep.
+
+Built-in sweeps (:data:`BUILTIN`): ``paper-table3`` (model mismatch on the ideal plant, paper
+Table 3) and ``robustness`` (plant nonlinearity and mismatch on the mujoco plant). A sweep
+file (TOML)::
+
+    [sweep]
+    base = "ideal"              # a built-in scenario or a scenario file (relative to this one)
+    kind = "monte_carlo"        # or "grid"
+    samples = 8                 # monte_carlo: number of cases
+    seed = 1                    # monte_carlo: seed of the draws
+    [sweep.set]                 # fixed overrides of every case
+    "run.duration" = 3.0
+    [sweep.grid]                # grid: every combination of these values
+    "controller.stiffness_scale" = [0.5, 1.0, 2.0]
+    [sweep.uniform]             # monte_carlo: uniform draws in [low, high] (ints rounded)
+    "ns.mass" = [500.0, 600.0]
+    [sweep.choice]              # monte_carlo: draws from a list
+    "controller.prediction_steps" = [1, 2]
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import json
+import math
+import os
+import shutil
+import tempfile
+import tomllib
+import traceback
+import typing
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench import scenarios
+from bench.config import SECTIONS, Scenario
+from bench.errors import ConfigError
+
+SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, SWEEP_JSON = ("summary.csv", "summary.md", "summary.png",
+                                                    "sweep.json")
+CASES_DIR = "cases"
+#: A completed case counts as stable when every metric is finite and J2 overall (the NRMS
+#: synchronization error, %) stays below this (assumed: a coupling that does not keep the
+#: substructures within the size of the motion itself has lost them).
+STABLE_J2_LIMIT = 100.0
+#: The metrics of a summary row: (metrics.json key, column name, label in summary.md).
+METRIC_COLUMNS = (("J1", "J1", "J1 overall [steps]"), ("J2", "J2", "J2 overall [%]"),
+                  ("J3", "J3", "J3 overall [%]"), ("J3_dynamic", "J3_dynamic", "J3 dynamic [%]"),
+                  ("reference_error", "reference_error", "ref. error [%]"))
+KINDS = ("grid", "monte_carlo")
+
+Log = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of a sweep: ``overrides`` {"section.field": value} on the sweep's base."""
+
+    id: str
+    label: str
+    overrides: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep: ``scenarios[i]`` is the resolved scenario of ``cases[i]``.
+
+    ``keys`` are the swept fields (the summary's value columns and the plot's panels);
+    ``one_at_a_time`` says each case changes at most one of them (a panel then shows the cases
+    that change its key and the unchanged ones); ``paper`` optional {case id: (J2, J3)}.
+    """
+
+    name: str
+    description: str
+    base: str
+    cases: tuple[Case, ...]
+    keys: tuple[str, ...]
+    scenarios: tuple[Scenario, ...]
+    one_at_a_time: bool = False
+    paper: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "description": self.description, "base": self.base,
+                "keys": list(self.keys),
+                "cases": [{"id": c.id, "label": c.label, "overrides": c.overrides}
+                          for c in self.cases]}
+
+
+# -- keys and values -------------------------------------------------------------------------
+def split_key(key: str) -> tuple[str, str]:
+    """"section.field" -> (section, field); ConfigError naming the key if it is not a field."""
+    section, dot, name = str(key).partition(".")
+    if not dot or not name or "." in name:
+        raise ConfigError(str(key), "a sweep key takes the form section.field")
+    if section not in SECTIONS:
+        raise ConfigError(key, f"unknown section {section!r}; known: {', '.join(SECTIONS)}")
+    names = [f.name for f in dataclasses.fields(SECTIONS[section])]
+    if name not in names:
+        raise ConfigError(key, f"unknown field; {section} has: {', '.join(sorted(names))}")
+    return section, name
+
+
+def _field_type(key: str) -> Any:
+    section, name = split_key(key)
+    return typing.get_type_hints(SECTIONS[section])[name]
+
+
+def value_of(scenario: Scenario, key: str) -> Any:
+    section, name = split_key(key)
+    return getattr(getattr(scenario, section), name)
+
+
+def _tables(overrides: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for key, value in overrides.items():
+        section, name = split_key(key)
+        out.setdefault(section, {})[name] = list(value) if isinstance(value, tuple) else value
+    return out
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, (tuple, list)):
+        return " ".join(_format_value(v) for v in value)
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def build(name: str, description: str, base: str, cases: Sequence[Case], keys: Sequence[str],
+          duration: float | None = None, fixed: dict[str, Any] | None = None,
+          one_at_a_time: bool = False, paper: dict | None = None) -> Sweep:
+    """Validate every case (keys and values) by resolving its scenario; nothing runs."""
+    if not cases:
+        raise ConfigError("sweep", f"sweep {name!r} has no cases")
+    for key in keys:
+        split_key(key)
+    ids = [c.id for c in cases]
+    if len(set(ids)) != len(ids):
+        raise ConfigError("sweep", f"case ids must be unique in sweep {name!r}")
+    common = dict(fixed or {})
+    if duration is not None:
+        common["run.duration"] = duration
+    resolved = []
+    for case in cases:
+        overrides = {**common, **case.overrides}
+        resolved.append(scenarios.load(base, extra=_tables(overrides)))
+    return Sweep(name=name, description=description, base=base, cases=tuple(cases),
+                 keys=tuple(keys), scenarios=tuple(resolved), one_at_a_time=one_at_a_time,
+                 paper=dict(paper or {}))
+
+
+# -- built-in sweeps -------------------------------------------------------------------------
+def _paper_table3(duration: float | None) -> Sweep:
+    base = scenarios.load("ideal")
+    tau = base.transfer.tau
+    cases = [
+        Case("baseline", "k_model = k, tau_model = tau", {"controller.tau_model": tau}),
+        Case("k_half", "k_model = k / 2", {"controller.tau_model": tau,
+                                            "controller.stiffness_scale": 0.5}),
+        Case("k_double", "k_model = 2 k", {"controller.tau_model": tau,
+                                            "controller.stiffness_scale": 2.0}),
+        Case("tau_half", "tau_model = tau / 2", {"controller.tau_model": tau / 2}),
+        Case("tau_double", "tau_model = 2 tau", {"controller.tau_model": 2 * tau}),
+    ]
+    # Source: paper Table 3 (J2 overall %, J3 overall %).
+    paper = {"baseline": (0.017, 0.011), "k_half": (0.319, 0.020), "k_double": (0.207, 0.006),
+             "tau_half": (2.321, 0.018), "tau_double": (1.353, 0.010)}
+    return build("paper-table3", BUILTIN["paper-table3"][0], "ideal", cases,
+                 ("controller.stiffness_scale", "controller.tau_model"), duration,
+                 one_at_a_time=True, paper=paper)
+
+
+def _robustness(duration: float | None) -> Sweep:
+    base = scenarios.load("mujoco")
+    delays = np.array(base.transfer.delay_steps)
+    mean = int(round(delays.mean()))
+    no_spread = tuple([mean] * len(delays))
+    double_spread = tuple(int(v) for v in np.maximum(0, mean + 2 * (delays - mean)))
+    h, n = base.cords.hysteresis, base.controller.prediction_steps
+    cases = [Case("baseline", "the mujoco scenario", {})]
+    one = [("cords.hysteresis", "hysteresis", (0.0, min(1.0, 2 * h))),
+           ("controller.stiffness_scale", "k_model/k", (0.8, 1.25)),
+           ("controller.prediction_steps", "n", (n - 12, n + 12)),
+           ("transfer.delay_steps", "delays", (no_spread, double_spread)),
+           ("sensors.force_noise", "noise", (0.0, 5 * base.sensors.force_noise)),
+           ("ns.mass", "mass", (0.8 * base.ns.mass, 1.2 * base.ns.mass))]
+    for key, short, values in one:
+        for i, value in enumerate(values):
+            tag = ("no_spread", "double_spread")[i] if key == "transfer.delay_steps" else \
+                _format_value(value).replace(" ", "_")
+            cases.append(Case(f"{key.split('.')[1]}-{tag}", f"{short} = {_format_value(value)}",
+                              {key: value}))
+    return build("robustness", BUILTIN["robustness"][0], "mujoco", cases,
+                 [key for key, _, _ in one], duration, one_at_a_time=True)
+
+
+#: name -> (one-line description, factory(duration) -> Sweep).
+BUILTIN: dict[str, tuple[str, Callable[[float | None], Sweep]]] = {
+    "paper-table3": ("model mismatch on the ideal plant: k_model = k/2, 2k; tau_model = tau/2, "
+                     "2 tau (paper Table 3)", _paper_table3),
+    "robustness": ("mujoco plant, one factor at a time: cord hysteresis, stiffness and delay "
+                   "mismatch, per-DOF delay spread, load-cell noise, NS mass", _robustness),
+}
+
+
+def builtin_descriptions() -> dict[str, str]:
+    return {name: description for name, (description, _) in BUILTIN.items()}
+
+
+# -- sweep files -----------------------------------------------------------------------------
+_FILE_KEYS = ("name", "description", "base", "kind", "samples", "seed", "duration", "set",
+              "grid", "uniform", "choice")
+
+
+def _table(spec: dict, name: str, path: Path) -> dict[str, Any]:
+    value = spec.get(name, {})
+    if not isinstance(value, dict):
+        raise ConfigError(f"sweep.{name}", f"must be a table of \"section.field\" keys in {path}")
+    for key in value:
+        split_key(key)
+    return value
+
+
+def _int(spec: dict, name: str, default: int, low: int) -> int:
+    value = spec.get(name, default)
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(f"sweep.{name}", f"must be an integer >= {low}, got {value!r}")
+    return value
+
+
+def _draw(key: str, rng: np.random.Generator, low_high: Any) -> Any:
+    if (not isinstance(low_high, list) or len(low_high) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in low_high)
+            or not low_high[0] <= low_high[1]):
+        raise ConfigError(key, f"a uniform range takes [low, high] with low <= high, got {low_high!r}")
+    value = float(rng.uniform(low_high[0], low_high[1]))
+    return int(round(value)) if _field_type(key) is int else value
+
+
+def load_file(path: Path, duration: float | None = None) -> Sweep:
+    """A sweep from a TOML file (see the module docstring)."""
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError("sweep", f"cannot read {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("sweep", f"{path} is not valid TOML: {exc}") from None
+    for key in data:
+        if key != "sweep":
+            raise ConfigError(key, f"unknown key in {path}; a sweep file holds one [sweep] table")
+    spec = data.get("sweep")
+    if not isinstance(spec, dict):
+        raise ConfigError("sweep", f"{path} has no [sweep] table")
+    for key in spec:
+        if key not in _FILE_KEYS:
+            raise ConfigError(f"sweep.{key}", f"unknown key in {path}; [sweep] takes "
+                                              f"{', '.join(_FILE_KEYS)}")
+    base = spec.get("base", scenarios.DEFAULT_SCENARIO)
+    if not isinstance(base, str):
+        raise ConfigError("sweep.base", f"must be a scenario name or path, got {base!r}")
+    if base not in scenarios.BUILTIN:
+        base = str((path.parent / base).resolve())
+    kind = spec.get("kind", "grid")
+    if kind not in KINDS:
+        raise ConfigError("sweep.kind", f"must be one of {', '.join(KINDS)}, got {kind!r}")
+    fixed = _table(spec, "set", path)
+    grid, uniform, choice = (_table(spec, n, path) for n in ("grid", "uniform", "choice"))
+    if spec.get("duration") is not None and duration is None:
+        duration = spec["duration"]
+    cases: list[Case] = []
+    if kind == "grid":
+        if uniform or choice:
+            raise ConfigError("sweep.kind", "a grid sweep takes [sweep.grid]; uniform and choice "
+                                            "are for kind = \"monte_carlo\"")
+        if not grid:
+            raise ConfigError("sweep.grid", f"a grid sweep needs at least one key in {path}")
+        for key, values in grid.items():
+            if not isinstance(values, list) or not values:
+                raise ConfigError(key, f"grid values must be a non-empty list, got {values!r}")
+        keys = list(grid)
+        for i, combo in enumerate(itertools.product(*(grid[k] for k in keys))):
+            overrides = dict(zip(keys, combo))
+            label = ", ".join(f"{k.split('.')[1]} = {_format_value(v)}" for k, v in overrides.items())
+            cases.append(Case(f"{i:03d}", label, overrides))
+    else:
+        if grid:
+            raise ConfigError("sweep.grid", "a monte_carlo sweep draws from [sweep.uniform] and "
+                                            "[sweep.choice]; [sweep.grid] is for kind = \"grid\"")
+        if not uniform and not choice:
+            raise ConfigError("sweep.uniform", f"a monte_carlo sweep needs [sweep.uniform] or "
+                                               f"[sweep.choice] keys in {path}")
+        for key, values in choice.items():
+            if not isinstance(values, list) or not values:
+                raise ConfigError(key, f"choice values must be a non-empty list, got {values!r}")
+        samples = _int(spec, "samples", 8, 1)
+        rng = np.random.default_rng(_int(spec, "seed", 0, 0))
+        keys = list(uniform) + [k for k in choice if k not in uniform]
+        for i in range(samples):
+            overrides = {key: _draw(key, rng, low_high) for key, low_high in uniform.items()}
+            for key, values in choice.items():
+                overrides[key] = values[int(rng.integers(len(values)))]
+            label = ", ".join(f"{k.split('.')[1]} = {_format_value(v)}" for k, v in overrides.items())
+            cases.append(Case(f"{i:03d}", label, overrides))
+    name = spec.get("name", path.stem)
+    description = spec.get("description", f"{kind} sweep over {', '.join(keys)} on {spec.get('base', base)}")
+    for key, value in (("sweep.name", name), ("sweep.description", description)):
+        if not isinstance(value, str):
+            raise ConfigError(key, f"must be a string, got {value!r}")
+    if duration is not None and (isinstance(duration, bool) or not isinstance(duration, (int, float))):
+        raise ConfigError("sweep.duration", f"must be a number of seconds, got {duration!r}")
+    return build(name, description, base, cases, keys, duration, fixed)
+
+
+def load(name_or_path: str, duration: float | None = None) -> Sweep:
+    """A built-in sweep by name, or a sweep file; every case validated, nothing run."""
+    if name_or_path in BUILTIN:
+        return BUILTIN[name_or_path][1](duration)
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        raise ConfigError("sweep", f"unknown sweep {name_or_path!r}; built-in: "
+                                   f"{', '.join(BUILTIN)} (or give the path of a .toml file)")
+    return load_file(path, duration)
+
+
+# -- running ---------------------------------------------------------------------------------
+def _finite(value: Any) -> float | None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def summary_row(metrics: dict[str, Any]) -> dict[str, Any]:
+    """Overall metrics, status and stability of one case from its metrics dict."""
+    row: dict[str, Any] = {"status": metrics.get("status", "failed: no status")}
+    for key, column, _ in METRIC_COLUMNS:
+        row[column] = _finite((metrics.get(key) or {}).get("overall"))
+    row["wall_s"] = _finite(metrics.get("wall_s"))
+    j2, j3 = row["J2"], row["J3"]
+    row["stable"] = bool(row["status"] == "completed" and j2 is not None and j3 is not None
+                         and j2 < STABLE_J2_LIMIT)
+    row["error"] = ""
+    return row
+
+
+def _failed(message: str) -> dict[str, Any]:
+    row: dict[str, Any] = {"status": f"failed: {message}", "stable": False, "wall_s": None,
+                           "error": message}
+    for _, column, _ in METRIC_COLUMNS:
+        row[column] = None
+    return row
+
+
+def run_case(scenario: Scenario, out_dir: str | None) -> dict[str, Any]:
+    """Run one case (in a worker); never raises. With ``out_dir`` None the run directory is
+    returned as {"files": {name: bytes}} for the caller to write (remote Dask workers)."""
+    tmp = None
+    try:
+        from bench import runner
+
+        target = out_dir
+        if target is None:
+            tmp = tempfile.mkdtemp(prefix="rtht-case-")
+            target = tmp
+        Path(target).mkdir(parents=True, exist_ok=True)
+        try:
+            metrics = runner.execute(scenario, target)
+            row = summary_row(metrics)
+        except Exception as exc:  # a failed case is recorded, never raised
+            row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
+            Path(target, "error.txt").write_text(traceback.format_exc())
+        if tmp is not None:
+            row["files"] = {p.name: p.read_bytes() for p in Path(tmp).iterdir() if p.is_file()}
+        return row
+    except Exception as exc:
+        return _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
+              done: Callable[[int, dict], None]) -> None:
+    """Run ``jobs`` (index, scenario, out_dir) in a process pool; a case whose worker dies
+    is retried alone in a fresh pool, and recorded as failed if its worker dies again."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    context = multiprocessing.get_context("spawn")
+    pending = list(jobs)
+    alone = False
+    while pending:
+        batch, pending = (pending[:1], pending[1:]) if alone else (pending, [])
+        broken: list[tuple[int, Scenario, str]] = []
+        with ProcessPoolExecutor(max_workers=1 if alone else min(workers, len(batch)),
+                                 mp_context=context) as pool:
+            futures = {pool.submit(run_case, scenario, out): (i, scenario, out)
+                       for i, scenario, out in batch}
+            for future in as_completed(futures):
+                job = futures[future]
+                try:
+                    done(job[0], future.result())
+                except BrokenProcessPool:
+                    broken.append(job)
+                except Exception as exc:
+                    done(job[0], _failed(f"{type(exc).__name__}: {exc}"))
+        if alone:
+            for job in broken:
+                done(job[0], _failed("the worker process died"))
+        else:
+            pending = sorted(broken) + pending
+            alone = True
+
+
+def _dask_client(scheduler: str, workers: int):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError("--scheduler", "Dask is not installed; install the extra with "
+                                         "pip install 'rtht-bench[dask]'") from None
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+        return Client(cluster), cluster
+    try:
+        return Client(scheduler, timeout=30), None
+    except (OSError, TimeoutError) as exc:
+        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+
+
+def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: int,
+              done: Callable[[int, dict], None]) -> None:
+    """Run ``jobs`` on Dask. A LocalCluster shares this filesystem, so its workers write their
+    run directories; remote workers send them back and they are written here."""
+    from distributed import as_completed
+
+    client, cluster = _dask_client(scheduler, workers)
+    local = cluster is not None
+    try:
+        futures = {}
+        for i, scenario, out in jobs:
+            future = client.submit(run_case, scenario, out if local else None, pure=False,
+                                   key=f"rtht-case-{os.getpid()}-{i}-{Path(out).name}")
+            futures[future] = (i, out)
+        for future in as_completed(list(futures)):
+            i, out = futures[future]
+            try:
+                row = future.result()
+            except Exception as exc:  # e.g. KilledWorker
+                row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
+            files = row.pop("files", None)
+            if files:
+                Path(out).mkdir(parents=True, exist_ok=True)
+                for name, blob in files.items():
+                    Path(out, name).write_bytes(blob)
+            done(i, row)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
+              scheduler: str | None = None, log: Log | None = None) -> list[dict[str, Any]]:
+    """Run every case of ``sweep`` into ``out_dir/cases/<id>/``; write the summary files.
+
+    Returns the summary rows in case order (see :func:`summary_row`, plus "id", "label" and
+    the swept values).
+    """
+    out = Path(out_dir)
+    (out / CASES_DIR).mkdir(parents=True, exist_ok=True)
+    (out / SWEEP_JSON).write_text(json.dumps(_jsonable(sweep.to_dict()), indent=2) + "\n")
+    jobs = [(i, scenario, str(out / CASES_DIR / case.id))
+            for i, (case, scenario) in enumerate(zip(sweep.cases, sweep.scenarios))]
+    rows: list[dict[str, Any] | None] = [None] * len(jobs)
+
+    def done(i: int, row: dict[str, Any]) -> None:
+        case, scenario = sweep.cases[i], sweep.scenarios[i]
+        row.pop("files", None)
+        full = {"id": case.id, "label": case.label,
+                **{key: value_of(scenario, key) for key in sweep.keys}, **row}
+        rows[i] = full
+        if log is not None:
+            finished = sum(r is not None for r in rows)
+            log(f"  [{finished}/{len(rows)}] {case.id}: {full['status']}, "
+                f"J2 {_cell(full['J2'])} %, J3 {_cell(full['J3'])} %")
+
+    if scheduler:
+        _run_dask(jobs, scheduler, workers, done)
+    else:
+        _run_pool(jobs, workers, done)
+    final = [row if row is not None else {"id": c.id, "label": c.label, **_failed("not run")}
+             for row, c in zip(rows, sweep.cases)]
+    write_summary(sweep, final, out)
+    return final
+
+
+# -- summaries -------------------------------------------------------------------------------
+def _jsonable(value: Any) -> Any:
+    from bench.results import to_json_data
+
+    return to_json_data(value)
+
+
+def _cell(value: Any, digits: int = 3) -> str:
+    """A table cell: "-" for a missing value, else ``digits`` decimals, or three significant
+    digits for values too small for them (the ideal plant's errors are ~1e-4 %)."""
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if digits and value != 0 and abs(value) < 10.0 ** (1 - digits):
+            return f"{value:.3g}"
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike) -> None:
+    """summary.csv, summary.md and summary.png of ``rows``."""
+    out = Path(out_dir)
+    columns = ["id", "label", *sweep.keys, "status", "stable",
+               *(c for _, c, _ in METRIC_COLUMNS), "wall_s", "error"]
+    with open(out / SUMMARY_CSV, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow(["" if row.get(c) is None else
+                             _format_value(row[c]) if c in sweep.keys else row[c]
+                             for c in columns])
+    (out / SUMMARY_MD).write_text(format_markdown(sweep, rows) + "\n")
+    plot_summary(sweep, rows, out / SUMMARY_PNG)
+
+
+def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
+    """A Markdown table of the cases: overall J1, J2, J3, J3 dynamic, reference error, status
+    (and the paper's J2 and J3 where the sweep reproduces a table of it)."""
+    head = ["case", *(label for _, _, label in METRIC_COLUMNS)]
+    if sweep.paper:
+        head += ["paper J2 [%]", "paper J3 [%]"]
+    head += ["stable", "status"]
+    lines = [f"### Sweep `{sweep.name}`: {sweep.description}", "",
+             f"Base scenario `{Path(sweep.base).name}`; "
+             f"{len(rows)} cases; J1 in control steps, J2, J3 and the reference error in percent "
+             "(paper eqs (36)-(38)).", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        cells = [f"{row['id']} ({row['label']})"]
+        for _, column, _ in METRIC_COLUMNS:
+            value = row.get(column)
+            cells.append(_cell(value, 0 if column == "J1" else 3))
+        if sweep.paper:
+            j2, j3 = sweep.paper.get(row["id"], (None, None))
+            cells += [_cell(j2), _cell(j3)]
+        cells += ["yes" if row.get("stable") else "**no**", str(row["status"]).replace("|", "/")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _numeric(values: list[Any]) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
+def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
+    """J2 (top) and J3 (bottom) overall against each swept key; unstable cases as red crosses
+    (drawn at the top edge when their metric is not finite)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    keys = list(sweep.keys) or ["case"]
+    fig = Figure(figsize=(max(4.0, 3.0 * len(keys)), 5.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, len(keys), squeeze=False)
+    fig.suptitle(f"sweep {sweep.name}: {len(rows)} cases", fontsize=10)
+    base_scenario = scenarios.load(sweep.base) if sweep.one_at_a_time else None
+    for col, key in enumerate(keys):
+        if key == "case":
+            members = list(range(len(rows)))
+        elif sweep.one_at_a_time:
+            members = [i for i, c in enumerate(sweep.cases)
+                       if set(c.overrides) - {key} <= _unchanged(c, base_scenario, key)]
+        else:
+            members = list(range(len(rows)))
+        raw = [rows[i].get(key, rows[i]["id"]) if key != "case" else rows[i]["id"]
+               for i in members]
+        if _numeric(raw):
+            xs = [float(v) for v in raw]
+            ticks = None
+        else:
+            labels = list(dict.fromkeys(_format_value(v) for v in raw))
+            xs = [float(labels.index(_format_value(v))) for v in raw]
+            ticks = labels
+        for row_ax, (metric, colour) in enumerate((("J2", "tab:blue"), ("J3", "tab:orange"))):
+            ax = axes[row_ax][col]
+            values = [rows[i].get(metric) for i in members]
+            finite = [v for v in values if v is not None and v > 0]
+            top = max(finite) * 3 if finite else 1.0
+            for x, v, i in zip(xs, values, members):
+                if rows[i].get("stable"):
+                    ax.plot(x, v, "o", color=colour, ms=6)
+                else:
+                    ax.plot(x, v if v is not None else top, "x", color="tab:red", ms=9, mew=2)
+            if finite and len(finite) == len([v for v in values if v is not None]):
+                ax.set_yscale("log")
+            if ticks is not None:
+                ax.set_xticks(range(len(ticks)), ticks, rotation=20, fontsize=7)
+            ax.set_ylabel(f"{metric} overall [%]", fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(True, alpha=0.3)
+            if row_ax == 1:
+                ax.set_xlabel(key, fontsize=8)
+    axes[0][0].plot([], [], "o", color="grey", label="stable")
+    axes[0][0].plot([], [], "x", color="tab:red", mew=2, label="unstable / failed")
+    axes[0][0].legend(fontsize=7, loc="best")
+    fig.savefig(path, dpi=110)
+    return Path(path)
+
+
+def _unchanged(case: Case, base: Scenario | None, key: str) -> set[str]:
+    """Keys of ``case.overrides`` (other than ``key``) that only restate the base value."""
+    if base is None:
+        return set()
+    same = set()
+    for other, value in case.overrides.items():
+        if other == key:
+            continue
+        current = value_of(base, other)
+        if isinstance(current, tuple):
+            value = tuple(value)
+        if current == value or (isinstance(value, float) and isinstance(current, float)
+                                and math.isclose(current, value)):
+            same.add(other)
+    return same

@@ -1,0 +1,114 @@
+"""``rtht view``: MuJoCo's passive viewer on a running hybrid test of the mujoco plant.
+
+The loop runs in this process; its ``on_step`` hook paces it to ``speed`` simulated seconds
+per wall-clock second (an explicit real-time mode, never used by batch runs), redraws the
+viewer at about 60 frames per simulated second, and draws the NS ghost (as in
+:mod:`bench.render`) into the viewer's user scene. Closing the window ends the test like a
+Ctrl-C: the loop returns "aborted: interrupted ...".
+
+Without a display (neither DISPLAY nor WAYLAND_DISPLAY set) it refuses with one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from bench.config import DT, Scenario
+from bench.errors import ConfigError
+
+#: Viewer redraws per simulated second.
+VIEW_FPS = 60
+
+
+class NoDisplay(ConfigError):
+    """There is no display to open a window on."""
+
+    def __init__(self) -> None:
+        super().__init__("display", "no display (DISPLAY and WAYLAND_DISPLAY are unset); "
+                                    "`rtht view` needs one - use `rtht render` for an offscreen video")
+
+
+def has_display() -> bool:
+    """True when an X11 or Wayland display is named in the environment."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def require_display() -> None:
+    """Raise :class:`NoDisplay` (exit 2 in the CLI) when there is no display."""
+    if not has_display():
+        raise NoDisplay()
+
+
+class _ViewerHook:
+    """``on_step`` hook: pace to ``speed`` x real time, sync the viewer, draw the NS ghost."""
+
+    def __init__(self, handle, scenario: Scenario, speed: float) -> None:
+        import mujoco
+
+        from models.hexapod import cord_anchor_points, hexapod_geometry
+
+        self.handle = handle
+        self.speed = speed
+        self.every = max(1, round(1.0 / (VIEW_FPS * DT)))
+        self.start = time.perf_counter()
+        self.top = np.array(hexapod_geometry(scenario.hexapod).surface_centre, float)
+        ns = scenario.ns
+        self.half = np.array([ns.width / 2, ns.depth / 2, ns.height / 2])
+        self.anchors = cord_anchor_points(scenario)
+        self.mujoco = mujoco
+
+    def _ghost(self, plant, ns) -> None:
+        from bench.render import GHOST_CORD_WIDTH, GHOST_RGBA
+        from models.hexapod import rotation_xyz
+
+        mj = self.mujoco
+        scn = self.handle.user_scn
+        rot = rotation_xyz(ns.q[3:])
+        top = self.top + ns.q[:3]
+        support = plant.data.site_xpos[plant.model.site("support_point").id]
+        scn.ngeom = 0
+        mj.mjv_initGeom(scn.geoms[0], mj.mjtGeom.mjGEOM_BOX, self.half,
+                        top + rot @ np.array([0.0, 0.0, -self.half[2]]), rot.reshape(9), GHOST_RGBA)
+        for i, anchor in enumerate(self.anchors, start=1):
+            geom = scn.geoms[i]
+            mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
+                            np.eye(3).reshape(9), GHOST_RGBA)
+            mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_CAPSULE, GHOST_CORD_WIDTH, top + rot @ anchor,
+                             support)
+        scn.ngeom = 1 + len(self.anchors)
+
+    def __call__(self, k: int, plant, ns) -> None:
+        if (k + 1) % self.every:
+            return
+        if not self.handle.is_running():
+            raise KeyboardInterrupt
+        with self.handle.lock():
+            self._ghost(plant, ns)
+        self.handle.sync()
+        ahead = (k + 1) * DT / self.speed - (time.perf_counter() - self.start)
+        if ahead > 0:
+            time.sleep(ahead)
+
+
+def view(scenario: Scenario, speed: float = 1.0) -> str:
+    """Run ``scenario`` on the mujoco plant inside the passive viewer; return the run status."""
+    require_display()
+    if scenario.run.plant != "mujoco":
+        raise ConfigError("run.plant", f"the viewer shows the mujoco plant; got {scenario.run.plant!r}"
+                                       " (use `rtht render` for the ideal plant)")
+    if not speed > 0:
+        raise ConfigError("--speed", f"must be > 0, got {speed!r}")
+    import mujoco.viewer
+
+    from bench.loop import make_plant, run_hybrid
+
+    plant = make_plant(scenario)
+    with mujoco.viewer.launch_passive(plant.model, plant.data) as handle:
+        hook = _ViewerHook(handle, scenario, speed)
+        result = run_hybrid(scenario, plant=plant, on_step=hook)
+        while handle.is_running() and result.status == "completed":
+            time.sleep(0.05)  # leave the last pose on screen until the window is closed
+    return result.status
