@@ -29,7 +29,10 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
         "reduced closed-form MPC (N = 1, n = 92, W = 0) on the MuJoCo hexapod plant, paper Sec. 5",
         {
             "run": {"plant": "mujoco"},
-            "cords": {"law": "hysteretic", "damping": 40.0},
+            # Bouc-Wen branch of half the stiffness yielding at 1 mm (assumed): at the +-3 mm
+            # cord motions of a run it opens a visible loop like paper Fig. 15.
+            "cords": {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
+                      "yield_elongation": 0.001},
             # Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps, commanded -> filtered) minus
             # the lag of the plant without transport delay (servo + filter + one sample:
             # 71, 71, 70, 70, 70, 70 steps, measured by bench.identify; models/README.md).
@@ -53,7 +56,9 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     ),
     "twin": (
         "monolithic truth of the mujoco plant: the box hanging in MuJoCo from the same cords",
-        {"run": {"plant": "twin"}, "cords": {"law": "hysteretic", "damping": 40.0}},
+        {"run": {"plant": "twin"},
+         "cords": {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
+                   "yield_elongation": 0.001}},
     ),
     "reference": (
         "monolithic nonlinear system (NS + linear-elastic cords) under the pulse load of eq. (5)",

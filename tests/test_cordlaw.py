@@ -68,10 +68,13 @@ def test_hysteretic_dissipates_every_cycle(damping):
     works = [loop_work(delta[i * per:(i + 1) * per + 1, 0], t[i * per:(i + 1) * per + 1, 0])
              for i in range(1, 3)]
     a, k, dy = sc.cords.hysteresis, sc.cords.stiffness, sc.cords.yield_elongation
+    # Bounds: the saturated Bouc-Wen branch dissipates between 4 a k dy (amp - dy) and
+    # 4 a k dy amp per cycle; the damper adds pi c omega amp^2 (omega = 2 pi rad/s here).
+    viscous = np.pi * damping * 2 * np.pi * amp ** 2
     print(f"hysteretic loop area per cycle (damping {damping}): {np.round(works, 3)} J; "
-          f"saturated-branch bound 4 a k dy amp = {4 * a * k * dy * amp:.3f} J")
-    assert min(works) > 0.5 * 4 * a * k * dy * (amp - dy)
-    assert max(works) < 4 * a * k * dy * amp * (1.5 if damping else 1.0)
+          f"bounds {4 * a * k * dy * (amp - dy) + viscous:.3f}..{4 * a * k * dy * amp + viscous:.3f} J")
+    assert min(works) > 0.9 * 4 * a * k * dy * (amp - dy) + 0.9 * viscous
+    assert max(works) < 4 * a * k * dy * amp + 1.01 * viscous
     assert np.all(np.abs(law.z) <= dy)
 
 

@@ -179,9 +179,17 @@ def test_hysteretic_cord_loop_on_the_load_cell():
     delta, lam = out["delta"][last, 0], out["lam_true"][last, 0]
     # Work done on the cord over a cycle, the closed integral of T d(delta): > 0 dissipates.
     area = np.sum(0.5 * (lam[1:] + lam[:-1]) * np.diff(delta))
-    print(f"hysteretic load-cell loop area {area:.2f} J per cycle")
-    # Saturated Bouc-Wen branch: about 4 a k delta_y (delta_amp - delta_y) = 0.9 J here.
-    assert area > 0.4
+    # Oracle: the cord law alone, driven by the same elongation history.
+    from bench.cordlaw import CordLaw
+
+    law = CordLaw(plant.scenario)
+    rate = np.gradient(out["delta"], DT, axis=0)
+    offline = np.array([law.step(out["delta"][k], rate[k])[0] for k in range(steps)])
+    expected = np.sum(0.5 * (offline[last][1:] + offline[last][:-1]) * np.diff(delta))
+    print(f"hysteretic load-cell loop area {area:.3f} J per cycle "
+          f"(cord amplitude {0.5e3 * np.ptp(delta):.1f} mm; the law alone: {expected:.3f} J)")
+    assert area > 0.2
+    assert area == pytest.approx(expected, rel=0.1)
 
 
 def test_same_seed_bit_identical_and_seed_matters():
