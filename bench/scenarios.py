@@ -37,8 +37,11 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
             # the lag of the plant without transport delay (servo + filter + one sample:
             # 71, 71, 70, 70, 70, 70 steps, measured by bench.identify; models/README.md).
             "transfer": {"delay_steps": (32, 26, 22, 14, 19, 20)},
+            # Paper Sec. 5.2: N = 1, n = 92, W = 0; Q is not given (assumed Q = 1e6 diag(I_q,
+            # 0 I_qd, I_lam): weighting the delay model's velocity (u - q)/dtp like the
+            # positions makes u chase velocities and J2 rises from 2.8 % to 29 %, README).
             "controller": {"backend": "closed_form", "horizon": 1, "prediction_steps": 92,
-                           "ts_model": "delay", "weight_increment": 0.0},
+                           "ts_model": "delay", "weight_velocity": 0.0, "weight_increment": 0.0},
         },
     ),
     "ideal": (

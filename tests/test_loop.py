@@ -1,0 +1,71 @@
+"""Behaviour of the vRTHT loop (paper Sec. 3.4) on the ideal and the mujoco plants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench import metrics, scenarios
+from bench.loop import run_hybrid
+
+
+def _run(name: str, *overrides: str):
+    scenario = scenarios.load(name, list(overrides))
+    result = run_hybrid(scenario)
+    series = result.series()
+    scores = metrics.compute_metrics(series["t"], series["q_ns"], series["q_ps"],
+                                     series["lam_ns"], series["lam_ps"])
+    return result, series, scores
+
+
+def test_loop_logs_the_contract_series_at_every_step():
+    result, series, _ = _run("ideal", "run.duration=0.5")
+    assert result.status == "completed" and result.completed_steps == 1024
+    for key, width in (("q_ns", 6), ("q_ps", 6), ("u_ps", 6), ("qd_ns", 6), ("qd_ps", 6),
+                       ("lam_ns", 4), ("lam_ps", 4), ("u_ns", 4)):
+        assert series[key].shape == (1024, width) and np.all(np.isfinite(series[key]))
+    # Eq. (32): the NS interface force at step k+1 is the u_NS chosen at step k.
+    assert np.array_equal(series["lam_ns"][1:], series["u_ns"][:-1])
+    # At rest the interface is in equilibrium: lam_ps + lam_ns = 0 (eq. (18)), f0 per cord.
+    assert np.allclose(series["lam_ps"][0], -series["lam_ns"][0])
+
+
+@pytest.mark.parametrize("override", [
+    "controller.stiffness_scale=0.5", "controller.stiffness_scale=2.0",
+    "controller.tau_model=0.0225", "controller.tau_model=0.09"])
+def test_mismatched_model_still_converges_on_the_ideal_plant(override):
+    """Paper Sec. 4.3 / Table 3: with k or tau off by a factor 2 the coupling stays stable.
+
+    Bounds: the paper's worst case is J2 = 2.3 % (tau_model = tau/2); we allow 5 % for J2 and
+    1 % for J3, and require that the residual over the last second stays below 5 % of the
+    motion then (the coupling does not drift away as the response decays).
+    """
+    result, series, scores = _run("ideal", "run.duration=6", override)
+    assert result.status == "completed"
+    assert scores["J2"]["overall"] < 5.0
+    assert scores["J3"]["overall"] < 1.0
+    tail = slice(-2048, None)
+    eps = np.linalg.norm(series["q_ps"][tail] - series["q_ns"][tail])
+    assert eps < 0.05 * np.linalg.norm(series["q_ns"][tail])
+
+
+def test_same_seed_gives_bit_identical_mujoco_runs():
+    a = _run("mujoco", "run.duration=0.5", "run.seed=7")[1]
+    b = _run("mujoco", "run.duration=0.5", "run.seed=7")[1]
+    c = _run("mujoco", "run.duration=0.5", "run.seed=8")[1]
+    for key in ("q_ns", "q_ps", "lam_ps", "u_ps", "u_ns"):
+        assert np.array_equal(a[key], b[key])
+    assert not np.array_equal(a["lam_ps"], c["lam_ps"])  # the noise does depend on the seed
+
+
+def test_short_mujoco_run_is_stable_and_coupled():
+    """The reduced controller of Sec. 5 on the MuJoCo plant through the load pulse (t = 2 s).
+
+    Bounds are loose on purpose (a 3.5 s run): stable, residual force within 5 % of the
+    pretension, kinematic compatibility within 10 % (the 10 s figures are in the README).
+    """
+    result, series, scores = _run("mujoco", "run.duration=3.5")
+    assert result.status == "completed"
+    assert np.all(np.isfinite(series["q_ps"])) and np.abs(series["q_ps"][:, :3]).max() < 0.1
+    assert scores["J2"]["overall"] < 10.0
+    assert scores["J3"]["overall"] < 5.0
