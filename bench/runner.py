@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from bench import metrics as metrics_mod
-from bench import reference, results
+from bench import realtime, reference, results
 from bench.config import DOF_NAMES, Scenario
 from bench.loop import LoopResult, StepHook, run_hybrid
 
@@ -80,11 +80,14 @@ def score(scenario: Scenario, result: LoopResult,
 
 def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             progress: Progress | None = None, plots: bool = True,
-            on_step: StepHook | None = None) -> dict[str, Any]:
+            on_step: StepHook | None = None,
+            pacer: realtime.Pacer | None = None) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     ``on_step(k, plant, ns)`` is passed to :func:`bench.loop.run_hybrid` (e.g. a video
-    recorder); monolithic plants have no loop and never call it.
+    recorder); monolithic plants have no loop and never call it. A ``pacer``
+    (:class:`bench.realtime.Pacer`) runs after ``on_step`` at every step and its summary
+    becomes the ``"realtime"`` section of the metrics (jitter, late starts, deadline misses).
 
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
@@ -92,9 +95,13 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
         series, scores, wall = _monolithic(scenario)
         status, steps = "completed", scenario.steps
     else:
-        result = run_hybrid(scenario, progress=progress, on_step=on_step)
+        if pacer is not None:
+            pacer.reset()
+        result = run_hybrid(scenario, progress=progress, on_step=realtime.chain(on_step, pacer))
         truth = truth_of(scenario) if scenario.run.compare_reference else None
         series, scores = score(scenario, result, truth)
+        if pacer is not None:
+            scores["realtime"] = pacer.summary(series["controller_time_us"])
         status, steps, wall = result.status, result.completed_steps, result.wall_s
     simulated = steps * (scenario.run.duration / scenario.steps)
     out: dict[str, Any] = {"status": status, "scenario": scenario.to_dict(), **scores,
