@@ -1,0 +1,104 @@
+"""``rtht`` as a user meets it: Ctrl-C mid-run, re-running into a used directory, the viewer
+without a display, the list of scenarios and sweeps. Through the CLI in subprocesses."""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bench import results
+from bench.config import CONTROL_RATE_HZ
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+#: Simulated seconds of the run that is interrupted; far longer than the test waits.
+LONG_RUN = 60
+
+
+def rtht(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "bench.cli", *args], cwd=cwd, env=env or ENV,
+                          capture_output=True, text=True, timeout=120)
+
+
+def wait_for_progress(proc: subprocess.Popen, timeout: float = 60.0) -> str:
+    """Read the run's stderr until its first progress line (the loop is running)."""
+    seen = ""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stderr], [], [], 0.5)
+        if ready:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            seen += line
+            if "real time" in line:
+                return seen
+    raise AssertionError(f"no progress line from the run; stderr so far:\n{seen}")
+
+
+def test_interrupted_run_leaves_partial_results_and_rerun_refuses(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "bench.cli", "run", "ideal", "--set",
+                             f"run.duration={LONG_RUN}", "--out", str(out)], cwd=tmp_path,
+                            env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_progress(proc)
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGINT)  # what Ctrl-C sends
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, stderr
+    assert "aborted: interrupted" in stdout
+
+    run = results.load(out)
+    assert run.status.startswith("aborted: interrupted by the user at t = ")
+    steps = run["t"].shape[0]
+    assert 0 < steps < LONG_RUN * CONTROL_RATE_HZ
+    for key in ("q_ns", "q_ps", "u_ps", "lam_ns", "lam_ps", "u_ns"):
+        assert run[key].shape[0] == steps
+        assert np.all(np.isfinite(run[key])), key
+    assert run.metrics["J2"]["overall"] is not None
+
+    # Same directory again, without --force: one clear line, exit 2, nothing touched.
+    before = (out / results.METRICS_FILE).read_bytes()
+    again = rtht("run", "ideal", "--set", "run.duration=0.5", "--out", str(out), cwd=tmp_path)
+    assert again.returncode == 2
+    lines = again.stderr.strip().splitlines()
+    assert len(lines) == 1, again.stderr
+    assert "exists and is not empty" in lines[0] and "--force" in lines[0]
+    assert (out / results.METRICS_FILE).read_bytes() == before
+
+
+def test_force_overwrites_the_run_directory(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "old.txt").write_text("x")
+    proc = rtht("run", "reference", "--set", "run.duration=0.5", "--out", str(out), "--force",
+                "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert results.load(out).status == "completed"
+
+
+def test_view_without_a_display_says_so(tmp_path):
+    env = {k: v for k, v in ENV.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = rtht("view", "mujoco", cwd=tmp_path, env=env)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no display" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_list_names_scenarios_and_sweeps(tmp_path):
+    proc = rtht("list", cwd=tmp_path)
+    assert proc.returncode == 0
+    for name in ("mujoco", "ideal", "paper-table3", "robustness"):
+        assert f"  {name} " in proc.stdout
