@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario and write its results")
     _scenario_args(run)
     run.add_argument("--video", action="store_true", help="also render DIR/video.mp4")
+    run.add_argument("--realtime", action="store_true",
+                     help="pace the loop to the wall clock (soft real time); jitter and missed "
+                          "deadlines go to metrics.json 'realtime'")
     _video_args(run)
     identify = sub.add_parser("identify", help="open-loop delay identification (paper Sec. 5.1)")
     _scenario_args(identify)
@@ -84,6 +87,16 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_args(view, out=False)
     view.add_argument("--speed", type=float, default=1.0,
                       help="simulated seconds per wall-clock second (default: 1, real time)")
+    bench = sub.add_parser("bench", help="timing benchmarks of the hot paths (DESIGN.md §5)")
+    bench.add_argument("--json", type=Path, default=None, metavar="FILE",
+                       help="also write the rows as a JSON list to FILE")
+    bench.add_argument("--smoke", action="store_true",
+                       help="few repetitions and short loops (CI: checks that it runs)")
+    bench.add_argument("--repeat", type=int, default=1, metavar="N",
+                       help="repeat the whole set N times; each row keeps its lowest median")
+    bench.add_argument("--scaling", action="store_true",
+                       help="instead: cost against the horizon N and the number of cords")
+    bench.add_argument("--quiet", action="store_true", help="print only the table")
     return parser
 
 
@@ -148,6 +161,14 @@ def cmd_run(args) -> int:
     from bench import results, runner
 
     scenario = _load(args)
+    pacer = None
+    if args.realtime:
+        from bench import realtime
+
+        if scenario.run.plant in runner.MONOLITHIC:
+            raise ConfigError("--realtime", f"plant {scenario.run.plant} is a monolithic "
+                                            "simulation with no loop to pace")
+        pacer = realtime.Pacer(scenario.steps)
     recorder = None
     if args.video:
         from bench import render
@@ -160,7 +181,7 @@ def cmd_run(args) -> int:
         print(f"rtht run {scenario.name}: plant {scenario.run.plant}, {scenario.run.duration:g} s, "
               f"controller {scenario.controller.backend} -> {out}", file=sys.stderr)
     metrics = runner.execute(scenario, out, progress=_progress_printer(args.quiet),
-                             on_step=recorder)
+                             on_step=recorder, pacer=pacer)
     if not args.quiet:
         print(results.format_metrics_table(metrics))
     if recorder is not None:
@@ -239,8 +260,32 @@ def cmd_identify(args) -> int:
     return EXIT_OK
 
 
+def cmd_bench(args) -> int:
+    import dataclasses
+    import json
+
+    from bench import benchmarks
+
+    if args.repeat < 1:
+        raise ConfigError("--repeat", f"must be at least 1, got {args.repeat}")
+    settings = dataclasses.replace(benchmarks.SMOKE if args.smoke else benchmarks.FULL,
+                                   repeat=args.repeat)
+    log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    if args.scaling:
+        rows = benchmarks.scaling_rows(settings)
+    else:
+        rows = benchmarks.run(settings, log=log)
+    print(benchmarks.format_table(rows))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+        if log is not None:
+            log(f"rows in {args.json}")
+    return EXIT_OK
+
+
 COMMANDS = {"list": cmd_list, "run": cmd_run, "identify": cmd_identify, "render": cmd_render,
-            "sweep": cmd_sweep, "view": cmd_view}
+            "sweep": cmd_sweep, "view": cmd_view, "bench": cmd_bench}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,470 @@
+"""Timing benchmarks of the bench's hot paths (``rtht bench``, DESIGN.md §5).
+
+Every figure is the wall time of single calls, in microseconds, measured after a warm-up
+(compiled kernels loaded, caches warm) with the garbage collector off and the process pinned
+to one core where the OS allows it; a row reports the median, the 99th percentile and the
+maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
+
+- ``ns.eval``: the generated NS model ``ns_generated.ns_terms`` (M, f, J), called from Python;
+- ``ns.linearize``: :meth:`NumericalSubstructure.linearize` (``prediction_terms``);
+- ``ns.step``: one RK2 step of the NS integrator;
+- ``plant.ideal.step``, ``plant.mujoco.step``: one control step of each plant;
+- ``plant.mujoco.mj_step_bare``: one bare ``mujoco.mj_step`` on the plant's own model and
+  data, no Python work around it;
+- ``controller.closed_form``: ns.linearize + the predictive-cord gain + the coordinator step
+  of the mujoco scenario's controller (N = 1, n = 92, delay model): "linearization included";
+- ``controller.mpc.N<N>.<backend>``: the same with the box-constrained MPC of the ideal
+  scenario (lag model, n = 1) at horizon N, for each QP backend;
+- ``loop.<scenario>.<controller>``: the whole loop (:func:`bench.loop.run_hybrid`) per step,
+  timed by a step hook, with ``realtime_factor`` = simulated time / wall time of the run;
+  the mujoco loop also carries ``ratio_to_mj_step_bare`` = its median step over
+  (physics substeps x the median bare ``mj_step``), both measured in the same invocation.
+
+The controllers are timed on realistic inputs: the measured and NS states of a recorded
+ideal-plant run through the pulse load (its pulse moved to 0.5 s so that the run is short),
+replayed in order so that warm starts see consecutive steps. No test asserts a time.
+
+:func:`scaling_rows` measures how the controller's cost grows with the horizon N and, with
+the generic condensing of :mod:`controllers.condensing`, with the number of cords n_c.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import math
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bench.config import DT, Scenario
+
+#: The control period, microseconds (2048 Hz, paper Sec. 5.2: 488.3 us).
+PERIOD_US = DT * 1e6
+#: Horizons of the MPC rows and their QP backends (issue 5).
+MPC_HORIZONS = (1, 5, 10, 20)
+MPC_BACKENDS = ("daqp", "osqp")
+#: Loops timed: (scenario, controller backend).
+LOOPS = (("mujoco", "closed_form"), ("ideal", "closed_form"), ("ideal", "daqp"))
+#: Horizons and cord counts of the scaling study.
+SCALING_HORIZONS = (1, 2, 5, 10, 20, 40)
+SCALING_BACKENDS = ("closed_form", "daqp")
+SCALING_CORDS = (2, 3, 4, 6, 8, 12)
+SCALING_CORD_HORIZONS = (1, 10)
+#: Where the recorded ideal run puts the pulse of eq. (5) and how long it runs, s (assumed:
+#: the response to the pulse, 2 widths either side, in a short run).
+STATE_PULSE_CENTER = 0.5
+STATE_DURATION = 1.5
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Repetitions of one ``rtht bench`` invocation."""
+
+    calls: int          #: timed calls per row
+    warmup: int         #: untimed calls before them
+    loop_duration: float  #: simulated seconds of each timed loop run, s
+    repeat: int = 1     #: repetitions of the whole set; a row keeps the run with the lowest median
+
+    def __post_init__(self) -> None:
+        for name in ("calls", "warmup", "repeat"):
+            if getattr(self, name) < (1 if name != "warmup" else 0):
+                raise ValueError(f"Settings.{name} must be positive, got {getattr(self, name)}")
+        if not self.loop_duration > 0:
+            raise ValueError(f"Settings.loop_duration must be positive, got {self.loop_duration}")
+
+
+FULL = Settings(calls=3000, warmup=300, loop_duration=3.0)
+SMOKE = Settings(calls=40, warmup=5, loop_duration=0.1)
+
+
+# -- timing primitives ---------------------------------------------------------------------
+@contextlib.contextmanager
+def one_core() -> Iterator[int | None]:
+    """Pin this process to one core (the last allowed one) for the block; yields it or None."""
+    if not hasattr(os, "sched_setaffinity"):
+        yield None
+        return
+    allowed = os.sched_getaffinity(0)
+    core = max(allowed)
+    try:
+        os.sched_setaffinity(0, {core})
+    except OSError:
+        yield None
+        return
+    try:
+        yield core
+    finally:
+        os.sched_setaffinity(0, allowed)
+
+
+@contextlib.contextmanager
+def gc_off() -> Iterator[None]:
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def time_calls(fn: Callable[[int], Any], calls: int, warmup: int,
+               prepare: Callable[[int], Any] | None = None) -> np.ndarray:
+    """Wall time (calls,) in microseconds of ``fn(i)``, i = 0 .. calls - 1, after ``warmup``
+    untimed calls; ``prepare(i)`` runs untimed before each call (e.g. loads a state)."""
+    clock = time.perf_counter_ns
+    times = np.empty(calls)
+    with gc_off():
+        for i in range(warmup):
+            if prepare is not None:
+                prepare(i)
+            fn(i)
+        for i in range(calls):
+            if prepare is not None:
+                prepare(warmup + i)
+            start = clock()
+            fn(warmup + i)
+            times[i] = clock() - start
+    return times * 1e-3
+
+
+def row(name: str, times_us: np.ndarray, **extra: Any) -> dict[str, Any]:
+    """A result row: median, p99 and max of ``times_us`` (microseconds), plus ``extra``."""
+    t = np.asarray(times_us, dtype=float)
+    return {"name": name, "median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99)),
+            "max_us": float(t.max()), "calls": int(t.size), **extra}
+
+
+# -- inputs ----------------------------------------------------------------------------------
+def _scenario(name: str, **tables: dict[str, Any]) -> Scenario:
+    from bench import scenarios
+
+    return scenarios.load(name, extra=tables or None)
+
+
+@dataclass
+class Recording:
+    """The controller inputs of every step of a recorded run, arrays (T, width), SI units."""
+
+    q_ps: np.ndarray
+    qd_ps: np.ndarray
+    lam_ps: np.ndarray
+    q_ns: np.ndarray
+    qd_ns: np.ndarray
+    lam_ns: np.ndarray
+    u_ps: np.ndarray
+
+    def __len__(self) -> int:
+        return self.q_ps.shape[0]
+
+
+def record_states(duration: float = STATE_DURATION) -> Recording:
+    """States of the ideal scenario's closed loop through the pulse load (moved to 0.5 s)."""
+    from bench.loop import run_hybrid
+
+    scenario = _scenario("ideal", ns={"pulse_center": STATE_PULSE_CENTER},
+                         run={"duration": duration})
+    log = run_hybrid(scenario).log
+    return Recording(*(np.ascontiguousarray(getattr(log, name)) for name in
+                       ("q_ps", "qd_ps", "lam_ps", "q_ns", "qd_ns", "lam_ns", "u_ps")))
+
+
+# -- rows --------------------------------------------------------------------------------------
+def ns_rows(settings: Settings, rec: Recording) -> list[dict[str, Any]]:
+    from bench import ns_generated as gen
+    from bench.ns import NumericalSubstructure, external_load
+
+    ns = NumericalSubstructure(_scenario("ideal"))
+    n = len(rec)
+
+    def load(i: int) -> None:
+        j = i % n
+        ns.q[:] = rec.q_ns[j]
+        ns.qd[:] = rec.qd_ns[j]
+        ns.lam[:] = rec.lam_ns[j]
+
+    fx, fy = external_load(ns.lp, 0.0)
+    p, q, qd, M, f, J = ns.p, ns.q, ns.qd, ns.M, ns.f, ns.J
+    u_next = rec.lam_ns
+
+    def step(i: int) -> None:
+        ns.step(i % n, u_next[(i + 1) % n])
+
+    c, w = settings.calls, settings.warmup
+    return [row("ns.eval", time_calls(lambda i: gen.ns_terms(p, q, qd, fx, fy, M, f, J), c, w,
+                                      load)),
+            row("ns.linearize", time_calls(lambda i: ns.linearize(i % n), c, w, load)),
+            row("ns.step", time_calls(step, c, w, load))]
+
+
+def plant_rows(settings: Settings, rec: Recording) -> list[dict[str, Any]]:
+    import mujoco
+
+    from bench.plants.ideal import IdealPlant
+    from bench.plants.mujoco_plant import MujocoPlant
+
+    n = len(rec)
+    commands = rec.u_ps
+    c, w = settings.calls, settings.warmup
+    ideal = IdealPlant(_scenario("ideal"))
+    ideal.reset(0)
+    rows = [row("plant.ideal.step", time_calls(lambda i: ideal.step(commands[i % n]), c, w))]
+    plant = MujocoPlant(_scenario("mujoco"))
+    plant.reset(0)
+    rows.append(row("plant.mujoco.step", time_calls(lambda i: plant.step(commands[i % n]), c, w),
+                    substeps=plant.substeps))
+    rows.append(mj_step_row(plant, mujoco, settings))
+    return rows
+
+
+def mj_step_row(plant, mujoco, settings: Settings) -> dict[str, Any]:
+    """``plant.mujoco.mj_step_bare``: one ``mj_step`` on the plant's model/data from its state."""
+    m, d = plant.model, plant.data
+    step = mujoco.mj_step
+    return row("plant.mujoco.mj_step_bare",
+               time_calls(lambda i: step(m, d), settings.calls, settings.warmup),
+               nv=int(m.nv), nefc=int(d.nefc))
+
+
+def _controller_timer(scenario: Scenario, rec: Recording):
+    """(fn, prepare) timing ns.linearize + cords.update + coordinator.step on recorded inputs."""
+    from bench.loop import make_coordinator
+    from bench.ns import NumericalSubstructure
+    from bench.ps_model import PredictiveCords
+    from controllers.base import NSTerms
+
+    ns = NumericalSubstructure(scenario)
+    cords = PredictiveCords(scenario)
+    coordinator = make_coordinator(scenario)
+    coordinator.reset()
+    terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
+    n = len(rec)
+    q_ps, qd_ps, lam_ps = rec.q_ps, rec.qd_ps, rec.lam_ps
+
+    def prepare(i: int) -> None:
+        j = i % n
+        ns.q[:] = rec.q_ns[j]
+        ns.qd[:] = rec.qd_ns[j]
+        ns.lam[:] = rec.lam_ns[j]
+
+    def fn(i: int) -> None:
+        j = i % n
+        ns.linearize(j)
+        G = cords.update(q_ps[j])
+        coordinator.step(q_ps[j], qd_ps[j], lam_ps[j], ns.q, ns.qd, ns.lam, terms, G)
+
+    return fn, prepare, coordinator
+
+
+def controller_row(name: str, scenario: Scenario, rec: Recording, settings: Settings,
+                   **extra: Any) -> dict[str, Any]:
+    fn, prepare, coordinator = _controller_timer(scenario, rec)
+    times = time_calls(fn, settings.calls, settings.warmup, prepare)
+    misses = int(np.count_nonzero(times > PERIOD_US))
+    return row(name, times, over_period=misses,
+               solver_failures=int(getattr(coordinator, "solver_failures", 0)), **extra)
+
+
+def mpc_scenario(horizon: int, backend: str) -> Scenario:
+    """The ideal scenario's MPC (lag model, n = 1) at horizon N with ``backend``."""
+    return _scenario("ideal", controller={"horizon": horizon, "backend": backend})
+
+
+def controller_rows(settings: Settings, rec: Recording,
+                    horizons: Sequence[int] = MPC_HORIZONS,
+                    backends: Sequence[str] = MPC_BACKENDS) -> list[dict[str, Any]]:
+    rows = [controller_row("controller.closed_form", _scenario("mujoco"), rec, settings,
+                           horizon=1)]
+    for backend in backends:
+        for horizon in horizons:
+            rows.append(controller_row(f"controller.mpc.N{horizon}.{backend}",
+                                       mpc_scenario(horizon, backend), rec, settings,
+                                       horizon=horizon))
+    return rows
+
+
+class _StepClock:
+    """Loop hook: the wall-clock instant (ns) at which each step completed."""
+
+    def __init__(self, steps: int) -> None:
+        self.ends = np.zeros(steps, dtype=np.int64)
+        self._clock = time.perf_counter_ns
+
+    def __call__(self, k: int, plant: Any, ns: Any) -> None:
+        self.ends[k] = self._clock()
+
+
+def loop_row(scenario_name: str, backend: str, settings: Settings) -> tuple[dict[str, Any], Any]:
+    """``loop.<scenario>.<backend>``: per-step times of one run, and the plant it ran on."""
+    from bench.loop import make_plant, run_hybrid
+
+    scenario = _scenario(scenario_name, controller={"backend": backend},
+                         run={"duration": settings.loop_duration})
+    plant = make_plant(scenario)
+    warm = _scenario(scenario_name, controller={"backend": backend},
+                     run={"duration": min(0.1, settings.loop_duration)})
+    run_hybrid(warm, plant=plant)
+    clock = _StepClock(scenario.steps)
+    with gc_off():
+        result = run_hybrid(scenario, plant=plant, on_step=clock)
+    steps = result.completed_steps
+    per_step = np.diff(clock.ends[:steps]) * 1e-3
+    simulated = steps * DT
+    out = row(f"loop.{scenario_name}.{backend}", per_step,
+              realtime_factor=simulated / result.wall_s, wall_s=result.wall_s,
+              mean_us=result.wall_s / steps * 1e6, steps=steps, status=result.status)
+    return out, plant
+
+
+def loop_rows(settings: Settings, loops: Sequence[tuple[str, str]] = LOOPS
+              ) -> list[dict[str, Any]]:
+    import mujoco
+
+    rows = []
+    for scenario_name, backend in loops:
+        out, plant = loop_row(scenario_name, backend, settings)
+        if scenario_name == "mujoco":
+            bare = mj_step_row(plant, mujoco, settings)
+            out["mj_step_bare_us"] = bare["median_us"]
+            out["substeps"] = plant.substeps
+            out["ratio_to_mj_step_bare"] = out["median_us"] / (plant.substeps * bare["median_us"])
+        rows.append(out)
+    return rows
+
+
+# -- the suite -------------------------------------------------------------------------------
+def run(settings: Settings = FULL, log: Callable[[str], None] | None = None
+        ) -> list[dict[str, Any]]:
+    """Every row of ``rtht bench``; with ``settings.repeat`` > 1 each row keeps its best run
+    (lowest median) of the repetitions."""
+    say = log or (lambda line: None)
+    best: dict[str, dict[str, Any]] = {}
+    order: list[str] = []
+    with one_core() as core:
+        say(f"pinned to core {core}" if core is not None else "not pinned (no sched_setaffinity)")
+        say("recording controller inputs from an ideal run")
+        rec = record_states()
+        for rep in range(settings.repeat):
+            for label, make in (("ns", lambda: ns_rows(settings, rec)),
+                                ("plants", lambda: plant_rows(settings, rec)),
+                                ("controllers", lambda: controller_rows(settings, rec)),
+                                ("loops", lambda: loop_rows(settings))):
+                say(f"[{rep + 1}/{settings.repeat}] {label}")
+                for r in make():
+                    name = r["name"]
+                    if name not in best:
+                        order.append(name)
+                    if name not in best or r["median_us"] < best[name]["median_us"]:
+                        best[name] = r
+    return [best[name] for name in order]
+
+
+def scaling_rows(settings: Settings, rec: Recording | None = None,
+                 horizons: Sequence[int] = SCALING_HORIZONS,
+                 backends: Sequence[str] = SCALING_BACKENDS,
+                 cords: Sequence[int] = SCALING_CORDS,
+                 cord_horizons: Sequence[int] = SCALING_CORD_HORIZONS) -> list[dict[str, Any]]:
+    """Cost of the controller step against N, and of the generic condensed QP against n_c.
+
+    ``scaling.N<N>.<backend>``: as ``controller.mpc`` (ideal scenario's MPC, linearization
+    included). ``scaling.cords<n_c>.N<N>``: the controllers' kernels are compiled for 4 cords,
+    so the cord count is varied on the generic, size-agnostic path: condensing (eq. (41),
+    :func:`controllers.condensing.condense_into`) of a PS and an NS model with
+    z = [q (6), qd (6), lam (n_c)] and u = (6 | n_c), the dense Hessian and gradient of
+    eq. (42) from them (numpy), and a Cholesky solve (eq. (46)); the QP has (6 + n_c) N
+    variables.
+    """
+    with one_core():
+        rec = record_states() if rec is None else rec
+        rows = []
+        for backend in backends:
+            for horizon in horizons:
+                rows.append(controller_row(f"scaling.N{horizon}.{backend}",
+                                           mpc_scenario(horizon, backend), rec, settings,
+                                           horizon=horizon, variables=10 * horizon))
+        for n_c in cords:
+            for horizon in cord_horizons:
+                rows.append(generic_qp_row(n_c, horizon, settings))
+    return rows
+
+
+def generic_qp_row(n_cords: int, horizon: int, settings: Settings) -> dict[str, Any]:
+    """``scaling.cords<n_c>.N<N>``: generic condensing + dense QP + closed-form solve."""
+    from controllers.condensing import condense_into
+
+    nz = 12 + n_cords
+    rng = np.random.default_rng(n_cords)
+    models = []
+    for nu in (6, n_cords):
+        a = np.eye(nz) + 1e-3 * rng.standard_normal((nz, nz))
+        b = rng.standard_normal((nz, nu))
+        c = 1e-3 * rng.standard_normal(nz)
+        z0 = rng.standard_normal(nz)
+        models.append((a, b, c, z0, np.empty((horizon * nz, nz)),
+                       np.empty((horizon * nz, horizon * nu)), np.empty(horizon * nz)))
+    sign = np.concatenate([-np.ones(12), np.ones(n_cords)])
+    s_big = np.tile(sign, horizon)
+    qdiag = np.tile(np.full(nz, 1e6), horizon)
+    nv = (6 + n_cords) * horizon
+    e_b = np.empty((horizon * nz, nv))
+    free = np.empty(horizon * nz)
+    (a_p, b_p, c_p, z_p, ca_p, cb_p, cc_p), (a_n, b_n, c_n, z_n, ca_n, cb_n, cc_n) = models
+    cols_ps = 6 * horizon
+
+    def fn(i: int) -> None:
+        condense_into(a_p, b_p, c_p, ca_p, cb_p, cc_p)
+        condense_into(a_n, b_n, c_n, ca_n, cb_n, cc_n)
+        e_b[:, :cols_ps] = cb_p
+        np.multiply(cb_n, s_big[:, None], out=e_b[:, cols_ps:])
+        np.add(ca_p @ z_p + cc_p, s_big * (ca_n @ z_n + cc_n), out=free)
+        weighted = e_b * qdiag[:, None]
+        h = e_b.T @ weighted
+        g = weighted.T @ free
+        chol = np.linalg.cholesky(h + 1e-9 * np.eye(nv))
+        np.linalg.solve(chol.T, np.linalg.solve(chol, -g))
+
+    times = time_calls(fn, settings.calls, settings.warmup)
+    return row(f"scaling.cords{n_cords}.N{horizon}", times, cords=n_cords, horizon=horizon,
+               variables=nv)
+
+
+# -- output ----------------------------------------------------------------------------------
+def _extra(r: dict[str, Any]) -> str:
+    parts = []
+    if "realtime_factor" in r:
+        parts.append(f"{r['realtime_factor']:.1f}x real time")
+    if "ratio_to_mj_step_bare" in r:
+        parts.append(f"{r['ratio_to_mj_step_bare']:.2f}x bare mj_step "
+                     f"({r['mj_step_bare_us']:.1f} us, {r['substeps']} per step)")
+    if r.get("over_period"):
+        parts.append(f"{r['over_period']} calls over the period")
+    if r.get("solver_failures"):
+        parts.append(f"{r['solver_failures']} solver failures")
+    return ", ".join(parts)
+
+
+def format_table(rows: Sequence[dict[str, Any]]) -> str:
+    """A fixed-width table: name, median, p99, max (us), % of the period, notes."""
+    width = max(len("name"), *(len(r["name"]) for r in rows))
+    lines = [f"{'name':<{width}}  {'median us':>10}  {'p99 us':>10}  {'max us':>10}  "
+             f"{'% period':>8}  notes",
+             "-" * (width + 60)]
+    for r in rows:
+        share = 100.0 * r["median_us"] / PERIOD_US
+        lines.append(f"{r['name']:<{width}}  {r['median_us']:>10.2f}  {r['p99_us']:>10.2f}  "
+                     f"{r['max_us']:>10.1f}  {share:>8.1f}  {_extra(r)}".rstrip())
+    return "\n".join(lines)
+
+
+def check_rows(rows: Sequence[dict[str, Any]]) -> None:
+    """Raise ValueError unless every timing is a finite positive number."""
+    for r in rows:
+        for key in ("median_us", "p99_us", "max_us"):
+            value = r[key]
+            if not (isinstance(value, float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{r['name']}: {key} = {value!r}")
