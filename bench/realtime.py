@@ -84,7 +84,7 @@ class Pacer:
         if self.epoch_ns is None:
             self.epoch_ns = now - self.period_ns
         deadline = self.epoch_ns + (k + 1) * self.period_ns
-        if now >= deadline:
+        if now > deadline:
             self.overruns += 1
         else:
             coarse = deadline - self.spin_ns - now

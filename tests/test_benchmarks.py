@@ -1,0 +1,89 @@
+"""``rtht bench --smoke --json``: the benchmark suite runs and its JSON has the documented
+structure (DESIGN.md §5, issue 5). Timings are never asserted."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bench import benchmarks
+
+EXPECTED = ["ns.eval", "ns.linearize", "ns.step", "plant.ideal.step", "plant.mujoco.step",
+            "plant.mujoco.mj_step_bare", "controller.closed_form",
+            *[f"controller.mpc.N{n}.{b}" for b in ("daqp", "osqp") for n in (1, 5, 10, 20)],
+            "loop.mujoco.closed_form", "loop.ideal.closed_form", "loop.ideal.daqp"]
+
+
+def _positive(value) -> bool:
+    return isinstance(value, float) and math.isfinite(value) and value > 0
+
+
+@pytest.fixture(scope="module")
+def smoke_rows(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "bench.json"
+    proc = subprocess.run([sys.executable, "-m", "bench.cli", "bench", "--smoke", "--json",
+                           str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(out.read_text()), proc.stdout
+
+
+def test_smoke_json_has_every_row_with_finite_positive_times(smoke_rows):
+    rows, _ = smoke_rows
+    assert isinstance(rows, list)
+    names = [r["name"] for r in rows]
+    assert names == EXPECTED
+    for r in rows:
+        for key in ("median_us", "p99_us", "max_us"):
+            assert _positive(r[key]), (r["name"], key, r[key])
+        assert r["median_us"] <= r["p99_us"] <= r["max_us"]
+
+
+def test_loop_rows_carry_realtime_factor_and_mujoco_ratio(smoke_rows):
+    rows, _ = smoke_rows
+    by_name = {r["name"]: r for r in rows}
+    for name in ("loop.mujoco.closed_form", "loop.ideal.closed_form", "loop.ideal.daqp"):
+        assert _positive(by_name[name]["realtime_factor"]), name
+        assert by_name[name]["status"] == "completed"
+    mujoco = by_name["loop.mujoco.closed_form"]
+    assert _positive(mujoco["ratio_to_mj_step_bare"])
+    assert mujoco["substeps"] >= 1
+    expected = mujoco["median_us"] / (mujoco["substeps"] * mujoco["mj_step_bare_us"])
+    assert mujoco["ratio_to_mj_step_bare"] == pytest.approx(expected)
+    assert not any("realtime_factor" in r for r in rows if not r["name"].startswith("loop."))
+
+
+def test_table_is_printed_with_one_line_per_row(smoke_rows):
+    _, stdout = smoke_rows
+    for name in EXPECTED:
+        assert any(line.startswith(name + " ") for line in stdout.splitlines()), name
+
+
+def test_row_statistics_and_check():
+    r = benchmarks.row("x", np.array([1.0, 2.0, 3.0, 100.0]))
+    assert r["median_us"] == 2.5 and r["max_us"] == 100.0 and r["calls"] == 4
+    benchmarks.check_rows([r])
+    with pytest.raises(ValueError, match="median_us"):
+        benchmarks.check_rows([{**r, "median_us": float("nan")}])
+
+
+def test_scaling_rows_cover_horizons_and_cords():
+    settings = benchmarks.Settings(calls=3, warmup=1, loop_duration=0.1)
+    rec = benchmarks.record_states(duration=0.05)
+    rows = benchmarks.scaling_rows(settings, rec, horizons=(1, 2), backends=("closed_form",),
+                                   cords=(2, 5), cord_horizons=(2,))
+    assert [r["name"] for r in rows] == ["scaling.N1.closed_form", "scaling.N2.closed_form",
+                                         "scaling.cords2.N2", "scaling.cords5.N2"]
+    assert [r["variables"] for r in rows] == [10, 20, 16, 22]
+    benchmarks.check_rows(rows)
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError, match="calls"):
+        benchmarks.Settings(calls=0, warmup=0, loop_duration=1.0)
+    with pytest.raises(ValueError, match="loop_duration"):
+        benchmarks.Settings(calls=1, warmup=0, loop_duration=0.0)
