@@ -237,9 +237,10 @@ class HexapodConfig(Section):
                                   doc="live mass of a load cell above its sensing element (tared)", gt=0)
     servo_frequency: float = param(20.0, unit="Hz", source="assumed",
                                    doc="natural frequency of the leg position loop (sets kp)", gt=0)
-    servo_damping: float = param(0.8, unit="-", source="assumed",
+    servo_damping: float = param(1.0, unit="-", source="assumed (critically damped: no tracking overshoot)",
                                  doc="damping ratio of the leg position loop (sets kv)", gt=0)
-    servo_integral: float = param(4.0, unit="1/s", source="assumed",
+    servo_integral: float = param(0.2, unit="1/s", source="assumed (slow: a 4 /s integrator makes the "
+                                  "table overshoot its command by 2-10 % at 0.45-2.2 Hz)",
                                   doc="integral rate of the leg position loop, ki = kp * servo_integral",
                                   ge=0)
     timestep: float = param(DT, unit="s", source="assumed (one physics step per control step: loop gap "

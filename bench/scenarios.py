@@ -35,8 +35,8 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
                       "yield_elongation": 0.001},
             # Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps, commanded -> filtered) minus
             # the lag of the plant without transport delay (servo + filter + one sample:
-            # 71, 71, 70, 70, 70, 70 steps, measured by bench.identify; models/README.md).
-            "transfer": {"delay_steps": (32, 26, 22, 14, 19, 20)},
+            # 80, 80, 77, 77, 77, 77 steps, measured by bench.identify; models/README.md).
+            "transfer": {"delay_steps": (23, 17, 15, 7, 12, 13)},
             # Paper Sec. 5.2: N = 1, n = 92, W = 0; Q is not given (assumed Q = 1e6 diag(I_q,
             # 0 I_qd, I_lam): weighting the delay model's velocity (u - q)/dtp like the
             # positions makes u chase velocities and J2 rises from 2.8 % to 29 %, README).

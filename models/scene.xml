@@ -27,7 +27,7 @@
         <equality solref="0.0009765625 1" solimp="0.95 0.99 0.001 0.5 2"/>
       </default>
       <default class="leg_servo">
-        <pid kp="2763489.232" kv="35185.83772" ki="11053956.93" input="pos" ctrlrange="-0.125 0.125"/>
+        <pid kp="2763489.232" kv="43982.29715" ki="552697.8465" input="pos" ctrlrange="-0.125 0.125"/>
       </default>
       <default class="cord">
         <general gainprm="1" biastype="affine" biasprm="11749.89362 -10000 -40" ctrllimited="false" forcelimited="true" forcerange="-1000000 0"/>

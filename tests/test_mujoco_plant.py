@@ -61,8 +61,8 @@ def test_pose_tracking_after_the_delay(tracking):
     rms = np.array(rms)
     print("tracking RMS after the transport delay (mm, mm, mm, deg, deg, deg):",
           np.round(np.r_[1e3 * rms[:3], np.degrees(rms[3:])], 4))
-    # The leg servos' lag (about 13 ms, 2 zeta / omega_s) remains: ~1 mm on +-20 mm at 2 Hz.
-    assert np.all(rms[:3] < 1.5e-3) and np.all(rms[3:] < np.radians(0.06))
+    # The leg servos' lag (about 16 ms, 2 zeta / omega_s) remains: ~1.2 mm on +-20 mm at 2 Hz.
+    assert np.all(rms[:3] < 1.5e-3) and np.all(rms[3:] < np.radians(0.075))
     # With the servo lag aligned as well (best shift), the residual is far smaller.
     best = []
     for i in range(6):

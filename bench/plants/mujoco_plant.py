@@ -38,6 +38,8 @@ from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz
 #: Simulated time the rig settles at construction, from the home keyframe to the rest state
 #: (the leg servos' integrators take up the table weight), s (assumed; leaves < 1 um of sag).
 SETTLE_TIME = 3.0
+#: Integral gain of the leg servos while settling, 1/s (x kp; assumed, time constant 0.25 s).
+SETTLE_INTEGRAL = 4.0
 #: Newton steps of the forward kinematics per control step (warm start; assumed, see
 #: tests/test_mujoco_plant.py for the residual).
 FK_ITERATIONS = 2
@@ -293,7 +295,19 @@ class MujocoPlant:
         mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
         self.cord_law.reset()
         d.ctrl[self._cord_slice] = -self.cord_law.offset
+        # Settle with a fast integrator (SETTLE_INTEGRAL), then hand over to the operating
+        # integral gain with the same integral force (act scaled by the gain ratio), so that
+        # a slow operating integrator starts with the table weight already taken up.
+        legs = self._leg_slice
+        ki = m.actuator_gainprm[legs, 0].copy()
+        kp = -m.actuator_biasprm[legs, 1]
+        if np.all(ki > 0):
+            m.actuator_gainprm[legs, 0] = kp * SETTLE_INTEGRAL
         mujoco.mj_step(m, d, round(SETTLE_TIME / m.opt.timestep))
+        if np.all(ki > 0):
+            act = m.actuator_actadr[legs]
+            d.act[act] *= kp * SETTLE_INTEGRAL / ki
+            m.actuator_gainprm[legs, 0] = ki
         spec = mujoco.mjtState.mjSTATE_PHYSICS
         state = np.empty(mujoco.mj_stateSize(m, spec))
         d.qvel[:] = 0.0
