@@ -65,6 +65,9 @@ METRIC_COLUMNS = (("J1", "J1", "J1 overall [steps]"), ("J2", "J2", "J2 overall [
                   ("J3", "J3", "J3 overall [%]"), ("J3_dynamic", "J3_dynamic", "J3 dynamic [%]"),
                   ("reference_error", "reference_error", "ref. error [%]"))
 KINDS = ("grid", "monte_carlo")
+#: summary.png: panels per row; a log axis when the values span more than LOG_SPAN.
+PLOT_COLUMNS = 3
+LOG_SPAN = 20.0
 
 Log = Callable[[str], None]
 
@@ -504,14 +507,23 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
             log(f"  [{finished}/{len(rows)}] {case.id}: {full['status']}, "
                 f"J2 {_cell(full['J2'])} %, J3 {_cell(full['J3'])} %")
 
-    if scheduler:
-        _run_dask(jobs, scheduler, workers, done)
-    else:
-        _run_pool(jobs, workers, done)
-    final = [row if row is not None else {"id": c.id, "label": c.label, **_failed("not run")}
-             for row, c in zip(rows, sweep.cases)]
-    write_summary(sweep, final, out)
-    return final
+    def summarize(missing: str) -> list[dict[str, Any]]:
+        final = [row if row is not None else {"id": c.id, "label": c.label,
+                                              **{k: value_of(s, k) for k in sweep.keys},
+                                              **_failed(missing)}
+                 for row, c, s in zip(rows, sweep.cases, sweep.scenarios)]
+        write_summary(sweep, final, out)
+        return final
+
+    try:
+        if scheduler:
+            _run_dask(jobs, scheduler, workers, done)
+        else:
+            _run_pool(jobs, workers, done)
+    except KeyboardInterrupt:
+        summarize("not run (the sweep was interrupted)")  # what finished stays summarized
+        raise
+    return summarize("not run")
 
 
 # -- summaries -------------------------------------------------------------------------------
@@ -585,9 +597,14 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
     from matplotlib.figure import Figure
 
     keys = list(sweep.keys) or ["case"]
-    fig = Figure(figsize=(max(4.0, 3.0 * len(keys)), 5.2), layout="constrained")
+    ncols = min(len(keys), PLOT_COLUMNS)
+    nrows = -(-len(keys) // ncols)
+    fig = Figure(figsize=(max(4.0, 3.4 * ncols), 2.6 * 2 * nrows + 0.4), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(2, len(keys), squeeze=False)
+    grid = fig.subplots(2 * nrows, ncols, squeeze=False)
+    for extra in range(len(keys), nrows * ncols):
+        grid[2 * (extra // ncols)][extra % ncols].set_visible(False)
+        grid[2 * (extra // ncols) + 1][extra % ncols].set_visible(False)
     fig.suptitle(f"sweep {sweep.name}: {len(rows)} cases", fontsize=10)
     base_scenario = scenarios.load(sweep.base) if sweep.one_at_a_time else None
     for col, key in enumerate(keys):
@@ -608,7 +625,7 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
             xs = [float(labels.index(_format_value(v))) for v in raw]
             ticks = labels
         for row_ax, (metric, colour) in enumerate((("J2", "tab:blue"), ("J3", "tab:orange"))):
-            ax = axes[row_ax][col]
+            ax = grid[2 * (col // ncols) + row_ax][col % ncols]
             values = [rows[i].get(metric) for i in members]
             finite = [v for v in values if v is not None and v > 0]
             top = max(finite) * 3 if finite else 1.0
@@ -617,8 +634,11 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
                     ax.plot(x, v, "o", color=colour, ms=6)
                 else:
                     ax.plot(x, v if v is not None else top, "x", color="tab:red", ms=9, mew=2)
-            if finite and len(finite) == len([v for v in values if v is not None]):
+            if (finite and len(finite) == len([v for v in values if v is not None])
+                    and max(finite) > LOG_SPAN * min(finite)):
                 ax.set_yscale("log")
+            else:
+                ax.ticklabel_format(axis="y", useOffset=False)
             if ticks is not None:
                 ax.set_xticks(range(len(ticks)), ticks, rotation=20, fontsize=7)
             ax.set_ylabel(f"{metric} overall [%]", fontsize=8)
@@ -626,9 +646,9 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
             ax.grid(True, alpha=0.3)
             if row_ax == 1:
                 ax.set_xlabel(key, fontsize=8)
-    axes[0][0].plot([], [], "o", color="grey", label="stable")
-    axes[0][0].plot([], [], "x", color="tab:red", mew=2, label="unstable / failed")
-    axes[0][0].legend(fontsize=7, loc="best")
+    grid[0][0].plot([], [], "o", color="grey", label="stable")
+    grid[0][0].plot([], [], "x", color="tab:red", mew=2, label="unstable / failed")
+    grid[0][0].legend(fontsize=7, loc="best")
     fig.savefig(path, dpi=110)
     return Path(path)
 

@@ -111,6 +111,23 @@ def test_dask_local_cluster(tmp_path):
     check_summary(out, ["000", "001"])
 
 
+def test_dask_scheduler_address_sends_results_back(tmp_path):
+    """A scheduler given by address is treated as remote: workers return the run directories
+    and the client writes them (here a loopback cluster started by the test)."""
+    distributed = pytest.importorskip("distributed")
+    path = tmp_path / "grid.toml"
+    path.write_text('[sweep]\nbase = "reference"\nkind = "grid"\n'
+                    '[sweep.grid]\n"ns.mass" = [500.0, 600.0]\n')
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        out = tmp_path / "remote"
+        proc = rtht("sweep", str(path), "--scheduler", cluster.scheduler_address,
+                    "--duration", "0.5", "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    check_summary(out, ["000", "001"])
+    assert (out / "cases" / "001" / "timeseries.npz").is_file()
+
+
 @pytest.mark.parametrize("text, key", [
     ('[sweep]\nbase = "ideal"\n[sweep.grid]\n"controller.stiffnes_scale" = [1, 2]\n',
      "controller.stiffnes_scale"),
