@@ -61,6 +61,20 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
     return series, scores, wall
 
 
+def cord_elongations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
+    """Cord elongations delta_i = |P_i O| - l0 (T, 4), m, of table poses q (T, 6), eq. (9)."""
+    from bench import ns_generated as gen
+    from bench.ns import cord_parameters
+
+    pc = cord_parameters(scenario, 1.0)
+    pc[4] = 0.0  # unit stiffness, no pretension: the "tension" is the elongation itself
+    out = np.empty((len(q), 4))
+    J, D, K = np.empty((4, 6)), np.empty((4, 6)), np.empty((6, 6))
+    for k, pose in enumerate(np.ascontiguousarray(q, dtype=float)):
+        gen.cord_terms(pc, pose, J, out[k], D, K)
+    return out
+
+
 def score(scenario: Scenario, result: LoopResult,
           truth: dict[str, np.ndarray] | None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Series for timeseries.npz and the metrics of DESIGN.md §3 for a hybrid run."""
@@ -69,6 +83,10 @@ def score(scenario: Scenario, result: LoopResult,
     if truth is not None:
         q_ref = truth["q"][: result.completed_steps]
         series["q_ref"] = q_ref
+    if len(series["q_ps"]):
+        # From the measured pose: filtered like the load cells, so the loop of Fig. 15 shows
+        # the cords' dissipation, not the conditioning filter's lag.
+        series["elongation"] = cord_elongations(scenario, series["q_ps"])
     scores = metrics_mod.compute_metrics(series["t"], series["q_ns"], series["q_ps"],
                                          series["lam_ns"], series["lam_ps"], q_ref=q_ref)
     timing, misses = metrics_mod.timing_summary(series["controller_time_us"])
