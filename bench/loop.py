@@ -122,6 +122,11 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
 
     plant.reset(scenario.run.seed)
     ns.reset()
+    # Warm-up: one discarded controller evaluation, so that lazy initialisation (compiled
+    # kernels, solver workspaces) does not land in the first step's timing.
+    ns.linearize(0)
+    coordinator.step(plant.q, plant.qd, plant.lam, ns.q, ns.qd, ns.lam, terms,
+                     cords.update(plant.q))
     coordinator.reset()
     clock = time.perf_counter_ns
     start = time.perf_counter()
