@@ -346,16 +346,137 @@ class RunConfig(Section):
 
 @dataclass(frozen=True)
 class InterlocksConfig(Section):
-    """Limits of the table controller; tripping one aborts the test safely."""
+    """Limits of the table controller and the divergence checks (bench/interlocks.py).
+
+    Tripping one ends the test safely: the NS is frozen, the table command is ramped to the
+    neutral pose (or held) over ``stop_time``, and the run ends "aborted: <limit, when, value>".
+    The table limits act on the measurement the coordinator sees (faults included); the
+    command limits on u_PS before it is applied.
+    """
 
     KEY = "interlocks"
-    max_displacement: float = param(0.15, unit="m", source="assumed", doc="|q_PS| per translational DOF", gt=0)
-    max_rotation: float = param(0.3, unit="rad", source="assumed", doc="|q_PS| per rotational DOF", gt=0)
+    enabled: bool = param(True, unit="-", source="assumed",
+                          doc="check the limits below; non-finite values always abort")
+    max_displacement: float = param(0.15, unit="m", source="assumed",
+                                    doc="|q_PS| and |u_PS| per translational DOF", gt=0)
+    max_rotation: float = param(0.3, unit="rad", source="assumed",
+                                doc="|q_PS| and |u_PS| per rotational DOF", gt=0)
+    max_velocity: float = param(0.5, unit="m/s", source="assumed (MTS 353.20-like table)",
+                                doc="|qd_PS| per translational DOF", gt=0)
+    max_angular_velocity: float = param(1.0, unit="rad/s", source="assumed",
+                                        doc="|qd_PS| per rotational DOF", gt=0)
+    max_acceleration: float = param(10.0, unit="m/s^2", source="assumed (about 1 g)",
+                                    doc="|qdd_PS| per translational DOF (velocity difference "
+                                        "over 16 control steps)", gt=0)
+    max_angular_acceleration: float = param(20.0, unit="rad/s^2", source="assumed",
+                                            doc="|qdd_PS| per rotational DOF", gt=0)
+    max_leg_stroke: float = param(0.12, unit="m", source="assumed (5 mm inside the +-125 mm "
+                                                         "end stops of hexapod.stroke)",
+                                  doc="|leg extension| about the neutral length (mujoco plant)",
+                                  gt=0)
+    min_tension: float = param(200.0, unit="N", source="assumed (about 11 % of the pretension)",
+                               doc="slack limit of a load cell (lam_PS below it trips)", ge=0)
+    max_tension: float = param(5000.0, unit="N", source="assumed (load-cell capacity)",
+                               doc="overload limit of a load cell", gt=0)
+    residual_fraction: float = param(0.25, unit="-", source="assumed",
+                                     doc="|q_PS - q_NS| may reach this share of max_displacement "
+                                         "/ max_rotation", gt=0, le=1)
+    growth_window: float = param(0.125, unit="s", source="assumed",
+                                 doc="window of the residual-growth detector", gt=0, le=10)
+    growth_ratio: float = param(1.5, unit="-", source="assumed",
+                                doc="peak |q_PS - q_NS| growing by this factor from window to "
+                                    "window counts as growth", gt=1)
+    growth_windows: int = param(4, unit="windows", source="assumed",
+                                doc="consecutive growing windows that abort", ge=1)
+    growth_floor: float = param(0.1, unit="-", source="assumed",
+                                doc="growth is only counted above this share of the residual "
+                                    "limit", gt=0, le=1)
+    ns_max_displacement: float = param(0.5, unit="m", source="assumed (cords 1.08 m long)",
+                                       doc="physical range of |q_NS| per translational DOF", gt=0)
+    ns_max_rotation: float = param(1.0, unit="rad", source="assumed (the xyz Euler angles are "
+                                                             "singular at pitch = pi/2)",
+                                   doc="physical range of |q_NS| per rotational DOF", gt=0,
+                                   lt=math.pi / 2)
+    ns_max_velocity: float = param(2.0, unit="m/s", source="assumed",
+                                   doc="physical range of |qd_NS| per translational DOF", gt=0)
+    ns_max_angular_velocity: float = param(5.0, unit="rad/s", source="assumed",
+                                           doc="physical range of |qd_NS| per rotational DOF", gt=0)
+    max_solver_failures: int = param(20, unit="control steps", source="assumed",
+                                     doc="consecutive failed controller solves that abort", ge=1)
+    stop_mode: str = param("neutral", unit="-", source="assumed",
+                           doc="after a trip: ramp the table command to the neutral pose, or "
+                               "hold the last good command", choices=("neutral", "hold"))
+    stop_time: float = param(0.5, unit="s", source="assumed",
+                             doc="duration of the raised-cosine safe-stop ramp", gt=0, le=10)
+
+    def check(self) -> None:
+        if self.min_tension >= self.max_tension:
+            raise ConfigError("interlocks.min_tension", f"must be below interlocks.max_tension "
+                              f"({self.max_tension:g} N), got {self.min_tension:g}")
+        if self.growth_window < DT:
+            raise ConfigError("interlocks.growth_window", f"must be at least one control step "
+                              f"({DT:g} s), got {self.growth_window:g}")
+
+
+#: Channels a sensor fault can act on: a load cell, or one DOF of the measured table pose.
+FAULT_CHANNELS = tuple(f"load_cell_{n}" for n in CELL_NAMES) + DOF_NAMES
+#: Longest extra delay of a ``delay_step`` fault, control steps (2 s; assumed).
+MAX_FAULT_DELAY_STEPS = 4096
+
+
+@dataclass(frozen=True)
+class FaultsConfig(Section):
+    """One injected sensor fault on the measurement the coordinator sees (bench/faults.py).
+
+    ``kind``: dropout (the channel reads 0), stuck (it holds the value it had at ``start``),
+    spike (``magnitude`` is added), stale (the sample is refreshed only every ``magnitude``
+    control steps), saturation (clipped to +-``magnitude``), delay_step (delayed by
+    ``magnitude`` extra control steps); all act during [start, start + duration).
+    """
+
+    KEY = "faults"
+    kind: str = param("none", unit="-", source="assumed", doc="the fault to inject",
+                      choices=("none", "dropout", "stuck", "spike", "stale", "saturation",
+                               "delay_step"))
+    channel: str = param("load_cell_1", unit="-", source="assumed",
+                         doc="load_cell_1..4 (N) or a DOF of the measured pose x..yaw (m, rad)",
+                         choices=FAULT_CHANNELS)
+    start: float = param(1.0, unit="s", source="assumed", doc="onset of the fault", ge=0)
+    duration: float = param(0.1, unit="s", source="assumed",
+                            doc="how long the fault lasts (at least one control step)", gt=0)
+    magnitude: float = param(0.0, unit="N, m, rad or control steps", source="assumed",
+                             doc="spike height, saturation level, or the step count of stale "
+                                 "and delay_step")
+
+    @property
+    def start_step(self) -> int:
+        return round(self.start * CONTROL_RATE_HZ)
+
+    @property
+    def duration_steps(self) -> int:
+        return round(self.duration * CONTROL_RATE_HZ)
+
+    def check(self) -> None:
+        if self.kind == "none":
+            return
+        if self.duration_steps < 1:
+            raise ConfigError("faults.duration", f"must be at least one control step ({DT:g} s), "
+                              f"got {self.duration:g}")
+        m = self.magnitude
+        if self.kind == "spike" and m == 0:
+            raise ConfigError("faults.magnitude", "a spike needs a non-zero magnitude")
+        if self.kind == "saturation" and not m > 0:
+            raise ConfigError("faults.magnitude", f"a saturation level must be > 0, got {m:g}")
+        if self.kind in ("stale", "delay_step"):
+            low = 2 if self.kind == "stale" else 1
+            if not (m.is_integer() and low <= m <= MAX_FAULT_DELAY_STEPS):
+                raise ConfigError("faults.magnitude", f"{self.kind} takes a whole number of "
+                                  f"control steps in [{low}, {MAX_FAULT_DELAY_STEPS}], got {m:g}")
 
 
 SECTIONS: dict[str, type[Section]] = {
     cls.KEY: cls for cls in (NSConfig, CordsConfig, TransferConfig, HexapodConfig, SensorsConfig,
-                             ControllerConfig, RunConfig, InterlocksConfig)
+                             ControllerConfig, RunConfig, InterlocksConfig, FaultsConfig)
 }
 
 
@@ -373,16 +494,42 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     run: RunConfig = field(default_factory=RunConfig)
     interlocks: InterlocksConfig = field(default_factory=InterlocksConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
 
     def __post_init__(self) -> None:
         steps = round(self.run.duration * CONTROL_RATE_HZ)
         if steps < 1:
             raise ConfigError("run.duration", f"must be at least one control step, got {self.run.duration:g}")
-        if self.controller.prediction_steps * self.controller.horizon > 64 * steps and self.run.plant in ("ideal", "mujoco"):
+        hybrid = self.run.plant in ("ideal", "mujoco")
+        c = self.controller
+        if hybrid and c.prediction_steps * c.horizon > steps:
             raise ConfigError("controller.prediction_steps",
-                              f"horizon x prediction step ({self.controller.horizon} x "
-                              f"{self.controller.prediction_steps} steps) is far longer than the run "
-                              f"({steps} steps)")
+                              f"horizon x prediction step ({c.horizon} x {c.prediction_steps} "
+                              f"steps) is longer than the run ({steps} steps)")
+        if hybrid and max(self.transfer.delay_steps) >= steps:
+            raise ConfigError("transfer.delay_steps", f"a transport delay of "
+                              f"{max(self.transfer.delay_steps)} steps is not shorter than the "
+                              f"run ({steps} steps)")
+        self._check_safety(steps, hybrid)
+
+    def _check_safety(self, steps: int, hybrid: bool) -> None:
+        """Interlocks and faults against the rest of the scenario (bench/interlocks.py)."""
+        lim = self.interlocks
+        if self.run.plant == "mujoco" and lim.max_leg_stroke > self.hexapod.stroke:
+            raise ConfigError("interlocks.max_leg_stroke", f"must not exceed hexapod.stroke "
+                              f"({self.hexapod.stroke:g} m), got {lim.max_leg_stroke:g}")
+        if hybrid and lim.enabled and not lim.min_tension < self.pretension < lim.max_tension:
+            raise ConfigError("interlocks.min_tension", f"the cord pretension {self.pretension:g} N "
+                              f"must lie between interlocks.min_tension ({lim.min_tension:g} N) "
+                              f"and interlocks.max_tension ({lim.max_tension:g} N)")
+        fault = self.faults
+        if fault.kind != "none":
+            if not hybrid:
+                raise ConfigError("faults.kind", f"sensor faults need a hybrid-test plant "
+                                  f"(ideal, mujoco), not {self.run.plant!r}")
+            if fault.start_step >= steps:
+                raise ConfigError("faults.start", f"must fall inside the run "
+                                  f"({self.run.duration:g} s), got {fault.start:g}")
 
     @property
     def steps(self) -> int:

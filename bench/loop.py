@@ -10,6 +10,16 @@ At each step k (t_k = k DT):
    with its interface force moving from lam_ns(t_k) to u_ns.
 
 Every array is preallocated; the log rows are written in place.
+
+Safety (bench/interlocks.py, bench/faults.py): an injected sensor fault acts on the
+measurement right after the plant is read, so the coordinator, the log (``q_ps``, ``qd_ps``,
+``lam_ps``; ``*_true`` stay the truth) and the interlocks all see the faulty reading. After
+step 3 every interlock and divergence check runs on the measurement, the NS state and the
+new commands, before they are applied; a trip at step k ends the loop with
+``completed_steps = k`` (rows 0..k-1 are whole steps; step k's commands were never applied),
+then the safe stop ramps the table with the NS frozen and is logged apart (``LoopResult.stop``,
+``stop_*`` series). An exception of the NS model or the controller (a singular or non-finite
+matrix) is a divergence trip too.
 """
 
 from __future__ import annotations
@@ -23,6 +33,8 @@ import numpy as np
 
 from bench.config import DT, Scenario
 from bench.errors import BenchError
+from bench.faults import SensorFault, make_fault
+from bench.interlocks import Interlocks, SafeStop, StopLog, Trip
 from bench.ns import NumericalSubstructure
 from bench.plants.base import Plant
 from bench.ps_model import PredictiveCords
@@ -94,9 +106,19 @@ class LoopResult:
     status: str
     wall_s: float
     solver_failures: int = 0
+    #: Why the run was stopped (None if it completed), the safe stop that followed, the
+    #: injected fault and the longest run of consecutive failed solves.
+    trip: Trip | None = None
+    stop: StopLog | None = None
+    fault: SensorFault | None = None
+    max_solver_failure_streak: int = 0
 
     def series(self) -> dict[str, np.ndarray]:
-        return self.log.series(self.completed_steps)
+        """Rows 0..completed_steps-1 of the log, plus the safe stop as ``stop_*``."""
+        out = self.log.series(self.completed_steps)
+        if self.stop is not None:
+            out.update(self.stop.series())
+        return out
 
 
 ProgressCallback = Callable[[int, int, float], None]
@@ -110,7 +132,8 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     """Run the coupled NS + plant + coordinator for ``scenario.steps`` control steps.
 
     ``progress(k, steps, wall_s)`` is called every ``progress_every`` steps; ``on_step``
-    (a video recorder, a real-time pacer) after every step, with k the step just completed.
+    (a video recorder, a real-time pacer) after every step, with k the step just completed
+    (not during a safe stop).
     """
     steps = scenario.steps
     plant = make_plant(scenario) if plant is None else plant
@@ -119,6 +142,8 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     cords = PredictiveCords(scenario)
     terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
     log = RunLog(steps)
+    guard = Interlocks(scenario, plant)
+    fault = make_fault(scenario.faults)
 
     plant.reset(scenario.run.seed)
     ns.reset()
@@ -128,16 +153,23 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     coordinator.step(plant.q, plant.qd, plant.lam, ns.q, ns.qd, ns.lam, terms,
                      cords.update(plant.q))
     coordinator.reset()
+    guard.reset()
+    if fault is not None:
+        fault.reset()
+    trip = None
     clock = time.perf_counter_ns
     start = time.perf_counter()
     status = "completed"
     k = 0
     try:
         for k in range(steps):
-            # 1. evaluate plant
-            log.q_ps[k] = plant.q
-            log.qd_ps[k] = plant.qd
-            log.lam_ps[k] = plant.lam
+            # 1. evaluate plant (through the injected sensor fault, if any)
+            q, qd, lam = plant.q, plant.qd, plant.lam
+            if fault is not None:
+                q, qd, lam = fault.apply(k, q, qd, lam)
+            log.q_ps[k] = q
+            log.qd_ps[k] = qd
+            log.lam_ps[k] = lam
             log.q_ps_true[k] = plant.q_true
             log.lam_ps_true[k] = plant.lam_true
             log.q_ns[k] = ns.q
@@ -145,23 +177,48 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             log.lam_ns[k] = ns.lam
             # 2.-3. update the predictive models and optimize (timed: the controller's work)
             tick = clock()
-            ns.linearize(k)
-            G = cords.update(plant.q)
-            u_ps, u_ns = coordinator.step(plant.q, plant.qd, plant.lam, ns.q, ns.qd, ns.lam,
-                                          terms, G)
+            try:
+                ns.linearize(k)
+                G = cords.update(q)
+                u_ps, u_ns = coordinator.step(q, qd, lam, ns.q, ns.qd, ns.lam, terms, G)
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+                # Name a non-finite or out-of-range input if there is one, else the error.
+                trip = (guard.check(k, q, qd, lam, ns.x, np.zeros(6), np.zeros(4))
+                        or guard.controller_error(k, exc))
+                break
             log.controller_time_us[k] = (clock() - tick) * 1e-3
             log.u_ps[k] = u_ps
             log.u_ns[k] = u_ns
+            # Interlocks and divergence, before anything is applied.
+            trip = (guard.check(k, q, qd, lam, ns.x, u_ps, u_ns)
+                    or guard.solver_check(k, coordinator.solver_failures,
+                                          coordinator.last_status))
+            if trip is not None:
+                break
             # 4. apply the first inputs
             plant.step(u_ps)
-            ns.step(k, u_ns)
+            try:
+                ns.step(k, u_ns)
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+                trip = guard.controller_error(k, exc)
+                k += 1  # the plant did take step k
+                break
             if on_step is not None:
                 on_step(k, plant, ns)
             if progress is not None and (k + 1) % progress_every == 0:
                 progress(k + 1, steps, time.perf_counter() - start)
-        k = steps
+        else:
+            k = steps
     except KeyboardInterrupt:
         status = f"aborted: interrupted by the user at t = {k * DT:.3f} s"
+    stop = None
+    if trip is not None:
+        status = trip.status
+        # The last applied command passed every check (finite, inside the limits).
+        u_last = log.u_ps[k - 1] if k > 0 else np.zeros(6)
+        stop = SafeStop(scenario.interlocks).run(plant, k, u_last)
     wall = time.perf_counter() - start
     return LoopResult(log=log, completed_steps=k, status=status, wall_s=wall,
-                      solver_failures=getattr(coordinator, "solver_failures", 0))
+                      solver_failures=getattr(coordinator, "solver_failures", 0),
+                      trip=trip, stop=stop, fault=fault,
+                      max_solver_failure_streak=guard.max_failure_streak)

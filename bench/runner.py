@@ -93,6 +93,12 @@ def score(scenario: Scenario, result: LoopResult,
     scores["controller_time_us"] = timing
     scores["deadline_misses"] = misses
     scores["solver_failures"] = result.solver_failures
+    # Safety (bench/interlocks.py, bench/faults.py): what stopped the run, the safe stop
+    # after it, and the injected fault; None where there was none.
+    scores["solver_failures_max_in_row"] = result.max_solver_failure_streak
+    scores["trip"] = result.trip.to_dict() if result.trip is not None else None
+    scores["safe_stop"] = result.stop.summary() if result.stop is not None else None
+    scores["fault"] = result.fault.summary() if result.fault is not None else None
     return series, scores
 
 

@@ -1,0 +1,431 @@
+"""Interlocks and divergence detection of a hybrid test, and the safe stop after a trip.
+
+Once per control step, before the step's commands are applied, :meth:`Interlocks.check`
+looks at what a table controller would (one compiled call on preallocated arrays):
+
+====================  ===================================================================
+limit                 trips when (per channel, ``interlocks`` section)
+====================  ===================================================================
+non_finite            any NaN or Inf in the PS measurement, the NS state or the commands
+                      (always checked, even with ``interlocks.enabled = false``)
+max_displacement      |q_PS| > max_displacement (x, y, z) / max_rotation (angles)
+max_velocity          |qd_PS| > max_velocity / max_angular_velocity
+max_acceleration      |qd_PS[k] - qd_PS[k - 16]| / (16 DT) > max_(angular_)acceleration
+max_leg_stroke        |leg extension| > max_leg_stroke (plants with legs: mujoco)
+min_tension           load cell lam_PS < min_tension (a slack cord)
+max_tension           load cell lam_PS > max_tension (overload)
+command               |u_PS| beyond max_displacement / max_rotation (refused, not applied)
+ns_range              |q_NS|, |qd_NS| beyond ns_max_*; NS cord force -u_NS outside
+                      [0, max_tension] (a cord cannot push)
+residual              |q_PS - q_NS| > residual_fraction x max_displacement / max_rotation
+residual_growth       the window peak of max_i |q_PS,i - q_NS,i| / residual limit_i grew by
+                      more than growth_ratio in growth_windows consecutive windows of
+                      growth_window, all above growth_floor
+solver_failures       max_solver_failures consecutive failed solves (counted by the loop)
+====================  ===================================================================
+
+The first limit in this order that is violated names the trip. Velocity-based checks
+use the measured velocity (the backward difference of the conditioned pose on the mujoco
+plant); the 16-step difference keeps the acceleration estimate's noise near 0.05 m/s² rms.
+
+After a trip the loop calls :meth:`SafeStop.run`: the NS is frozen, and the table command
+goes from the last applied (finite, checked) command to the neutral pose (``stop_mode =
+"neutral"``) or stays there (``"hold"``) along a raised cosine over ``stop_time``, so the
+command's rate is at most pi/2 |u_0| / stop_time and it starts and ends at rest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from bench.config import CELL_NAMES, DOF_NAMES, DT, InterlocksConfig, Scenario
+
+#: Velocity difference span of the acceleration estimate, control steps (7.8 ms; assumed).
+ACCEL_SPAN = 16
+
+# Trip codes, in the order they are checked; LIMITS[code] names them.
+OK = 0
+NON_FINITE_PS, NON_FINITE_NS, NON_FINITE_COMMAND = 1, 2, 3
+DISPLACEMENT, VELOCITY, ACCELERATION, LEG_STROKE = 4, 5, 6, 7
+MIN_TENSION, MAX_TENSION, COMMAND = 8, 9, 10
+NS_RANGE, NS_FORCE, RESIDUAL, RESIDUAL_GROWTH = 11, 12, 13, 14
+SOLVER_FAILURES, CONTROLLER_ERROR = 15, 16
+
+LIMITS = {
+    NON_FINITE_PS: ("divergence", "non-finite PS measurement"),
+    NON_FINITE_NS: ("divergence", "non-finite NS state"),
+    NON_FINITE_COMMAND: ("divergence", "non-finite command"),
+    DISPLACEMENT: ("interlock", "max_displacement"),
+    VELOCITY: ("interlock", "max_velocity"),
+    ACCELERATION: ("interlock", "max_acceleration"),
+    LEG_STROKE: ("interlock", "max_leg_stroke"),
+    MIN_TENSION: ("interlock", "min_tension"),
+    MAX_TENSION: ("interlock", "max_tension"),
+    COMMAND: ("interlock", "command"),
+    NS_RANGE: ("divergence", "NS state out of range"),
+    NS_FORCE: ("divergence", "NS cord force out of range"),
+    RESIDUAL: ("divergence", "residual"),
+    RESIDUAL_GROWTH: ("divergence", "residual growing"),
+    SOLVER_FAILURES: ("solver", "max_solver_failures"),
+    CONTROLLER_ERROR: ("divergence", "controller error"),
+}
+
+_POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+_NS_CHANNELS = tuple(f"q_{n}" for n in DOF_NAMES) + tuple(f"qd_{n}" for n in DOF_NAMES)
+_NS_UNITS = _POSE_UNITS + ("m/s",) * 3 + ("rad/s",) * 3
+_PS_CHANNELS = (tuple(f"q_{n}" for n in DOF_NAMES) + tuple(f"qd_{n}" for n in DOF_NAMES)
+                + tuple(f"load_cell_{n}" for n in CELL_NAMES))
+_CMD_CHANNELS = tuple(f"u_ps_{n}" for n in DOF_NAMES) + tuple(f"u_ns_{n}" for n in CELL_NAMES)
+_LEG_NAMES = ("1", "2", "3", "4", "5", "6")
+
+# Layout of the work vector handed to the kernel: limits, settings, detector state, the
+# trip record and the velocity history of the acceleration estimate (one array, one argument).
+_L_POSE, _L_VEL, _L_ACC, _L_NS = 0, 6, 12, 18          # (6,), (6,), (6,), (12,)
+_L_RES = 30                                            # (6,) residual limits
+_L_LEG, _L_TMIN, _L_TMAX = 36, 37, 38
+_L_FLOOR, _L_RATIO = 39, 40
+_S_ENABLED, _S_GROWTH_STEPS, _S_GROWTH_WINDOWS, _S_N_LEGS = 41, 42, 43, 44
+_S_LEG_IDX = 45                                        # (6,) qpos addresses of the legs
+_G_PEAK, _G_LAST, _G_COUNT = 51, 52, 53                # window peak, last peak, growing windows
+_OUT = 54                                              # (3,) channel, value, limit of a trip
+_RING = 57                                             # (ACCEL_SPAN, 6) velocity history
+_N_WORK = _RING + ACCEL_SPAN * 6
+
+
+@njit(cache=True, nogil=True)
+def check_step(k, q, qd, lam, x_ns, u_ps, u_ns, qpos, w):
+    """One step of every check; returns a trip code (OK = 0) and writes (channel, value,
+    limit) of a trip into ``w[_OUT:_OUT + 3]``. ``w`` is the work vector (limits, settings,
+    detector state, velocity history; updated in place). Shapes: q, qd, u_ps (6,); lam, u_ns
+    (4,); x_ns (12,); qpos: MuJoCo's qpos holding the leg strokes (any length if no legs)."""
+    for i in range(6):
+        if not math.isfinite(q[i]):
+            w[_OUT], w[_OUT + 1] = i, q[i]
+            return NON_FINITE_PS
+        if not math.isfinite(qd[i]):
+            w[_OUT], w[_OUT + 1] = 6 + i, qd[i]
+            return NON_FINITE_PS
+    for i in range(4):
+        if not math.isfinite(lam[i]):
+            w[_OUT], w[_OUT + 1] = 12 + i, lam[i]
+            return NON_FINITE_PS
+    for i in range(12):
+        if not math.isfinite(x_ns[i]):
+            w[_OUT], w[_OUT + 1] = i, x_ns[i]
+            return NON_FINITE_NS
+    for i in range(6):
+        if not math.isfinite(u_ps[i]):
+            w[_OUT], w[_OUT + 1] = i, u_ps[i]
+            return NON_FINITE_COMMAND
+    for i in range(4):
+        if not math.isfinite(u_ns[i]):
+            w[_OUT], w[_OUT + 1] = 6 + i, u_ns[i]
+            return NON_FINITE_COMMAND
+    # The acceleration estimate's history is kept even when the limits are off.
+    row = _RING + (k % ACCEL_SPAN) * 6
+    full = k >= ACCEL_SPAN
+    enabled = w[_S_ENABLED] != 0.0
+    code = OK
+    for i in range(6):
+        acc = (qd[i] - w[row + i]) / (ACCEL_SPAN * DT)
+        w[row + i] = qd[i]
+        if code == OK and enabled and full and abs(acc) > w[_L_ACC + i]:
+            code = ACCELERATION
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, acc, w[_L_ACC + i]
+    if not enabled:
+        return OK
+    for i in range(6):
+        if abs(q[i]) > w[_L_POSE + i]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, q[i], w[_L_POSE + i]
+            return DISPLACEMENT
+    for i in range(6):
+        if abs(qd[i]) > w[_L_VEL + i]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, qd[i], w[_L_VEL + i]
+            return VELOCITY
+    if code != OK:
+        return code
+    for i in range(int(w[_S_N_LEGS])):
+        stroke = qpos[int(w[_S_LEG_IDX + i])]
+        if abs(stroke) > w[_L_LEG]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, stroke, w[_L_LEG]
+            return LEG_STROKE
+    for i in range(4):
+        if lam[i] < w[_L_TMIN]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, lam[i], w[_L_TMIN]
+            return MIN_TENSION
+    for i in range(4):
+        if lam[i] > w[_L_TMAX]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, lam[i], w[_L_TMAX]
+            return MAX_TENSION
+    for i in range(6):
+        if abs(u_ps[i]) > w[_L_POSE + i]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, u_ps[i], w[_L_POSE + i]
+            return COMMAND
+    for i in range(12):
+        if abs(x_ns[i]) > w[_L_NS + i]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, x_ns[i], w[_L_NS + i]
+            return NS_RANGE
+    for i in range(4):
+        if -u_ns[i] < 0.0 or -u_ns[i] > w[_L_TMAX]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, -u_ns[i], w[_L_TMAX]
+            return NS_FORCE
+    worst = 0.0
+    worst_i = 0
+    for i in range(6):
+        e = abs(q[i] - x_ns[i]) / w[_L_RES + i]
+        if e > worst:
+            worst = e
+            worst_i = i
+    if worst > 1.0:
+        w[_OUT], w[_OUT + 1], w[_OUT + 2] = worst_i, q[worst_i] - x_ns[worst_i], w[_L_RES + worst_i]
+        return RESIDUAL
+    if worst > w[_G_PEAK]:
+        w[_G_PEAK] = worst
+    if (k + 1) % int(w[_S_GROWTH_STEPS]) == 0:
+        peak = w[_G_PEAK]
+        last = w[_G_LAST]
+        if peak > w[_L_FLOOR] and peak > w[_L_RATIO] * last:
+            w[_G_COUNT] += 1.0
+        else:
+            w[_G_COUNT] = 0.0
+        w[_G_LAST] = peak
+        w[_G_PEAK] = 0.0
+        if w[_G_COUNT] >= w[_S_GROWTH_WINDOWS]:
+            w[_OUT], w[_OUT + 1] = worst_i, peak
+            w[_OUT + 2] = peak / last if last > 0.0 else math.inf
+            return RESIDUAL_GROWTH
+    return OK
+
+
+@dataclass(frozen=True)
+class Trip:
+    """Why and when a run was stopped. ``step`` is the control step k of the trip (its
+    commands were not applied), ``t`` = k DT; ``value`` and ``limit`` in SI units."""
+
+    kind: str          # "interlock", "divergence" or "solver"
+    limit: str         # e.g. "max_displacement"
+    channel: str       # e.g. "x", "load_cell_2", "qd_roll"
+    step: int
+    value: float
+    threshold: float | None
+    unit: str
+    detail: str = ""
+
+    @property
+    def t(self) -> float:
+        return self.step * DT
+
+    @property
+    def status(self) -> str:
+        """The run's status line, e.g. ``aborted: interlock max_displacement on x at t =
+        3.217 s (0.1512 m > 0.15 m)``."""
+        return f"aborted: {self.kind} {self.limit} on {self.channel} at t = {self.t:.3f} s ({self.describe()})"
+
+    def describe(self) -> str:
+        """The value against its limit, e.g. ``0.1512 m > 0.15 m`` or ``-0.31 rad < -0.3 rad``."""
+        if self.detail:
+            return self.detail
+        unit = f" {self.unit}" if self.unit else ""
+        value = f"{self.value:.4g}{unit}"
+        if self.threshold is None or not math.isfinite(self.value):
+            return value
+        if self.limit == "min_tension":
+            return f"{value} < {self.threshold:.4g}{unit}"
+        if self.value < 0:
+            return f"{value} < {-self.threshold:.4g}{unit}"
+        return f"{value} > {self.threshold:.4g}{unit}"
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "limit": self.limit, "channel": self.channel,
+                "step": self.step, "t": self.t, "value": self.value,
+                "threshold": self.threshold, "unit": self.unit}
+
+
+def _work_vector(cfg: InterlocksConfig, leg_idx: np.ndarray) -> np.ndarray:
+    w = np.zeros(_N_WORK)
+    pose = np.array([cfg.max_displacement] * 3 + [cfg.max_rotation] * 3)
+    w[_L_POSE:_L_POSE + 6] = pose
+    w[_L_VEL:_L_VEL + 6] = [cfg.max_velocity] * 3 + [cfg.max_angular_velocity] * 3
+    w[_L_ACC:_L_ACC + 6] = [cfg.max_acceleration] * 3 + [cfg.max_angular_acceleration] * 3
+    w[_L_NS:_L_NS + 12] = ([cfg.ns_max_displacement] * 3 + [cfg.ns_max_rotation] * 3
+                           + [cfg.ns_max_velocity] * 3 + [cfg.ns_max_angular_velocity] * 3)
+    w[_L_RES:_L_RES + 6] = cfg.residual_fraction * pose
+    w[_L_LEG] = cfg.max_leg_stroke
+    w[_L_TMIN] = cfg.min_tension
+    w[_L_TMAX] = cfg.max_tension
+    w[_L_FLOOR] = cfg.growth_floor
+    w[_L_RATIO] = cfg.growth_ratio
+    w[_S_ENABLED] = 1.0 if cfg.enabled else 0.0
+    w[_S_GROWTH_STEPS] = max(1, round(cfg.growth_window / DT))
+    w[_S_GROWTH_WINDOWS] = cfg.growth_windows
+    w[_S_N_LEGS] = len(leg_idx)
+    w[_S_LEG_IDX:_S_LEG_IDX + len(leg_idx)] = leg_idx
+    return w
+
+
+def _leg_addresses(plant) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos, addresses of the six leg stroke joints in it) of a plant with legs, else an
+    empty pair. Resolved by name once; checked against the plant's ``leg_extensions()``."""
+    if not hasattr(plant, "leg_extensions"):
+        return np.zeros(1), np.zeros(0, dtype=np.int64)
+    model, qpos = plant.model, plant.data.qpos
+    idx = np.array([model.jnt_qposadr[model.joint(f"leg_{n}_stroke").id] for n in _LEG_NAMES],
+                   dtype=np.int64)
+    if not np.array_equal(qpos[idx], plant.leg_extensions()):
+        raise RuntimeError("leg stroke joints do not match the plant's leg_extensions()")
+    return qpos, idx
+
+
+class Interlocks:
+    """The per-step checks of a run, set from ``scenario.interlocks`` for ``plant``.
+
+    ``check(k, q, qd, lam, x_ns, u_ps, u_ns)`` returns a :class:`Trip` or None; the solver
+    streak is fed by ``solver_check(k, failures, last_status)``. All buffers preallocated.
+    """
+
+    def __init__(self, scenario: Scenario, plant) -> None:
+        cfg = scenario.interlocks
+        self.cfg = cfg
+        self._qpos, leg_idx = _leg_addresses(plant)
+        self.work = _work_vector(cfg, leg_idx)
+        self._initial = self.work.copy()
+        self._failures = 0
+        self.failure_streak = 0
+        self.max_failure_streak = 0
+
+    @property
+    def limits(self) -> np.ndarray:
+        """Pose (6,), velocity (6,), acceleration (6,), NS range (12,), residual (6,) limits,
+        then leg stroke, min and max tension."""
+        return self.work[:_L_TMAX + 1]
+
+    def reset(self) -> None:
+        self.work[:] = self._initial
+        self._failures = 0
+        self.failure_streak = 0
+        self.max_failure_streak = 0
+
+    def check(self, k: int, q, qd, lam, x_ns, u_ps, u_ns) -> Trip | None:
+        """The checks of step k on the measurement, the NS state x_ns (12,) and the commands."""
+        code = check_step(k, q, qd, lam, x_ns, u_ps, u_ns, self._qpos, self.work)
+        if code == OK:
+            return None
+        return self._trip(code, k)
+
+    def solver_check(self, k: int, failures: int, last_status: str) -> Trip | None:
+        """Count consecutive failed solves from the coordinator's running ``failures``."""
+        if failures > self._failures:
+            self.failure_streak += failures - self._failures
+            self.max_failure_streak = max(self.max_failure_streak, self.failure_streak)
+        else:
+            self.failure_streak = 0
+        self._failures = failures
+        if self.failure_streak >= self.cfg.max_solver_failures:
+            return Trip("solver", "max_solver_failures", "controller", k,
+                        float(self.failure_streak), float(self.cfg.max_solver_failures), "",
+                        f"{self.failure_streak} failed solves in a row; last: {last_status}")
+        return None
+
+    def controller_error(self, k: int, exc: BaseException) -> Trip:
+        """A trip for an exception raised by the NS model or the controller (e.g. a singular
+        or non-finite matrix)."""
+        return Trip("divergence", "controller error", "controller", k, math.nan, None, "",
+                    f"{type(exc).__name__}: {exc}".splitlines()[0])
+
+    def _trip(self, code: int, k: int) -> Trip:
+        kind, limit = LIMITS[code]
+        ch, value, threshold = int(self.work[_OUT]), float(self.work[_OUT + 1]), float(self.work[_OUT + 2])
+        if code == NON_FINITE_PS:
+            return Trip(kind, limit, _PS_CHANNELS[ch], k, value, None, "")
+        if code == NON_FINITE_NS:
+            return Trip(kind, limit, _NS_CHANNELS[ch], k, value, None, "")
+        if code == NON_FINITE_COMMAND:
+            return Trip(kind, limit, _CMD_CHANNELS[ch], k, value, None, "")
+        if code in (DISPLACEMENT, COMMAND, RESIDUAL):
+            channel = DOF_NAMES[ch] if code != COMMAND else f"u_ps_{DOF_NAMES[ch]}"
+            return Trip(kind, limit, channel, k, value, threshold, _POSE_UNITS[ch])
+        if code == VELOCITY:
+            return Trip(kind, limit, DOF_NAMES[ch], k, value, threshold, _POSE_UNITS[ch] + "/s")
+        if code == ACCELERATION:
+            return Trip(kind, limit, DOF_NAMES[ch], k, value, threshold, _POSE_UNITS[ch] + "/s^2")
+        if code == LEG_STROKE:
+            return Trip(kind, limit, f"leg_{_LEG_NAMES[ch]}", k, value, threshold, "m")
+        if code in (MIN_TENSION, MAX_TENSION):
+            return Trip(kind, limit, f"load_cell_{CELL_NAMES[ch]}", k, value, threshold, "N")
+        if code == NS_RANGE:
+            return Trip(kind, limit, _NS_CHANNELS[ch], k, value, threshold, _NS_UNITS[ch])
+        if code == NS_FORCE:
+            return Trip(kind, limit, f"cord_{CELL_NAMES[ch]}", k, value, threshold, "N",
+                        f"-u_ns = {value:.4g} N outside [0, {threshold:.4g}] N")
+        # RESIDUAL_GROWTH: value = the window peak (share of the limit), threshold = its ratio
+        # to the previous window's peak.
+        res = self.work[_L_RES + ch]
+        return Trip(kind, limit, DOF_NAMES[ch], k, value * res, res, _POSE_UNITS[ch],
+                    f"peak |q_PS - q_NS| {value * res:.3g} {_POSE_UNITS[ch]}, x{threshold:.3g} on "
+                    f"the previous {self.cfg.growth_window:g} s window, growing in "
+                    f"{self.cfg.growth_windows} windows in a row")
+
+
+@dataclass
+class StopLog:
+    """The safe stop after a trip, one row per control step from the trip step on:
+    ``t`` (S,) s, ``q_ps`` (S, 6) the measurement, ``q_ps_true`` (S, 6), ``lam_ps_true``
+    (S, 4) and the ramp command ``u_ps`` (S, 6). Written to timeseries.npz as ``stop_*``."""
+
+    t: np.ndarray
+    q_ps: np.ndarray
+    q_ps_true: np.ndarray
+    lam_ps_true: np.ndarray
+    u_ps: np.ndarray
+    mode: str
+    completed: bool = True
+
+    def series(self) -> dict[str, np.ndarray]:
+        return {f"stop_{name}": getattr(self, name)
+                for name in ("t", "q_ps", "q_ps_true", "lam_ps_true", "u_ps")}
+
+    def summary(self) -> dict:
+        """For metrics.json: mode, duration and the largest true table excursion per DOF."""
+        peak = np.nanmax(np.abs(self.q_ps_true), axis=0) if len(self.t) else np.full(6, np.nan)
+        final = self.q_ps_true[-1] if len(self.t) else np.full(6, np.nan)
+        return {"mode": self.mode, "duration_s": float(len(self.t) * DT),
+                "completed": self.completed,
+                "max_abs_q_ps_true": dict(zip(DOF_NAMES, peak.tolist())),
+                "final_q_ps_true": dict(zip(DOF_NAMES, final.tolist()))}
+
+
+class SafeStop:
+    """Ramps the table to rest after a trip while the NS stays frozen (its state untouched)."""
+
+    def __init__(self, cfg: InterlocksConfig) -> None:
+        self.mode = cfg.stop_mode
+        self.steps = max(1, round(cfg.stop_time / DT))
+
+    def profile(self, u0: np.ndarray) -> np.ndarray:
+        """The ramp commands (steps, 6): from u0 to the target along a raised cosine."""
+        u0 = np.where(np.isfinite(u0), u0, 0.0)
+        target = np.zeros(6) if self.mode == "neutral" else u0
+        s = 0.5 * (1.0 - np.cos(np.pi * np.arange(1, self.steps + 1) / self.steps))
+        return u0 + np.outer(s, target - u0)
+
+    def run(self, plant, k: int, u0: np.ndarray) -> StopLog:
+        """Step ``plant`` through the ramp from step k on, starting at the last applied u0."""
+        commands = self.profile(u0)
+        n = self.steps
+        log = StopLog(t=(k + np.arange(n)) * DT, q_ps=np.full((n, 6), np.nan),
+                      q_ps_true=np.full((n, 6), np.nan), lam_ps_true=np.full((n, 4), np.nan),
+                      u_ps=commands, mode=self.mode)
+        for j in range(n):
+            log.q_ps[j] = plant.q
+            log.q_ps_true[j] = plant.q_true
+            log.lam_ps_true[j] = plant.lam_true
+            try:
+                plant.step(commands[j])
+            except Exception:  # the stop must end; what was logged is kept
+                log.completed = False
+                break
+        return log
