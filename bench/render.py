@@ -336,8 +336,10 @@ class VideoRenderer:
         eps = frames.eps_q
         colours = ("#ff6b6b", "#ffd93d", "#6bcBff", "#ff6b6b", "#ffd93d", "#6bcbff")
         for i, name in enumerate(DOF_NAMES):
-            target, scale, style = (ax, 1e3, "-") if i < 3 else (ax2, 1e3, ":")
-            target.plot(t, eps[:, i] * scale, style, color=colours[i], lw=1.0, label=name)
+            # One colour per axis: x and roll, y and pitch, z and yaw.
+            target, style = (ax, "-") if i < 3 else (ax2, ":")
+            label = f"{name} / {DOF_NAMES[i + 3]}" if i < 3 else "_"
+            target.plot(t, eps[:, i] * 1e3, style, color=colours[i], lw=1.0, label=label)
         for a, label in ((ax, "eps_q [mm] (solid)"), (ax2, "[mrad] (dotted)")):
             a.set_facecolor("#1b1e22")
             a.tick_params(colors="#d0d0d0", labelsize=6, length=2)
