@@ -102,3 +102,39 @@ def test_list_names_scenarios_and_sweeps(tmp_path):
     assert proc.returncode == 0
     for name in ("mujoco", "ideal", "paper-table3", "robustness"):
         assert f"  {name} " in proc.stdout
+
+
+class FakeViewer:
+    """The parts of mujoco.viewer's passive handle the viewer hook uses."""
+
+    def __init__(self, model, close_after: int) -> None:
+        import mujoco
+
+        self.user_scn = mujoco.MjvScene(model, maxgeom=16)
+        self.syncs = 0
+        self.close_after = close_after
+
+    def is_running(self) -> bool:
+        return self.syncs < self.close_after
+
+    def lock(self):
+        import contextlib
+
+        return contextlib.nullcontext()
+
+    def sync(self) -> None:
+        self.syncs += 1
+
+
+def test_viewer_hook_draws_the_ghost_and_closing_the_window_stops_the_run():
+    from bench import scenarios, viewer
+    from bench.loop import make_plant, run_hybrid
+
+    scenario = scenarios.load("mujoco", ["run.duration=0.5"])
+    plant = make_plant(scenario)
+    handle = FakeViewer(plant.model, close_after=5)
+    hook = viewer._ViewerHook(handle, scenario, speed=50.0)
+    result = run_hybrid(scenario, plant=plant, on_step=hook)
+    assert handle.syncs == 5
+    assert result.status.startswith("aborted: interrupted")
+    assert handle.user_scn.ngeom == 5  # the ghost box and its four cords
