@@ -20,7 +20,8 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   the mujoco loop also carries ``ratio_to_mj_step_bare`` = its median step over
   (physics substeps x the median bare ``mj_step``), both measured in the same invocation.
 
-The controllers are timed on realistic inputs: the measured and NS states of a recorded
+BLAS is limited to one thread (:func:`bench.realtime.limit_blas_threads`): its worker pool
+only adds wake-up latency at these sizes. The controllers are timed on realistic inputs: the measured and NS states of a recorded
 ideal-plant run through the pulse load (its pulse moved to 0.5 s so that the run is short),
 replayed in order so that warm starts see consecutive steps. No test asserts a time.
 
@@ -41,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from bench import realtime
 from bench.config import DT, Scenario
 
 #: The control period, microseconds (2048 Hz, paper Sec. 5.2: 488.3 us).
@@ -347,6 +349,7 @@ def run(settings: Settings = FULL, log: Callable[[str], None] | None = None
     order: list[str] = []
     with one_core() as core:
         say(f"pinned to core {core}" if core is not None else "not pinned (no sched_setaffinity)")
+        say(f"BLAS limited to one thread in {realtime.limit_blas_threads(1)} libraries")
         say("recording controller inputs from an ideal run")
         rec = record_states()
         for rep in range(settings.repeat):
@@ -380,6 +383,7 @@ def scaling_rows(settings: Settings, rec: Recording | None = None,
     variables.
     """
     with one_core():
+        realtime.limit_blas_threads(1)
         rec = record_states() if rec is None else rec
         rows = []
         for backend in backends:

@@ -169,6 +169,7 @@ def cmd_run(args) -> int:
             raise ConfigError("--realtime", f"plant {scenario.run.plant} is a monolithic "
                                             "simulation with no loop to pace")
         pacer = realtime.Pacer(scenario.steps)
+        realtime.limit_blas_threads(1)
     recorder = None
     if args.video:
         from bench import render

@@ -123,6 +123,46 @@ class Pacer:
         return out
 
 
+#: Thread-count setters of the OpenBLAS builds numpy and scipy ship (64- and 32-bit ints).
+_OPENBLAS_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+                     "openblas_set_num_threads64_", "openblas_set_num_threads")
+
+
+def limit_blas_threads(threads: int = 1) -> int:
+    """Set every loaded OpenBLAS to ``threads`` threads; returns how many libraries were set.
+
+    The loop's matrices are tiny (at most a few hundred rows): a BLAS worker pool never pays
+    there, and on a busy machine waking it costs up to hundreds of milliseconds per call
+    (OSQP's active-set refinement at N = 10: p99 236 ms with the default pool, 1.4 ms with one
+    thread). Process-wide and not undone. It loads numpy and scipy.linalg first, so that both
+    of their OpenBLAS builds are in the process; Linux only (/proc/self/maps), elsewhere it
+    does nothing and returns 0.
+    """
+    import ctypes
+
+    import numpy.linalg  # noqa: F401  (loads numpy's OpenBLAS)
+    import scipy.linalg  # noqa: F401  (loads scipy's)
+
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split()[-1] for line in maps if "openblas" in line.lower()}
+    except OSError:
+        return 0
+    done = 0
+    for path in sorted(paths):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _OPENBLAS_SETTERS:
+            setter = getattr(lib, name, None)
+            if setter is not None:
+                setter(ctypes.c_int(threads))
+                done += 1
+                break
+    return done
+
+
 def chain(*hooks: Hook | None) -> Hook | None:
     """One loop hook that calls ``hooks`` in order (None entries are left out)."""
     present = [hook for hook in hooks if hook is not None]

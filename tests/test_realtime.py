@@ -118,3 +118,13 @@ def test_cli_realtime_refuses_a_monolithic_plant(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--realtime" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_limit_blas_threads_sets_every_loaded_openblas():
+    done = realtime.limit_blas_threads(1)
+    try:
+        with open("/proc/self/maps") as maps:
+            loaded = {line.split()[-1] for line in maps if "openblas" in line.lower()}
+    except OSError:
+        pytest.skip("no /proc/self/maps")
+    assert done == len(loaded)
