@@ -50,6 +50,10 @@ PERIOD_US = DT * 1e6
 #: Horizons of the MPC rows and their QP backends (issue 5).
 MPC_HORIZONS = (1, 5, 10, 20)
 MPC_BACKENDS = ("daqp", "osqp")
+#: Box bounds that the recorded run's pulse response hits (|u_x| peaks at 6 cm, |pitch| at
+#: 0.07 rad), for the rows with active constraints (assumed: half the peaks).
+ACTIVE_BOUNDS = {"bound_displacement": 0.03, "bound_rotation": 0.035}
+ACTIVE_HORIZON = 10
 #: Loops timed: (scenario, controller backend).
 LOOPS = (("mujoco", "closed_form"), ("ideal", "closed_form"), ("ideal", "daqp"))
 #: Horizons and cord counts of the scaling study.
@@ -233,8 +237,9 @@ def mj_step_row(plant, mujoco, settings: Settings) -> dict[str, Any]:
                nv=int(m.nv), nefc=int(d.nefc))
 
 
-def _controller_timer(scenario: Scenario, rec: Recording):
-    """(fn, prepare) timing ns.linearize + cords.update + coordinator.step on recorded inputs."""
+def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
+    """(fn, prepare, coordinator, active count) timing ns.linearize + cords.update +
+    coordinator.step on the recorded inputs, replayed in order from step ``start``."""
     from bench.loop import make_coordinator
     from bench.ns import NumericalSubstructure
     from bench.ps_model import PredictiveCords
@@ -248,33 +253,47 @@ def _controller_timer(scenario: Scenario, rec: Recording):
     n = len(rec)
     q_ps, qd_ps, lam_ps = rec.q_ps, rec.qd_ps, rec.lam_ps
 
+    active = [0]
+
     def prepare(i: int) -> None:
-        j = i % n
+        if i and np.any(np.abs(coordinator.solution) >= 1.0 - 1e-9):
+            active[0] += 1           # the previous call ended with a bound active
+        j = (start + i) % n
         ns.q[:] = rec.q_ns[j]
         ns.qd[:] = rec.qd_ns[j]
         ns.lam[:] = rec.lam_ns[j]
 
     def fn(i: int) -> None:
-        j = i % n
+        j = (start + i) % n
         ns.linearize(j)
         G = cords.update(q_ps[j])
         coordinator.step(q_ps[j], qd_ps[j], lam_ps[j], ns.q, ns.qd, ns.lam, terms, G)
 
-    return fn, prepare, coordinator
+    return fn, prepare, coordinator, active
 
 
 def controller_row(name: str, scenario: Scenario, rec: Recording, settings: Settings,
                    **extra: Any) -> dict[str, Any]:
-    fn, prepare, coordinator = _controller_timer(scenario, rec)
+    """Timing of one controller step; ``active_share`` = fraction of the calls (warm-up
+    included) that ended with at least one bound active, ``over_period`` = timed calls longer
+    than the control period."""
+    total = settings.calls + settings.warmup
+    # a replay shorter than the recording is centred on the pulse response's peak
+    peak = int(np.argmax(np.abs(rec.u_ps[:, 0])))
+    start = max(0, min(peak - total // 2, len(rec) - total))
+    fn, prepare, coordinator, active = _controller_timer(scenario, rec, start)
     times = time_calls(fn, settings.calls, settings.warmup, prepare)
+    prepare(total)
     misses = int(np.count_nonzero(times > PERIOD_US))
-    return row(name, times, over_period=misses,
+    return row(name, times, over_period=misses, active_share=active[0] / total,
                solver_failures=int(getattr(coordinator, "solver_failures", 0)), **extra)
 
 
-def mpc_scenario(horizon: int, backend: str) -> Scenario:
+def mpc_scenario(horizon: int, backend: str, bounds: dict[str, float] | None = None
+                 ) -> Scenario:
     """The ideal scenario's MPC (lag model, n = 1) at horizon N with ``backend``."""
-    return _scenario("ideal", controller={"horizon": horizon, "backend": backend})
+    return _scenario("ideal", controller={"horizon": horizon, "backend": backend,
+                                          **(bounds or {})})
 
 
 def controller_rows(settings: Settings, rec: Recording,
@@ -287,6 +306,10 @@ def controller_rows(settings: Settings, rec: Recording,
             rows.append(controller_row(f"controller.mpc.N{horizon}.{backend}",
                                        mpc_scenario(horizon, backend), rec, settings,
                                        horizon=horizon))
+    for backend in backends:
+        rows.append(controller_row(f"controller.mpc.N{ACTIVE_HORIZON}.{backend}.bounds_active",
+                                   mpc_scenario(ACTIVE_HORIZON, backend, ACTIVE_BOUNDS), rec,
+                                   settings, horizon=ACTIVE_HORIZON))
     return rows
 
 
@@ -445,6 +468,8 @@ def _extra(r: dict[str, Any]) -> str:
     if "ratio_to_mj_step_bare" in r:
         parts.append(f"{r['ratio_to_mj_step_bare']:.2f}x bare mj_step "
                      f"({r['mj_step_bare_us']:.1f} us, {r['substeps']} per step)")
+    if r.get("active_share"):
+        parts.append(f"bounds active in {100 * r['active_share']:.0f} % of calls")
     if r.get("over_period"):
         parts.append(f"{r['over_period']} calls over the period")
     if r.get("solver_failures"):
