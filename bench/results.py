@@ -173,7 +173,10 @@ def _cell(value: Any, digits: int) -> str:
         return "-"
     if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
         return str(int(value))
-    return f"{float(value):.{digits}f}"
+    value = float(value)
+    if abs(value) >= 1e5:  # keep the 9-character columns apart (e.g. J2 of a run before the pulse)
+        return f"{value:.2e}"
+    return f"{value:.{digits}f}"
 
 
 def _rows(metrics: Mapping[str, Any], names: tuple[str, ...],
