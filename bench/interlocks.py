@@ -16,7 +16,7 @@ min_tension           load cell lam_PS < min_tension (a slack cord)
 max_tension           load cell lam_PS > max_tension (overload)
 command               |u_PS| beyond max_displacement / max_rotation (refused, not applied)
 ns_range              |q_NS|, |qd_NS| beyond ns_max_*; NS cord force -u_NS outside
-                      [0, max_tension] (a cord cannot push)
+                      [0, controller.bound_force] (a cord cannot push)
 residual              |q_PS - q_NS| > residual_fraction x max_displacement / max_rotation
 residual_growth       the window peak of max_i |q_PS,i - q_NS,i| / residual limit_i grew by
                       more than growth_ratio in growth_windows consecutive windows of
@@ -87,12 +87,12 @@ _LEG_NAMES = ("1", "2", "3", "4", "5", "6")
 _L_POSE, _L_VEL, _L_ACC, _L_NS = 0, 6, 12, 18          # (6,), (6,), (6,), (12,)
 _L_RES = 30                                            # (6,) residual limits
 _L_LEG, _L_TMIN, _L_TMAX = 36, 37, 38
-_L_FLOOR, _L_RATIO = 39, 40
-_S_ENABLED, _S_GROWTH_STEPS, _S_GROWTH_WINDOWS, _S_N_LEGS = 41, 42, 43, 44
-_S_LEG_IDX = 45                                        # (6,) qpos addresses of the legs
-_G_PEAK, _G_LAST, _G_COUNT = 51, 52, 53                # window peak, last peak, growing windows
-_OUT = 54                                              # (3,) channel, value, limit of a trip
-_RING = 57                                             # (ACCEL_SPAN, 6) velocity history
+_L_FLOOR, _L_RATIO, _L_NS_FORCE = 39, 40, 41
+_S_ENABLED, _S_GROWTH_STEPS, _S_GROWTH_WINDOWS, _S_N_LEGS = 42, 43, 44, 45
+_S_LEG_IDX = 46                                        # (6,) qpos addresses of the legs
+_G_PEAK, _G_LAST, _G_COUNT = 52, 53, 54                # window peak, last peak, growing windows
+_OUT = 55                                              # (3,) channel, value, limit of a trip
+_RING = 58                                             # (ACCEL_SPAN, 6) velocity history
 _N_WORK = _RING + ACCEL_SPAN * 6
 
 
@@ -170,8 +170,8 @@ def check_step(k, q, qd, lam, x_ns, u_ps, u_ns, qpos, w):
             w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, x_ns[i], w[_L_NS + i]
             return NS_RANGE
     for i in range(4):
-        if -u_ns[i] < 0.0 or -u_ns[i] > w[_L_TMAX]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, -u_ns[i], w[_L_TMAX]
+        if -u_ns[i] < 0.0 or -u_ns[i] > w[_L_NS_FORCE]:
+            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, -u_ns[i], w[_L_NS_FORCE]
             return NS_FORCE
     worst = 0.0
     worst_i = 0
@@ -230,14 +230,14 @@ class Trip:
         if self.detail:
             return self.detail
         unit = f" {self.unit}" if self.unit else ""
-        value = f"{self.value:.4g}{unit}"
+        value = f"{self.value:.5g}{unit}"
         if self.threshold is None or not math.isfinite(self.value):
             return value
         if self.limit == "min_tension":
-            return f"{value} < {self.threshold:.4g}{unit}"
+            return f"{value} < {self.threshold:.5g}{unit}"
         if self.value < 0:
-            return f"{value} < {-self.threshold:.4g}{unit}"
-        return f"{value} > {self.threshold:.4g}{unit}"
+            return f"{value} < {-self.threshold:.5g}{unit}"
+        return f"{value} > {self.threshold:.5g}{unit}"
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "limit": self.limit, "channel": self.channel,
@@ -245,7 +245,7 @@ class Trip:
                 "threshold": self.threshold, "unit": self.unit}
 
 
-def _work_vector(cfg: InterlocksConfig, leg_idx: np.ndarray) -> np.ndarray:
+def _work_vector(cfg: InterlocksConfig, ns_max_force: float, leg_idx: np.ndarray) -> np.ndarray:
     w = np.zeros(_N_WORK)
     pose = np.array([cfg.max_displacement] * 3 + [cfg.max_rotation] * 3)
     w[_L_POSE:_L_POSE + 6] = pose
@@ -259,6 +259,7 @@ def _work_vector(cfg: InterlocksConfig, leg_idx: np.ndarray) -> np.ndarray:
     w[_L_TMAX] = cfg.max_tension
     w[_L_FLOOR] = cfg.growth_floor
     w[_L_RATIO] = cfg.growth_ratio
+    w[_L_NS_FORCE] = ns_max_force
     w[_S_ENABLED] = 1.0 if cfg.enabled else 0.0
     w[_S_GROWTH_STEPS] = max(1, round(cfg.growth_window / DT))
     w[_S_GROWTH_WINDOWS] = cfg.growth_windows
@@ -291,7 +292,10 @@ class Interlocks:
         cfg = scenario.interlocks
         self.cfg = cfg
         self._qpos, leg_idx = _leg_addresses(plant)
-        self.work = _work_vector(cfg, leg_idx)
+        # The NS cord force is bounded like the coordinator's u_NS (controller.bound_force).
+        self.work = _work_vector(cfg, scenario.controller.bound_force, leg_idx)
+        #: Control steps per window of the residual-growth detector.
+        self.growth_steps = int(self.work[_S_GROWTH_STEPS])
         self._initial = self.work.copy()
         self._failures = 0
         self.failure_streak = 0
