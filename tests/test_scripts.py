@@ -1,0 +1,36 @@
+"""The scripts' smoke modes (STYLE.md 9): each runs end to end in seconds."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_reproduce_paper_smoke(tmp_path):
+    script = _load("reproduce_paper")
+    assert script.main(["--out", str(tmp_path), "--smoke", "--workers", "1"]) == 0
+    report = (tmp_path / "paper_comparison.md").read_text()
+    for heading in ("Tables 1-2", "Table 3", "Table 4", "Tables 5-6"):
+        assert heading in report
+    # Table 4 is identified on the plant itself, whatever the run length: 103 ... 90 steps.
+    assert "| lag (bench) | 103 | 97 | 92 | 84 | 89 | 90 | 92.5 |" in report
+    assert (tmp_path / "mujoco" / "metrics.json").is_file()
+
+
+@pytest.mark.slow  # the cse of the linearization takes about a minute
+def test_generate_ns_smoke(capsys):
+    """The NS code generator still derives and generates (writes nothing in smoke mode)."""
+    script = _load("generate_ns")
+    assert script.main(["--smoke"]) == 0
+    assert "generated" in capsys.readouterr().out
