@@ -500,6 +500,14 @@ class Scenario:
         steps = round(self.run.duration * CONTROL_RATE_HZ)
         if steps < 1:
             raise ConfigError("run.duration", f"must be at least one control step, got {self.run.duration:g}")
+        try:
+            geometry = (self.cord_rest_length, self.pretension)
+        except (OverflowError, ZeroDivisionError):
+            geometry = (math.inf,)
+        if not (all(math.isfinite(v) for v in geometry) and geometry[0] > 0):
+            raise ConfigError("ns", "the cord geometry (ns.width, ns.depth, ns.support_height) "
+                              "and pretension (ns.mass, ns.gravity, cords.pretension) must give a "
+                              "finite cord length and pretension")
         hybrid = self.run.plant in ("ideal", "mujoco")
         c = self.controller
         if hybrid and c.prediction_steps * c.horizon > steps:

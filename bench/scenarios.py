@@ -15,6 +15,7 @@ a bare word that is not TOML is taken as a string (``--set controller.backend=os
 from __future__ import annotations
 
 import dataclasses
+import re
 import tomllib
 import typing
 from pathlib import Path
@@ -74,10 +75,17 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
 }
 
 DEFAULT_SCENARIO = "mujoco"
+#: A scenario name given in a TOML file (it names the default output directory).
+_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
 
 
 def builtin_names() -> list[str]:
     return list(BUILTIN)
+
+
+def _printable(key: str) -> str:
+    """A key as it can be shown on one line of an error message (escaped if it must be)."""
+    return key if key.isprintable() else repr(key)
 
 
 def _merge(base: dict[str, dict[str, Any]], extra: dict[str, Any], origin: str) -> None:
@@ -86,13 +94,14 @@ def _merge(base: dict[str, dict[str, Any]], extra: dict[str, Any], origin: str) 
         if section in ("base", "name", "description"):
             continue
         if section not in SECTIONS:
-            raise ConfigError(section, f"unknown section in {origin}; known: {', '.join(SECTIONS)}")
+            raise ConfigError(_printable(section),
+                              f"unknown section in {origin}; known: {', '.join(SECTIONS)}")
         if not isinstance(table, dict):
             raise ConfigError(section, f"must be a table of fields in {origin}, got {table!r}")
         names = {f.name for f in dataclasses.fields(SECTIONS[section])}
         for name, value in table.items():
             if name not in names:
-                raise ConfigError(f"{section}.{name}",
+                raise ConfigError(_printable(f"{section}.{name}"),
                                   f"unknown field in {origin}; {section} has: {', '.join(sorted(names))}")
             base.setdefault(section, {})[name] = value
 
@@ -112,16 +121,18 @@ def _builtin_tables(name: str) -> tuple[str, dict[str, dict[str, Any]]]:
 
 def _file_tables(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, str, dict[str, dict[str, Any]]]:
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError("scenario", f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError("scenario", f"{path} is not UTF-8 text (byte {exc.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("scenario", f"{path} is not valid TOML: {exc}") from None
     for key in data:
         if key not in ("base", "name", "description") and key not in SECTIONS:
-            raise ConfigError(key, f"unknown key in {path}; top level takes base, name, description "
+            raise ConfigError(_printable(key), f"unknown key in {path}; top level takes base, name, description "
                                    f"and the sections {', '.join(SECTIONS)}")
     tables: dict[str, dict[str, Any]] = {}
     description = ""
@@ -139,6 +150,11 @@ def _file_tables(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, str, dic
     for key in ("name", "description"):
         if key in data and not isinstance(data[key], str):
             raise ConfigError(key, f"must be a string in {path}, got {data[key]!r}")
+    name = data.get("name")
+    if name is not None and not _NAME.fullmatch(name):
+        # The name is the default output directory, runs/<name>.
+        raise ConfigError("name", f"must be letters, digits, '.', '_' or '-' (not starting with "
+                          f"'.'), at most 100 characters, in {path}; got {name!r}")
     _merge(tables, data, str(path))
     return data.get("name", path.stem), data.get("description", description), tables
 
@@ -158,10 +174,10 @@ def parse_overrides(items: typing.Iterable[str]) -> dict[str, dict[str, Any]]:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep:
-            raise ConfigError(key or item, "an override takes the form section.field=value")
+            raise ConfigError(_printable(key or item), "an override takes the form section.field=value")
         section, dot, name = key.partition(".")
         if not dot or not name or "." in name:
-            raise ConfigError(key, "an override key takes the form section.field")
+            raise ConfigError(_printable(key), "an override key takes the form section.field")
         out.setdefault(section, {})[name] = parse_value(value.strip())
     return out
 
