@@ -377,20 +377,22 @@ class Interlocks:
 @dataclass
 class StopLog:
     """The safe stop after a trip, one row per control step from the trip step on:
-    ``t`` (S,) s, ``q_ps`` (S, 6) the measurement, ``q_ps_true`` (S, 6), ``lam_ps_true``
-    (S, 4) and the ramp command ``u_ps`` (S, 6). Written to timeseries.npz as ``stop_*``."""
+    ``t`` (S,) s, ``q_ps`` (S, 6) the plant's measurement, ``q_ps_true`` (S, 6),
+    ``lam_ps_true`` (S, 4), the ramp command ``u_ps`` (S, 6) and the frozen NS pose ``q_ns``
+    (S, 6). Written to timeseries.npz as ``stop_*``."""
 
     t: np.ndarray
     q_ps: np.ndarray
     q_ps_true: np.ndarray
     lam_ps_true: np.ndarray
     u_ps: np.ndarray
+    q_ns: np.ndarray
     mode: str
     completed: bool = True
 
     def series(self) -> dict[str, np.ndarray]:
         return {f"stop_{name}": getattr(self, name)
-                for name in ("t", "q_ps", "q_ps_true", "lam_ps_true", "u_ps")}
+                for name in ("t", "q_ps", "q_ps_true", "lam_ps_true", "u_ps", "q_ns")}
 
     def summary(self) -> dict:
         """For metrics.json: mode, duration and the largest true table excursion per DOF."""
@@ -416,17 +418,19 @@ class SafeStop:
         s = 0.5 * (1.0 - np.cos(np.pi * np.arange(1, self.steps + 1) / self.steps))
         return u0 + np.outer(s, target - u0)
 
-    def run(self, plant, k: int, u0: np.ndarray) -> StopLog:
-        """Step ``plant`` through the ramp from step k on, starting at the last applied u0."""
+    def run(self, plant, ns, k: int, u0: np.ndarray) -> StopLog:
+        """Step ``plant`` through the ramp from step k on, starting at the last applied u0;
+        ``ns`` (anything with a ``q`` (6,)) is not stepped, only logged."""
         commands = self.profile(u0)
         n = self.steps
         log = StopLog(t=(k + np.arange(n)) * DT, q_ps=np.full((n, 6), np.nan),
                       q_ps_true=np.full((n, 6), np.nan), lam_ps_true=np.full((n, 4), np.nan),
-                      u_ps=commands, mode=self.mode)
+                      u_ps=commands, q_ns=np.full((n, 6), np.nan), mode=self.mode)
         for j in range(n):
             log.q_ps[j] = plant.q
             log.q_ps_true[j] = plant.q_true
             log.lam_ps_true[j] = plant.lam_true
+            log.q_ns[j] = ns.q
             try:
                 plant.step(commands[j])
             except Exception:  # the stop must end; what was logged is kept

@@ -216,7 +216,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
         status = trip.status
         # The last applied command passed every check (finite, inside the limits).
         u_last = log.u_ps[k - 1] if k > 0 else np.zeros(6)
-        stop = SafeStop(scenario.interlocks).run(plant, k, u_last)
+        stop = SafeStop(scenario.interlocks).run(plant, ns, k, u_last)
     wall = time.perf_counter() - start
     return LoopResult(log=log, completed_steps=k, status=status, wall_s=wall,
                       solver_failures=getattr(coordinator, "solver_failures", 0),

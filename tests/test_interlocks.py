@@ -247,7 +247,7 @@ def test_each_interlock_stops_a_mujoco_run_at_its_first_violation(plant, overrid
     assert stop is not None and stop.completed and len(stop.t) == round(0.5 / DT)
     assert stop.t[0] == k * DT
     assert np.abs(stop.q_ps_true[-1]).max() < 1e-3
-    assert np.array_equal(result.log.q_ns[k - 1], result.log.q_ns[k - 1])  # logged, finite
+    assert np.all(stop.q_ns == result.log.q_ns[k])  # the NS pose of the trip, frozen
     assert np.all(np.isfinite(result.series()["u_ps"]))
 
 
