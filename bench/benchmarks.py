@@ -20,10 +20,15 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   the mujoco loop also carries ``ratio_to_mj_step_bare`` = its median step over
   (physics substeps x the median bare ``mj_step``), both measured in the same invocation.
 
+- ``controller.mpc.N10.<backend>.bounds_active``: N = 10 with box bounds (ACTIVE_BOUNDS)
+  that the pulse response hits, so that the active-set work is timed too; ``active_share``
+  is the fraction of calls that ended with a bound active.
+
 BLAS is limited to one thread (:func:`bench.realtime.limit_blas_threads`): its worker pool
-only adds wake-up latency at these sizes. The controllers are timed on realistic inputs: the measured and NS states of a recorded
-ideal-plant run through the pulse load (its pulse moved to 0.5 s so that the run is short),
-replayed in order so that warm starts see consecutive steps. No test asserts a time.
+only adds wake-up latency at these sizes. The controllers are timed on realistic inputs:
+the measured and NS states of a recorded ideal-plant run through the pulse load (its pulse
+moved to 0.5 s so that the run is short), replayed in order so that warm starts see
+consecutive steps. No test asserts a time.
 
 :func:`scaling_rows` measures how the controller's cost grows with the horizon N and, with
 the generic condensing of :mod:`controllers.condensing`, with the number of cords n_c.
