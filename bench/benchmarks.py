@@ -15,14 +15,14 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   of the mujoco scenario's controller (N = 1, n = 92, delay model): "linearization included";
 - ``controller.mpc.N<N>.<backend>``: the same with the box-constrained MPC of the ideal
   scenario (lag model, n = 1) at horizon N, for each QP backend;
+- ``controller.mpc.N10.<backend>.bounds_active``: N = 10 with box bounds (ACTIVE_BOUNDS)
+  that the pulse response hits, so that the active-set work is timed too; ``active_share``
+  is the fraction of calls that ended with a bound active;
 - ``loop.<scenario>.<controller>``: the whole loop (:func:`bench.loop.run_hybrid`) per step,
   timed by a step hook, with ``realtime_factor`` = simulated time / wall time of the run;
   the mujoco loop also carries ``ratio_to_mj_step_bare`` = its median step over
-  (physics substeps x the median bare ``mj_step``), both measured in the same invocation.
-
-- ``controller.mpc.N10.<backend>.bounds_active``: N = 10 with box bounds (ACTIVE_BOUNDS)
-  that the pulse response hits, so that the active-set work is timed too; ``active_share``
-  is the fraction of calls that ended with a bound active.
+  (physics substeps x the median bare ``mj_step``), both measured in the same invocation,
+  and a breakdown of its step into ``.plant_step``, ``.controller`` and ``.other``.
 
 BLAS is limited to one thread (:func:`bench.realtime.limit_blas_threads`): its worker pool
 only adds wake-up latency at these sizes. The controllers are timed on realistic inputs:
@@ -364,7 +364,54 @@ def loop_rows(settings: Settings, loops: Sequence[tuple[str, str]] = LOOPS
             out["substeps"] = plant.substeps
             out["ratio_to_mj_step_bare"] = out["median_us"] / (plant.substeps * bare["median_us"])
         rows.append(out)
+        if scenario_name == "mujoco":
+            rows.extend(loop_breakdown_rows(scenario_name, backend, settings, plant))
     return rows
+
+
+class _TimedPlant:
+    """A plant whose ``step`` is timed; the measurement arrays are the wrapped plant's own."""
+
+    def __init__(self, plant: Any, steps: int) -> None:
+        self._plant = plant
+        for name in ("q", "qd", "lam", "q_true", "lam_true"):
+            setattr(self, name, getattr(plant, name))
+        self.times_ns = np.zeros(steps, dtype=np.int64)
+        self._k = 0
+        self._clock = time.perf_counter_ns
+
+    def reset(self, seed: int = 0) -> None:
+        self._plant.reset(seed)
+        self._k = 0
+
+    def step(self, u_ps: np.ndarray) -> None:
+        start = self._clock()
+        self._plant.step(u_ps)
+        self.times_ns[self._k] = self._clock() - start
+        self._k += 1
+
+
+def loop_breakdown_rows(scenario_name: str, backend: str, settings: Settings, plant: Any
+                        ) -> list[dict[str, Any]]:
+    """Where a loop step's time goes, from a second run of the loop (per step, us):
+    ``.plant_step`` (PS + TS: delay, IK, cord law, MuJoCo, truth, sensors), ``.controller``
+    (NS linearization + cord gain + coordinator, as the loop logs it) and ``.other`` (the
+    rest: NS integrator step, logging, hooks)."""
+    from bench.loop import run_hybrid
+
+    scenario = _scenario(scenario_name, controller={"backend": backend},
+                         run={"duration": settings.loop_duration})
+    timed = _TimedPlant(plant, scenario.steps)
+    clock = _StepClock(scenario.steps)
+    with gc_off():
+        result = run_hybrid(scenario, plant=timed, on_step=clock)
+    n = result.completed_steps
+    total = np.diff(clock.ends[:n]) * 1e-3
+    plant_us = timed.times_ns[1:n] * 1e-3
+    controller_us = result.log.controller_time_us[1:n]
+    name = f"loop.{scenario_name}.{backend}"
+    return [row(f"{name}.plant_step", plant_us), row(f"{name}.controller", controller_us),
+            row(f"{name}.other", np.maximum(total - plant_us - controller_us, 1e-3))]
 
 
 # -- the suite -------------------------------------------------------------------------------
