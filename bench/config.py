@@ -526,10 +526,6 @@ class Scenario:
         if self.run.plant == "mujoco" and lim.max_leg_stroke > self.hexapod.stroke:
             raise ConfigError("interlocks.max_leg_stroke", f"must not exceed hexapod.stroke "
                               f"({self.hexapod.stroke:g} m), got {lim.max_leg_stroke:g}")
-        if hybrid and lim.enabled and not lim.min_tension < self.pretension < lim.max_tension:
-            raise ConfigError("interlocks.min_tension", f"the cord pretension {self.pretension:g} N "
-                              f"must lie between interlocks.min_tension ({lim.min_tension:g} N) "
-                              f"and interlocks.max_tension ({lim.max_tension:g} N)")
         fault = self.faults
         if fault.kind != "none":
             if not hybrid:

@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit
 
 from bench.config import CELL_NAMES, DOF_NAMES, DT, InterlocksConfig, Scenario
+from bench.errors import ConfigError
 
 #: Velocity difference span of the acceleration estimate, control steps (7.8 ms; assumed).
 ACCEL_SPAN = 16
@@ -243,6 +244,18 @@ class Trip:
         return {"kind": self.kind, "limit": self.limit, "channel": self.channel,
                 "step": self.step, "t": self.t, "value": self.value,
                 "threshold": self.threshold, "unit": self.unit}
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """Refuse (ConfigError, exit 2) limits a hybrid test would trip at rest, before it runs:
+    the load cells read the pretension at t = 0. (Not a Scenario check: a plant on its own
+    may well run with slack cords.)"""
+    lim = scenario.interlocks
+    f0 = scenario.pretension
+    if lim.enabled and not lim.min_tension < f0 < lim.max_tension:
+        raise ConfigError("interlocks.min_tension", f"the cord pretension {f0:g} N must lie "
+                          f"between interlocks.min_tension ({lim.min_tension:g} N) and "
+                          f"interlocks.max_tension ({lim.max_tension:g} N)")
 
 
 def _work_vector(cfg: InterlocksConfig, ns_max_force: float, leg_idx: np.ndarray) -> np.ndarray:

@@ -34,7 +34,7 @@ import numpy as np
 from bench.config import DT, Scenario
 from bench.errors import BenchError
 from bench.faults import SensorFault, make_fault
-from bench.interlocks import Interlocks, SafeStop, StopLog, Trip
+from bench.interlocks import Interlocks, SafeStop, StopLog, Trip, check_scenario
 from bench.ns import NumericalSubstructure
 from bench.plants.base import Plant
 from bench.ps_model import PredictiveCords
@@ -136,6 +136,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     (not during a safe stop).
     """
     steps = scenario.steps
+    check_scenario(scenario)
     plant = make_plant(scenario) if plant is None else plant
     coordinator = make_coordinator(scenario) if coordinator is None else coordinator
     ns = NumericalSubstructure(scenario)

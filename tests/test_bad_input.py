@@ -79,7 +79,6 @@ BAD_SETS = [  # (scenario, override, the key the message names)
     ("reference", "interlocks.max_displacement=wide", "interlocks.max_displacement"),
     ("reference", "interlocks.max_diplacement=0.1", "interlocks.max_diplacement"),
     ("reference", "interlocks.min_tension=6000", "interlocks.min_tension"),     # >= max_tension
-    ("mujoco", "interlocks.min_tension=1800", "interlocks.min_tension"),        # > pretension
     ("mujoco", "interlocks.max_leg_stroke=0.2", "interlocks.max_leg_stroke"),   # > hexapod.stroke
     ("reference", "interlocks.stop_mode=brake", "interlocks.stop_mode"),
     ("reference", "interlocks.growth_window=0.0001", "interlocks.growth_window"),  # < DT
@@ -116,6 +115,18 @@ def test_bad_set_values_are_refused_naming_the_key(no_runs, capsys, tmp_path, sc
     extra = ["--set", "run.duration=0.02"] if "prediction_steps" in override else SHORT
     _refused(capsys, ["run", scenario, *extra, "--set", override, "--out", str(out)], key, out)
     assert no_runs == []
+
+
+def test_limits_that_trip_at_rest_are_refused_before_the_run(capsys, tmp_path):
+    """A slack limit above the pretension (1742 N) would trip at t = 0: refused (exit 2)
+    when the hybrid test starts, before any step; a plant on its own may have slack cords."""
+    out = tmp_path / "out"
+    _refused(capsys, ["run", "ideal", *SHORT, "--set", "interlocks.min_tension=1800", "--out",
+                      str(out), "--quiet"], "interlocks.min_tension")
+    assert not (out / "metrics.json").exists()
+    scenarios.load("mujoco", ["cords.pretension=200"])      # fine as a scenario
+    _refused(capsys, ["run", "ideal", *SHORT, "--set", "cords.pretension=150", "--out",
+                      str(tmp_path / "out2"), "--quiet"], "interlocks.min_tension")
 
 
 def test_fault_timing_inconsistent_with_the_run_is_refused(no_runs, capsys, tmp_path):
@@ -173,8 +184,8 @@ SWEEP_FILES = [  # (file text, key)
     ('[sweep]\nbase = "reference"\n[sweep.grid]\n"ns.colour" = [1]\n', "ns.colour"),
     ('[sweep]\nbase = "reference"\n[sweep.grid]\n"ns.mass" = 500.0\n', "ns.mass"),
     ('[sweep]\nbase = "reference"\n[sweep.grid]\n"ns.mass" = [500.0, -1.0]\n', "ns.mass"),
-    ('[sweep]\nbase = "ideal"\n[sweep.grid]\n"interlocks.min_tension" = [100.0, 2000.0]\n',
-     "interlocks.min_tension"),
+    ('[sweep]\nbase = "mujoco"\n[sweep.grid]\n"interlocks.max_leg_stroke" = [0.1, 0.2]\n',
+     "interlocks.max_leg_stroke"),                                   # 0.2 > hexapod.stroke
     ('[sweep]\nbase = "reference"\nkind = "monte_carlo"\n[sweep.uniform]\n"ns.mass" = [600.0, 500.0]\n',
      "ns.mass"),
     ('[sweep]\nbase = "reference"\n[sweep.grid]\n"faults.kind" = ["dropout"]\n', "faults.kind"),
