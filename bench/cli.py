@@ -157,6 +157,16 @@ def _video_line(info: dict) -> str:
             f"{info['frames_per_s']:.1f} frames/s)")
 
 
+def _realtime_line(rt: dict) -> str:
+    late = rt["lateness_us"]
+    if late["median"] is None:
+        return "real time: no paced steps"
+    return (f"real time: start lateness median {late['median']:.1f} us, p99 {late['p99']:.1f} us, "
+            f"max {late['max']:.1f} us; {rt['late_starts']} late starts (> "
+            f"{rt['tolerance_us']:.0f} us), {rt['overruns']} overruns, "
+            f"{rt['controller_deadline_misses']} controller deadline misses")
+
+
 def cmd_run(args) -> int:
     from bench import results, runner
 
@@ -185,6 +195,8 @@ def cmd_run(args) -> int:
                              on_step=recorder, pacer=pacer)
     if not args.quiet:
         print(results.format_metrics_table(metrics))
+        if pacer is not None:
+            print(_realtime_line(metrics["realtime"]))
     if recorder is not None:
         info = render.render_recording(scenario, recorder, out, args.camera, args.width,
                                        args.height, args.panel)
