@@ -224,7 +224,8 @@ class Trip:
     def status(self) -> str:
         """The run's status line, e.g. ``aborted: interlock max_displacement on x at t =
         3.217 s (0.1512 m > 0.15 m)``."""
-        return f"aborted: {self.kind} {self.limit} on {self.channel} at t = {self.t:.3f} s ({self.describe()})"
+        return (f"aborted: {self.kind} {self.limit} on {self.channel} at t = {self.t:.3f} s "
+                f"({self.describe()})")
 
     def describe(self) -> str:
         """The value against its limit, e.g. ``0.1512 m > 0.15 m`` or ``-0.31 rad < -0.3 rad``."""
@@ -355,7 +356,8 @@ class Interlocks:
 
     def _trip(self, code: int, k: int) -> Trip:
         kind, limit = LIMITS[code]
-        ch, value, threshold = int(self.work[_OUT]), float(self.work[_OUT + 1]), float(self.work[_OUT + 2])
+        ch = int(self.work[_OUT])
+        value, threshold = float(self.work[_OUT + 1]), float(self.work[_OUT + 2])
         if code == NON_FINITE_PS:
             return Trip(kind, limit, _PS_CHANNELS[ch], k, value, None, "")
         if code == NON_FINITE_NS:

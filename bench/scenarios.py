@@ -132,8 +132,9 @@ def _file_tables(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, str, dic
         raise ConfigError("scenario", f"{path} is not valid TOML: {exc}") from None
     for key in data:
         if key not in ("base", "name", "description") and key not in SECTIONS:
-            raise ConfigError(_printable(key), f"unknown key in {path}; top level takes base, name, description "
-                                   f"and the sections {', '.join(SECTIONS)}")
+            raise ConfigError(_printable(key), f"unknown key in {path}; top level takes base, "
+                                               f"name, description and the sections "
+                                               f"{', '.join(SECTIONS)}")
     tables: dict[str, dict[str, Any]] = {}
     description = ""
     base = data.get("base")
@@ -174,7 +175,8 @@ def parse_overrides(items: typing.Iterable[str]) -> dict[str, dict[str, Any]]:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep:
-            raise ConfigError(_printable(key or item), "an override takes the form section.field=value")
+            raise ConfigError(_printable(key or item),
+                              "an override takes the form section.field=value")
         section, dot, name = key.partition(".")
         if not dot or not name or "." in name:
             raise ConfigError(_printable(key), "an override key takes the form section.field")

@@ -33,10 +33,6 @@ from bench.config import SECTIONS
 from bench.scenarios import parse_value
 
 
-class ReachedTheRunner(AssertionError):
-    """A bad input got past validation."""
-
-
 @pytest.fixture()
 def no_runs(monkeypatch):
     """Stubs for the runner and the sweep runner; ``calls`` counts what reached them."""
@@ -180,13 +176,15 @@ def test_circular_base_is_refused(no_runs, capsys, tmp_path):
 
 
 SWEEP_FILES = [  # (file text, key)
-    ('[sweep]\nbase = "reference"\nstride = 2\n[sweep.grid]\n"ns.mass" = [500.0]\n', "sweep.stride"),
+    ('[sweep]\nbase = "reference"\nstride = 2\n[sweep.grid]\n"ns.mass" = [500.0]\n',
+     "sweep.stride"),
     ('[sweep]\nbase = "reference"\n[sweep.grid]\n"ns.colour" = [1]\n', "ns.colour"),
     ('[sweep]\nbase = "reference"\n[sweep.grid]\n"ns.mass" = 500.0\n', "ns.mass"),
     ('[sweep]\nbase = "reference"\n[sweep.grid]\n"ns.mass" = [500.0, -1.0]\n', "ns.mass"),
     ('[sweep]\nbase = "mujoco"\n[sweep.grid]\n"interlocks.max_leg_stroke" = [0.1, 0.2]\n',
      "interlocks.max_leg_stroke"),                                   # 0.2 > hexapod.stroke
-    ('[sweep]\nbase = "reference"\nkind = "monte_carlo"\n[sweep.uniform]\n"ns.mass" = [600.0, 500.0]\n',
+    ('[sweep]\nbase = "reference"\nkind = "monte_carlo"\n[sweep.uniform]\n'
+     '"ns.mass" = [600.0, 500.0]\n',
      "ns.mass"),
     ('[sweep]\nbase = "reference"\n[sweep.grid]\n"faults.kind" = ["dropout"]\n', "faults.kind"),
     ('[grid]\n"ns.mass" = [1.0]\n', "grid"),

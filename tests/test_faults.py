@@ -115,11 +115,13 @@ def test_pose_faults_carry_the_velocity_with_the_value():
     _, q, qd = _drive(_fault("stuck", channel="y"))
     assert np.all(q[10:15, 1] == 0.010) and np.all(qd[10:15, 1] == 0.0)
     _, q, qd = _drive(_fault("delay_step", channel="y", magnitude=3.0))
-    assert np.allclose(q[10:15, 1], 1e-3 * np.arange(7, 12)) and np.all(qd[10:15, 1] == np.arange(8, 13))
+    assert np.allclose(q[10:15, 1], 1e-3 * np.arange(7, 12))
+    assert np.all(qd[10:15, 1] == np.arange(8, 13))
     _, q, qd = _drive(_fault("dropout", channel="y"))
     assert np.all(q[10:15, 1] == 0.0) and np.all(qd[10:15, 1] == 0.0)
     _, q, qd = _drive(_fault("spike", channel="y", magnitude=0.5))
-    assert np.allclose(q[10:15, 1], 1e-3 * np.arange(10, 15) + 0.5) and np.all(qd[:, 1] == 1 + np.arange(20))
+    assert np.allclose(q[10:15, 1], 1e-3 * np.arange(10, 15) + 0.5)
+    assert np.all(qd[:, 1] == 1 + np.arange(20))
 
 
 def test_faults_never_write_the_plants_arrays():

@@ -79,7 +79,8 @@ def test_status_line_reads_limit_channel_time_and_value(guard):
     q, qd, lam, x, u_ps, u_ns = _nominal()
     q[0] = 0.1512
     trip = guard.check(6590, q, qd, lam, x, u_ps, u_ns)
-    assert trip.status == "aborted: interlock max_displacement on x at t = 3.218 s (0.1512 m > 0.15 m)"
+    assert trip.status == ("aborted: interlock max_displacement on x at t = 3.218 s "
+                           "(0.1512 m > 0.15 m)")
     q[0], lam[0] = 0.0, 150.0
     assert guard.check(1, q, qd, lam, x, u_ps, u_ns).status.endswith("(150 N < 200 N)")
 
@@ -156,7 +157,8 @@ def test_residual_over_its_limit_trips(guard):
     x[4] = 0.05
     q[4] = 0.05 - 0.0751        # pitch residual 75.1 mrad > 0.25 x 0.3 rad
     trip = guard.check(0, q, qd, lam, x, u_ps, u_ns)
-    assert (trip.limit, trip.channel) == ("residual", "pitch") and trip.value == pytest.approx(-0.0751)
+    assert (trip.limit, trip.channel) == ("residual", "pitch")
+    assert trip.value == pytest.approx(-0.0751)
 
 
 def test_disabled_interlocks_still_catch_non_finite_values():
@@ -178,7 +180,8 @@ def test_solver_failure_streak(guard):
     for k in range(20, 39):
         failures += 1
         assert guard.solver_check(k, failures, "x") is None
-    trip = guard.solver_check(39, failures + 1, "osqp: max_iter; fell back to the clipped closed form")
+    trip = guard.solver_check(39, failures + 1,
+                              "osqp: max_iter; fell back to the clipped closed form")
     assert trip is not None and trip.kind == "solver" and trip.limit == "max_solver_failures"
     assert "20 failed solves in a row; last: osqp: max_iter" in trip.status
     assert guard.max_failure_streak == 20
