@@ -158,6 +158,8 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     if fault is not None:
         fault.reset()
     trip = None
+    # Coordinators of one's own need only reset() and step(); failure counting is optional.
+    counts_failures = hasattr(coordinator, "solver_failures") and hasattr(coordinator, "last_status")
     clock = time.perf_counter_ns
     start = time.perf_counter()
     status = "completed"
@@ -191,9 +193,9 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             log.u_ps[k] = u_ps
             log.u_ns[k] = u_ns
             # Interlocks and divergence, before anything is applied.
-            trip = (guard.check(k, q, qd, lam, ns.x, u_ps, u_ns)
-                    or guard.solver_check(k, coordinator.solver_failures,
-                                          coordinator.last_status))
+            trip = guard.check(k, q, qd, lam, ns.x, u_ps, u_ns)
+            if trip is None and counts_failures:
+                trip = guard.solver_check(k, coordinator.solver_failures, coordinator.last_status)
             if trip is not None:
                 break
             # 4. apply the first inputs

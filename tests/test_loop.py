@@ -69,3 +69,31 @@ def test_short_mujoco_run_is_stable_and_coupled():
     assert np.all(np.isfinite(series["q_ps"])) and np.abs(series["q_ps"][:, :3]).max() < 0.1
     assert scores["J2"]["overall"] < 10.0
     assert scores["J3"]["overall"] < 5.0
+
+
+class _Naive:
+    """The README's coordinator of one's own: the NS pose as command, no delay compensation."""
+
+    def __init__(self) -> None:
+        self.u_ps, self.u_ns = np.zeros(6), np.zeros(4)
+
+    def reset(self) -> None:
+        self.u_ps[:] = 0.0
+        self.u_ns[:] = 0.0
+
+    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
+        self.u_ps[:] = q_ns
+        self.u_ns[:] = -lam_ps
+        return self.u_ps, self.u_ns
+
+
+def test_a_coordinator_of_ones_own_runs_and_the_mpc_beats_it():
+    """Only reset() and step() are required; the 45 ms lag left uncompensated shows in J2."""
+    scenario = scenarios.load("ideal", ["run.duration=4"])
+    naive = run_hybrid(scenario, coordinator=_Naive())
+    assert naive.status == "completed"
+    series = naive.series()
+    j2_naive = metrics.compute_metrics(series["t"], series["q_ns"], series["q_ps"],
+                                       series["lam_ns"], series["lam_ps"])["J2"]["overall"]
+    j2_mpc = _run("ideal", "run.duration=4")[2]["J2"]["overall"]
+    assert j2_naive > 100 * j2_mpc
