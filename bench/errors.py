@@ -12,7 +12,9 @@ class ConfigError(BenchError, ValueError):
 
     def __init__(self, key: str, message: str) -> None:
         self.key = key
-        super().__init__(f"{key}: {message}")
+        # One line, whatever the input held (a key or value with a line break is shown escaped).
+        text = f"{key}: {message}".replace("\r", "\\r").replace("\n", "\\n")
+        super().__init__(text)
 
 
 class ScenarioNotFound(ConfigError):

@@ -260,9 +260,11 @@ def _draw(key: str, rng: np.random.Generator, low_high: Any) -> Any:
 def load_file(path: Path, duration: float | None = None) -> Sweep:
     """A sweep from a TOML file (see the module docstring)."""
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ConfigError("sweep", f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError("sweep", f"{path} is not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("sweep", f"{path} is not valid TOML: {exc}") from None
     for key in data:

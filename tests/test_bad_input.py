@@ -451,3 +451,24 @@ def test_an_aborted_run_whose_metrics_write_crashes_leaves_no_metrics_json(tmp_p
     with pytest.raises(OSError):
         runner.execute(scenario, tmp_path, plots=False)
     assert sorted(os.listdir(tmp_path)) == ["timeseries.npz"]
+
+
+def test_sweep_file_that_is_not_utf8_exits_2_in_one_line(tmp_path, capsys):
+    from bench.cli import main
+
+    path = tmp_path / "bad.toml"
+    path.write_bytes(b"\xff\xfe[sweep]\n")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "UTF-8" in err
+
+
+def test_sweep_key_with_a_line_break_is_named_on_one_line(tmp_path, capsys):
+    from bench.cli import main
+
+    path = tmp_path / "bad.toml"
+    path.write_text('[sweep]\nbase = "ideal"\n[sweep.grid]\n"run.dur\\nation" = [1.0]\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "run.dur\\nation" in err
+    assert not (tmp_path / "out").exists()
