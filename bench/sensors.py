@@ -22,6 +22,11 @@ drawn from its own ``np.random.SeedSequence(seed, spawn_key=(SPAWN_TAG, stream, 
 a sample is a pure function of (seed, stream, k): runs are bit-identical for a seed, the
 load-cell and pose streams are independent, and reading steps out of order is allowed.
 ``read`` returns buffers owned by the sensor (overwritten by the next call; copy to keep).
+
+A plant that steps its chains from its own compiled kernel (bench/plants/mujoco_plant.py)
+takes the chain's buffers from ``kernel_fields()`` into one numba structref (shared arrays,
+not copies) and calls :func:`read_forces_into` / :func:`read_pose_into` on it, with the noise
+row from ``noise_row(k)``; the result is the same, bit for bit, as ``read``.
 """
 
 from __future__ import annotations
@@ -115,6 +120,26 @@ def _read_pose(true_pose, noise, row, enabled, noise_std, rate, sos, zi, raw, pr
         previous[c] = pose[c]
 
 
+@numba.njit(cache=True, nogil=True)
+def read_forces_into(b, k, row):
+    """The load-cell chain of step k on the fields ``force_*`` of the structref ``b`` (from
+    :meth:`LoadCells.kernel_fields`), input ``b.lam_true`` (4,); the reading is in
+    ``b.force_out``."""
+    _read_forces(b.lam_true, b.force_block, row, b.force_enabled, b.force_noise,
+                 b.force_hum_amplitude, b.force_hum_cycles_per_step, k, b.force_hum_phase,
+                 b.force_resolution, b.force_sos, b.force_zi, b.force_raw, b.force_out)
+
+
+@numba.njit(cache=True, nogil=True)
+def read_pose_into(b, row):
+    """The pose chain of one step on the fields ``pose_*`` of the structref ``b`` (from
+    :meth:`PoseSensor.kernel_fields`), input ``b.q_legs`` (6,); the reading is in
+    ``b.pose_pose``, ``b.pose_velocity``."""
+    _read_pose(b.q_legs, b.pose_block, row, b.pose_enabled, b.pose_noise, b.pose_rate,
+               b.pose_sos, b.pose_zi, b.pose_raw, b.pose_previous, b.pose_pose,
+               b.pose_velocity)
+
+
 def _initial(initial: np.ndarray | None, n: int, what: str) -> np.ndarray:
     if initial is None:
         return np.zeros(n)
@@ -141,6 +166,11 @@ class LoadCells:
     the last reading before the filter (noise, hum and quantization included).
     """
 
+    #: Names of :meth:`kernel_fields`, in order.
+    KERNEL_FIELDS = ("force_block", "force_enabled", "force_noise", "force_hum_amplitude",
+                     "force_hum_cycles_per_step", "force_hum_phase", "force_resolution",
+                     "force_sos", "force_zi", "force_raw", "force_out")
+
     def __init__(self, cfg: SensorsConfig, seed: int = 0) -> None:
         self.cfg = cfg
         self._filter, self._sos, self._zi = _filter_arrays(cfg, N_CELLS)
@@ -166,12 +196,28 @@ class LoadCells:
         """Group delay of the conditioning in control steps at ``at_hz`` (0 if unfiltered)."""
         return 0.0 if self._filter is None else self._filter.group_delay_steps(at_hz)
 
+    def noise_row(self, k: int) -> int:
+        """Make step k's noise available; its row in the noise block (0 when disabled)."""
+        return self._noise.row(k) if self.cfg.enabled else 0
+
+    def kernel_fields(self) -> dict[str, object]:
+        """The chain's buffers and settings for :func:`read_forces_into`, by field name (the
+        arrays themselves, updated in place by both paths)."""
+        cfg = self.cfg
+        return {"force_block": self._noise.block, "force_enabled": bool(cfg.enabled),
+                "force_noise": float(cfg.force_noise),
+                "force_hum_amplitude": float(cfg.hum_amplitude),
+                "force_hum_cycles_per_step": float(self._hum_cycles_per_step),
+                "force_hum_phase": self.hum_phase,
+                "force_resolution": float(cfg.force_resolution), "force_sos": self._sos,
+                "force_zi": self._zi, "force_raw": self.raw, "force_out": self._out}
+
     def read(self, k: int, true_force: np.ndarray) -> np.ndarray:
         """Reading (4,) N at step k >= 0 of the noise-free forces ``true_force`` (4,) N."""
         if k < 0:
             raise ValueError(f"step k must be >= 0, got {k}")
         cfg = self.cfg
-        row = self._noise.row(k) if cfg.enabled else 0
+        row = self.noise_row(k)
         _read_forces(_as_input(true_force, N_CELLS, "true_force"), self._noise.block, row,
                      cfg.enabled, cfg.force_noise, cfg.hum_amplitude, self._hum_cycles_per_step,
                      k, self.hum_phase, cfg.force_resolution, self._sos, self._zi, self.raw,
@@ -185,6 +231,10 @@ class PoseSensor:
     ``read(k, true_pose)`` returns (pose (6,), velocity (6,)), buffers owned by the sensor;
     ``raw`` holds the last pose before the filter.
     """
+
+    #: Names of :meth:`kernel_fields`, in order.
+    KERNEL_FIELDS = ("pose_block", "pose_enabled", "pose_noise", "pose_rate", "pose_sos",
+                     "pose_zi", "pose_raw", "pose_previous", "pose_pose", "pose_velocity")
 
     def __init__(self, cfg: SensorsConfig, seed: int = 0) -> None:
         self.cfg = cfg
@@ -213,12 +263,26 @@ class PoseSensor:
         """Group delay of the conditioning in control steps at ``at_hz`` (0 if unfiltered)."""
         return 0.0 if self._filter is None else self._filter.group_delay_steps(at_hz)
 
+    def noise_row(self, k: int) -> int:
+        """Make step k's noise available; its row in the noise block (0 when disabled)."""
+        return self._noise.row(k) if self.cfg.enabled else 0
+
+    def kernel_fields(self) -> dict[str, object]:
+        """The chain's buffers and settings for :func:`read_pose_into`, by field name (the
+        arrays themselves, updated in place by both paths)."""
+        cfg = self.cfg
+        return {"pose_block": self._noise.block, "pose_enabled": bool(cfg.enabled),
+                "pose_noise": float(cfg.pose_noise), "pose_rate": float(CONTROL_RATE_HZ),
+                "pose_sos": self._sos, "pose_zi": self._zi, "pose_raw": self.raw,
+                "pose_previous": self._previous, "pose_pose": self._pose,
+                "pose_velocity": self._velocity}
+
     def read(self, k: int, true_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(pose (6,) m/rad, velocity (6,) m/s, rad/s) at step k >= 0 of ``true_pose`` (6,)."""
         if k < 0:
             raise ValueError(f"step k must be >= 0, got {k}")
         cfg = self.cfg
-        row = self._noise.row(k) if cfg.enabled else 0
+        row = self.noise_row(k)
         _read_pose(_as_input(true_pose, N_POSE, "true_pose"), self._noise.block, row,
                    cfg.enabled, cfg.pose_noise, float(CONTROL_RATE_HZ), self._sos, self._zi,
                    self.raw, self._previous, self._pose, self._velocity)

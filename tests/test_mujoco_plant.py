@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
+import mujoco
 import numpy as np
 import pytest
 
 from bench.config import DT
+from bench.plants import mujoco_plant as mp
 from bench.plants.mujoco_plant import MujocoPlant
 from bench.scenarios import load
 
@@ -235,3 +240,70 @@ def test_benchmark_smoke():
     numbers = benchmark(load("mujoco"), calls=50, warmup=10)
     assert set(numbers) == {"plant_step_us", "mj_step_us", "ratio", "realtime_factor"}
     assert all(v > 0 for v in numbers.values())
+
+
+# -- the compiled step against the step it replaced --------------------------------------
+GOLDEN = Path(__file__).resolve().parent / "data" / "mujoco_plant_golden.npz"
+
+
+def _golden_script():
+    path = Path(__file__).resolve().parents[1] / "scripts" / "mujoco_plant_golden.py"
+    spec = importlib.util.spec_from_file_location("mujoco_plant_golden", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _step_kernel_by_kernel(plant: MujocoPlant, u_ps: np.ndarray) -> None:
+    """One plant step as the separate kernels and sensor reads that make it up (the plant's
+    step before its buffers were gathered into one structref), from Python."""
+    k = plant.k
+    g, law = plant.geometry, plant.cord_law
+    plant.stroke_clamped += mp._pre_step(
+        k, u_ps, plant._ring, plant.delay_steps, plant.u_applied, g.base_points,
+        g.platform_points, g.surface_centre, g.neutral_lengths, g.stroke, plant.leg_setpoint,
+        plant._ctrl, plant._leg_slice.start, plant._cord_slice.start, plant._ten_length,
+        plant._ten_velocity, plant._ten_slice.start, plant.rest_length, plant._delta, law.z,
+        law._last, law.offset, law.tension, law.stiffness, law.damping, law.pretension,
+        law._share, law._beta, law._gamma, law._yield, law.clamped)
+    mujoco.mj_step(plant.model, plant.data, plant.substeps)
+    plant.k = k + 1
+    plant._update_truth()
+    plant._measure_pose()
+    q, qd = plant.pose_sensor.read(plant.k, plant.q_legs)
+    plant.q[:] = q
+    plant.qd[:] = qd
+    plant.lam[:] = plant.load_cells.read(plant.k, plant.lam_true)
+
+
+@pytest.mark.parametrize("case", ["default", "hysteretic_plate_unfiltered"])
+def test_compiled_step_is_bit_identical_to_the_kernel_by_kernel_step(case):
+    """Over 4200 steps (past a noise block at 4096) of a multi-sine command, with noise."""
+    script = _golden_script()
+    scenario = load("mujoco", script.CASES[case])
+    fast, slow = MujocoPlant(scenario), MujocoPlant(scenario)
+    u = script.command(4200)
+    for k in range(len(u)):
+        fast.step(u[k])
+        _step_kernel_by_kernel(slow, u[k])
+        for name in script.ARRAYS + ("q_legs", "u_applied", "leg_setpoint"):
+            a, b = getattr(fast, name), getattr(slow, name)
+            assert np.array_equal(a, b), f"{name} differs at step {k}: {a} vs {b}"
+    assert fast.stroke_clamped == slow.stroke_clamped
+    assert np.array_equal(fast.load_cells.raw, slow.load_cells.raw)
+    assert np.array_equal(fast.pose_sensor.raw, slow.pose_sensor.raw)
+
+
+@pytest.mark.parametrize("case", ["default", "hysteretic_plate_unfiltered"])
+def test_one_second_matches_the_golden_run(case):
+    """Bit for bit against tests/data/mujoco_plant_golden.npz, made by
+    scripts/mujoco_plant_golden.py at commit 768ce81 (before the structref step)."""
+    golden = np.load(GOLDEN)
+    if str(golden["mujoco_version"]) != mujoco.__version__:
+        pytest.skip(f"golden run made with MuJoCo {golden['mujoco_version']}")
+    script = _golden_script()
+    out = script.record(script.CASES[case], float(golden["duration"]))
+    for name, a in out.items():
+        rows = golden[f"{case}/{name}/rows"]
+        np.testing.assert_array_equal(a[::script.DECIMATE], rows, err_msg=name)
+        assert script.digest(a) == str(golden[f"{case}/{name}/sha256"]), name

@@ -19,6 +19,12 @@ One control step (DT) of :meth:`MujocoPlant.step`, in this order:
 
 The force sensors and the tendon quantities of the last physics step are those MuJoCo computed
 at the start of that step (one physics step, DT / substeps, before the control instant).
+
+Speed: every buffer a step touches (the plant's, the cord law's, both sensor chains' and views
+of the MjData arrays) is a field of one numba structref, :class:`StepBuffers`, built once at
+construction (the arrays are shared, not copied). A step is then two compiled calls around
+``mj_step``, ``_pre`` (steps 1-3) and ``_post`` (steps 5-6), each unboxing one object instead
+of some thirty arguments; only the noise blocks (every 4096 steps) are drawn in Python.
 """
 
 from __future__ import annotations
@@ -28,10 +34,12 @@ import math
 import mujoco
 import numba
 import numpy as np
+from numba.core import types
+from numba.experimental import structref
 
 from bench.config import CELL_NAMES, DT, Scenario
 from bench.cordlaw import CordLaw, cord_step
-from bench.sensors import LoadCells, PoseSensor
+from bench.sensors import LoadCells, PoseSensor, read_forces_into, read_pose_into
 from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz,
                             hexapod_geometry)
 
@@ -201,6 +209,80 @@ def _solve6(a, b):
         b[r] = acc / a[r, r]
 
 
+@structref.register
+class _StepBuffersType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class StepBuffers(structref.StructRefProxy):
+    """Every buffer and setting of one plant step, as fields of one compiled object.
+
+    Built by :meth:`MujocoPlant._step_buffers` from the plant's arrays, the MjData views, the
+    cord law's state and the sensor chains' :meth:`kernel_fields` (the same arrays, so that
+    Python-side code such as :meth:`MujocoPlant.reset` and the kernels see one state).
+    """
+
+
+#: Field names of StepBuffers, in constructor order (the sensor chains' come last).
+_PLANT_FIELDS = (
+    # transport delay and leg inverse kinematics
+    "ring", "delays", "u_applied", "base", "plat", "surface", "neutral", "stroke", "ext",
+    # MjData views and the ids into them
+    "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "ten_length", "ten_velocity",
+    "leg0", "cord0", "ten0", "table_qpos", "sens0", "cell_sites", "anchor_sites",
+    "support_site", "leg_qpos",
+    # cord law
+    "rest_length", "delta", "z", "last", "offset", "tension", "stiffness", "damping", "f0",
+    "share", "beta", "gamma", "z_max", "clamped",
+    # truth and forward kinematics
+    "tare", "q_true", "lam_true", "from_legs", "q_legs", "jac", "res", "fk_iterations",
+    # measurement outputs
+    "q", "qd", "lam")
+_SENSOR_FIELDS = PoseSensor.KERNEL_FIELDS + LoadCells.KERNEL_FIELDS
+structref.define_proxy(StepBuffers, _StepBuffersType, list(_PLANT_FIELDS + _SENSOR_FIELDS))
+
+
+@numba.njit(cache=True)
+def _new_step_buffers(*fields):
+    """StepBuffers(*fields), compiled once and cached (the proxy's own constructor is
+    recompiled in every process, about a second for this many fields)."""
+    return StepBuffers(*fields)
+
+
+@numba.njit(cache=True, nogil=True)
+def _pre(b, k, u):
+    """Steps 1-3 of control step k with the command ``u`` (6,), on the StepBuffers ``b``.
+    Returns the number of clamped legs."""
+    return _pre_step(k, u, b.ring, b.delays, b.u_applied, b.base, b.plat, b.surface,
+                     b.neutral, b.stroke, b.ext, b.ctrl, b.leg0, b.cord0, b.ten_length,
+                     b.ten_velocity, b.ten0, b.rest_length, b.delta, b.z, b.last, b.offset,
+                     b.tension, b.stiffness, b.damping, b.f0, b.share, b.beta, b.gamma,
+                     b.z_max, b.clamped)
+
+
+@numba.njit(cache=True, nogil=True)
+def _post(b, k, pose_row, force_row):
+    """Steps 5-6 after the physics of a step, at control step k (the new one): truth, leg
+    forward kinematics, both sensor chains (noise rows ``pose_row``, ``force_row``) and
+    ``q``, ``qd``, ``lam`` filled in place."""
+    _truth(b.qpos, b.table_qpos, b.surface, b.sensordata, b.sens0, b.site_xmat, b.site_xpos,
+           b.cell_sites, b.anchor_sites, b.support_site, b.tare, b.q_true, b.lam_true)
+    if b.from_legs:
+        _leg_pose(b.qpos, b.leg_qpos, b.neutral, b.base, b.plat, b.surface, b.q_legs, b.jac,
+                  b.res, b.fk_iterations)
+    else:
+        for i in range(b.q_legs.shape[0]):
+            b.q_legs[i] = b.q_true[i]
+    read_pose_into(b, pose_row)
+    for i in range(b.q.shape[0]):
+        b.q[i] = b.pose_pose[i]
+        b.qd[i] = b.pose_velocity[i]
+    read_forces_into(b, k, force_row)
+    for i in range(b.lam.shape[0]):
+        b.lam[i] = b.force_out[i]
+
+
 class MujocoPlant:
     """PS + TS stand-in on the MuJoCo hexapod; implements :class:`bench.plants.base.Plant`.
 
@@ -285,8 +367,36 @@ class MujocoPlant:
 
         self.load_cells = LoadCells(scenario.sensors, scenario.run.seed)
         self.pose_sensor = PoseSensor(scenario.sensors, scenario.run.seed)
+        self._bufs = self._step_buffers()
         self._rest_state = self._settle()
         self.reset(scenario.run.seed)
+
+    def _step_buffers(self) -> StepBuffers:
+        """The StepBuffers of this plant (shared arrays; scalars as float / int / bool)."""
+        g, law = self.geometry, self.cord_law
+        plant = dict(
+            ring=self._ring, delays=self.delay_steps, u_applied=self.u_applied,
+            base=g.base_points, plat=g.platform_points, surface=g.surface_centre,
+            neutral=g.neutral_lengths, stroke=float(g.stroke), ext=self.leg_setpoint,
+            qpos=self._qpos, ctrl=self._ctrl, sensordata=self._sensordata,
+            site_xmat=self._site_xmat, site_xpos=self._site_xpos, ten_length=self._ten_length,
+            ten_velocity=self._ten_velocity, leg0=int(self._leg_slice.start),
+            cord0=int(self._cord_slice.start), ten0=int(self._ten_slice.start),
+            table_qpos=int(self._table_qpos), sens0=int(self._sens_slice.start),
+            cell_sites=self._cell_site, anchor_sites=self._anchor_site,
+            support_site=int(self._support_site), leg_qpos=self._leg_qpos,
+            rest_length=float(self.rest_length), delta=self._delta, z=law.z, last=law._last,
+            offset=law.offset, tension=law.tension, stiffness=float(law.stiffness),
+            damping=float(law.damping), f0=float(law.pretension), share=float(law._share),
+            beta=float(law._beta), gamma=float(law._gamma), z_max=float(law._yield),
+            clamped=bool(law.clamped), tare=self._tare, q_true=self.q_true,
+            lam_true=self.lam_true, from_legs=bool(self.pose_from_legs), q_legs=self.q_legs,
+            jac=self._jac, res=self._res, fk_iterations=int(FK_ITERATIONS), q=self.q,
+            qd=self.qd, lam=self.lam)
+        sensors = {**self.pose_sensor.kernel_fields(), **self.load_cells.kernel_fields()}
+        if tuple(plant) != _PLANT_FIELDS or tuple(sensors) != _SENSOR_FIELDS:
+            raise RuntimeError("StepBuffers fields out of step with the plant or sensors")
+        return _new_step_buffers(*plant.values(), *sensors.values())
 
     # -- construction --------------------------------------------------------------------
     def _settle(self) -> np.ndarray:
@@ -341,23 +451,11 @@ class MujocoPlant:
 
     def step(self, u_ps: np.ndarray) -> None:
         """Advance one control period DT holding the command ``u_ps`` (6,)."""
-        k = self.k
-        g, law = self.geometry, self.cord_law
-        self.stroke_clamped += _pre_step(
-            k, u_ps, self._ring, self.delay_steps, self.u_applied, g.base_points, g.platform_points,
-            g.surface_centre, g.neutral_lengths, g.stroke, self.leg_setpoint, self._ctrl,
-            self._leg_slice.start, self._cord_slice.start, self._ten_length, self._ten_velocity,
-            self._ten_slice.start, self.rest_length, self._delta, law.z, law._last, law.offset,
-            law.tension, law.stiffness, law.damping, law.pretension, law._share, law._beta,
-            law._gamma, law._yield, law.clamped)
+        b = self._bufs
+        self.stroke_clamped += _pre(b, self.k, u_ps)
         mujoco.mj_step(self.model, self.data, self.substeps)
-        self.k = k + 1
-        self._update_truth()
-        self._measure_pose()
-        q, qd = self.pose_sensor.read(self.k, self.q_legs)
-        self.q[:] = q
-        self.qd[:] = qd
-        self.lam[:] = self.load_cells.read(self.k, self.lam_true)
+        k = self.k = self.k + 1
+        _post(b, k, self.pose_sensor.noise_row(k), self.load_cells.noise_row(k))
 
     # -- truth ---------------------------------------------------------------------------
     def _measure_pose(self) -> None:
