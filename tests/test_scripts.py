@@ -34,3 +34,11 @@ def test_generate_ns_smoke(capsys):
     script = _load("generate_ns")
     assert script.main(["--smoke"]) == 0
     assert "generated" in capsys.readouterr().out
+
+
+def test_mujoco_plant_golden_smoke(capsys, tmp_path):
+    """The golden-run recorder still runs (writes nothing in smoke mode)."""
+    script = _load("mujoco_plant_golden")
+    assert script.main(["--smoke", "--out", str(tmp_path / "golden.npz")]) == 0
+    assert "not written" in capsys.readouterr().out
+    assert not (tmp_path / "golden.npz").exists()
