@@ -4,6 +4,10 @@ State x = [q (6), qd (6)]. The NS is driven by its interface force lam_ns (4,) w
 paper's sign (eq. (14)): ``M qdd + f + J^T lam_ns = 0``. Over one control step the interface
 force moves linearly from lam_ns(t_i) to u_ns (eq. (32): lam_{i+1} = u_i), which is what the
 RK2 prediction of eqs (33)-(34) assumes; RK4 is available for reference runs.
+
+The kernels allocate nothing: the mass matrix is factorized in place (Cholesky, M is
+symmetric positive definite) into a (6, 6) scratch ``chol`` the caller passes (optional: one
+is allocated per call when it is omitted, for tests and one-off calls).
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from numba import njit
 from bench import ns_generated as gen
 from bench.config import DT, NSConfig, Scenario
 from bench.kane import CORD_PARAMETERS, NS_PARAMETERS
+from controllers.linalg import cholesky_inplace, cholesky_solve_vec
 
 
 def ns_parameters(cfg: NSConfig) -> np.ndarray:
@@ -51,60 +56,82 @@ def external_load(lp, t):
 
 
 @njit(cache=True, nogil=True)
-def acceleration(p, q, u, lam, fx, fy, M, f, J, out):
-    """qdd (6,) from eq. (14): M qdd = -(f + J^T lam), solved numerically."""
+def acceleration(p, q, u, lam, fx, fy, M, f, J, out, chol=None):
+    """qdd (6,) from eq. (14): M qdd = -(f + J^T lam), solved numerically (Cholesky of M in
+    the scratch ``chol`` (6, 6); raises ArithmeticError if M is not positive definite)."""
+    if chol is None:
+        chol = np.empty((6, 6))
     gen.ns_terms(p, q, u, fx, fy, M, f, J)
-    rhs = -(f + J.T @ lam)
-    out[:] = np.linalg.solve(M, rhs)
+    n = out.shape[0]
+    for i in range(n):
+        v = f[i]
+        for c in range(lam.shape[0]):
+            v += J[c, i] * lam[c]
+        out[i] = -v
+        for j in range(i + 1):
+            chol[i, j] = M[i, j]
+    if not cholesky_inplace(chol):
+        raise ArithmeticError("NS mass matrix is not positive definite")
+    cholesky_solve_vec(chol, out)
 
 
 @njit(cache=True, nogil=True)
-def _derivative(p, x, lam, fx, fy, M, f, J, out):
-    out[:6] = x[6:]
-    acceleration(p, x[:6], x[6:], lam, fx, fy, M, f, J, out[6:])
+def _derivative(p, x, lam, fx, fy, M, f, J, out, chol):
+    for i in range(6):
+        out[i] = x[6 + i]
+    acceleration(p, x[:6], x[6:], lam, fx, fy, M, f, J, out[6:], chol)
 
 
 @njit(cache=True, nogil=True)
-def step_rk2(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt):
+def step_rk2(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt, chol=None):
     """Heun's RK2 over [t0, t0 + dt], lam from lam0 to lam1; x updated in place (eqs (33)-(34))."""
+    if chol is None:
+        chol = np.empty((6, 6))
     fx, fy = external_load(lp, t0)
-    _derivative(p, x, lam0, fx, fy, M, f, J, k1)
-    xt[:] = x + dt * k1
+    _derivative(p, x, lam0, fx, fy, M, f, J, k1, chol)
+    for i in range(12):
+        xt[i] = x[i] + dt * k1[i]
     fx, fy = external_load(lp, t0 + dt)
-    _derivative(p, xt, lam1, fx, fy, M, f, J, k2)
-    x += 0.5 * dt * (k1 + k2)
+    _derivative(p, xt, lam1, fx, fy, M, f, J, k2, chol)
+    for i in range(12):
+        x[i] += 0.5 * dt * (k1[i] + k2[i])
 
 
 @njit(cache=True, nogil=True)
-def step_rk4(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt):
+def step_rk4(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt, chol=None):
     """Classical RK4 over [t0, t0 + dt], lam linear from lam0 to lam1; x updated in place."""
+    if chol is None:
+        chol = np.empty((6, 6))
     lam_mid = 0.5 * (lam0 + lam1)
     acc = np.zeros_like(x)
     fx, fy = external_load(lp, t0)
-    _derivative(p, x, lam0, fx, fy, M, f, J, k1)
+    _derivative(p, x, lam0, fx, fy, M, f, J, k1, chol)
     acc[:] = k1
     xt[:] = x + 0.5 * dt * k1
     fx, fy = external_load(lp, t0 + 0.5 * dt)
-    _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2)
+    _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2, chol)
     acc += 2.0 * k2
     xt[:] = x + 0.5 * dt * k2
-    _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2)
+    _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2, chol)
     acc += 2.0 * k2
     xt[:] = x + dt * k2
     fx, fy = external_load(lp, t0 + dt)
-    _derivative(p, xt, lam1, fx, fy, M, f, J, k2)
+    _derivative(p, xt, lam1, fx, fy, M, f, J, k2, chol)
     acc += k2
     x += dt / 6.0 * acc
 
 
 @njit(cache=True, nogil=True)
-def prediction_terms(p, lp, q, u, lam, t, M, f, J, K, C, a):
+def prediction_terms(p, lp, q, u, lam, t, M, f, J, K, C, a, chol=None):
     """Everything the NS prediction model (eqs (33)-(35)) needs at the current state.
 
-    Fills M (6,6), f (6,), J (4,6), the current acceleration a (6,), K (6,6) and C (6,6).
+    Fills M (6,6), f (6,), J (4,6), the current acceleration a (6,), K (6,6) and C (6,6);
+    ``chol`` (6, 6) is scratch.
     """
+    if chol is None:
+        chol = np.empty((6, 6))
     fx, fy = external_load(lp, t)
-    acceleration(p, q, u, lam, fx, fy, M, f, J, a)
+    acceleration(p, q, u, lam, fx, fy, M, f, J, a, chol)
     gen.ns_linear(p, q, u, fx, fy, a, lam, K, C)
 
 
@@ -133,6 +160,7 @@ class NumericalSubstructure:
         self._k1 = np.zeros(12)
         self._k2 = np.zeros(12)
         self._xt = np.zeros(12)
+        self._chol = np.zeros((6, 6))
         self._initial_lam = -np.full(4, scenario.pretension)
 
     def reset(self) -> None:
@@ -143,10 +171,10 @@ class NumericalSubstructure:
     def step(self, k: int, u_ns: np.ndarray) -> None:
         """Advance from t_k to t_{k+1}, interface force from ``lam`` to ``u_ns`` (4,)."""
         self._stepper(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT,
-                      self.M, self.f, self.J, self._k1, self._k2, self._xt)
+                      self.M, self.f, self.J, self._k1, self._k2, self._xt, self._chol)
         self.lam[:] = u_ns
 
     def linearize(self, k: int) -> None:
         """Fill M, f, J, a, K, C at the current state and time t_k (eqs (33)-(35))."""
         prediction_terms(self.p, self.lp, self.q, self.qd, self.lam, k * DT,
-                         self.M, self.f, self.J, self.K, self.C, self.a)
+                         self.M, self.f, self.J, self.K, self.C, self.a, self._chol)
