@@ -82,24 +82,44 @@ _DAQP_STATUS = {1: QPStatus.SOLVED, 2: QPStatus.SOLVED, -1: QPStatus.INFEASIBLE,
                 -5: QPStatus.NONCONVEX, -6: QPStatus.NUMERICAL_ERROR, -7: QPStatus.MAX_ITER}
 
 
-@njit(cache=True, fastmath=FAST)
-def ldp_from_qp(h: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray, l: np.ndarray,
-                a: np.ndarray, v_unc: np.ndarray, bl: np.ndarray, bu: np.ndarray) -> bool:
-    """Least-distance form of the box QP: u = v_unc + a w, minimize 1/2 |w|^2, bl <= a w <= bu.
+#: Outcomes of :func:`factor_and_minimise`.
+NOT_PD, INSIDE, OUTSIDE = 0, 1, 2
 
-    With H = R^T R (R = L^T, Cholesky), ``v_unc = -H^-1 g`` the unconstrained minimiser
-    (eq. (46)) and ``a = R^-1`` (n, n, upper triangular); ``bl = lb - v_unc``, ``bu = ub -
-    v_unc``. ``l`` (n, n) is scratch for the factor. Returns False if H is not PD.
+
+@njit(cache=True, fastmath=FAST)
+def factor_and_minimise(h: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+                        l: np.ndarray, v_unc: np.ndarray, u: np.ndarray) -> int:
+    """Cholesky H = L L^T into ``l`` (n, n) and the unconstrained minimiser ``v_unc = -H^-1 g``
+    (eq. (46)). Returns NOT_PD if H is not positive definite; INSIDE if lb <= v_unc <= ub,
+    then ``u`` = v_unc is the exact solution of the (strictly convex) box QP; else OUTSIDE.
     """
     n = g.shape[0]
     for i in range(n):
         for k in range(i + 1):
             l[i, k] = h[i, k]
     if not cholesky_inplace(l):
-        return False
+        return NOT_PD
     for i in range(n):
         v_unc[i] = -g[i]
     cholesky_solve_vec(l, v_unc)
+    for i in range(n):
+        if not (lb[i] <= v_unc[i] <= ub[i]):
+            return OUTSIDE
+    for i in range(n):
+        u[i] = v_unc[i]
+    return INSIDE
+
+
+@njit(cache=True, fastmath=FAST)
+def ldp_from_factor(l: np.ndarray, lb: np.ndarray, ub: np.ndarray, v_unc: np.ndarray,
+                    a: np.ndarray, bl: np.ndarray, bu: np.ndarray) -> None:
+    """Least-distance form of the box QP from the factor of :func:`factor_and_minimise`:
+    u = v_unc + a w, minimize 1/2 |w|^2, bl <= a w <= bu.
+
+    With H = R^T R (R = L^T), ``a = R^-1`` (n, n, upper triangular); ``bl = lb - v_unc``,
+    ``bu = ub - v_unc``.
+    """
+    n = v_unc.shape[0]
     lower_inverse(l, a)          # a = L^-1 (lower) ...
     for i in range(n):           # ... transposed in place: R^-1 = L^-T (upper)
         for k in range(i):
@@ -108,7 +128,6 @@ def ldp_from_qp(h: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray, l:
     for i in range(n):
         bl[i] = lb[i] - v_unc[i]
         bu[i] = ub[i] - v_unc[i]
-    return True
 
 
 class DaqpBackend:
@@ -116,11 +135,15 @@ class DaqpBackend:
 
     DAQP turns a QP into a least-distance problem (LDP) by factorizing H; at every update of
     H it recomputes that factor and its inverse with plain C loops (about 250 us for
-    n = 100 here). We do the same transformation in compiled code (:func:`ldp_from_qp`) and
+    n = 100 here). We do the same transformation in compiled code (:func:`ldp_from_factor`) and
     hand DAQP the LDP directly: H = I (DAQP detects a diagonal H and skips its
     factorization), f = 0 and the bounds as general constraints ``bl <= R^-1 w <= bu``.
     The dual active-set iterations are DAQP's; the solution is u = v_unc + R^-1 w. The
-    model keeps pointers to our preallocated arrays and reuses its working set.
+    model keeps pointers to our preallocated arrays.
+
+    H is factorized once per solve (:func:`factor_and_minimise`); when the unconstrained
+    minimiser v_unc lies inside the box it is the solution (w = 0, what DAQP would return)
+    and DAQP is not called; otherwise the factor is reused for the LDP.
     """
 
     name = "daqp"
@@ -155,8 +178,12 @@ class DaqpBackend:
             self.setup(H, g, lb, ub)
             if self._n < 0:
                 return np.zeros(g.shape[0]), QPStatus.NUMERICAL_ERROR
-        if not ldp_from_qp(H, g, lb, ub, self._l, self._a, self._v_unc, self._bl, self._bu):
+        where = factor_and_minimise(H, g, lb, ub, self._l, self._v_unc, self._u)
+        if where == INSIDE:
+            return self._u, QPStatus.SOLVED
+        if where == NOT_PD:
             return self._v_unc, QPStatus.NONCONVEX
+        ldp_from_factor(self._l, lb, ub, self._v_unc, self._a, self._bl, self._bu)
         flag = self._model.update(A=self._a, bupper=self._bu, blower=self._bl)
         if flag < 0:
             return self._v_unc, _DAQP_STATUS.get(flag, QPStatus.NUMERICAL_ERROR)
