@@ -168,18 +168,16 @@ def _realtime_line(rt: dict) -> str:
 
 
 def cmd_run(args) -> int:
-    from bench import results, runner
+    from bench import realtime, results, runner
 
     scenario = _load(args)
+    realtime.limit_blas_threads(1)  # the loop's matrices are tiny: a BLAS pool only adds latency
     pacer = None
     if args.realtime:
-        from bench import realtime
-
         if scenario.run.plant in runner.MONOLITHIC:
             raise ConfigError("--realtime", f"plant {scenario.run.plant} is a monolithic "
                                             "simulation with no loop to pace")
         pacer = realtime.Pacer(scenario.steps)
-        realtime.limit_blas_threads(1)
     recorder = None
     if args.video:
         from bench import render

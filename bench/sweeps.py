@@ -379,8 +379,9 @@ def run_case(scenario: Scenario, out_dir: str | None) -> dict[str, Any]:
     returned as {"files": {name: bytes}} for the caller to write (remote Dask workers)."""
     tmp = None
     try:
-        from bench import runner
+        from bench import realtime, runner
 
+        realtime.limit_blas_threads(1)  # as rtht run: tiny matrices, and workers share cores
         target = out_dir
         if target is None:
             tmp = tempfile.mkdtemp(prefix="rtht-case-")
