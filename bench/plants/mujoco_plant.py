@@ -368,6 +368,10 @@ class MujocoPlant:
         self.load_cells = LoadCells(scenario.sensors, scenario.run.seed)
         self.pose_sensor = PoseSensor(scenario.sensors, scenario.run.seed)
         self._bufs = self._step_buffers()
+        # load the compiled step kernels now, not in the first step
+        for kernel, args in ((_pre, (self._bufs, 0, self.u_applied)),
+                             (_post, (self._bufs, 0, 0, 0))):
+            kernel.compile(tuple(numba.typeof(a) for a in args))
         self._rest_state = self._settle()
         self.reset(scenario.run.seed)
 
