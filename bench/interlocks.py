@@ -332,7 +332,7 @@ class Interlocks:
         code = check_step(k, q, qd, lam, x_ns, u_ps, u_ns, self._qpos, self.work)
         if code == OK:
             return None
-        return self._trip(code, k)
+        return self.trip(code, k)
 
     def solver_check(self, k: int, failures: int, last_status: str) -> Trip | None:
         """Count consecutive failed solves from the coordinator's running ``failures``."""
@@ -354,7 +354,8 @@ class Interlocks:
         return Trip("divergence", "controller error", "controller", k, math.nan, None, "",
                     f"{type(exc).__name__}: {exc}".splitlines()[0])
 
-    def _trip(self, code: int, k: int) -> Trip:
+    def trip(self, code: int, k: int) -> Trip:
+        """The Trip of a non-zero code returned by :func:`check_step` at step k."""
         kind, limit = LIMITS[code]
         ch = int(self.work[_OUT])
         value, threshold = float(self.work[_OUT + 1]), float(self.work[_OUT + 2])

@@ -38,6 +38,7 @@ from bench.interlocks import Interlocks, SafeStop, StopLog, Trip, check_scenario
 from bench.ns import NumericalSubstructure
 from bench.plants.base import Plant
 from bench.ps_model import PredictiveCords
+from bench import loop_kernels
 from controllers.base import NSTerms
 
 #: The control period in microseconds, the deadline of one controller evaluation.
@@ -160,6 +161,14 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     trip = None
     # Coordinators of one's own need only reset() and step(); failure counting is optional.
     counts_failures = hasattr(coordinator, "solver_failures") and hasattr(coordinator, "last_status")
+    # One bundle of every per-step array; the closed form is fused into the compiled step.
+    kernel_state = getattr(coordinator, "kernel_state", None)
+    bufs = loop_kernels.make(log, plant, ns, cords, DT, guard, kernel_state)
+    fused = kernel_state is not None
+    log_inputs, models, log_and_check, ns_step = (loop_kernels.log_inputs, loop_kernels.models,
+                                                  loop_kernels.log_and_check, loop_kernels.ns_step)
+    models_closed_form = loop_kernels.models_closed_form
+    G = cords.G
     clock = time.perf_counter_ns
     start = time.perf_counter()
     status = "completed"
@@ -170,30 +179,24 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             q, qd, lam = plant.q, plant.qd, plant.lam
             if fault is not None:
                 q, qd, lam = fault.apply(k, q, qd, lam)
-            log.q_ps[k] = q
-            log.qd_ps[k] = qd
-            log.lam_ps[k] = lam
-            log.q_ps_true[k] = plant.q_true
-            log.lam_ps_true[k] = plant.lam_true
-            log.q_ns[k] = ns.q
-            log.qd_ns[k] = ns.qd
-            log.lam_ns[k] = ns.lam
+            log_inputs(bufs, k, q, qd, lam)
             # 2.-3. update the predictive models and optimize (timed: the controller's work)
             tick = clock()
             try:
-                ns.linearize(k)
-                G = cords.update(q)
-                u_ps, u_ns = coordinator.step(q, qd, lam, ns.q, ns.qd, ns.lam, terms, G)
+                if fused:
+                    coordinator.record(models_closed_form(bufs, k, q, qd, lam))
+                    u_ps, u_ns = coordinator.u_ps, coordinator.u_ns
+                else:
+                    models(bufs, k, q)
+                    u_ps, u_ns = coordinator.step(q, qd, lam, ns.q, ns.qd, ns.lam, terms, G)
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 # Name a non-finite or out-of-range input if there is one, else the error.
                 trip = (guard.check(k, q, qd, lam, ns.x, np.zeros(6), np.zeros(4))
                         or guard.controller_error(k, exc))
                 break
-            log.controller_time_us[k] = (clock() - tick) * 1e-3
-            log.u_ps[k] = u_ps
-            log.u_ns[k] = u_ns
-            # Interlocks and divergence, before anything is applied.
-            trip = guard.check(k, q, qd, lam, ns.x, u_ps, u_ns)
+            # Log rows, then interlocks and divergence, before anything is applied.
+            code = log_and_check(bufs, k, q, qd, lam, u_ps, u_ns, (clock() - tick) * 1e-3)
+            trip = None if code == 0 else guard.trip(code, k)
             if trip is None and counts_failures:
                 trip = guard.solver_check(k, coordinator.solver_failures, coordinator.last_status)
             if trip is not None:
@@ -201,7 +204,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             # 4. apply the first inputs
             plant.step(u_ps)
             try:
-                ns.step(k, u_ns)
+                ns_step(bufs, k, u_ns)
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 trip = guard.controller_error(k, exc)
                 k += 1  # the plant did take step k

@@ -146,7 +146,8 @@ class NumericalSubstructure:
     def __init__(self, scenario: Scenario) -> None:
         self.p = ns_parameters(scenario.ns)
         self.lp = load_parameters(scenario.ns)
-        self._stepper = step_rk4 if scenario.ns.integrator == "rk4" else step_rk2
+        self.integrator = scenario.ns.integrator
+        self._stepper = step_rk4 if self.integrator == "rk4" else step_rk2
         self.x = np.zeros(12)
         self.q = self.x[:6]
         self.qd = self.x[6:]

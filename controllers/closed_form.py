@@ -96,12 +96,23 @@ class ClosedFormCoordinator:
         m, f, j, k_ns, c_ns = _ns_arrays(ns_terms)
         status = closed_form_step(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns,
                                   G, self._par, self._ws, self._h, self._v, self.u_ps, self.u_ns)
+        self.record(status)
+        return self.u_ps, self.u_ns
+
+    def record(self, status: int) -> None:
+        """Account for the status of one :func:`closed_form_step` call."""
         if status == OK:
             self.last_status = "solved"
         else:
             self.solver_failures += 1
             self.last_status = _STATUS_TEXT[status]
-        return self.u_ps, self.u_ns
+
+    @property
+    def kernel_state(self) -> tuple[np.ndarray, ...]:
+        """(par, ws, h, v, u_ps, u_ns): the arrays :func:`closed_form_step` works on, for a
+        caller that fuses the step into its own compiled code (the loop does); call
+        :meth:`record` with the returned status."""
+        return self._par, self._ws, self._h, self._v, self.u_ps, self.u_ns
 
     @property
     def solution(self) -> np.ndarray:

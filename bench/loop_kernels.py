@@ -1,0 +1,113 @@
+"""The loop's per-step bookkeeping as a few compiled calls on one structref.
+
+Every array the loop touches per step (the RunLog rows, the NS state and its model, the
+predictive cords, the interlock work vector and, for the closed form, the coordinator's
+workspace) is held by one :class:`LoopBuffers`, so that each compiled call unboxes one
+object instead of tens of arrays (about 0.16 us each). The kernels write exactly what
+:mod:`bench.loop` would write with numpy row assignments; the logs are bit-identical.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba.core import types
+from numba.experimental import structref
+
+from bench.interlocks import check_step
+from bench.ns import prediction_terms, step_rk2, step_rk4
+from bench.ps_model import equilibrium_gain
+from controllers.closed_form import closed_form_step
+
+
+@structref.register
+class _LoopBuffersType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class LoopBuffers(structref.StructRefProxy):
+    """Arrays of one run's loop, shared (not copied) with their owners."""
+
+
+FIELDS = ("l_q_ps", "l_qd_ps", "l_lam_ps", "l_q_true", "l_lam_true", "l_q_ns", "l_qd_ns",
+          "l_lam_ns", "l_u_ps", "l_u_ns", "l_ctime", "q_true", "lam_true",
+          "p", "lp", "x", "lam_ns", "M", "f", "J", "K", "C", "a", "chol", "k1", "k2", "xt",
+          "rk4", "dt", "pc", "cJ", "cT", "cD", "cK", "G", "qpos", "work",
+          "par", "ws", "h", "v", "u_ps", "u_ns")
+structref.define_proxy(LoopBuffers, _LoopBuffersType, list(FIELDS))
+
+
+@numba.njit(cache=True)
+def _new(*fields):
+    return LoopBuffers(*fields)
+
+
+_NO_KERNEL_STATE = (np.zeros(1), np.zeros(1), np.zeros((1, 1)), np.zeros(1), np.zeros(6),
+                    np.zeros(4))
+
+
+def make(log, plant, ns, cords, dt: float, guard, kernel_state=None) -> LoopBuffers:
+    """Bundle the arrays of a run; ``kernel_state`` is a closed-form coordinator's, or None."""
+    par, ws, h, v, u_ps, u_ns = kernel_state if kernel_state is not None else _NO_KERNEL_STATE
+    return _new(log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
+                log.qd_ns, log.lam_ns, log.u_ps, log.u_ns, log.controller_time_us,
+                plant.q_true, plant.lam_true, ns.p, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K,
+                ns.C, ns.a, ns._chol, ns._k1, ns._k2, ns._xt, ns.integrator == "rk4", float(dt),
+                cords.pc, cords.J, cords.tension, cords.D, cords.K, cords.G, guard._qpos,
+                guard.work, par, ws, h, v, u_ps, u_ns)
+
+
+@numba.njit(cache=True, nogil=True)
+def log_inputs(b, k, q, qd, lam):
+    """Step 1's log rows: the (possibly faulty) measurement, the truth and the NS state."""
+    for i in range(6):
+        b.l_q_ps[k, i] = q[i]
+        b.l_qd_ps[k, i] = qd[i]
+        b.l_q_true[k, i] = b.q_true[i]
+        b.l_q_ns[k, i] = b.x[i]
+        b.l_qd_ns[k, i] = b.x[6 + i]
+    for i in range(4):
+        b.l_lam_ps[k, i] = lam[i]
+        b.l_lam_true[k, i] = b.lam_true[i]
+        b.l_lam_ns[k, i] = b.lam_ns[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def models(b, k, q):
+    """Step 2: NS linearization at its state and time k dt, PS cord gain at the pose q."""
+    prediction_terms(b.p, b.lp, b.x[:6], b.x[6:], b.lam_ns, k * b.dt, b.M, b.f, b.J, b.K, b.C,
+                     b.a, b.chol)
+    equilibrium_gain(b.pc, q, b.cJ, b.cT, b.cD, b.cK, b.G)
+
+
+@numba.njit(cache=True, nogil=True)
+def models_closed_form(b, k, q, qd, lam):
+    """Steps 2-3 with the closed-form coordinator (eq. (46)); returns its status."""
+    models(b, k, q)
+    return closed_form_step(q, qd, lam, b.x[:6], b.x[6:], b.lam_ns, b.M, b.f, b.J, b.K, b.C,
+                            b.G, b.par, b.ws, b.h, b.v, b.u_ps, b.u_ns)
+
+
+@numba.njit(cache=True, nogil=True)
+def log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
+    """The commands' log rows, then every interlock (bench.interlocks.check_step)."""
+    b.l_ctime[k] = ctime_us
+    for i in range(6):
+        b.l_u_ps[k, i] = u_ps[i]
+    for i in range(4):
+        b.l_u_ns[k, i] = u_ns[i]
+    return check_step(k, q, qd, lam, b.x, u_ps, u_ns, b.qpos, b.work)
+
+
+@numba.njit(cache=True, nogil=True)
+def ns_step(b, k, u_ns):
+    """Step 4 of the NS: integrate from t_k with its force moving to u_ns; lam_ns = u_ns."""
+    if b.rk4:
+        step_rk4(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
+                 b.xt, b.chol)
+    else:
+        step_rk2(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
+                 b.xt, b.chol)
+    for i in range(4):
+        b.lam_ns[i] = u_ns[i]
