@@ -159,7 +159,23 @@ def _as_input(value: np.ndarray, n: int, what: str) -> np.ndarray:
     return value
 
 
-class LoadCells:
+class _Chain:
+    """What both measurement chains share: a config, a noise stream and an optional filter."""
+
+    cfg: SensorsConfig
+    _noise: _NoiseBlocks
+    _filter: object | None
+
+    def group_delay_steps(self, at_hz: float) -> float:
+        """Group delay of the conditioning in control steps at ``at_hz`` (0 if unfiltered)."""
+        return 0.0 if self._filter is None else self._filter.group_delay_steps(at_hz)
+
+    def noise_row(self, k: int) -> int:
+        """Make step k's noise available; its row in the noise block (0 when disabled)."""
+        return self._noise.row(k) if self.cfg.enabled else 0
+
+
+class LoadCells(_Chain):
     """The four load cells at P1..P4: axial cord force in newtons, positive in tension.
 
     ``read(k, true_force)`` returns the conditioned reading (4,) at step k; ``raw`` holds
@@ -192,14 +208,6 @@ class LoadCells:
         self.raw[:] = start
         self._out[:] = start
 
-    def group_delay_steps(self, at_hz: float) -> float:
-        """Group delay of the conditioning in control steps at ``at_hz`` (0 if unfiltered)."""
-        return 0.0 if self._filter is None else self._filter.group_delay_steps(at_hz)
-
-    def noise_row(self, k: int) -> int:
-        """Make step k's noise available; its row in the noise block (0 when disabled)."""
-        return self._noise.row(k) if self.cfg.enabled else 0
-
     def kernel_fields(self) -> dict[str, object]:
         """The chain's buffers and settings for :func:`read_forces_into`, by field name (the
         arrays themselves, updated in place by both paths)."""
@@ -225,7 +233,7 @@ class LoadCells:
         return self._out
 
 
-class PoseSensor:
+class PoseSensor(_Chain):
     """The measured table pose [x, y, z, roll, pitch, yaw] (m, rad) and its velocity.
 
     ``read(k, true_pose)`` returns (pose (6,), velocity (6,)), buffers owned by the sensor;
@@ -258,14 +266,6 @@ class PoseSensor:
         self._previous[:] = start
         self._pose[:] = start
         self._velocity[:] = 0.0
-
-    def group_delay_steps(self, at_hz: float) -> float:
-        """Group delay of the conditioning in control steps at ``at_hz`` (0 if unfiltered)."""
-        return 0.0 if self._filter is None else self._filter.group_delay_steps(at_hz)
-
-    def noise_row(self, k: int) -> int:
-        """Make step k's noise available; its row in the noise block (0 when disabled)."""
-        return self._noise.row(k) if self.cfg.enabled else 0
 
     def kernel_fields(self) -> dict[str, object]:
         """The chain's buffers and settings for :func:`read_pose_into`, by field name (the
