@@ -31,6 +31,14 @@ import mujoco
 import numpy as np
 
 from bench.config import CELL_NAMES, HexapodConfig, Scenario
+from bench.errors import ConfigError
+
+#: Largest leg stroke as a share of the shortest neutral leg length (assumed, see
+#: hexapod_geometry).
+MAX_STROKE_SHARE = 0.4
+#: Largest admissible condition number of the leg Jacobian at the neutral pose (assumed;
+#: the default layout has 1.8).
+MAX_JACOBIAN_CONDITION = 1e3
 
 #: Leg names, in the order of the leg arrays everywhere (leg lengths, servos, joints).
 LEG_NAMES = ("1", "2", "3", "4", "5", "6")
@@ -111,9 +119,20 @@ def hexapod_geometry(cfg: HexapodConfig) -> HexapodGeometry:
     platform_points = np.array(plat)
     surface_centre = np.array([0.0, 0.0, cfg.surface_height])
     lengths = np.linalg.norm(surface_centre + platform_points - base_points, axis=1)
+    # Cylinder and rod are each 0.55 of the shortest neutral leg (hexapod_xml): a stroke past
+    # 0.4 of it would pull the rod out of its cylinder (assumed margin).
+    if cfg.stroke > MAX_STROKE_SHARE * lengths.min():
+        raise ConfigError("hexapod.stroke", f"must be at most {MAX_STROKE_SHARE:g} of the "
+                          f"shortest neutral leg ({lengths.min():.3f} m), got {cfg.stroke:g} m")
     for a in (base_points, platform_points, surface_centre, lengths):
         a.setflags(write=False)
-    return HexapodGeometry(base_points, platform_points, surface_centre, lengths, cfg.stroke)
+    geometry = HexapodGeometry(base_points, platform_points, surface_centre, lengths, cfg.stroke)
+    condition = np.linalg.cond(HexapodKinematics(geometry).jacobian(np.zeros(6)))
+    if not condition < MAX_JACOBIAN_CONDITION:
+        raise ConfigError("hexapod.base_spread", f"the leg layout is (nearly) singular at the "
+                          f"neutral pose (Jacobian condition number {condition:.3g}); change the "
+                          "spreads, radii or joint heights")
+    return geometry
 
 
 class HexapodKinematics:

@@ -131,3 +131,18 @@ def test_leg_jacobian_by_finite_differences():
     h = 1e-7
     fd = np.column_stack([(kin.inverse(q + h * e) - kin.inverse(q - h * e)) / (2 * h) for e in np.eye(6)])
     np.testing.assert_allclose(kin.jacobian(q), fd, atol=1e-7)
+
+
+@pytest.mark.parametrize("overrides, key", [
+    (["hexapod.stroke=2.0"], "hexapod.stroke"),  # longer than the legs can telescope
+    # Equal radii and 60 degree spreads: six vertical, parallel legs (no lateral stiffness).
+    (["hexapod.base_radius=0.85", "hexapod.base_spread=1.0471975512",
+      "hexapod.platform_spread=1.0471975512"], "hexapod.base_spread"),
+])
+def test_infeasible_hexapod_geometry_is_refused(overrides, key):
+    from bench.errors import ConfigError
+    from models.hexapod import hexapod_geometry
+
+    with pytest.raises(ConfigError) as info:
+        hexapod_geometry(load("mujoco", overrides).hexapod)
+    assert info.value.key == key
