@@ -434,9 +434,10 @@ class SafeStop:
         s = 0.5 * (1.0 - np.cos(np.pi * np.arange(1, self.steps + 1) / self.steps))
         return u0 + np.outer(s, target - u0)
 
-    def run(self, plant, ns, k: int, u0: np.ndarray) -> StopLog:
+    def run(self, plant, ns, k: int, u0: np.ndarray, on_step=None) -> StopLog:
         """Step ``plant`` through the ramp from step k on, starting at the last applied u0;
-        ``ns`` (anything with a ``q`` (6,)) is not stepped, only logged."""
+        ``ns`` (anything with a ``q`` (6,)) is not stepped, only logged. ``on_step(k, plant,
+        ns)`` (a video recorder, a pacer) is called after every stop step too."""
         commands = self.profile(u0)
         n = self.steps
         log = StopLog(t=(k + np.arange(n)) * DT, q_ps=np.full((n, 6), np.nan),
@@ -452,4 +453,6 @@ class SafeStop:
             except Exception:  # the stop must end; what was logged is kept
                 log.completed = False
                 break
+            if on_step is not None:
+                on_step(k + j, plant, ns)
         return log

@@ -133,8 +133,8 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     """Run the coupled NS + plant + coordinator for ``scenario.steps`` control steps.
 
     ``progress(k, steps, wall_s)`` is called every ``progress_every`` steps; ``on_step``
-    (a video recorder, a real-time pacer) after every step, with k the step just completed
-    (not during a safe stop).
+    (a video recorder, a real-time pacer) after every step, with k the step just completed,
+    the steps of a safe stop included.
     """
     steps = scenario.steps
     check_scenario(scenario)
@@ -222,7 +222,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
         status = trip.status
         # The last applied command passed every check (finite, inside the limits).
         u_last = log.u_ps[k - 1] if k > 0 else np.zeros(6)
-        stop = SafeStop(scenario.interlocks).run(plant, ns, k, u_last)
+        stop = SafeStop(scenario.interlocks).run(plant, ns, k, u_last, on_step=on_step)
     wall = time.perf_counter() - start
     return LoopResult(log=log, completed_steps=k, status=status, wall_s=wall,
                       solver_failures=getattr(coordinator, "solver_failures", 0),

@@ -421,3 +421,16 @@ def test_bad_commands_are_never_applied(fail, limit):
     assert np.all(np.isfinite(plant.q)) and np.all(np.isfinite(result.stop.u_ps))
     if fail == "raise":
         assert "LinAlgError: Matrix is not positive definite" in result.status
+
+
+def test_the_step_hook_follows_the_safe_stop():
+    """A video of an aborted run shows the table ramping back (the hook runs through the stop)."""
+    from bench import scenarios
+    from bench.loop import run_hybrid
+
+    seen = []
+    scenario = scenarios.load("ideal", ["run.duration=2", "interlocks.max_displacement=0.01"])
+    result = run_hybrid(scenario, on_step=lambda k, plant, ns: seen.append(k))
+    assert result.status.startswith("aborted: interlock")  # the command limit trips first
+    stop_steps = round(scenario.interlocks.stop_time * 2048)
+    assert seen == list(range(result.completed_steps + stop_steps))
