@@ -124,3 +124,22 @@ def test_existing_output_is_not_overwritten_without_force(tmp_path, capsys):
     assert main(["run", "reference", "--out", str(out), "--quiet"]) == 2
     assert "--force" in capsys.readouterr().err
     assert (out / "keep.txt").read_text() == "lab notes"
+
+
+def test_readme_scenario_and_sweep_examples_are_valid(tmp_path):
+    """The TOML examples of the README load (scenario) and expand (sweep) as written."""
+    import re
+    from pathlib import Path
+
+    from bench import scenarios, sweeps
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```toml\n(.*?)```", readme, re.S)
+    assert len(blocks) >= 2
+    for i, block in enumerate(blocks):
+        path = tmp_path / f"example{i}.toml"
+        path.write_text(block)
+        if block.lstrip().startswith("[sweep]"):
+            assert len(sweeps.load_file(path).cases) >= 8
+        else:
+            assert scenarios.load(str(path)).cords.stiffness == 8000.0
