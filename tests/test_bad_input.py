@@ -338,6 +338,16 @@ def test_random_bad_scenario_files_exit_2_with_one_line_naming_the_key(no_runs, 
     assert no_runs == []
 
 
+def _assert_refused_or_ran(code: int, err: str, no_runs: list) -> None:
+    """Invalid input: exit 2 and one line; the rare valid one reached the stubbed runner."""
+    assert "Traceback" not in err
+    if code == 2:
+        assert len(err.strip().splitlines()) == 1 and err.startswith("rtht: error: "), err
+    else:
+        assert code == 0 and len(no_runs) == 1, err
+        no_runs.clear()
+
+
 @PROPERTY
 @given(data=st.one_of(st.text(max_size=200).map(str.encode),
                       st.binary(max_size=200),
@@ -355,12 +365,7 @@ def test_random_text_as_a_scenario_never_gives_a_traceback(no_runs, capsys, data
         path.write_bytes(data)
         code = main(["run", str(path), "--out", str(Path(tmp) / "out"), "--quiet"])
         err = capsys.readouterr().err
-    assert "Traceback" not in err
-    if code == 2:
-        assert len(err.strip().splitlines()) == 1 and err.startswith("rtht: error: "), err
-    else:
-        assert code == 0 and len(no_runs) == 1, err
-        no_runs.clear()
+    _assert_refused_or_ran(code, err, no_runs)
 
 
 def test_keys_with_line_breaks_are_shown_on_one_line(no_runs, capsys, tmp_path):
@@ -385,12 +390,7 @@ def test_random_sweep_files_never_give_a_traceback(no_runs, capsys, text):
         path.write_text(text)
         code = main(["sweep", str(path), "--out", str(Path(tmp) / "out"), "--quiet"])
         err = capsys.readouterr().err
-    assert "Traceback" not in err
-    if code == 2:
-        assert len(err.strip().splitlines()) == 1 and err.startswith("rtht: error: "), err
-    else:
-        assert code == 0 and len(no_runs) == 1, err
-        no_runs.clear()
+    _assert_refused_or_ran(code, err, no_runs)
 
 
 # -- atomic output -----------------------------------------------------------------------------
