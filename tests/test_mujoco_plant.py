@@ -74,8 +74,9 @@ def test_pose_tracking_after_the_delay(tracking):
         errs = [np.sqrt(np.mean((q[skip:, i] - u[skip - s:len(u) - s, i]) ** 2)) for s in range(20, 70)]
         best.append(min(errs) / np.max(np.abs(u[:, i])))
     print("relative RMS error with the best shift:", np.round(best, 4))
-    # The servo's gain droop at 2 Hz is ~2-3 %: the response is not a pure delay.
-    assert max(best) < 0.04
+    # With the servo lag aligned too, what is left is the servo's small gain error (within
+    # 1 %, x the largest: the table's pitch coupling); a peaking servo gave 1.5-2.9 % here.
+    assert max(best) < 0.015
 
 
 def test_loop_closure_gap_and_warnings(tracking):
