@@ -95,6 +95,11 @@ def generate(sym: NSSymbolic) -> str:
         {"pc": sym.cord_params, "q": sym.q},
         [("J", sym.J), ("tension", sym.tension), ("D", sym.d_tension), ("K", sym.K_ps)]))
     pieces.append(_function(
+        "cord_state", "Predictive linear cords at q, what the 2048 Hz loop needs: J (4,6) and the "
+        "tensions k delta + f0 (4,); d tension/dq = -k J.",
+        ["pc", "q", "J", "tension"], {"pc": sym.cord_params, "q": sym.q},
+        [("J", sym.J), ("tension", sym.tension)]))
+    pieces.append(_function(
         "geometry", "Rotation matrix (A.1) R (3,3) (rows: a_x, a_y, a_z in N) and corners P (4,3).",
         ["p", "q", "R", "P"], ns_in, [("R", sym.dcm), ("P", sym.corners)]))
     pieces.append(_function(

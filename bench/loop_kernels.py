@@ -33,7 +33,7 @@ class LoopBuffers(structref.StructRefProxy):
 FIELDS = ("l_q_ps", "l_qd_ps", "l_lam_ps", "l_q_true", "l_lam_true", "l_q_ns", "l_qd_ns",
           "l_lam_ns", "l_u_ps", "l_u_ns", "l_ctime", "q_true", "lam_true",
           "p", "lp", "x", "lam_ns", "M", "f", "J", "K", "C", "a", "chol", "k1", "k2", "xt",
-          "rk4", "dt", "pc", "cJ", "cT", "cD", "cK", "G", "qpos", "work",
+          "lm", "rk4", "dt", "pc", "cJ", "cT", "G", "qpos", "work",
           "par", "ws", "h", "v", "u_ps", "u_ns")
 structref.define_proxy(LoopBuffers, _LoopBuffersType, list(FIELDS))
 
@@ -53,8 +53,8 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None) -> LoopBuff
     return _new(log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
                 log.qd_ns, log.lam_ns, log.u_ps, log.u_ns, log.controller_time_us,
                 plant.q_true, plant.lam_true, ns.p, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K,
-                ns.C, ns.a, ns._chol, ns._k1, ns._k2, ns._xt, ns.integrator == "rk4", float(dt),
-                cords.pc, cords.J, cords.tension, cords.D, cords.K, cords.G, guard._qpos,
+                ns.C, ns.a, ns._chol, ns._k1, ns._k2, ns._xt, ns._lam_mid, ns.integrator == "rk4",
+                float(dt), cords.pc, cords.J, cords.tension, cords.G, guard._qpos,
                 guard.work, par, ws, h, v, u_ps, u_ns)
 
 
@@ -78,7 +78,7 @@ def models(b, k, q):
     """Step 2: NS linearization at its state and time k dt, PS cord gain at the pose q."""
     prediction_terms(b.p, b.lp, b.x[:6], b.x[6:], b.lam_ns, k * b.dt, b.M, b.f, b.J, b.K, b.C,
                      b.a, b.chol)
-    equilibrium_gain(b.pc, q, b.cJ, b.cT, b.cD, b.cK, b.G)
+    equilibrium_gain(b.pc, q, b.cJ, b.cT, b.G)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -105,7 +105,7 @@ def ns_step(b, k, u_ns):
     """Step 4 of the NS: integrate from t_k with its force moving to u_ns; lam_ns = u_ns."""
     if b.rk4:
         step_rk4(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
-                 b.xt, b.chol)
+                 b.xt, b.chol, b.lm)
     else:
         step_rk2(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
                  b.xt, b.chol)

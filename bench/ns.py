@@ -98,27 +98,37 @@ def step_rk2(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt, chol=None):
 
 
 @njit(cache=True, nogil=True)
-def step_rk4(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt, chol=None):
-    """Classical RK4 over [t0, t0 + dt], lam linear from lam0 to lam1; x updated in place."""
+def step_rk4(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt, chol=None, lam_mid=None):
+    """Classical RK4 over [t0, t0 + dt], lam linear from lam0 to lam1; x updated in place.
+
+    ``k1`` accumulates the weighted stages; ``chol`` (6, 6) and ``lam_mid`` (4,) are scratch.
+    """
     if chol is None:
         chol = np.empty((6, 6))
-    lam_mid = 0.5 * (lam0 + lam1)
-    acc = np.zeros_like(x)
+    if lam_mid is None:
+        lam_mid = np.empty(lam0.shape[0])
+    for i in range(lam0.shape[0]):
+        lam_mid[i] = 0.5 * (lam0[i] + lam1[i])
+    half = 0.5 * dt
     fx, fy = external_load(lp, t0)
     _derivative(p, x, lam0, fx, fy, M, f, J, k1, chol)
-    acc[:] = k1
-    xt[:] = x + 0.5 * dt * k1
-    fx, fy = external_load(lp, t0 + 0.5 * dt)
+    for i in range(12):
+        xt[i] = x[i] + half * k1[i]
+    fx, fy = external_load(lp, t0 + half)
     _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2, chol)
-    acc += 2.0 * k2
-    xt[:] = x + 0.5 * dt * k2
+    for i in range(12):
+        k1[i] += 2.0 * k2[i]
+        xt[i] = x[i] + half * k2[i]
     _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2, chol)
-    acc += 2.0 * k2
-    xt[:] = x + dt * k2
+    for i in range(12):
+        k1[i] += 2.0 * k2[i]
+        xt[i] = x[i] + dt * k2[i]
     fx, fy = external_load(lp, t0 + dt)
     _derivative(p, xt, lam1, fx, fy, M, f, J, k2, chol)
-    acc += k2
-    x += dt / 6.0 * acc
+    sixth = dt / 6.0
+    for i in range(12):
+        k1[i] += k2[i]
+        x[i] += sixth * k1[i]
 
 
 @njit(cache=True, nogil=True)
@@ -147,7 +157,6 @@ class NumericalSubstructure:
         self.p = ns_parameters(scenario.ns)
         self.lp = load_parameters(scenario.ns)
         self.integrator = scenario.ns.integrator
-        self._stepper = step_rk4 if self.integrator == "rk4" else step_rk2
         self.x = np.zeros(12)
         self.q = self.x[:6]
         self.qd = self.x[6:]
@@ -161,6 +170,7 @@ class NumericalSubstructure:
         self._k1 = np.zeros(12)
         self._k2 = np.zeros(12)
         self._xt = np.zeros(12)
+        self._lam_mid = np.zeros(4)
         self._chol = np.zeros((6, 6))
         self._initial_lam = -np.full(4, scenario.pretension)
 
@@ -171,8 +181,12 @@ class NumericalSubstructure:
 
     def step(self, k: int, u_ns: np.ndarray) -> None:
         """Advance from t_k to t_{k+1}, interface force from ``lam`` to ``u_ns`` (4,)."""
-        self._stepper(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT,
-                      self.M, self.f, self.J, self._k1, self._k2, self._xt, self._chol)
+        if self.integrator == "rk4":
+            step_rk4(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT, self.M, self.f,
+                     self.J, self._k1, self._k2, self._xt, self._chol, self._lam_mid)
+        else:
+            step_rk2(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT, self.M, self.f,
+                     self.J, self._k1, self._k2, self._xt, self._chol)
         self.lam[:] = u_ns
 
     def linearize(self, k: int) -> None:

@@ -27,16 +27,21 @@ from numba import njit
 
 from bench import ns_generated as gen
 from bench.config import Scenario
+from bench.kane import CORD_PARAMETERS
 from bench.ns import cord_parameters
+
+#: Index of the cord stiffness k in the parameter vector of the generated cord code.
+CORD_STIFFNESS = CORD_PARAMETERS.index("stiffness")
 
 
 @njit(cache=True, nogil=True)
-def equilibrium_gain(pc, q, J, tension, D, K, G):
-    """G = -d tension/dq = k J (4,6) at pose q (eq. (30)); J, tension, D, K filled on the way."""
-    gen.cord_terms(pc, q, J, tension, D, K)
+def equilibrium_gain(pc, q, J, tension, G):
+    """G = -d tension/dq = k J (4,6) at pose q (eq. (30)); J and tension filled on the way."""
+    gen.cord_state(pc, q, J, tension)
+    k = pc[CORD_STIFFNESS]
     for r in range(4):
         for c in range(6):
-            G[r, c] = -D[r, c]
+            G[r, c] = k * J[r, c]
 
 
 class PredictiveCords:
@@ -48,16 +53,14 @@ class PredictiveCords:
         self.pc = cord_parameters(scenario, self.stiffness)
         self.J = np.zeros((4, 6))
         self.tension = np.zeros(4)
-        self.D = np.zeros((4, 6))
-        self.K = np.zeros((6, 6))
         self.G = np.zeros((4, 6))
 
     def update(self, q: np.ndarray) -> np.ndarray:
         """Gain G (4,6) of eq. (30) at pose q (6,); returns the internal buffer."""
-        equilibrium_gain(self.pc, q, self.J, self.tension, self.D, self.K, self.G)
+        equilibrium_gain(self.pc, q, self.J, self.tension, self.G)
         return self.G
 
     def tensions(self, q: np.ndarray) -> np.ndarray:
         """Cord tensions k delta + f0 (4,) at pose q; returns the internal buffer."""
-        gen.cord_terms(self.pc, q, self.J, self.tension, self.D, self.K)
+        gen.cord_state(self.pc, q, self.J, self.tension)
         return self.tension

@@ -16,18 +16,19 @@ from numba import njit
 
 from bench import ns_generated as gen
 from bench.config import DT, Scenario
-from bench.ns import cord_parameters, external_load, load_parameters, ns_parameters
+from bench.ns import acceleration, cord_parameters, external_load, load_parameters, ns_parameters
 
 
 @njit(cache=True, nogil=True)
-def _monolithic_derivative(p, pc, lp, x, t, M, f, J, Jc, T, D, Kc, out):
-    q = x[:6]
-    u = x[6:]
+def _monolithic_derivative(p, pc, lp, x, t, M, f, J, Jc, T, lam, chol, out):
+    """xdot of the monolithic system: the NS (eq. (14)) with lam = -tension(q) of the cords."""
     fx, fy = external_load(lp, t)
-    gen.ns_terms(p, q, u, fx, fy, M, f, J)
-    gen.cord_terms(pc, q, Jc, T, D, Kc)
-    out[:6] = u
-    out[6:] = np.linalg.solve(M, -(f - J.T @ T))
+    gen.cord_state(pc, x[:6], Jc, T)
+    for i in range(4):
+        lam[i] = -T[i]
+    for i in range(6):
+        out[i] = x[6 + i]
+    acceleration(p, x[:6], x[6:], lam, fx, fy, M, f, J, out[6:], chol)
 
 
 @njit(cache=True, nogil=True)
@@ -39,22 +40,27 @@ def simulate_nonlinear(p, pc, lp, steps, dt, q_out, qd_out, lam_out):
     J = np.zeros((4, 6))
     Jc = np.zeros((4, 6))
     T = np.zeros(4)
-    D = np.zeros((4, 6))
-    Kc = np.zeros((6, 6))
+    lam = np.zeros(4)
+    chol = np.zeros((6, 6))
     k1 = np.zeros(12)
     k2 = np.zeros(12)
     k3 = np.zeros(12)
     k4 = np.zeros(12)
+    xt = np.zeros(12)
+    half = 0.5 * dt
     for k in range(steps):
         t = k * dt
         q_out[k] = x[:6]
         qd_out[k] = x[6:]
-        gen.cord_terms(pc, x[:6], Jc, T, D, Kc)
+        gen.cord_state(pc, x[:6], Jc, T)
         lam_out[k] = -T
-        _monolithic_derivative(p, pc, lp, x, t, M, f, J, Jc, T, D, Kc, k1)
-        _monolithic_derivative(p, pc, lp, x + 0.5 * dt * k1, t + 0.5 * dt, M, f, J, Jc, T, D, Kc, k2)
-        _monolithic_derivative(p, pc, lp, x + 0.5 * dt * k2, t + 0.5 * dt, M, f, J, Jc, T, D, Kc, k3)
-        _monolithic_derivative(p, pc, lp, x + dt * k3, t + dt, M, f, J, Jc, T, D, Kc, k4)
+        _monolithic_derivative(p, pc, lp, x, t, M, f, J, Jc, T, lam, chol, k1)
+        xt[:] = x + half * k1
+        _monolithic_derivative(p, pc, lp, xt, t + half, M, f, J, Jc, T, lam, chol, k2)
+        xt[:] = x + half * k2
+        _monolithic_derivative(p, pc, lp, xt, t + half, M, f, J, Jc, T, lam, chol, k3)
+        xt[:] = x + dt * k3
+        _monolithic_derivative(p, pc, lp, xt, t + dt, M, f, J, Jc, T, lam, chol, k4)
         x += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 

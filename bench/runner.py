@@ -69,9 +69,9 @@ def cord_elongations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
     pc = cord_parameters(scenario, 1.0)
     pc[4] = 0.0  # unit stiffness, no pretension: the "tension" is the elongation itself
     out = np.empty((len(q), 4))
-    J, D, K = np.empty((4, 6)), np.empty((4, 6)), np.empty((6, 6))
+    J = np.empty((4, 6))
     for k, pose in enumerate(np.ascontiguousarray(q, dtype=float)):
-        gen.cord_terms(pc, pose, J, out[k], D, K)
+        gen.cord_state(pc, pose, J, out[k])
     return out
 
 

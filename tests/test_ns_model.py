@@ -570,3 +570,20 @@ def test_cord_stiffness_splits_into_material_and_geometric_parts(pc, scenario):
     relative = np.linalg.norm(pinv_gain + D) / np.linalg.norm(D)
     # Source: this computation with the defaults (w 1.0, b 1.1, l 0.91 m, k 1e4 N/m, f0 eq. (8))
     assert relative == pytest.approx(0.1737, abs=5e-4)
+
+
+def test_cord_state_is_the_cheap_part_of_cord_terms():
+    """The loop's cord_state gives the same J and tensions as cord_terms (to rounding: each
+    function has its own cse), and d tension/dq = -k J, the gain G of bench.ps_model."""
+    scenario = Scenario()
+    pc = cord_parameters(scenario, scenario.cords.stiffness)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = np.concatenate([rng.uniform(-0.1, 0.1, 3), rng.uniform(-0.3, 0.3, 3)])
+        J, T, D, _ = _cord_terms(pc, q)
+        Js, Ts = np.zeros((4, 6)), np.zeros(4)
+        gen.cord_state(pc, q, Js, Ts)
+        # tensions k (|P O| - l0) + f0: rounding of a 1 m length times k = 1e4 N/m, ~1e-12 N
+        assert np.allclose(Js, J, rtol=0, atol=1e-14) and np.allclose(Ts, T, rtol=0, atol=1e-9)
+        # 1e-9 N/m on entries of 1e4 N/m: rounding of the two expressions only
+        assert np.allclose(D, -scenario.cords.stiffness * Js, rtol=0, atol=1e-9)

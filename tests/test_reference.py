@@ -124,8 +124,9 @@ def test_linear_model_matches_central_differences_of_the_nonlinear_reference():
     pc = cord_parameters(scenario, scenario.cords.stiffness)
     lp_off = lp.copy()
     lp_off[:2] = 0.0
+    # scratch: M, f, J, cord J, tension, lam, Cholesky factor
     buffers = (np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6)), np.zeros((4, 6)), np.zeros(4),
-               np.zeros((4, 6)), np.zeros((6, 6)))
+               np.zeros(4), np.zeros((6, 6)))
 
     def xdot(x, load=lp_off, t=0.0):
         out = np.zeros(12)

@@ -30,8 +30,6 @@ class IdealPlant:
         self.qd = np.zeros(6)
         self.lam = self.lam_true
         self._J = np.zeros((4, 6))
-        self._D = np.zeros((4, 6))
-        self._K = np.zeros((6, 6))
 
     def reset(self, seed: int = 0) -> None:
         self.q_true[:] = 0.0
@@ -39,7 +37,7 @@ class IdealPlant:
         self._measure()
 
     def _measure(self) -> None:
-        gen.cord_terms(self.pc, self.q_true, self._J, self.lam_true, self._D, self._K)
+        gen.cord_state(self.pc, self.q_true, self._J, self.lam_true)
 
     def step(self, u_ps: np.ndarray) -> None:
         # q(t + dt) = u + e^{-dt/tau} (q(t) - u); qd = (u - q) / tau at the end of the step.
