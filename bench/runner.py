@@ -6,6 +6,7 @@ This is what ``rtht run`` does; scripts and sweeps call :func:`execute` too.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -35,8 +36,6 @@ def truth_of(scenario: Scenario, steps: int | None = None) -> dict[str, np.ndarr
 
 
 def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, Any], float]:
-    import time
-
     start = time.perf_counter()
     plant = scenario.run.plant
     if plant == "twin":
