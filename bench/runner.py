@@ -15,7 +15,7 @@ import numpy as np
 
 from bench import metrics as metrics_mod
 from bench import realtime, reference, results
-from bench.config import DOF_NAMES, Scenario
+from bench.config import DOF_NAMES, DT, Scenario
 from bench.loop import LoopResult, StepHook, run_hybrid
 
 Progress = Callable[[int, int, float], None]
@@ -126,7 +126,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
         if pacer is not None:
             scores["realtime"] = pacer.summary(series["controller_time_us"])
         status, steps, wall = result.status, result.completed_steps, result.wall_s
-    simulated = steps * (scenario.run.duration / scenario.steps)
+    simulated = steps * DT
     out: dict[str, Any] = {"status": status, "scenario": scenario.to_dict(), **scores,
                            "wall_s": wall,
                            "realtime_factor": simulated / wall if wall > 0 else None}
