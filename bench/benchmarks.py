@@ -245,7 +245,7 @@ def mj_step_row(plant, mujoco, settings: Settings) -> dict[str, Any]:
 def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
     """(fn, prepare, coordinator, active count) timing ns.linearize + cords.update +
     coordinator.step on the recorded inputs, replayed in order from step ``start``."""
-    from bench.loop import make_coordinator
+    from bench.coordinators import make_coordinator
     from bench.ns import NumericalSubstructure
     from bench.ps_model import PredictiveCords
     from controllers.base import NSTerms

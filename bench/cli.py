@@ -106,6 +106,12 @@ def _load(args) -> "Scenario":  # noqa: F821
     return scenarios.load(args.scenario, args.overrides)
 
 
+def _controller_name(scenario) -> str:
+    """``kind`` and, for the regulation MPC, its backend (e.g. ``regulation/closed_form``)."""
+    c = scenario.controller
+    return f"{c.kind}/{c.backend}" if c.kind == "regulation" else c.kind
+
+
 def _out_dir(args, scenario, suffix: str = "") -> Path:
     from bench import results
 
@@ -128,13 +134,16 @@ def _progress_printer(quiet: bool):
 
 
 def cmd_list(args) -> int:
-    from bench import scenarios, sweeps
+    from bench import coordinators, scenarios, sweeps
 
     print("scenarios:")
     for name, (description, _) in scenarios.BUILTIN.items():
         print(f"  {name:<18} {description}")
     print("sweeps:")
     for name, description in sweeps.builtin_descriptions().items():
+        print(f"  {name:<18} {description}")
+    print("coordinators (controller.kind; or a plug-in 'package.module:Class', 'file.py:Class'):")
+    for name, (description, _) in coordinators.BUILDERS.items():
         print(f"  {name:<18} {description}")
     return EXIT_OK
 
@@ -188,7 +197,7 @@ def cmd_run(args) -> int:
     out = _out_dir(args, scenario)
     if not args.quiet:
         print(f"rtht run {scenario.name}: plant {scenario.run.plant}, {scenario.run.duration:g} s, "
-              f"controller {scenario.controller.backend} -> {out}", file=sys.stderr)
+              f"controller {_controller_name(scenario)} -> {out}", file=sys.stderr)
     metrics = runner.execute(scenario, out, progress=_progress_printer(args.quiet),
                              on_step=recorder, pacer=pacer)
     if not args.quiet:

@@ -28,6 +28,10 @@ DOF_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 CELL_NAMES = ("1", "2", "3", "4")
 
 
+#: Built-in coordinators (``controller.kind``), built by bench/coordinators.py.
+COORDINATOR_KINDS = ("regulation",)
+
+
 def param(
     default: Any,
     *,
@@ -299,9 +303,13 @@ class SensorsConfig(Section):
 
 @dataclass(frozen=True)
 class ControllerConfig(Section):
-    """The MPC coordinator, paper Sec. 3 and its reduced closed form, Sec. 5.2."""
+    """The coordinator: by default the paper's regulation MPC (Sec. 3) and its reduced closed
+    form (Sec. 5.2); ``kind`` chooses another (bench/coordinators.py)."""
 
     KEY = "controller"
+    kind: str = param("regulation", unit="-", source="paper Sec. 3 (regulation MPC)",
+                      doc="the coordinator: a built-in kind (rtht list) or a plug-in "
+                          "'package.module:Class' / 'path/to/file.py:Class'")
     backend: str = param("closed_form", unit="-", source="paper eq. (46) / eq. (27)",
                          doc="closed_form (unconstrained, eq. 46) or a QP solver for eq. (27)",
                          choices=("closed_form", "osqp", "daqp"))
@@ -329,6 +337,22 @@ class ControllerConfig(Section):
     bound_rotation: float = param(0.35, unit="rad", source="assumed",
                                   doc="|u_PS| bound of the rotational commands", gt=0)
     bound_force: float = param(2.0e4, unit="N", source="assumed", doc="|u_NS| bound", gt=0)
+    delay_steps: tuple[int, ...] = param((103, 97, 92, 84, 89, 90), unit="control steps",
+                                         source="paper Table 4",
+                                         doc="per-DOF lag from command to measured pose that "
+                                             "the coordinator is told (RunInfo.delay_steps)",
+                                         ge=0, le=4096, length=6)
+
+    def check(self) -> None:
+        kind = self.kind
+        if ":" in kind:
+            target, _, name = kind.rpartition(":")
+            if not target.strip() or not name.isidentifier():
+                raise ConfigError("controller.kind", f"a plug-in is 'package.module:Class' or "
+                                  f"'path/to/file.py:Class', got {kind!r}")
+        elif kind not in COORDINATOR_KINDS:
+            raise ConfigError("controller.kind", f"must be one of {', '.join(COORDINATOR_KINDS)} "
+                              f"or a plug-in 'package.module:Class'; got {kind!r}")
 
 
 @dataclass(frozen=True)

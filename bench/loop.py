@@ -39,6 +39,7 @@ from bench.ns import NumericalSubstructure
 from bench.plants.base import Plant
 from bench.ps_model import PredictiveCords
 from bench import loop_kernels
+from bench.coordinators import as_coordinator, make_coordinator, run_info
 from controllers.base import NSTerms
 
 #: The control period in microseconds, the deadline of one controller evaluation.
@@ -58,11 +59,6 @@ def make_plant(scenario: Scenario) -> Plant:
     raise BenchError(f"run.plant {scenario.run.plant!r} is not a hybrid-test plant")
 
 
-def make_coordinator(scenario: Scenario):
-    """The coordinator named by ``controller.backend``."""
-    from controllers.mpc import make_coordinator as factory
-
-    return factory(scenario.controller)
 
 
 @dataclass
@@ -139,7 +135,8 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     steps = scenario.steps
     check_scenario(scenario)
     plant = make_plant(scenario) if plant is None else plant
-    coordinator = make_coordinator(scenario) if coordinator is None else coordinator
+    coordinator = as_coordinator(make_coordinator(scenario) if coordinator is None
+                                 else coordinator)
     ns = NumericalSubstructure(scenario)
     cords = PredictiveCords(scenario)
     terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
@@ -147,41 +144,48 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     guard = Interlocks(scenario, plant)
     fault = make_fault(scenario.faults)
 
+    info = run_info(scenario)
+    clock = info.clock
+    clock.qdd_ns = ns.a
     plant.reset(scenario.run.seed)
     ns.reset()
-    # Warm-up: one discarded controller evaluation, so that lazy initialisation (compiled
-    # kernels, solver workspaces) does not land in the first step's timing.
-    ns.linearize(0)
-    coordinator.step(plant.q, plant.qd, plant.lam, ns.q, ns.qd, ns.lam, terms,
-                     cords.update(plant.q))
-    coordinator.reset()
+    trip = None
+    try:
+        coordinator.bind(info)
+        coordinator.reset()
+        # Warm-up: one discarded controller evaluation, so that lazy initialisation (compiled
+        # kernels, solver workspaces) does not land in the first step's timing.
+        ns.linearize(0)
+        coordinator.step(plant.q, plant.qd, plant.lam, ns.q, ns.qd, ns.lam, terms,
+                         cords.update(plant.q))
+        coordinator.reset()
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        trip = guard.controller_error(0, exc)  # the run ends before its first step
     guard.reset()
     if fault is not None:
         fault.reset()
-    trip = None
-    # Coordinators of one's own need only reset() and step(); failure counting is optional.
-    counts_failures = hasattr(coordinator, "solver_failures") and hasattr(coordinator, "last_status")
     # One bundle of every per-step array; the closed form is fused into the compiled step.
-    kernel_state = getattr(coordinator, "kernel_state", None)
+    kernel_state = coordinator.kernel_state
     bufs = loop_kernels.make(log, plant, ns, cords, DT, guard, kernel_state)
     fused = kernel_state is not None
     log_inputs, models, log_and_check, ns_step = (loop_kernels.log_inputs, loop_kernels.models,
                                                   loop_kernels.log_and_check, loop_kernels.ns_step)
     models_closed_form = loop_kernels.models_closed_form
     G = cords.G
-    clock = time.perf_counter_ns
+    now_ns = time.perf_counter_ns
     start = time.perf_counter()
     status = "completed"
     k = 0
     try:
-        for k in range(steps):
+        for k in range(steps if trip is None else 0):
             # 1. evaluate plant (through the injected sensor fault, if any)
             q, qd, lam = plant.q, plant.qd, plant.lam
             if fault is not None:
                 q, qd, lam = fault.apply(k, q, qd, lam)
             log_inputs(bufs, k, q, qd, lam)
             # 2.-3. update the predictive models and optimize (timed: the controller's work)
-            tick = clock()
+            clock.k, clock.t = k, k * DT
+            tick = now_ns()
             try:
                 if fused:
                     coordinator.record(models_closed_form(bufs, k, q, qd, lam))
@@ -195,9 +199,9 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                         or guard.controller_error(k, exc))
                 break
             # Log rows, then interlocks and divergence, before anything is applied.
-            code = log_and_check(bufs, k, q, qd, lam, u_ps, u_ns, (clock() - tick) * 1e-3)
+            code = log_and_check(bufs, k, q, qd, lam, u_ps, u_ns, (now_ns() - tick) * 1e-3)
             trip = None if code == 0 else guard.trip(code, k)
-            if trip is None and counts_failures:
+            if trip is None:
                 trip = guard.solver_check(k, coordinator.solver_failures, coordinator.last_status)
             if trip is not None:
                 break
@@ -214,7 +218,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             if progress is not None and (k + 1) % progress_every == 0:
                 progress(k + 1, steps, time.perf_counter() - start)
         else:
-            k = steps
+            k = steps if trip is None else 0
     except KeyboardInterrupt:
         status = f"aborted: interrupted by the user at t = {k * DT:.3f} s"
     stop = None
@@ -225,6 +229,6 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
         stop = SafeStop(scenario.interlocks).run(plant, ns, k, u_last, on_step=on_step)
     wall = time.perf_counter() - start
     return LoopResult(log=log, completed_steps=k, status=status, wall_s=wall,
-                      solver_failures=getattr(coordinator, "solver_failures", 0),
+                      solver_failures=coordinator.solver_failures,
                       trip=trip, stop=stop, fault=fault,
                       max_solver_failure_streak=guard.max_failure_streak)

@@ -104,8 +104,16 @@ def score(scenario: Scenario, result: LoopResult,
 def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             progress: Progress | None = None, plots: bool = True,
             on_step: StepHook | None = None,
-            pacer: realtime.Pacer | None = None) -> dict[str, Any]:
+            pacer: realtime.Pacer | None = None, coordinator: Any = None) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
+
+    This is the one public call for a whole run, with the same metrics as ``rtht run``:
+    ``coordinator`` (any object with ``reset()`` and the eight-argument ``step`` of
+    :mod:`controllers.base`) replaces the one ``controller.kind`` names, e.g. from a notebook::
+
+        metrics = runner.execute(scenarios.load("mujoco"), coordinator=MyCoordinator(),
+                                 out_dir="runs/mine")
+        print(metrics["status"], metrics["J2"]["overall"], metrics["reference_error"])
 
     ``on_step(k, plant, ns)`` is passed to :func:`bench.loop.run_hybrid` (e.g. a video
     recorder); monolithic plants have no loop and never call it. A ``pacer``
@@ -120,7 +128,8 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     else:
         if pacer is not None:
             pacer.reset()
-        result = run_hybrid(scenario, progress=progress, on_step=realtime.chain(on_step, pacer))
+        result = run_hybrid(scenario, progress=progress, on_step=realtime.chain(on_step, pacer),
+                            coordinator=coordinator)
         truth = truth_of(scenario) if scenario.run.compare_reference else None
         series, scores = score(scenario, result, truth)
         if pacer is not None:

@@ -54,8 +54,11 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
             # N = 5, n = 1). The velocity and increment weights are 0: with the literal
             # Q = 1e6 I and W = I the one-input-per-DOF lag model cannot match position and
             # velocity at once and J2 rises to 0.55 % (N = 1) and J1_z to -2 (see README).
+            # delay_steps: the lag's time constant, tau = 45 ms = 92 control steps, is the
+            # ideal TS's low-frequency delay (what a delay-compensating coordinator is told).
             "controller": {"backend": "daqp", "horizon": 5, "prediction_steps": 1,
-                           "ts_model": "lag", "weight_velocity": 0.0, "weight_increment": 0.0},
+                           "ts_model": "lag", "weight_velocity": 0.0, "weight_increment": 0.0,
+                           "delay_steps": (92, 92, 92, 92, 92, 92)},
         },
     ),
     "twin": (

@@ -1,16 +1,18 @@
 """Coordinators for RTHT: prediction models, condensing, QP backends, regulation MPC, closed form.
 
-Public entry points::
+This package never imports the bench: a coordinator sees measurements and predictive-model
+arrays only. The bench chooses and builds coordinators (``controller.kind``) in
+:mod:`bench.coordinators`. Public entry points::
 
-    from controllers import make_coordinator, NSTerms
-    coord = make_coordinator(scenario.controller)      # closed form, or the QP MPC
-    terms = NSTerms(M, f, J, K_ns, C_ns)                 # the NS at its current state
+    from controllers import RegulationParams, make_regulation, NSTerms
+    coord = make_regulation(RegulationParams(dt=2**-11))   # closed form, or the QP MPC
+    terms = NSTerms(M, f, J, K_ns, C_ns)                   # the NS at its current state
     u_ps, u_ns = coord.step(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, terms, G)
 
-Modules: prediction (eqs (29)-(35)), condensing (eqs (39)-(45)), regulation (assembly of
-the QP of eq. (27) in one compiled call), qp (OSQP / DAQP / quadprog backends), mpc
-(RegulationMPC), closed_form (eq. (46)), linalg (compiled factorizations), base (the
-Coordinator protocol).
+Modules: base (the Coordinator protocol, NSTerms, RunInfo), params (RegulationParams),
+prediction (eqs (29)-(35)), condensing (eqs (39)-(45)), regulation (assembly of the QP of
+eq. (27) in one compiled call), qp (OSQP / DAQP / quadprog backends), mpc (RegulationMPC),
+closed_form (eq. (46)), linalg (compiled factorizations).
 
 Note on numba's on-disk cache (``cache=True``): a cached kernel is invalidated only when its
 own source file changes, not when a kernel it calls (in another module) changes. After
@@ -18,9 +20,10 @@ editing linalg.py, prediction.py or condensing.py, delete ``controllers/__pycach
 and ``*.nbc`` (or touch the calling modules) before timing or testing.
 """
 
-from controllers.base import Coordinator
+from controllers.base import Coordinator, CoordinatorBase, NSTerms, RunInfo, StepClock
 from controllers.closed_form import ClosedFormCoordinator
-from controllers.mpc import RegulationMPC, make_coordinator
-from controllers.regulation import NSTerms
+from controllers.mpc import RegulationMPC, make_regulation
+from controllers.params import RegulationParams
 
-__all__ = ["ClosedFormCoordinator", "Coordinator", "NSTerms", "RegulationMPC", "make_coordinator"]
+__all__ = ["ClosedFormCoordinator", "Coordinator", "CoordinatorBase", "NSTerms",
+           "RegulationMPC", "RegulationParams", "RunInfo", "StepClock", "make_regulation"]

@@ -1,20 +1,55 @@
-"""The protocol every coordinator speaks, and what it is given at each control step.
+"""The protocol every coordinator speaks, and what it is given.
 
 Coordinators see measurements and predictive-model arrays only; they never import the
-plant or MuJoCo. Sign conventions are those of :mod:`bench.plants.base`: ``lam_ps`` is the
-load-cell tension (> 0), ``lam_ns`` has the paper's sign (``M qdd + f + J^T lam_ns = 0``),
-and the coupled system has ``lam_ps + lam_ns = 0``, eq. (18).
+bench, the plant or MuJoCo (a test walks the imports). Sign conventions are those of
+:mod:`bench.plants.base`: ``lam_ps`` is the load-cell tension (> 0), ``lam_ns`` has the
+paper's sign (``M qdd + f + J^T lam_ns = 0``), and the coupled system has
+``lam_ps + lam_ns = 0``, eq. (18).
+
+The required protocol is two methods, ``reset()`` and the eight-argument ``step``:
+
+    step(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> (u_ps (6,), u_ns (4,))
+
+``q_ps``, ``qd_ps`` (6,) the measured table pose and rate (m, rad; m/s, rad/s), ``lam_ps``
+(4,) the load-cell tensions (N), ``q_ns``, ``qd_ns`` (6,) and ``lam_ns`` (4,) the NS state
+and its current interface force, ``ns_terms`` the NS model at that state (:class:`NSTerms`),
+``G`` (4, 6) the predictive cord gain of eq. (30) at the measured pose. It returns the table
+command u_ps (6,) applied over the next control period and the NS interface force u_ns (4,)
+reached at the end of it (eq. (32)).
+
+Optional, with the defaults of :class:`CoordinatorBase`: ``bind(info)`` is called once per
+run before ``reset()`` with a :class:`RunInfo` (the control period, the run length, the
+configured per-DOF delays, the known external load, the NS and cord parameters, and a live
+:class:`StepClock`); ``solver_failures`` (int) and ``last_status`` (str) feed the
+solver-failure interlock; ``kernel_state`` lets the loop fuse a compiled step into its own.
 """
 
 from __future__ import annotations
 
-from typing import Protocol
+from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from controllers.regulation import NSTerms
+__all__ = ["Coordinator", "CoordinatorBase", "NSTerms", "RunInfo", "StepClock", "STEP_ARGS"]
 
-__all__ = ["Coordinator", "NSTerms"]
+#: The names of the eight arguments of ``step``, in order.
+STEP_ARGS = ("q_ps", "qd_ps", "lam_ps", "q_ns", "qd_ns", "lam_ns", "ns_terms", "G")
+
+
+class NSTerms(NamedTuple):
+    """The NS model at the current NS state, as the loop evaluates it (generated NS code).
+
+    M (6, 6) mass matrix; f (6,) force vector of eq. (14); J (4, 6) interface Jacobian;
+    K_ns (6, 6) = d(M(q) a + f + J(q)^T lam)/dq at the current acceleration a;
+    C_ns (6, 6) = df/dqdot. SI units.
+    """
+
+    M: np.ndarray
+    f: np.ndarray
+    J: np.ndarray
+    K_ns: np.ndarray
+    C_ns: np.ndarray
 
 
 class Coordinator(Protocol):
@@ -24,6 +59,67 @@ class Coordinator(Protocol):
         """Forget every internal state (warm starts, last inputs, failure counts)."""
         ...
 
-    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> tuple[np.ndarray, np.ndarray]:  # noqa: E501
-        """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
+    def step(self, q_ps: np.ndarray, qd_ps: np.ndarray, lam_ps: np.ndarray, q_ns: np.ndarray,
+             qd_ns: np.ndarray, lam_ns: np.ndarray, ns_terms: NSTerms,
+             G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The commands (u_ps (6,), u_ns (4,)) of this control step."""
         ...
+
+
+@dataclass
+class StepClock:
+    """The loop's current step, updated in place before every ``step`` call.
+
+    ``k`` the step index, ``t = k dt`` (s), ``qdd_ns`` (6,) the NS acceleration at its
+    current state (m/s^2, rad/s^2). The one live object a coordinator is given: read it
+    during ``step``; copy what you keep.
+    """
+
+    k: int = 0
+    t: float = 0.0
+    qdd_ns: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What a run tells its coordinator once, before it starts (SI units; arrays read-only).
+
+    ``dt`` control period (s); ``steps`` control steps of the run; ``delay_steps`` (6,) the
+    configured per-DOF lag from command to measured pose, control steps (the plant's
+    calibration target, e.g. paper Table 4; it is what ``rtht identify`` would measure);
+    ``load`` (steps + 1, 6) the known generalized external load on the NS at t_k (N, N m),
+    row k at t = k dt; ``mass`` (kg), ``pretension`` (N) per cord, ``cord_stiffness`` (N/m) of
+    the predictive cords; ``clock`` the live :class:`StepClock`.
+    """
+
+    dt: float
+    steps: int
+    delay_steps: tuple[int, ...]
+    load: np.ndarray
+    mass: float
+    pretension: float
+    cord_stiffness: float
+    clock: StepClock = field(default_factory=StepClock)
+
+
+class CoordinatorBase:
+    """Defaults of the optional members; built-in coordinators derive from it.
+
+    ``solver_failures`` counts failed solves (the interlock aborts after a streak),
+    ``last_status`` names the last outcome ("solved" when all went well), ``kernel_state``
+    is None unless the coordinator offers a compiled step for the loop to fuse.
+    """
+
+    solver_failures: int = 0
+    last_status: str = "solved"
+    kernel_state = None
+
+    def bind(self, info: RunInfo) -> None:
+        """Called once per run, before :meth:`reset`; the default keeps ``info``."""
+        self.info = info
+
+    def reset(self) -> None:
+        raise NotImplementedError
+
+    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
+        raise NotImplementedError

@@ -23,8 +23,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from bench.config import DT, ControllerConfig
+from controllers.base import CoordinatorBase
 from controllers.condensing import NU, NU_PS
+from controllers.params import RegulationParams
 from controllers.linalg import cholesky_inplace, cholesky_solve_vec
 from controllers.regulation import (HESSIAN_NOT_PD, OK, PAR_SCALE, assemble, parameters,
                                     workspace)
@@ -65,7 +66,7 @@ def _ns_arrays(ns_terms) -> tuple[np.ndarray, ...]:
     return tuple(ns_terms)
 
 
-class ClosedFormCoordinator:
+class ClosedFormCoordinator(CoordinatorBase):
     """Unconstrained regulation MPC, eq. (46), for any horizon (paper: N = 1, n = 92, W = 0).
 
     ``step`` returns internal buffers (u_ps (6,) in m / rad, u_ns (4,) in N). If the NS mass
@@ -73,10 +74,10 @@ class ClosedFormCoordinator:
     ``solver_failures`` counts it; ``last_status`` is "solved" or the reason.
     """
 
-    def __init__(self, cfg: ControllerConfig, dt: float = DT) -> None:
+    def __init__(self, cfg: RegulationParams) -> None:
         self.cfg = cfg
         self.horizon = cfg.horizon
-        self._par = parameters(cfg, dt)
+        self._par = parameters(cfg)
         self._ws = workspace(cfg.horizon)
         self._h = np.zeros((NU * cfg.horizon, NU * cfg.horizon))
         self._v = np.zeros(NU * cfg.horizon)

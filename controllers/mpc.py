@@ -22,15 +22,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.config import DT, ControllerConfig
-from controllers.base import Coordinator
+from controllers.base import Coordinator, CoordinatorBase
 from controllers.closed_form import ClosedFormCoordinator, _ns_arrays
 from controllers.condensing import NU, NU_PS
+from controllers.params import RegulationParams
 from controllers.qp import QPBackend, QPStatus, make_backend
 from controllers.regulation import MASS_NOT_PD, assemble, input_scale, parameters, workspace
 
 
-class RegulationMPC:
+class RegulationMPC(CoordinatorBase):
     """Box-constrained regulation MPC of eq. (27) over horizon N at prediction step n DT.
 
     ``step`` returns internal buffers (u_ps (6,) m / rad, u_ns (4,) N). Attributes:
@@ -38,11 +38,10 @@ class RegulationMPC:
     time-major input sequence v (10N,), u = scale * v), ``H``, ``g`` (the last QP, scaled).
     """
 
-    def __init__(self, cfg: ControllerConfig, dt: float = DT,
-                 backend: QPBackend | None = None) -> None:
+    def __init__(self, cfg: RegulationParams, backend: QPBackend | None = None) -> None:
         self.cfg = cfg
         self.horizon = n_h = cfg.horizon
-        self._par = parameters(cfg, dt)
+        self._par = parameters(cfg)
         self._scale = input_scale(cfg)
         self._ws = workspace(n_h)
         self.H = np.zeros((NU * n_h, NU * n_h))
@@ -119,11 +118,11 @@ class RegulationMPC:
         self.u_ns[:] = first[NU_PS:]
 
 
-def make_coordinator(cfg: ControllerConfig, dt: float = DT) -> Coordinator:
+def make_regulation(cfg: RegulationParams) -> Coordinator:
     """The coordinator named by ``cfg.backend``: the compiled closed form, or the QP MPC."""
     if cfg.backend == "closed_form":
-        return ClosedFormCoordinator(cfg, dt)
-    return RegulationMPC(cfg, dt)
+        return ClosedFormCoordinator(cfg)
+    return RegulationMPC(cfg)
 
 
-__all__ = ["RegulationMPC", "make_coordinator"]
+__all__ = ["RegulationMPC", "make_regulation"]

@@ -6,7 +6,7 @@ At every control step the coordinator (Sec. 3.4, steps 2-3) builds the PS-TS mod
 the controller configuration into one parameter vector and all scratch into one
 workspace, so that the whole assembly is a single ``@njit`` call on preallocated arrays.
 
-Weights (ControllerConfig): Q = weight_state diag(1 (q, 6), weight_velocity (qdot, 6),
+Weights (RegulationParams): Q = weight_state diag(1 (q, 6), weight_velocity (qdot, 6),
 weight_force (lam, 4)) on y_j, paper Sec. 4.2 (Q = 1e6 I); W = weight_increment I (10) on
 the increments u_j - u_{j-1}, j = 1 .. N-1, exactly as eq. (22) is printed: the first
 input u_0 is not tied to the previously applied input, so W has no effect for N = 1.
@@ -14,13 +14,12 @@ input u_0 is not tied to the previously applied input, so W has no effect for N 
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 from numba import njit
 
-from bench.config import DT, ControllerConfig
+from controllers.base import NSTerms
 from controllers.condensing import NU, NU_NS, NU_PS, regulation_qp_into
+from controllers.params import RegulationParams
 from controllers.prediction import (NLAM, NQ, NX, NZ, fill_ns_continuous, fill_ns_rk2,
                                     fill_ps_delay, fill_ps_lag)
 
@@ -56,31 +55,16 @@ MASS_NOT_PD = 1
 HESSIAN_NOT_PD = 2
 
 
-class NSTerms(NamedTuple):
-    """The NS model at the current NS state, as the loop evaluates it (generated NS code).
-
-    M (6, 6) mass matrix; f (6,) force vector of eq. (14); J (4, 6) interface Jacobian;
-    K_ns (6, 6) = d(M(q) a + f + J(q)^T lam)/dq at the current acceleration a;
-    C_ns (6, 6) = df/dqdot. SI units.
-    """
-
-    M: np.ndarray
-    f: np.ndarray
-    J: np.ndarray
-    K_ns: np.ndarray
-    C_ns: np.ndarray
-
-
-def input_scale(cfg: ControllerConfig) -> np.ndarray:
+def input_scale(cfg: RegulationParams) -> np.ndarray:
     """Box bounds (10,): bound_displacement (x, y, z), bound_rotation (angles), bound_force."""
     return np.array([cfg.bound_displacement] * 3 + [cfg.bound_rotation] * 3
                     + [cfg.bound_force] * NU_NS)
 
 
-def parameters(cfg: ControllerConfig, dt: float = DT) -> np.ndarray:
-    """Pack a ControllerConfig into the kernels' parameter vector (PAR_SIZE,)."""
+def parameters(cfg: RegulationParams) -> np.ndarray:
+    """Pack the parameters into the kernels' parameter vector (PAR_SIZE,)."""
     par = np.zeros(PAR_SIZE)
-    par[PAR_DTP] = cfg.prediction_steps * dt
+    par[PAR_DTP] = cfg.prediction_steps * cfg.dt
     par[PAR_TAU] = cfg.tau_model
     par[PAR_MODEL] = TS_MODELS[cfg.ts_model]
     q = np.concatenate([np.ones(NQ), np.full(NQ, cfg.weight_velocity),

@@ -18,7 +18,7 @@ Kinematics of the legs (inverse, and forward by Newton iteration) live here too,
 :class:`HexapodKinematics`, so that the model and the plant share one geometry.
 
 Regenerate the packaged ``models/scene.xml`` (the default ``mujoco`` scenario) with
-``python -m models.hexapod``; tests/test_models.py checks that it is up to date.
+``python scripts/write_scene.py``; tests/test_models.py checks that it is up to date.
 """
 
 from __future__ import annotations
@@ -466,22 +466,3 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
 def packaged_scene() -> str:
     """Text of the packaged ``models/scene.xml`` (the default scenario's rig)."""
     return resources.files("models").joinpath(SCENE_FILE).read_text()
-
-
-def main() -> None:
-    """Write ``models/scene.xml`` for the default ``mujoco`` scenario."""
-    import argparse
-
-    from bench.scenarios import load
-
-    parser = argparse.ArgumentParser(description=main.__doc__)
-    parser.add_argument("--scenario", default="mujoco")
-    args = parser.parse_args()
-    target = resources.files("models").joinpath(SCENE_FILE)
-    with resources.as_file(target) as path:
-        path.write_text(hexapod_xml(load(args.scenario)))
-        print(f"wrote {path}")
-
-
-if __name__ == "__main__":
-    main()

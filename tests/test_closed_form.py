@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bench.coordinators import regulation_params
 from bench.config import ControllerConfig
 from controllers.closed_form import ClosedFormCoordinator
 from controllers.condensing import regulation_qp_reference
-from controllers.mpc import RegulationMPC, make_coordinator
-from controllers.regulation import PAR_Q, NSTerms, model_views
+from controllers.mpc import RegulationMPC, make_regulation as make_coordinator
+from controllers.base import NSTerms
+from controllers.regulation import PAR_Q, model_views
 from tests.test_prediction import random_ns
 
 
@@ -22,10 +24,10 @@ def inputs(seed: int):
     return states, NSTerms(m, f, j, k, c), g_ps
 
 
-PAPER = ControllerConfig()       # N = 1, n = 92, delay model, W = 0 (paper Sec. 5.2)
+PAPER = regulation_params(ControllerConfig())       # N = 1, n = 92, delay model, W = 0 (paper Sec. 5.2)
 
 
-IDEAL_LIKE = ControllerConfig(horizon=4, prediction_steps=8, ts_model="lag", weight_increment=1.0)
+IDEAL_LIKE = regulation_params(ControllerConfig(horizon=4, prediction_steps=8, ts_model="lag", weight_increment=1.0))
 
 
 @pytest.mark.parametrize("cfg", [PAPER, IDEAL_LIKE])
@@ -61,7 +63,7 @@ def test_one_step_delay_form_zeroes_position_and_force_residuals():
     """N = 1, delay model, W = 0: 10 inputs against 16 residuals; the q and lam rows can be
     met exactly, the qdot rows take the rest. With weight_velocity = 0 the predicted
     position and force residuals vanish: u_PS = predicted q_NS, u_NS = -predicted lam_PS."""
-    cfg = ControllerConfig(weight_velocity=0.0)
+    cfg = regulation_params(ControllerConfig(weight_velocity=0.0))
     states, ns, g_ps = inputs(2)
     coord = ClosedFormCoordinator(cfg)
     u_ps, u_ns = coord.step(*states, ns, g_ps)
@@ -78,7 +80,7 @@ def test_one_step_delay_form_zeroes_position_and_force_residuals():
 def test_hessian_stays_nonsingular_without_force_weight():
     """weight_force = 0: the NS inputs are seen through (dtp/2) M^-1 J^T only; still PD."""
     states, ns, g_ps = inputs(3)
-    coord = ClosedFormCoordinator(ControllerConfig(weight_force=0.0))
+    coord = ClosedFormCoordinator(regulation_params(ControllerConfig(weight_force=0.0)))
     coord.step(*states, ns, g_ps)
     assert coord.last_status == "solved" and coord.solver_failures == 0
 
@@ -88,7 +90,7 @@ def test_singular_hessian_holds_the_last_input_and_counts_a_failure():
     states, ns, g_ps = inputs(4)
     good = ClosedFormCoordinator(PAPER)
     u_good = [x.copy() for x in good.step(*states, ns, g_ps)]
-    coord = ClosedFormCoordinator(ControllerConfig(weight_force=0.0, weight_velocity=0.0))
+    coord = ClosedFormCoordinator(regulation_params(ControllerConfig(weight_force=0.0, weight_velocity=0.0)))
     coord.u_ps[:] = u_good[0]
     coord.u_ns[:] = u_good[1]
     u_ps, u_ns = coord.step(*states, ns, g_ps)

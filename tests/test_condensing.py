@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bench.coordinators import regulation_params
 from bench.config import ControllerConfig
 from controllers.condensing import (NU, condense, regulation_qp, regulation_qp_reference,
                                     time_major_to_paper)
@@ -29,7 +30,7 @@ def test_condensed_prediction_equals_stepping_the_model(horizon):
         np.testing.assert_allclose(stacked[16 * j:16 * (j + 1)], z, rtol=1e-11, atol=1e-11)
 
 
-def _assembled(cfg: ControllerConfig, seed: int):
+def _assembled(cfg, seed: int):
     rng = np.random.default_rng(seed)
     m, f, j, k, c, q_ns, qd_ns = random_ns(seed)
     g_ps = rng.normal(size=(4, 6)) * 5e3
@@ -46,9 +47,9 @@ def _assembled(cfg: ControllerConfig, seed: int):
 @pytest.mark.parametrize("horizon,model,w", [(1, "delay", 0.0), (3, "lag", 1.0), (6, "lag", 10.0)])
 def test_structured_qp_equals_the_literal_eq42(horizon, model, w):
     """O(N^2) block recursion == calB^T E^T Q E calB + Delta^T W Delta of eqs (42)-(45)."""
-    cfg = ControllerConfig(horizon=horizon, prediction_steps=8 if model == "lag" else 92,
+    cfg = regulation_params(ControllerConfig(horizon=horizon, prediction_steps=8 if model == "lag" else 92,
                            ts_model=model, weight_increment=w, weight_velocity=0.5,
-                           weight_force=2.0)
+                           weight_force=2.0))
     par, ws, h, g = _assembled(cfg, horizon)
     v = model_views(ws)
     q = np.diag(par[PAR_Q:PAR_Q + 16])
@@ -74,9 +75,9 @@ def test_structured_qp_equals_the_literal_eq42(horizon, model, w):
 
 def test_increment_penalty_has_no_effect_for_one_step_horizon():
     """Eq. (22) sums increments over j = 1..N-1 only: with N = 1, W does not enter."""
-    h0 = _assembled(ControllerConfig(horizon=1, weight_increment=0.0), 4)[2]
-    h1 = _assembled(ControllerConfig(horizon=1, weight_increment=1e3), 4)[2]
+    h0 = _assembled(regulation_params(ControllerConfig(horizon=1, weight_increment=0.0)), 4)[2]
+    h1 = _assembled(regulation_params(ControllerConfig(horizon=1, weight_increment=1e3)), 4)[2]
     np.testing.assert_array_equal(h0, h1)
-    h2 = _assembled(ControllerConfig(horizon=2, weight_increment=0.0), 4)[2]
-    h3 = _assembled(ControllerConfig(horizon=2, weight_increment=1e12), 4)[2]
+    h2 = _assembled(regulation_params(ControllerConfig(horizon=2, weight_increment=0.0)), 4)[2]
+    h3 = _assembled(regulation_params(ControllerConfig(horizon=2, weight_increment=1e12)), 4)[2]
     assert not np.allclose(h2, h3)

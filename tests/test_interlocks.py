@@ -19,6 +19,7 @@ import pytest
 from bench import results, runner, scenarios
 from bench.cli import main
 from bench.config import DT
+from bench.coordinators import regulation_params
 from bench.interlocks import ACCEL_SPAN, Interlocks, SafeStop
 from bench.loop import make_plant, run_hybrid
 from bench.plants.ideal import IdealPlant
@@ -343,7 +344,7 @@ def test_a_failing_qp_always_leaves_a_clipped_command():
     """Every solve fails: every step still gets the clipped closed-form command (finite,
     inside the bounds), each one is counted, and the 20th in a row aborts."""
     scenario = scenarios.load("ideal", IDEAL_SHORT)
-    coordinator = RegulationMPC(scenario.controller, backend=FailingBackend(1))
+    coordinator = RegulationMPC(regulation_params(scenario.controller), backend=FailingBackend(1))
     result = run_hybrid(scenario, coordinator=coordinator)
     assert result.trip is not None and result.trip.limit == "max_solver_failures"
     assert result.completed_steps == 19 and result.solver_failures == 20
@@ -361,7 +362,7 @@ def test_intermittent_solver_failures_are_ridden_through_and_reported(monkeypatc
 
     scenario = scenarios.load("ideal", IDEAL_SHORT + ["run.compare_reference=false"])
     monkeypatch.setattr(bench.loop, "make_coordinator",
-                        lambda s: RegulationMPC(s.controller, backend=FailingBackend(3)))
+                        lambda s: RegulationMPC(regulation_params(s.controller), backend=FailingBackend(3)))
     metrics = runner.execute(scenario, tmp_path / "run", plots=False)
     assert metrics["status"] == "completed"
     failures = metrics["solver_failures"]

@@ -88,7 +88,7 @@ def test_hexapod_rig_contents():
 
 
 def test_packaged_scene_is_up_to_date():
-    assert packaged_scene() == hexapod_xml(SCENARIO), "regenerate with python -m models.hexapod"
+    assert packaged_scene() == hexapod_xml(SCENARIO), "regenerate with python scripts/write_scene.py"
 
 
 def test_timestep_must_divide_dt():

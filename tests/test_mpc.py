@@ -6,11 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bench.coordinators import regulation_params
 from bench.config import DT, ControllerConfig
 from controllers.closed_form import ClosedFormCoordinator
-from controllers.mpc import RegulationMPC, make_coordinator
+from controllers.mpc import RegulationMPC, make_regulation as make_coordinator
 from controllers.qp import QPStatus
-from controllers.regulation import NSTerms
+from controllers.base import NSTerms
 from tests.test_closed_form import inputs
 
 IDEAL = dict(horizon=4, prediction_steps=8, ts_model="lag", weight_increment=1.0)
@@ -19,7 +20,7 @@ IDEAL = dict(horizon=4, prediction_steps=8, ts_model="lag", weight_increment=1.0
 @pytest.mark.parametrize("backend", ["daqp", "osqp"])
 @pytest.mark.parametrize("horizon", [1, 5])
 def test_inactive_bounds_reproduce_the_closed_form(backend, horizon):
-    cfg = ControllerConfig(**{**IDEAL, "horizon": horizon}, backend=backend)
+    cfg = regulation_params(ControllerConfig(**{**IDEAL, "horizon": horizon}, backend=backend))
     states, ns, g_ps = inputs(0)
     mpc, cf = make_coordinator(cfg), ClosedFormCoordinator(cfg)
     assert isinstance(mpc, RegulationMPC)
@@ -34,7 +35,7 @@ def test_inactive_bounds_reproduce_the_closed_form(backend, horizon):
 
 @pytest.mark.parametrize("backend", ["daqp", "osqp"])
 def test_active_bounds_are_respected(backend):
-    cfg = ControllerConfig(**IDEAL, backend=backend, bound_force=1000.0, bound_displacement=0.002)
+    cfg = regulation_params(ControllerConfig(**IDEAL, backend=backend, bound_force=1000.0, bound_displacement=0.002))
     states, ns, g_ps = inputs(1)
     unconstrained = ClosedFormCoordinator(cfg).step(*states, ns, g_ps)
     assert np.abs(unconstrained[1]).max() > 1000.0          # the force bound must bind
@@ -51,7 +52,7 @@ def test_backends_agree_with_active_bounds():
     states, ns, g_ps = inputs(2)
     out = {}
     for b in ("daqp", "osqp"):
-        mpc = RegulationMPC(ControllerConfig(**cfg, backend=b))
+        mpc = RegulationMPC(regulation_params(ControllerConfig(**cfg, backend=b)))
         out[b] = [x.copy() for x in mpc.step(*states, ns, g_ps)]
     np.testing.assert_allclose(out["osqp"][0], out["daqp"][0], atol=1e-6 * 0.002)
     np.testing.assert_allclose(out["osqp"][1], out["daqp"][1], atol=1e-6 * 1000.0)
@@ -68,7 +69,7 @@ class FailingBackend:
 
 
 def test_a_failed_solve_falls_back_to_the_clipped_closed_form():
-    cfg = ControllerConfig(**IDEAL, backend="daqp", bound_force=1000.0)
+    cfg = regulation_params(ControllerConfig(**IDEAL, backend="daqp", bound_force=1000.0))
     states, ns, g_ps = inputs(3)
     mpc = RegulationMPC(cfg, backend=FailingBackend())
     u_ps, u_ns = mpc.step(*states, ns, g_ps)
@@ -99,7 +100,7 @@ def cord_jacobian() -> np.ndarray:
     return -np.array([(lengths(e * d) - lengths(-e * d)) / (2 * e) for d in np.eye(6)]).T
 
 
-def run_toy_loop(cfg: ControllerConfig, steps: int = 1600) -> dict[str, float]:
+def run_toy_loop(config, steps: int = 1600) -> dict[str, float]:
     """Lag TS (tau 45 ms) + linear cords as the PS; a linear 6-DOF NS; pulse loads of eq. (5).
 
     Returns J2 (%) on q and J3 (%) on the dynamic part of lam (eqs (37)-(38)).
@@ -113,7 +114,7 @@ def run_toy_loop(cfg: ControllerConfig, steps: int = 1600) -> dict[str, float]:
     c0 = np.diag([300.0, 300.0, 300.0, 30.0, 30.0, 30.0])   # c_t, c_r (paper eq. (5))
     bias = j0.T @ np.full(4, f0)
     g_true = K_CORD * j0
-    g_model = cfg.stiffness_scale * g_true
+    g_model = config.stiffness_scale * g_true
 
     def load(t):
         gamma = np.exp(-0.5 * ((t - 0.25) / 0.06) ** 2)
@@ -122,7 +123,7 @@ def run_toy_loop(cfg: ControllerConfig, steps: int = 1600) -> dict[str, float]:
     def acc(q, qd, lam, t):
         return -np.linalg.solve(m, k0 @ q + c0 @ qd + bias + j0.T @ lam - load(t))
 
-    coord = make_coordinator(cfg)
+    coord = make_coordinator(regulation_params(config))
     coord.reset()
     q_ps, qd_ps = np.zeros(6), np.zeros(6)
     q_ns, qd_ns, lam_ns = np.zeros(6), np.zeros(6), np.full(4, -f0)
@@ -170,14 +171,13 @@ def test_mismatched_model_still_coordinates_the_toy_plant(case):
     """Paper Table 3 reports J2 <= 2.3 % and J3 <= 0.02 % for these mismatches on its plant.
     On this toy (measured: J2 0.16-0.24 %, J3_dynamic 0-0.5 %) we require J2 < 1 % and
     J3_dynamic < 2 %: a diverging or drifting coordinator exceeds both by orders of magnitude."""
-    cfg = ControllerConfig(**{**TOY, **CASES[case]})
-    out = run_toy_loop(cfg)
+    out = run_toy_loop(ControllerConfig(**{**TOY, **CASES[case]}))
     assert out["peak"] > 1e-2        # the pulse really moves the NS (~3 cm)
     assert out["J2"] < 1.0 and out["J3_dynamic"] < 2.0, out
 
 
 def test_paper_weights_stay_bounded_under_tau_mismatch():
     """With Q = 1e6 I (velocity weighted too) the loop stays bounded and force-coordinated."""
-    cfg = ControllerConfig(**{**TOY, "weight_velocity": 1.0, "tau_model": 0.5 * TAU_PLANT})
-    out = run_toy_loop(cfg, steps=1200)
+    out = run_toy_loop(ControllerConfig(**{**TOY, "weight_velocity": 1.0, "tau_model": 0.5 * TAU_PLANT}),
+                       steps=1200)
     assert out["peak"] < 0.1 and out["J3_dynamic"] < 2.0, out

@@ -42,3 +42,10 @@ def test_mujoco_plant_golden_smoke(capsys, tmp_path):
     assert script.main(["--smoke", "--out", str(tmp_path / "golden.npz")]) == 0
     assert "not written" in capsys.readouterr().out
     assert not (tmp_path / "golden.npz").exists()
+
+
+def test_write_scene_smoke(capsys):
+    """The scene writer still builds and compiles the default rig (writes nothing)."""
+    script = _load("write_scene")
+    assert script.main(["--smoke"]) == 0
+    assert "compile" in capsys.readouterr().out
