@@ -185,6 +185,16 @@ class PluginCoordinator(CoordinatorBase):
     def reset(self) -> None:
         self._call(self.inner.reset, "reset")
 
+    def diagnostics(self, steps: int) -> tuple[dict[str, np.ndarray], dict]:
+        method = getattr(self.inner, "diagnostics", None)
+        if not callable(method):
+            return {}, {}
+        try:
+            series, summary = method(steps)
+            return ({str(k): np.asarray(v) for k, v in dict(series).items()}, dict(summary))
+        except Exception as exc:  # diagnostics never cost the run its results
+            return {}, {"error": f"{self.name}.diagnostics raised {type(exc).__name__}: {exc}"}
+
     def _call(self, method, what: str, *args):
         try:
             return method(*args)

@@ -109,12 +109,16 @@ class LoopResult:
     stop: StopLog | None = None
     fault: SensorFault | None = None
     max_solver_failure_streak: int = 0
+    #: What the coordinator recorded (controllers.base.CoordinatorBase.diagnostics).
+    coordinator_series: dict = field(default_factory=dict)
+    coordinator_summary: dict = field(default_factory=dict)
 
     def series(self) -> dict[str, np.ndarray]:
         """Rows 0..completed_steps-1 of the log, plus the safe stop as ``stop_*``."""
         out = self.log.series(self.completed_steps)
         if self.stop is not None:
             out.update(self.stop.series())
+        out.update({f"coordinator_{name}": v for name, v in self.coordinator_series.items()})
         return out
 
 
@@ -228,7 +232,9 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
         u_last = log.u_ps[k - 1] if k > 0 else np.zeros(6)
         stop = SafeStop(scenario.interlocks).run(plant, ns, k, u_last, on_step=on_step)
     wall = time.perf_counter() - start
+    diag_series, diag_summary = coordinator.diagnostics(k)
     return LoopResult(log=log, completed_steps=k, status=status, wall_s=wall,
+                      coordinator_series=diag_series, coordinator_summary=diag_summary,
                       solver_failures=coordinator.solver_failures,
                       trip=trip, stop=stop, fault=fault,
                       max_solver_failure_streak=guard.max_failure_streak)

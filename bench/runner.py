@@ -98,6 +98,7 @@ def score(scenario: Scenario, result: LoopResult,
     scores["trip"] = result.trip.to_dict() if result.trip is not None else None
     scores["safe_stop"] = result.stop.summary() if result.stop is not None else None
     scores["fault"] = result.fault.summary() if result.fault is not None else None
+    scores["coordinator"] = result.coordinator_summary or None
     return series, scores
 
 

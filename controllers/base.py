@@ -21,7 +21,8 @@ Optional, with the defaults of :class:`CoordinatorBase`: ``bind(info)`` is calle
 run before ``reset()`` with a :class:`RunInfo` (the control period, the run length, the
 configured per-DOF delays, the known external load, the NS and cord parameters, and a live
 :class:`StepClock`); ``solver_failures`` (int) and ``last_status`` (str) feed the
-solver-failure interlock; ``kernel_state`` lets the loop fuse a compiled step into its own.
+solver-failure interlock; ``kernel_state`` lets the loop fuse a compiled step into its own;
+``diagnostics(steps)`` returns what it recorded (e.g. online estimates) for the run's files.
 """
 
 from __future__ import annotations
@@ -117,6 +118,15 @@ class CoordinatorBase:
     def bind(self, info: RunInfo) -> None:
         """Called once per run, before :meth:`reset`; the default keeps ``info``."""
         self.info = info
+
+    def diagnostics(self, steps: int) -> tuple[dict[str, np.ndarray], dict]:
+        """What the coordinator recorded over the first ``steps`` steps of a run.
+
+        Returns (series, summary): arrays with ``steps`` rows along axis 0, written to
+        timeseries.npz as ``coordinator_<name>``, and plain data (numbers, strings, lists)
+        written to metrics.json under ``"coordinator"``. The default records nothing.
+        """
+        return {}, {}
 
     def reset(self) -> None:
         raise NotImplementedError
