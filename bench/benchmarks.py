@@ -1,4 +1,4 @@
-"""Timing benchmarks of the bench's hot paths (``rtht bench``, DESIGN.md §5).
+"""Timing benchmarks of the bench's hot paths (``rtht bench``, docs/design.md §5).
 
 Every figure is the wall time of single calls, in microseconds, measured after a warm-up
 (compiled kernels loaded, caches warm) with the garbage collector off and the process pinned

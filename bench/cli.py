@@ -1,4 +1,4 @@
-"""The ``rtht`` command line (DESIGN.md §3).
+"""The ``rtht`` command line (docs/design.md §3).
 
 Exit status: 0 a run that completed; 1 a run that was aborted (its results are still
 written); 2 bad input, with a one-line message naming the key and no traceback.
@@ -87,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_args(view, out=False)
     view.add_argument("--speed", type=float, default=1.0,
                       help="simulated seconds per wall-clock second (default: 1, real time)")
-    bench = sub.add_parser("bench", help="timing benchmarks of the hot paths (DESIGN.md §5)")
+    bench = sub.add_parser("bench", help="timing benchmarks of the hot paths (docs/design.md §5)")
     bench.add_argument("--json", type=Path, default=None, metavar="FILE",
                        help="also write the rows as a JSON list to FILE")
     bench.add_argument("--smoke", action="store_true",

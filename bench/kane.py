@@ -97,7 +97,7 @@ def derive() -> NSSymbolic:
     for point in (top, centre, *corners):
         point.set_vel(frame_n, point.pos_from(point_o).dt(frame_n).subs(speeds))
 
-    # Inertia about C, box with extents w, b, h along a_x, a_y, a_z (DESIGN.md §4: eq. (4) as
+    # Inertia about C, box with extents w, b, h along a_x, a_y, a_z (docs/design.md §4: eq. (4) as
     # printed pairs w with I_xx; the physical box has I_xx = m/12 (b^2 + h^2)).
     inertia = me.inertia(frame_a, m / 12 * (b**2 + h**2), m / 12 * (w**2 + h**2),
                          m / 12 * (w**2 + b**2))

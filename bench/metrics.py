@@ -147,7 +147,7 @@ def compute_metrics(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray, lam_ns: n
                     lam_ps: np.ndarray, q_ref: np.ndarray | None = None,
                     max_lag: int = MAX_LAG_STEPS,
                     normalise_overall_j1: bool = True) -> dict[str, dict[str, Any]]:
-    """The indices of DESIGN.md §3: {"J1", "J2", "J3", "J3_dynamic", "reference_error"}.
+    """The indices of docs/design.md §3: {"J1", "J2", "J3", "J3_dynamic", "reference_error"}.
 
     t: (T,) s; q_ns, q_ps: (T, 6) m/rad; lam_ns, lam_ps: (T, 4) N with the paper's signs
     (lam_ns + lam_ps = 0 at equilibrium); q_ref: (T_ref, 6) or None (then every

@@ -237,7 +237,7 @@ def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
              metrics: Mapping[str, Any] | None = None) -> list[Path]:
     """Every figure the series allow, written into ``out_dir``; the paths written.
 
-    ``metrics`` (the DESIGN.md §3 dict, optional) titles the coordinate and force figures
+    ``metrics`` (the docs/design.md §3 dict, optional) titles the coordinate and force figures
     with the run's status and overall J1, J2 and J3.
     """
     title = summary_title(metrics) if metrics else None

@@ -1,6 +1,6 @@
 """A run directory on disk: writing it atomically, reloading it, and the end-of-run table.
 
-Layout (DESIGN.md §3): ``DIR/metrics.json`` (strict JSON: non-finite numbers become null)
+Layout (docs/design.md §3): ``DIR/metrics.json`` (strict JSON: non-finite numbers become null)
 and ``DIR/timeseries.npz`` (``t`` (T,), ``q_ns``, ``q_ps``, ``u_ps``, ``qd_ns``, ``qd_ps``
 (T, 6), ``lam_ns``, ``lam_ps``, ``u_ns`` (T, 4), ``q_ref`` (T, 6) where present, plus any
 extra series the loop logs, e.g. ``controller_time_us`` (T,)). SI units, radians.
@@ -31,7 +31,7 @@ from bench.errors import BenchError, ConfigError
 
 METRICS_FILE = "metrics.json"
 TIMESERIES_FILE = "timeseries.npz"
-#: The series of DESIGN.md §3, in the order they are written.
+#: The series of docs/design.md §3, in the order they are written.
 SERIES_KEYS = ("t", "q_ns", "q_ps", "u_ps", "qd_ns", "qd_ps", "lam_ns", "lam_ps", "u_ns", "q_ref")
 
 

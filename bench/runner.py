@@ -76,7 +76,7 @@ def cord_elongations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
 
 def score(scenario: Scenario, result: LoopResult,
           truth: dict[str, np.ndarray] | None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Series for timeseries.npz and the metrics of DESIGN.md §3 for a hybrid run."""
+    """Series for timeseries.npz and the metrics of docs/design.md §3 for a hybrid run."""
     series = result.series()
     q_ref = None
     if truth is not None:

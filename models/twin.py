@@ -1,4 +1,4 @@
-"""MJCF of the twin: the monolithic truth of the mujoco plant (DESIGN.md §1, plant 3).
+"""MJCF of the twin: the monolithic truth of the mujoco plant (docs/design.md §1, plant 3).
 
 The NS box itself hangs from the same four cords up to O: no table, no delay, no noise::
 
@@ -10,7 +10,7 @@ The NS box itself hangs from the same four cords up to O: no table, no delay, no
     +-------------------------+   w (x) = ns.width, b (y) = ns.depth, h = ns.height
 
 Mass ns.mass, inertia about C m/12 diag(b^2 + h^2, w^2 + h^2, w^2 + b^2) (the physical box,
-DESIGN.md §4). The cords are tendons with the cord actuators of models/hexapod.py
+docs/design.md §4). The cords are tendons with the cord actuators of models/hexapod.py
 (:func:`models.hexapod.cord_actuator_xml`); damping, the yaw spring and the pulse load of
 paper eq. (5) are applied by bench/plants/twin.py.
 """

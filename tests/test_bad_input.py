@@ -1,4 +1,4 @@
-"""Bad input is refused before anything runs (DESIGN.md §3): exit status 2, one line on
+"""Bad input is refused before anything runs (docs/design.md §3): exit status 2, one line on
 stderr naming the key, no traceback, no output directory; and run directories are never
 left with a half-written metrics.json.
 

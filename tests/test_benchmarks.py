@@ -1,5 +1,5 @@
 """``rtht bench --smoke --json``: the benchmark suite runs and its JSON has the documented
-structure (DESIGN.md §5, issue 5). Timings are never asserted."""
+structure (docs/design.md §5, issue 5). Timings are never asserted."""
 
 from __future__ import annotations
 

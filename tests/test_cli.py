@@ -1,4 +1,4 @@
-"""End-to-end tests of the rtht CLI contract (DESIGN.md §3): exit codes, messages, outputs."""
+"""End-to-end tests of the rtht CLI contract (docs/design.md §3): exit codes, messages, outputs."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def test_toml_scenario_inherits_from_builtin(tmp_path):
 
 
 def test_design_contract_keys_exist():
-    """DESIGN.md §3 names these --set keys; scripts outside the code rely on them."""
+    """docs/design.md §3 names these --set keys; scripts outside the code rely on them."""
     from bench import scenarios
 
     s = scenarios.load("mujoco", [

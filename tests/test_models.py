@@ -70,7 +70,7 @@ def test_mjcf_style(name):
 def test_hexapod_rig_contents():
     model = build_model(SCENARIO)
     assert model.neq == 6 and all(model.eq_type == mujoco.mjtEq.mjEQ_CONNECT)
-    # Loop closures: solref time constant about 2 physics steps (DESIGN.md §6).
+    # Loop closures: solref time constant about 2 physics steps (docs/design.md §6).
     assert np.allclose(model.eq_solref[:, 0], 2 * model.opt.timestep)
     for leg in "123456":
         assert model.joint(f"leg_{leg}_stroke").type == mujoco.mjtJoint.mjJNT_SLIDE

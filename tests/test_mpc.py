@@ -83,8 +83,8 @@ def test_a_failed_solve_falls_back_to_the_clipped_closed_form():
 # --- closed loop on a toy coupled linear plant -------------------------------------------
 
 CORNERS = np.array([[0.5, 0.55, 0.0], [-0.5, 0.55, 0.0], [-0.5, -0.55, 0.0], [0.5, -0.55, 0.0]])
-SUPPORT = np.array([0.0, 0.0, 0.91])         # O above the top face, DESIGN.md §4
-K_CORD, TAU_PLANT = 1.0e4, 0.045             # N/m per cord, s (DESIGN.md §4, assumed)
+SUPPORT = np.array([0.0, 0.0, 0.91])         # O above the top face, docs/design.md §4
+K_CORD, TAU_PLANT = 1.0e4, 0.045             # N/m per cord, s (docs/design.md §4, assumed)
 
 
 def cord_jacobian() -> np.ndarray:

@@ -338,7 +338,7 @@ def _box_mjcf(scenario: Scenario, timestep: float) -> str:
     Body frame at the centre of mass C; sites p_1..p_4 at the top-face corners (eqs (A.3)-(A.4));
     each cord a tendon from p_i to the support site o with stiffness k and spring length
     l0 - f0/k, i.e. tension k (L - l0) + f0 (eqs (8)-(9)), computed by MuJoCo from its own
-    kinematics. Inertia about C: m/12 diag(b^2+h^2, w^2+h^2, w^2+b^2) (DESIGN.md §4).
+    kinematics. Inertia about C: m/12 diag(b^2+h^2, w^2+h^2, w^2+b^2) (docs/design.md §4).
     """
     ns = scenario.ns
     m, w, b, h, l = ns.mass, ns.width, ns.depth, ns.height, ns.support_height

@@ -1,4 +1,4 @@
-"""The scripts' smoke modes (STYLE.md 9): each runs end to end in seconds."""
+"""The scripts' smoke modes (docs/design.md §7.9): each runs end to end in seconds."""
 
 from __future__ import annotations
 
