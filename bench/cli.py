@@ -49,6 +49,9 @@ def _video_args(parser: argparse.ArgumentParser) -> None:
                         help="frames per second of simulated time (default: 30)")
     parser.add_argument("--no-panel", dest="panel", action="store_false",
                         help="leave out the eps_q strip at the bottom of the video")
+    parser.add_argument("--exaggerate", type=float, default=1.0, metavar="K",
+                        help="draw the NS ghost K times as far from the rig as it is, so that "
+                             "mm-scale residuals show (default: 1, the true picture)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -159,6 +162,7 @@ def _check_video(args, scenario) -> None:
     render.check_plant(scenario)
     render.check_size(args.width, args.height)
     render.check_fps(args.fps)
+    render.check_exaggerate(args.exaggerate)
 
 
 def _video_line(info: dict) -> str:
@@ -206,7 +210,7 @@ def cmd_run(args) -> int:
             print(_realtime_line(metrics["realtime"]))
     if recorder is not None:
         info = render.render_recording(scenario, recorder, out, args.camera, args.width,
-                                       args.height, args.panel)
+                                       args.height, args.panel, args.exaggerate)
         if not args.quiet:
             print(_video_line(info))
     print(f"{metrics['status']}: results in {out}")
@@ -229,7 +233,8 @@ def cmd_render(args) -> int:
               f"{scenario.run.duration:g} s at {args.fps:g} fps, camera {args.camera}, "
               f"{args.width}x{args.height} -> {out}", file=sys.stderr)
     info = render.render_run(scenario, out, args.camera, args.width, args.height, args.fps,
-                             args.panel, progress=_progress_printer(args.quiet))
+                             args.panel, progress=_progress_printer(args.quiet),
+                             exaggerate=args.exaggerate)
     if not args.quiet:
         print(_video_line(info))
     print(f"{info['status']}: video in {info['path']}")

@@ -9,14 +9,24 @@ What a frame shows:
 - the **numerical substructure** as a translucent green ghost box (and its four cords to O),
   drawn as scene user geoms at the NS pose mapped onto the table frame: its top face sits at
   the neutral table-surface centre moved by the NS q (space-fixed XYZ Euler angles);
-- optionally a bottom panel with the residual eps_q = q_PS - q_NS over the whole run
-  (translations in mm, rotations in mrad) and a cursor at the frame's time, plus a text
+- optionally a bottom panel with the residual eps_q = q_PS - q_NS drawn up to the frame's
+  time (translations in mm, rotations in mrad, both axes sharing their zero), plus a text
   overlay with the time and the current |eps_q|.
+
+Two residuals, and which one each part shows: the rig is drawn where the table truly is
+(the noise-free pose ``q_ps_true``), so the visible offset between the rig and the ghost is
+the *true* residual; J1, J2 and ``residuals.png`` use the *measured* pose ``q_ps`` (through the
+pose sensor's noise and the conditioning filter), which the coordinator regulates. The panel
+draws the measured residual (solid: translations; dotted: rotations), the overlay prints both.
+Residuals are millimetres on a metre-sized rig: ``exaggerate = K`` draws the ghost at
+q_PS,true + K (q_NS - q_PS,true), K times as far from the rig as it really is (the overlay
+says so); K = 1 is the true picture.
 
 Pacing is by simulation time: frame i shows the state at t_i = i / fps (the nearest control
 step; the first frame is taken after step 1), so a run of duration T gives round(T fps)
 frames whatever the wall clock does. A :class:`FrameRecorder` attached to the loop's
-``on_step`` hook copies the few numbers a frame needs (MuJoCo qpos, q_NS, q_PS) at those steps;
+``on_step`` hook copies the few numbers a frame needs (MuJoCo qpos, q_NS, the true and the
+measured q_PS) at those steps;
 the frames are rendered after the run, so the loop itself is slowed by one integer compare per
 step only, and a run without a recorder not at all.
 
@@ -56,7 +66,9 @@ GHOST_MARGIN = 0.006
 #: Width of the ghost's cord lines, m.
 GHOST_CORD_WIDTH = 0.008
 #: Share of the frame height given to the eps_q panel.
-PANEL_SHARE = 0.25
+PANEL_SHARE = 0.3
+#: Font size of the panel's labels, points at 100 dpi (readable at 640 x 480).
+PANEL_FONT = 8
 #: Free cameras besides the model's own (lookat, distance m, azimuth deg, elevation deg).
 FREE_CAMERAS = {
     "close": ((0.0, 0.0, 1.4), 3.6, 112.0, -20.0),
@@ -75,18 +87,25 @@ def camera_names(model: mujoco.MjModel) -> list[str]:
 @dataclass
 class Frames:
     """States of the recorded frames: ``t`` (F,) s, ``qpos`` (F, nq) the scene's MuJoCo qpos
-    (empty columns for the ideal plant), ``q_ns`` and ``q_ps`` (F, 6) poses relative to the
+    (empty columns for the ideal plant), ``q_ns``, ``q_ps`` (the true table pose) and
+    ``q_ps_measured`` (the pose the coordinator and the metrics see) (F, 6) relative to the
     neutral pose [x y z roll pitch yaw] (m, rad); ``count`` frames are filled."""
 
     t: np.ndarray
     qpos: np.ndarray
     q_ns: np.ndarray
     q_ps: np.ndarray
+    q_ps_measured: np.ndarray
     count: int = 0
 
     @property
     def eps_q(self) -> np.ndarray:
-        """Residual q_PS - q_NS (count, 6) of the recorded frames."""
+        """Residual on the measured pose, q_PS - q_NS (count, 6), as J1 and J2 use it."""
+        return self.q_ps_measured[: self.count] - self.q_ns[: self.count]
+
+    @property
+    def eps_q_true(self) -> np.ndarray:
+        """Residual on the true table pose (count, 6): the offset a frame shows."""
         return self.q_ps[: self.count] - self.q_ns[: self.count]
 
 
@@ -119,16 +138,23 @@ class FrameRecorder:
             nq = 0 if data is None else data.qpos.shape[0]
             n = self.frame_steps.shape[0]
             frames = self.frames = Frames(t=self.frame_steps * DT, qpos=np.zeros((n, nq)),
-                                          q_ns=np.zeros((n, 6)), q_ps=np.zeros((n, 6)))
+                                          q_ns=np.zeros((n, 6)), q_ps=np.zeros((n, 6)),
+                                          q_ps_measured=np.zeros((n, 6)))
         i = frames.count
         while i < self.frame_steps.shape[0] and self.frame_steps[i] == k + 1:
             if frames.qpos.shape[1]:
                 frames.qpos[i] = plant.data.qpos
             frames.q_ns[i] = ns.q
             frames.q_ps[i] = plant.q_true
+            frames.q_ps_measured[i] = plant.q
             i += 1
         frames.count = i
         self._next_step = int(self.frame_steps[i]) if i < self.frame_steps.shape[0] else -1
+
+
+def check_exaggerate(factor: float) -> None:
+    if not (math.isfinite(factor) and 1.0 <= factor <= 1000.0):
+        raise ConfigError("--exaggerate", f"must be a number in [1, 1000], got {factor:g}")
 
 
 def check_fps(fps: float) -> None:
@@ -233,9 +259,11 @@ class VideoRenderer:
 
     def __init__(self, scenario: Scenario, frames: Frames, camera: str = DEFAULT_CAMERA,
                  width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT,
-                 panel: bool = True) -> None:
+                 panel: bool = True, exaggerate: float = 1.0) -> None:
         check_plant(scenario)
         check_size(width, height)
+        check_exaggerate(exaggerate)
+        self.exaggerate = float(exaggerate)
         from models.hexapod import cord_anchor_points
 
         self.scenario = scenario
@@ -257,7 +285,7 @@ class VideoRenderer:
         for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
                      mujoco.mjtRndFlag.mjRND_SKYBOX):
             self._scn.flags[flag] = 0
-        self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
         self._opt = mujoco.MjvOption()
         self._cam = self._camera(model, camera)
@@ -329,31 +357,45 @@ class VideoRenderer:
         fig = Figure(figsize=(self.width / dpi, self.panel_height / dpi), dpi=dpi)
         canvas = FigureCanvasAgg(fig)
         fig.patch.set_facecolor("#1b1e22")
-        ax = fig.add_axes((0.08, 0.2, 0.74, 0.72))
+        ax = fig.add_axes((0.1, 0.24, 0.66, 0.62))
         ax2 = ax.twinx()
         frames = self.frames
         t = frames.t[: frames.count]
-        eps = frames.eps_q
-        colours = ("#ff6b6b", "#ffd93d", "#6bcBff", "#ff6b6b", "#ffd93d", "#6bcbff")
+        eps = frames.eps_q * 1e3
+        colours = ("#ff6b6b", "#ffd93d", "#6bcbff", "#ff6b6b", "#ffd93d", "#6bcbff")
+        lines = []
         for i, name in enumerate(DOF_NAMES):
             # One colour per axis: x and roll, y and pitch, z and yaw.
             target, style = (ax, "-") if i < 3 else (ax2, ":")
             label = f"{name} / {DOF_NAMES[i + 3]}" if i < 3 else "_"
-            target.plot(t, eps[:, i] * 1e3, style, color=colours[i], lw=1.0, label=label)
-        for a, label in ((ax, "eps_q [mm] (solid)"), (ax2, "[mrad] (dotted)")):
+            lines += target.plot(t, eps[:, i], style, color=colours[i], lw=1.2, label=label)
+        for a, label, part in ((ax, "mm (solid)", eps[:, :3]), (ax2, "mrad (dotted)", eps[:, 3:])):
             a.set_facecolor("#1b1e22")
-            a.tick_params(colors="#d0d0d0", labelsize=6, length=2)
-            a.yaxis.get_offset_text().set(color="#d0d0d0", fontsize=6)
-            a.set_ylabel(label, color="#d0d0d0", fontsize=6)
+            a.tick_params(colors="#d0d0d0", labelsize=PANEL_FONT, length=2)
+            a.yaxis.get_offset_text().set(color="#d0d0d0", fontsize=PANEL_FONT)
+            a.set_ylabel(label, color="#d0d0d0", fontsize=PANEL_FONT)
+            # Symmetric limits: the two axes share their zero.
+            top = float(np.max(np.abs(part))) if part.size else 0.0
+            top = 1.05 * top if top > 0 else 1.0
+            a.set_ylim(-top, top)
             for spine in a.spines.values():
                 spine.set_color("#707070")
+        ax.axhline(0.0, color="#707070", lw=0.6)
         end = max(float(self.scenario.run.duration), float(t[-1]) if t.size else 1.0)
         ax.set_xlim(0.0, end)
-        ax.set_xlabel("t [s]", color="#d0d0d0", fontsize=6, labelpad=1)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.11, 1.0), fontsize=6, frameon=False,
-                  labelcolor="#d0d0d0", ncol=1, handlelength=1.2)
+        ax.set_xlabel("t [s]", color="#d0d0d0", fontsize=PANEL_FONT, labelpad=1)
+        ax.set_title("eps_q = q_PS (measured, as J1 and J2) - q_NS", color="#d0d0d0",
+                     fontsize=PANEL_FONT, pad=2, loc="left")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.13, 1.05), fontsize=PANEL_FONT,
+                  frameon=False, labelcolor="#d0d0d0", ncol=1, handlelength=1.2)
         canvas.draw()
         image = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+        # The same panel without its traces: columns after a frame's time come from it, so the
+        # strip draws each trace up to the current time.
+        for line in lines:
+            line.set_visible(False)
+        canvas.draw()
+        self._panel_empty = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
         box = ax.get_window_extent()
         self._x0, self._x1 = float(box.x0), float(box.x1)
         self._y0 = int(round(self.panel_height - box.y1))
@@ -369,18 +411,25 @@ class VideoRenderer:
         mujoco.mjv_updateScene(self.scene.model, self.scene.data, self._opt, None, self._cam,
                                mujoco.mjtCatBit.mjCAT_ALL, self._scn)
         if ghost:
-            self._add_ghost(frames.q_ns[i])
+            q_true = frames.q_ps[i]
+            self._add_ghost(q_true + self.exaggerate * (frames.q_ns[i] - q_true))
         mujoco.mjr_render(self._rect, self._scn, self._con)
-        eps = frames.q_ps[i] - frames.q_ns[i]
-        left = "t\n|eps_q| translation\n|eps_q| rotation"
-        right = (f"{frames.t[i]:.2f} s\n{np.linalg.norm(eps[:3]) * 1e3:.3f} mm\n"
-                 f"{np.linalg.norm(eps[3:]) * 1e3:.3f} mrad")
+        true = frames.q_ps[i] - frames.q_ns[i]
+        measured = frames.q_ps_measured[i] - frames.q_ns[i]
+        left = "t\n|eps_q| true\n|eps_q| measured"
+        right = (f"{frames.t[i]:.2f} s\n"
+                 f"{np.linalg.norm(true[:3]) * 1e3:.3f} mm, {np.linalg.norm(true[3:]) * 1e3:.3f} mrad\n"
+                 f"{np.linalg.norm(measured[:3]) * 1e3:.3f} mm, "
+                 f"{np.linalg.norm(measured[3:]) * 1e3:.3f} mrad")
+        if self.exaggerate != 1.0:
+            left += "\nghost offset"
+            right += f"\nx {self.exaggerate:g} (exaggerated)"
         mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT,
                            self._rect, left, right, self._con)
-        legend = ("green ghost: numerical substructure\n"
+        legend = ("green ghost: numerical substructure (eps_q true: rig to ghost)\n"
                   + ("rig: hexapod plant (PS + TS)" if self.scenario.run.plant == "mujoco"
                      else "blue box: table pose q_PS (ideal plant)"))
-        mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPRIGHT,
+        mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT,
                            self._rect, legend, "", self._con)
         mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
         out = self._out
@@ -390,6 +439,8 @@ class VideoRenderer:
             strip[:] = self._panel
             x = self._x0 + (self._x1 - self._x0) * frames.t[i] / self._t_end
             col = min(self.width - 1, max(0, int(round(x))))
+            right = int(math.ceil(self._x1)) + 1
+            strip[:, col + 1:right] = self._panel_empty[:, col + 1:right]
             strip[self._y0:self._y1, col] = (255, 255, 255)
         return out
 
@@ -425,19 +476,20 @@ def write_video(path: str | os.PathLike, renderer: VideoRenderer, fps: float,
 
 def render_recording(scenario: Scenario, recorder: FrameRecorder, out_dir: str | os.PathLike,
                      camera: str = DEFAULT_CAMERA, width: int = DEFAULT_WIDTH,
-                     height: int = DEFAULT_HEIGHT, panel: bool = True) -> dict[str, float]:
+                     height: int = DEFAULT_HEIGHT, panel: bool = True,
+                     exaggerate: float = 1.0) -> dict[str, float]:
     """Write ``out_dir/video.mp4`` from the frames ``recorder`` collected during a run."""
     frames = recorder.frames
     if frames is None or frames.count == 0:
         raise ConfigError("--video", "the run ended before its first frame; nothing to render")
-    with VideoRenderer(scenario, frames, camera, width, height, panel) as renderer:
+    with VideoRenderer(scenario, frames, camera, width, height, panel, exaggerate) as renderer:
         info = write_video(Path(out_dir) / VIDEO_FILE, renderer, recorder.fps)
     return {**info, "path": str(Path(out_dir) / VIDEO_FILE)}
 
 
 def render_run(scenario: Scenario, out_dir: str | os.PathLike, camera: str = DEFAULT_CAMERA,
                width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT, fps: float = DEFAULT_FPS,
-               panel: bool = True, progress=None) -> dict[str, float]:
+               panel: bool = True, progress=None, exaggerate: float = 1.0) -> dict[str, float]:
     """Run ``scenario``'s hybrid test (no scoring, no reference) and write ``out_dir/video.mp4``.
 
     Returns the rendering info of :func:`write_video` plus "status" of the run and "path".
@@ -446,8 +498,9 @@ def render_run(scenario: Scenario, out_dir: str | os.PathLike, camera: str = DEF
 
     check_plant(scenario)
     check_size(width, height)
+    check_exaggerate(exaggerate)
     recorder = FrameRecorder(scenario, fps)
     result = run_hybrid(scenario, progress=progress, on_step=recorder)
     Path(out_dir).mkdir(parents=True, exist_ok=True)
-    info = render_recording(scenario, recorder, out_dir, camera, width, height, panel)
+    info = render_recording(scenario, recorder, out_dir, camera, width, height, panel, exaggerate)
     return {**info, "status": result.status}

@@ -16,7 +16,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+
 from bench import render, scenarios
+from bench.errors import ConfigError
 from bench.config import DT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,7 +71,7 @@ def test_recorder_is_paced_by_simulation_time():
     # Frame i shows t_i = i / fps to within half a control step (the first after step 1).
     assert np.all(np.abs(steps[1:] * DT - np.arange(1, 60) / 30) <= DT / 2 + 1e-12)
     # The hook records exactly at the scheduled steps.
-    plant = SimpleNamespace(q_true=np.zeros(6))
+    plant = SimpleNamespace(q_true=np.zeros(6), q=np.zeros(6))
     ns = SimpleNamespace(q=np.zeros(6))
     for k in range(scenario.steps):
         plant.q_true[0] = k + 1
@@ -106,13 +108,39 @@ def test_ghost_is_drawn_and_moves_with_the_ns(tmp_path):
 def test_panel_holds_the_residual_strip():
     scenario = scenarios.load("ideal", ["run.duration=0.5"])
     frames = render.Frames(t=np.array([0.1, 0.2]), qpos=np.zeros((2, 0)), q_ns=np.zeros((2, 6)),
-                           q_ps=np.full((2, 6), 1e-3), count=2)
+                           q_ps=np.full((2, 6), 1e-3), q_ps_measured=np.full((2, 6), 1e-3),
+                           count=2)
     with render.VideoRenderer(scenario, frames, width=320, height=240, panel=True) as renderer:
         first = renderer.frame(0).copy()
         second = renderer.frame(1).copy()
+        empty = renderer._panel_empty
+        full = renderer._panel
     panel = slice(240 - renderer.panel_height, 240)
     # The cursor moves with the frame's time.
     assert np.any(first[panel] != second[panel])
+    # The trace is drawn up to the frame's time only: right of the first frame's cursor the
+    # strip is the empty panel, while the full panel has trace pixels there.
+    col = int(round(renderer._x0 + (renderer._x1 - renderer._x0) * 0.1 / renderer._t_end))
+    right = slice(col + 2, int(renderer._x1) - 1)
+    assert np.array_equal(first[panel][:, right], empty[:, right])
+    assert np.any(full[:, right] != empty[:, right])
+
+
+def test_exaggerate_moves_the_ghost_away_from_the_rig():
+    """K = 50 draws a 1 mm residual 50 mm away: the ghost's pixels move."""
+    scenario = scenarios.load("ideal", ["run.duration=0.5"])
+    q_ps = np.zeros((1, 6))
+    q_ns = np.array([[1e-3, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    frames = render.Frames(t=np.array([0.1]), qpos=np.zeros((1, 0)), q_ns=q_ns, q_ps=q_ps,
+                           q_ps_measured=q_ps, count=1)
+    images = []
+    for k in (1.0, 50.0):
+        with render.VideoRenderer(scenario, frames, width=320, height=240, panel=False,
+                                  exaggerate=k) as renderer:
+            images.append(renderer.frame(0).copy())
+    assert np.abs(images[0].astype(int) - images[1].astype(int)).sum() > 1000
+    with pytest.raises(ConfigError, match="--exaggerate"):
+        render.check_exaggerate(0.5)
 
 
 @pytest.mark.parametrize("args, key", [
