@@ -75,12 +75,14 @@ def test_recorder_is_paced_by_simulation_time():
     ns = SimpleNamespace(q=np.zeros(6))
     for k in range(scenario.steps):
         plant.q_true[0] = k + 1
+        plant.q[0] = 3 * (k + 1)          # the measured pose, apart from the true one
         ns.q[0] = -(k + 1)
         recorder(k, plant, ns)
     frames = recorder.frames
     assert frames.count == 60
     np.testing.assert_array_equal(frames.q_ps[:, 0], steps)
-    np.testing.assert_array_equal(frames.eps_q[:, 0], 2 * steps)
+    np.testing.assert_array_equal(frames.eps_q_true[:, 0], 2 * steps)
+    np.testing.assert_array_equal(frames.eps_q[:, 0], 4 * steps)
     np.testing.assert_allclose(frames.t, steps * DT)
 
 
