@@ -127,6 +127,26 @@ ProgressCallback = Callable[[int, int, float], None]
 StepHook = Callable[[int, Plant, NumericalSubstructure], None]
 
 
+def _warm_up_kernels(bufs, fused: bool, plant: Plant, ns: NumericalSubstructure,
+                     guard: Interlocks) -> None:
+    """Call every compiled step of the loop once at k = 0, then undo what they changed.
+
+    The first call of a numba kernel loads (or compiles) it; done here, that cost never lands
+    in the first step's controller time, the wall time or the real-time factor. Row 0 of the
+    logs is rewritten by step 0; the NS state and the interlocks' memory are reset.
+    """
+    q, qd, lam = plant.q, plant.qd, plant.lam
+    loop_kernels.log_inputs(bufs, 0, q, qd, lam)
+    if fused:
+        loop_kernels.models_closed_form(bufs, 0, q, qd, lam)
+    else:
+        loop_kernels.models(bufs, 0, q)
+    loop_kernels.log_and_check(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
+    loop_kernels.ns_step(bufs, 0, ns.lam.copy())
+    ns.reset()
+    guard.reset()
+
+
 def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                progress_every: int = 2048, plant: Plant | None = None,
                coordinator=None, on_step: StepHook | None = None) -> LoopResult:
@@ -176,6 +196,9 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                                                   loop_kernels.log_and_check, loop_kernels.ns_step)
     models_closed_form = loop_kernels.models_closed_form
     G = cords.G
+    if trip is None:
+        _warm_up_kernels(bufs, fused, plant, ns, guard)
+        coordinator.reset()
     now_ns = time.perf_counter_ns
     start = time.perf_counter()
     status = "completed"

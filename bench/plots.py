@@ -220,8 +220,12 @@ def plot_timing(out_dir: str | os.PathLike, series: Mapping[str, Any],
         return None
     fig = _figure(7, 4)
     ax = fig.subplots()
-    upper = max(float(times.max()), DEADLINE_US) * 1.05
-    ax.hist(times, bins=np.linspace(0.0, upper, 120), color="C0", log=True)
+    # Log-spaced bins on a log axis: the bulk (microseconds) and the tail (up to and past the
+    # deadline) are both visible, whatever a single outlier does.
+    lower = max(float(times.min()), 1e-3) / 1.1
+    upper = max(float(times.max()), DEADLINE_US) * 1.1
+    ax.hist(times, bins=np.geomspace(lower, upper, 120), color="C0", log=True)
+    ax.set_xscale("log")
     ax.axvline(DEADLINE_US, color="C3", ls="--", label=f"deadline {DEADLINE_US:.1f} µs")
     ax.set_title(f"controller time: median {np.median(times):.1f} µs, "
                  f"p99 {np.percentile(times, 99):.1f} µs, max {times.max():.1f} µs",
@@ -255,6 +259,7 @@ def summary_title(metrics: Mapping[str, Any]) -> str:
         return "-" if value is None else format(value, fmt)
 
     parts = [str(metrics["status"])] if metrics.get("status") else []
-    parts += [f"J1 = {overall('J1', 'd')}", f"J2 = {overall('J2', '.3f')} %",
-              f"J3 = {overall('J3', '.3f')} %", f"J3 dyn = {overall('J3_dynamic', '.3f')} %"]
+    # Three significant digits: J2 of the ideal plant is 1.6e-4 %, not 0.000 %.
+    parts += [f"J1 = {overall('J1', 'd')}", f"J2 = {overall('J2', '.3g')} %",
+              f"J3 = {overall('J3', '.3g')} %", f"J3 dyn = {overall('J3_dynamic', '.3g')} %"]
     return ", ".join(parts)

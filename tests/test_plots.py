@@ -50,3 +50,12 @@ def test_reference_run_coordinates(tmp_path):
     path = plot_coordinates(tmp_path, series, ns_label="reference")
     assert path is not None and _is_png(path)
     assert plot_coordinates(tmp_path, {"t": full["t"]}) is None
+
+
+def test_titles_keep_significant_digits():
+    """The ideal run's J2 is 1.6e-4 %: a title must not print it as 0.000."""
+    metrics = {"status": "completed", "J1": {"overall": 0}, "J2": {"overall": 1.63e-4},
+               "J3": {"overall": 3.9e-7}, "J3_dynamic": {"overall": 19.24}}
+    title = summary_title(metrics)
+    assert "J2 = 0.000163 %" in title and "J3 = 3.9e-07 %" in title
+    assert "J3 dyn = 19.2 %" in title
