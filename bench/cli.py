@@ -267,7 +267,8 @@ def cmd_view(args) -> int:
 
     viewer.require_display()
     scenario = _load(args)
-    status = viewer.view(scenario, speed=args.speed)
+    status = viewer.view(scenario, speed=args.speed,
+                         printer=None if args.quiet else lambda line: print(line, flush=True))
     print(status)
     return EXIT_OK if status == "completed" else EXIT_ABORTED
 

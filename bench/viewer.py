@@ -6,6 +6,10 @@ viewer at about 60 frames per simulated second, and draws the NS ghost (as in
 :mod:`bench.render`) into the viewer's user scene. Closing the window ends the test like a
 Ctrl-C: the loop returns "aborted: interrupted ...".
 
+The window opens on the whole rig (the ``close`` free camera of :mod:`bench.render`); the
+command prints how to move the camera and how to leave before the window opens, and a status
+line (simulated time, real-time pace, residual) once per simulated second while it runs.
+
 Without a display (neither DISPLAY nor WAYLAND_DISPLAY set) it refuses with one line, exit 2.
 """
 
@@ -21,6 +25,12 @@ from bench.errors import ConfigError
 
 #: Viewer redraws per simulated second.
 VIEW_FPS = 60
+#: Simulated seconds between two status lines.
+STATUS_EVERY = 1.0
+#: What the user can do in the window (MuJoCo's passive viewer).
+CONTROLS = ("viewer: left-drag rotates, right-drag moves, scroll zooms, double-click selects; "
+            "close the window or press Ctrl-C here to stop the test (results are not written; "
+            "`rtht run` writes them)")
 
 
 class NoDisplay(ConfigError):
@@ -45,7 +55,7 @@ def require_display() -> None:
 class _ViewerHook:
     """``on_step`` hook: pace to ``speed`` x real time, sync the viewer, draw the NS ghost."""
 
-    def __init__(self, handle, scenario: Scenario, speed: float) -> None:
+    def __init__(self, handle, scenario: Scenario, speed: float, printer=None) -> None:
         import mujoco
 
         from models.hexapod import cord_anchor_points, hexapod_geometry
@@ -59,6 +69,9 @@ class _ViewerHook:
         self.half = np.array([ns.width / 2, ns.depth / 2, ns.height / 2])
         self.anchors = cord_anchor_points(scenario)
         self.mujoco = mujoco
+        self.printer = printer
+        self.status_every = max(1, round(STATUS_EVERY / DT))
+        self.duration = scenario.run.duration
 
     def _ghost(self, plant, ns) -> None:
         from bench.render import GHOST_CORD_WIDTH, GHOST_RGBA
@@ -88,13 +101,35 @@ class _ViewerHook:
         with self.handle.lock():
             self._ghost(plant, ns)
         self.handle.sync()
+        if self.printer is not None and (k + 1) % self.status_every == 0:
+            eps = plant.q - ns.q
+            wall = time.perf_counter() - self.start
+            self.printer(f"  t = {(k + 1) * DT:6.2f} / {self.duration:g} s, "
+                         f"{(k + 1) * DT / wall if wall > 0 else 0.0:4.2f}x real time, "
+                         f"|eps_q| {np.linalg.norm(eps[:3]) * 1e3:.3f} mm, "
+                         f"{np.linalg.norm(eps[3:]) * 1e3:.3f} mrad (measured pose)")
         ahead = (k + 1) * DT / self.speed - (time.perf_counter() - self.start)
         if ahead > 0:
             time.sleep(ahead)
 
 
-def view(scenario: Scenario, speed: float = 1.0) -> str:
-    """Run ``scenario`` on the mujoco plant inside the passive viewer; return the run status."""
+def overview_camera(cam) -> None:
+    """Point a viewer camera at the whole rig (the ``close`` free camera of bench.render)."""
+    import mujoco
+
+    from bench.render import FREE_CAMERAS
+
+    lookat, distance, azimuth, elevation = FREE_CAMERAS["close"]
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = lookat
+    cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
+
+
+def view(scenario: Scenario, speed: float = 1.0, printer=None) -> str:
+    """Run ``scenario`` on the mujoco plant inside the passive viewer; return the run status.
+
+    ``printer(line)`` (e.g. ``print``) receives the controls and a status line per simulated
+    second."""
     require_display()
     if scenario.run.plant != "mujoco":
         raise ConfigError("run.plant", f"the viewer shows the mujoco plant; got {scenario.run.plant!r}"
@@ -106,9 +141,15 @@ def view(scenario: Scenario, speed: float = 1.0) -> str:
     from bench.loop import make_plant, run_hybrid
 
     plant = make_plant(scenario)
+    if printer is not None:
+        printer(CONTROLS)
     with mujoco.viewer.launch_passive(plant.model, plant.data) as handle:
-        hook = _ViewerHook(handle, scenario, speed)
+        with handle.lock():
+            overview_camera(handle.cam)
+        hook = _ViewerHook(handle, scenario, speed, printer)
         result = run_hybrid(scenario, plant=plant, on_step=hook)
+        if printer is not None:
+            printer(f"{result.status}; close the window to leave")
         while handle.is_running() and result.status == "completed":
             time.sleep(0.05)  # leave the last pose on screen until the window is closed
     return result.status

@@ -133,8 +133,23 @@ def test_viewer_hook_draws_the_ghost_and_closing_the_window_stops_the_run():
     scenario = scenarios.load("mujoco", ["run.duration=0.5"])
     plant = make_plant(scenario)
     handle = FakeViewer(plant.model, close_after=5)
-    hook = viewer._ViewerHook(handle, scenario, speed=50.0)
+    lines = []
+    hook = viewer._ViewerHook(handle, scenario, speed=50.0, printer=lines.append)
+    hook.status_every = hook.every * 2          # a status line every second redraw
     result = run_hybrid(scenario, plant=plant, on_step=hook)
     assert handle.syncs == 5
     assert result.status.startswith("aborted: interrupted")
     assert handle.user_scn.ngeom == 5  # the ghost box and its four cords
+    assert len(lines) == 2 and all("x real time" in line and "mm" in line for line in lines)
+
+
+def test_viewer_opens_on_the_whole_rig():
+    import mujoco
+
+    from bench import viewer
+    from bench.render import FREE_CAMERAS
+
+    cam = mujoco.MjvCamera()
+    viewer.overview_camera(cam)
+    assert cam.type == mujoco.mjtCamera.mjCAMERA_FREE
+    assert cam.distance == FREE_CAMERAS["close"][1] and "close the window" in viewer.CONTROLS
