@@ -30,7 +30,10 @@ def _scenario_args(parser: argparse.ArgumentParser, out: bool = True) -> None:
                         metavar="KEY=VALUE", help="override one field, e.g. controller.horizon=5")
     if out:
         parser.add_argument("--out", type=Path, default=None,
-                            help="output directory (default: runs/<scenario>)")
+                            help="output directory (default: runs/<scenario> for run, "
+                                 "runs/<scenario>-identify and runs/<scenario>-render for "
+                                 "identify and render; a taken default gets the next free "
+                                 "-2, -3, ... suffix)")
         parser.add_argument("--force", action="store_true",
                             help="write into an existing, non-empty output directory")
     parser.add_argument("--quiet", action="store_true", help="print only the final line")
@@ -75,7 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", help="robustness sweeps: a built-in name or a sweep TOML file")
     sweep.add_argument("sweep", help="built-in sweep (see rtht list) or a .toml file")
     sweep.add_argument("--out", type=Path, default=None,
-                       help="output directory (default: runs/sweep-<name>)")
+                       help="output directory (default: runs/sweep-<name>, or the next free "
+                            "-2, -3, ... when taken)")
     sweep.add_argument("--force", action="store_true",
                        help="write into an existing, non-empty output directory")
     sweep.add_argument("--workers", type=int, default=2,
@@ -115,10 +119,33 @@ def _controller_name(scenario) -> str:
     return f"{c.kind}/{c.backend}" if c.kind == "regulation" else c.kind
 
 
+#: Most numbered default folders tried (runs/NAME-2 ... runs/NAME-N) before giving up.
+MAX_NUMBERED_RUNS = 9999
+
+
+def default_out_dir(name: str) -> Path:
+    """``runs/NAME``, or the first free ``runs/NAME-2``, ``runs/NAME-3``, ... when it is taken.
+
+    A command without ``--out`` never refuses and never overwrites: re-running the quickstart
+    writes a new numbered folder (printed on the first line). ``--out DIR`` names the folder
+    exactly, and an existing non-empty DIR then needs ``--force``.
+    """
+    base = Path("runs") / name
+    for n in range(1, MAX_NUMBERED_RUNS + 1):
+        candidate = base if n == 1 else base.with_name(f"{base.name}-{n}")
+        if not candidate.exists() or (candidate.is_dir() and not any(candidate.iterdir())):
+            return candidate
+    raise ConfigError("--out", f"{MAX_NUMBERED_RUNS} folders {base}-N are taken; name one "
+                               "with --out")
+
+
 def _out_dir(args, scenario, suffix: str = "") -> Path:
     from bench import results
 
-    out = args.out if args.out is not None else Path("runs") / f"{scenario.name}{suffix}"
+    if args.out is None and not args.force:
+        out = default_out_dir(f"{scenario.name}{suffix}")
+    else:
+        out = args.out if args.out is not None else Path("runs") / f"{scenario.name}{suffix}"
     return results.prepare_out_dir(out, force=args.force)
 
 
@@ -247,7 +274,10 @@ def cmd_sweep(args) -> int:
     sweep = sweeps.load(args.sweep, duration=args.duration)
     if args.workers < 1:
         raise ConfigError("--workers", f"must be at least 1, got {args.workers}")
-    out = args.out if args.out is not None else Path("runs") / f"sweep-{sweep.name}"
+    if args.out is None and not args.force:
+        out = default_out_dir(f"sweep-{sweep.name}")
+    else:
+        out = args.out if args.out is not None else Path("runs") / f"sweep-{sweep.name}"
     out = results.prepare_out_dir(out, force=args.force)
     log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     if log is not None:

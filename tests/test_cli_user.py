@@ -153,3 +153,16 @@ def test_viewer_opens_on_the_whole_rig():
     viewer.overview_camera(cam)
     assert cam.type == mujoco.mjtCamera.mjCAMERA_FREE
     assert cam.distance == FREE_CAMERAS["close"][1] and "close the window" in viewer.CONTROLS
+
+
+def test_a_rerun_without_out_writes_the_next_numbered_folder(tmp_path):
+    """Re-running a README command never stops on a taken default folder: runs/NAME, then
+    runs/NAME-2, each a whole run; an explicit --out still needs --force."""
+    args = ("run", "reference", "--set", "run.duration=0.2", "--quiet")
+    first, second = rtht(*args, cwd=tmp_path), rtht(*args, cwd=tmp_path)
+    assert first.returncode == 0 and second.returncode == 0, second.stderr
+    assert (tmp_path / "runs" / "reference" / "metrics.json").is_file()
+    assert (tmp_path / "runs" / "reference-2" / "metrics.json").is_file()
+    assert "runs/reference-2" in second.stdout
+    again = rtht(*args, "--out", "runs/reference", cwd=tmp_path)
+    assert again.returncode == 2 and "--force" in again.stderr
