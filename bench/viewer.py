@@ -94,13 +94,6 @@ class _ViewerHook:
         scn.ngeom = 1 + len(self.anchors)
 
     def __call__(self, k: int, plant, ns) -> None:
-        if (k + 1) % self.every:
-            return
-        if not self.handle.is_running():
-            raise KeyboardInterrupt
-        with self.handle.lock():
-            self._ghost(plant, ns)
-        self.handle.sync()
         if self.printer is not None and (k + 1) % self.status_every == 0:
             eps = plant.q - ns.q
             wall = time.perf_counter() - self.start
@@ -108,6 +101,13 @@ class _ViewerHook:
                          f"{(k + 1) * DT / wall if wall > 0 else 0.0:4.2f}x real time, "
                          f"|eps_q| {np.linalg.norm(eps[:3]) * 1e3:.3f} mm, "
                          f"{np.linalg.norm(eps[3:]) * 1e3:.3f} mrad (measured pose)")
+        if (k + 1) % self.every:
+            return
+        if not self.handle.is_running():
+            raise KeyboardInterrupt
+        with self.handle.lock():
+            self._ghost(plant, ns)
+        self.handle.sync()
         ahead = (k + 1) * DT / self.speed - (time.perf_counter() - self.start)
         if ahead > 0:
             time.sleep(ahead)

@@ -135,12 +135,15 @@ def test_viewer_hook_draws_the_ghost_and_closing_the_window_stops_the_run():
     handle = FakeViewer(plant.model, close_after=5)
     lines = []
     hook = viewer._ViewerHook(handle, scenario, speed=50.0, printer=lines.append)
-    hook.status_every = hook.every * 2          # a status line every second redraw
+    hook.status_every = 50                       # a status line every 50 steps
     result = run_hybrid(scenario, plant=plant, on_step=hook)
     assert handle.syncs == 5
     assert result.status.startswith("aborted: interrupted")
     assert handle.user_scn.ngeom == 5  # the ghost box and its four cords
-    assert len(lines) == 2 and all("x real time" in line and "mm" in line for line in lines)
+    # After the 5th redraw the window reads closed; the 6th redraw (step 6 * every) notices
+    # and stops the run: one line per 50 steps before it.
+    assert len(lines) == 6 * hook.every // 50
+    assert all("x real time" in line and "mm" in line for line in lines)
 
 
 def test_viewer_opens_on_the_whole_rig():
