@@ -12,16 +12,6 @@ from controllers.condensing import regulation_qp_reference
 from controllers.mpc import RegulationMPC, make_regulation as make_coordinator
 from controllers.base import NSTerms
 from controllers.regulation import PAR_Q, model_views
-from tests.test_prediction import random_ns
-
-
-def inputs(seed: int):
-    rng = np.random.default_rng(seed)
-    m, f, j, k, c, q_ns, qd_ns = random_ns(seed)
-    g_ps = rng.normal(size=(4, 6)) * 5e3
-    states = (rng.normal(size=6) * 0.01, rng.normal(size=6) * 0.02, 1742 + rng.normal(size=4) * 20,
-              q_ns, qd_ns, -1742 + rng.normal(size=4) * 20)
-    return states, NSTerms(m, f, j, k, c), g_ps
 
 
 PAPER = regulation_params(ControllerConfig())       # N = 1, n = 92, delay model, W = 0 (paper Sec. 5.2)
@@ -31,8 +21,8 @@ IDEAL_LIKE = regulation_params(ControllerConfig(horizon=4, prediction_steps=8, t
 
 
 @pytest.mark.parametrize("cfg", [PAPER, IDEAL_LIKE])
-def test_closed_form_equals_eq46(cfg):
-    states, ns, g_ps = inputs(0)
+def test_closed_form_equals_eq46(cfg, coordinator_inputs):
+    states, ns, g_ps = coordinator_inputs(0)
     coord = ClosedFormCoordinator(cfg)
     u_ps, u_ns = coord.step(*states, ns, g_ps)
     assert coord.last_status == "solved"
@@ -47,8 +37,8 @@ def test_closed_form_equals_eq46(cfg):
     np.testing.assert_allclose(u_ns, u[6 * n:6 * n + 4], rtol=1e-6, atol=1e-6)
 
 
-def test_step_returns_internal_buffers_and_matches_the_mpc_closed_form():
-    states, ns, g_ps = inputs(1)
+def test_step_returns_internal_buffers_and_matches_the_mpc_closed_form(coordinator_inputs):
+    states, ns, g_ps = coordinator_inputs(1)
     coord = make_coordinator(PAPER)
     u1 = coord.step(*states, ns, g_ps)
     u2 = coord.step(*states, ns, g_ps)
@@ -59,12 +49,12 @@ def test_step_returns_internal_buffers_and_matches_the_mpc_closed_form():
     np.testing.assert_allclose(w[1], u1[1], rtol=1e-9)
 
 
-def test_one_step_delay_form_zeroes_position_and_force_residuals():
+def test_one_step_delay_form_zeroes_position_and_force_residuals(coordinator_inputs):
     """N = 1, delay model, W = 0: 10 inputs against 16 residuals; the q and lam rows can be
     met exactly, the qdot rows take the rest. With weight_velocity = 0 the predicted
     position and force residuals vanish: u_PS = predicted q_NS, u_NS = -predicted lam_PS."""
     cfg = regulation_params(ControllerConfig(weight_velocity=0.0))
-    states, ns, g_ps = inputs(2)
+    states, ns, g_ps = coordinator_inputs(2)
     coord = ClosedFormCoordinator(cfg)
     u_ps, u_ns = coord.step(*states, ns, g_ps)
     v = model_views(coord._ws)
@@ -77,17 +67,17 @@ def test_one_step_delay_form_zeroes_position_and_force_residuals():
     assert np.abs(z_ps1[6:12] - z_ns1[6:12]).max() > 1e-6     # the velocity rows are not met
 
 
-def test_hessian_stays_nonsingular_without_force_weight():
+def test_hessian_stays_nonsingular_without_force_weight(coordinator_inputs):
     """weight_force = 0: the NS inputs are seen through (dtp/2) M^-1 J^T only; still PD."""
-    states, ns, g_ps = inputs(3)
+    states, ns, g_ps = coordinator_inputs(3)
     coord = ClosedFormCoordinator(regulation_params(ControllerConfig(weight_force=0.0)))
     coord.step(*states, ns, g_ps)
     assert coord.last_status == "solved" and coord.solver_failures == 0
 
 
-def test_singular_hessian_holds_the_last_input_and_counts_a_failure():
+def test_singular_hessian_holds_the_last_input_and_counts_a_failure(coordinator_inputs):
     """weight_force = weight_velocity = 0: u_NS does not enter the cost, H is singular."""
-    states, ns, g_ps = inputs(4)
+    states, ns, g_ps = coordinator_inputs(4)
     good = ClosedFormCoordinator(PAPER)
     u_good = [x.copy() for x in good.step(*states, ns, g_ps)]
     coord = ClosedFormCoordinator(regulation_params(ControllerConfig(weight_force=0.0, weight_velocity=0.0)))
@@ -102,8 +92,8 @@ def test_singular_hessian_holds_the_last_input_and_counts_a_failure():
     assert coord.solver_failures == 0
 
 
-def test_non_spd_mass_matrix_is_a_counted_failure():
-    states, ns, g_ps = inputs(5)
+def test_non_spd_mass_matrix_is_a_counted_failure(coordinator_inputs):
+    states, ns, g_ps = coordinator_inputs(5)
     coord = ClosedFormCoordinator(PAPER)
     coord.step(*states, ns._replace(M=-ns.M), g_ps)
     assert coord.solver_failures == 1 and "mass matrix" in coord.last_status

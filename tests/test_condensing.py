@@ -10,7 +10,6 @@ from bench.config import ControllerConfig
 from controllers.condensing import (NU, condense, regulation_qp, regulation_qp_reference,
                                     time_major_to_paper)
 from controllers.regulation import assemble, model_views, parameters, workspace, PAR_Q, PAR_SCALE
-from tests.test_prediction import random_ns
 
 
 @pytest.mark.parametrize("horizon", [1, 2, 7])
@@ -30,27 +29,13 @@ def test_condensed_prediction_equals_stepping_the_model(horizon):
         np.testing.assert_allclose(stacked[16 * j:16 * (j + 1)], z, rtol=1e-11, atol=1e-11)
 
 
-def _assembled(cfg, seed: int):
-    rng = np.random.default_rng(seed)
-    m, f, j, k, c, q_ns, qd_ns = random_ns(seed)
-    g_ps = rng.normal(size=(4, 6)) * 5e3
-    states = (rng.normal(size=6) * 0.01, rng.normal(size=6) * 0.02, 1742 + rng.normal(size=4) * 20,
-              q_ns, qd_ns, -1742 + rng.normal(size=4) * 20)
-    par = parameters(cfg)
-    ws = workspace(cfg.horizon)
-    h = np.zeros((NU * cfg.horizon,) * 2)
-    g = np.zeros(NU * cfg.horizon)
-    assert assemble(*states, m, f, j, k, c, g_ps, par, ws, h, g) == 0
-    return par, ws, h, g
-
-
 @pytest.mark.parametrize("horizon,model,w", [(1, "delay", 0.0), (3, "lag", 1.0), (6, "lag", 10.0)])
-def test_structured_qp_equals_the_literal_eq42(horizon, model, w):
+def test_structured_qp_equals_the_literal_eq42(horizon, model, w, assembled_qp):
     """O(N^2) block recursion == calB^T E^T Q E calB + Delta^T W Delta of eqs (42)-(45)."""
     cfg = regulation_params(ControllerConfig(horizon=horizon, prediction_steps=8 if model == "lag" else 92,
                            ts_model=model, weight_increment=w, weight_velocity=0.5,
                            weight_force=2.0))
-    par, ws, h, g = _assembled(cfg, horizon)
+    par, ws, h, g = assembled_qp(cfg, horizon)
     v = model_views(ws)
     q = np.diag(par[PAR_Q:PAR_Q + 16])
     h_ref, g_ref = regulation_qp_reference(v["a_ps"], v["b_ps"], v["c_ps"], v["z_ps"], v["a_ns"],
@@ -73,11 +58,11 @@ def test_structured_qp_equals_the_literal_eq42(horizon, model, w):
     np.testing.assert_allclose(u_fast, u_ref, rtol=1e-6, atol=1e-9 * np.abs(u_ref).max())
 
 
-def test_increment_penalty_has_no_effect_for_one_step_horizon():
+def test_increment_penalty_has_no_effect_for_one_step_horizon(assembled_qp):
     """Eq. (22) sums increments over j = 1..N-1 only: with N = 1, W does not enter."""
-    h0 = _assembled(regulation_params(ControllerConfig(horizon=1, weight_increment=0.0)), 4)[2]
-    h1 = _assembled(regulation_params(ControllerConfig(horizon=1, weight_increment=1e3)), 4)[2]
+    h0 = assembled_qp(regulation_params(ControllerConfig(horizon=1, weight_increment=0.0)), 4)[2]
+    h1 = assembled_qp(regulation_params(ControllerConfig(horizon=1, weight_increment=1e3)), 4)[2]
     np.testing.assert_array_equal(h0, h1)
-    h2 = _assembled(regulation_params(ControllerConfig(horizon=2, weight_increment=0.0)), 4)[2]
-    h3 = _assembled(regulation_params(ControllerConfig(horizon=2, weight_increment=1e12)), 4)[2]
+    h2 = assembled_qp(regulation_params(ControllerConfig(horizon=2, weight_increment=0.0)), 4)[2]
+    h3 = assembled_qp(regulation_params(ControllerConfig(horizon=2, weight_increment=1e12)), 4)[2]
     assert not np.allclose(h2, h3)

@@ -131,7 +131,7 @@ def test_faults_never_write_the_plants_arrays():
     assert lam_out[1] == 0.0 and lam[1] == 1.0 and lam_out is not lam
 
 
-# -- load-cell faults on the mujoco plant ---------------------------------------------------
+# -- faults on the mujoco plant: tripped or ridden through --------------------------------
 
 def test_load_cell_dropout_trips_the_slack_interlock(plant):
     """Tripped: load cell 1 reads 0 N for 50 ms from 0.7 s; the slack interlock (min_tension
@@ -142,17 +142,43 @@ def test_load_cell_dropout_trips_the_slack_interlock(plant):
     assert result.trip.value == 0.0 and "(0 N < 200 N)" in result.status
 
 
-def test_load_cell_stuck_is_ridden_through(plant, fault_free):
-    """Ridden through: load cell 1 stuck at its 0.7 s value (about 1742 N) for 0.5 s, over
-    the whole pulse; residual x1.02 of the fault-free run (asserted <= x1.3)."""
-    _ridden_through(plant, fault_free, 1.3, "faults.kind=stuck", "faults.duration=0.5")
+#: Faults the hybrid test rides through: (id, channel, kind, duration s, magnitude, allowed
+#: growth of the largest true residual over the fault-free run). The measured growth with the
+#: defaults of this commit is in each comment; the allowance leaves a margin of about 10-30 %.
+RIDDEN_THROUGH = [
+    # load cell 1 stuck at its 0.7 s value (about 1742 N) over the whole pulse: x1.02
+    ("load_cell_stuck", "load_cell_1", "stuck", 0.5, 0.0, 1.3),
+    # a one-sample spike of +500 N: x1.00
+    ("load_cell_small_spike", "load_cell_1", "spike", 0.0005, 500.0, 1.1),
+    # refreshed only every 8 control steps (256 Hz): x1.00
+    ("load_cell_stale", "load_cell_1", "stale", 0.5, 8.0, 1.1),
+    # saturating at 1745 N (the pulse drives it to 1763 N): x1.00
+    ("load_cell_saturation", "load_cell_1", "saturation", 0.5, 1745.0, 1.1),
+    # delayed by 20 more control steps (9.8 ms): x1.00
+    ("load_cell_delay_step", "load_cell_1", "delay_step", 0.5, 20.0, 1.1),
+    # the measured x (and its velocity) read 0 for 50 ms: x1.41 (pitch)
+    ("pose_dropout", "x", "dropout", 0.05, 0.0, 1.8),
+    # the measured x stuck for 0.5 s: x2.16 (pitch 6.0 mrad)
+    ("pose_stuck", "x", "stuck", 0.5, 0.0, 2.7),
+    # a one-sample spike of +5 mm on x: x1.00
+    ("pose_small_spike", "x", "spike", 0.0005, 0.005, 1.1),
+    # x refreshed every 8 control steps: x1.01
+    ("pose_stale", "x", "stale", 0.5, 8.0, 1.1),
+    # x saturating at +-5 mm (the table reaches about 2 cm): x2.4 (pitch 6.0 mrad)
+    ("pose_saturation", "x", "saturation", 0.5, 0.005, 3.0),
+    # x delayed by 20 more control steps: x1.04
+    ("pose_delay_step", "x", "delay_step", 0.5, 20.0, 1.2),
+]
 
 
-def test_load_cell_small_spike_is_ridden_through(plant, fault_free):
-    """Ridden through: a one-sample spike of +500 N on load cell 1; residual x1.00
-    (asserted <= x1.1)."""
-    _ridden_through(plant, fault_free, 1.1, "faults.kind=spike", "faults.duration=0.0005",
-                    "faults.magnitude=500")
+@pytest.mark.parametrize("channel, kind, duration, magnitude, factor",
+                         [case[1:] for case in RIDDEN_THROUGH],
+                         ids=[case[0] for case in RIDDEN_THROUGH])
+def test_fault_is_ridden_through(plant, fault_free, channel, kind, duration, magnitude, factor):
+    """Ridden through: the run completes and the largest true residual stays within
+    ``factor`` of the fault-free run (and within 10 mm / 20 mrad)."""
+    _ridden_through(plant, fault_free, factor, f"faults.kind={kind}", f"faults.channel={channel}",
+                    f"faults.duration={duration}", f"faults.magnitude={magnitude}")
 
 
 def test_load_cell_large_spike_trips_the_overload_interlock(plant):
@@ -162,49 +188,6 @@ def test_load_cell_large_spike_trips_the_overload_interlock(plant):
     assert 5700 < result.trip.value < 5800
 
 
-def test_load_cell_stale_samples_are_ridden_through(plant, fault_free):
-    """Ridden through: load cell 1 refreshed only every 8 control steps (256 Hz) for 0.5 s;
-    residual x1.00 (asserted <= x1.1)."""
-    _ridden_through(plant, fault_free, 1.1, "faults.kind=stale", "faults.duration=0.5",
-                    "faults.magnitude=8")
-
-
-def test_load_cell_saturation_is_ridden_through(plant, fault_free):
-    """Ridden through: load cell 1 saturating at 1745 N (the pulse drives it to 1763 N) for
-    0.5 s; residual x1.00 (asserted <= x1.1)."""
-    _ridden_through(plant, fault_free, 1.1, "faults.kind=saturation", "faults.duration=0.5",
-                    "faults.magnitude=1745")
-
-
-def test_load_cell_delay_step_is_ridden_through(plant, fault_free):
-    """Ridden through: load cell 1 delayed by 20 more control steps (9.8 ms) for 0.5 s;
-    residual x1.00 (asserted <= x1.1)."""
-    _ridden_through(plant, fault_free, 1.1, "faults.kind=delay_step", "faults.duration=0.5",
-                    "faults.magnitude=20")
-
-
-# -- pose faults on the mujoco plant --------------------------------------------------------
-
-def test_pose_dropout_is_ridden_through(plant, fault_free):
-    """Ridden through: the measured x (and its velocity) read 0 for 50 ms; residual x1.41
-    (pitch; asserted <= x1.8)."""
-    _ridden_through(plant, fault_free, 1.8, "faults.kind=dropout", "faults.channel=x",
-                    "faults.duration=0.05")
-
-
-def test_pose_stuck_is_ridden_through(plant, fault_free):
-    """Ridden through: the measured x stuck for 0.5 s; residual x2.16 (pitch 6.0 mrad;
-    asserted <= x2.7)."""
-    _ridden_through(plant, fault_free, 2.7, "faults.kind=stuck", "faults.channel=x",
-                    "faults.duration=0.5")
-
-
-def test_pose_small_spike_is_ridden_through(plant, fault_free):
-    """Ridden through: a one-sample spike of +5 mm on x; residual x1.00 (asserted <= x1.1)."""
-    _ridden_through(plant, fault_free, 1.1, "faults.kind=spike", "faults.channel=x",
-                    "faults.duration=0.0005", "faults.magnitude=0.005")
-
-
 def test_pose_large_spike_trips_the_displacement_interlock(plant):
     """Tripped: a one-sample spike of +0.2 m on x reads 0.2121 m > max_displacement 0.15 m;
     the table's true x stays below 0.02 m through the safe stop."""
@@ -212,27 +195,6 @@ def test_pose_large_spike_trips_the_displacement_interlock(plant):
                       "faults.duration=0.0005", "faults.magnitude=0.2")
     assert 0.21 < result.trip.value < 0.215
     assert np.abs(result.stop.q_ps_true[:, 0]).max() < 0.02
-
-
-def test_pose_stale_samples_are_ridden_through(plant, fault_free):
-    """Ridden through: x refreshed every 8 control steps for 0.5 s; residual x1.01
-    (asserted <= x1.1)."""
-    _ridden_through(plant, fault_free, 1.1, "faults.kind=stale", "faults.channel=x",
-                    "faults.duration=0.5", "faults.magnitude=8")
-
-
-def test_pose_saturation_is_ridden_through(plant, fault_free):
-    """Ridden through: x saturating at +-5 mm for 0.5 s (the table reaches about 2 cm);
-    residual x2.4 (pitch 6.0 mrad; asserted <= x3)."""
-    _ridden_through(plant, fault_free, 3.0, "faults.kind=saturation", "faults.channel=x",
-                    "faults.duration=0.5", "faults.magnitude=0.005")
-
-
-def test_pose_delay_step_is_ridden_through(plant, fault_free):
-    """Ridden through: x delayed by 20 more control steps for 0.5 s; residual x1.04
-    (asserted <= x1.2)."""
-    _ridden_through(plant, fault_free, 1.2, "faults.kind=delay_step", "faults.channel=x",
-                    "faults.duration=0.5", "faults.magnitude=20")
 
 
 # -- every plant, determinism ---------------------------------------------------------------

@@ -12,16 +12,15 @@ from controllers.closed_form import ClosedFormCoordinator
 from controllers.mpc import RegulationMPC, make_regulation as make_coordinator
 from controllers.qp import QPStatus
 from controllers.base import NSTerms
-from tests.test_closed_form import inputs
 
 IDEAL = dict(horizon=4, prediction_steps=8, ts_model="lag", weight_increment=1.0)
 
 
 @pytest.mark.parametrize("backend", ["daqp", "osqp"])
 @pytest.mark.parametrize("horizon", [1, 5])
-def test_inactive_bounds_reproduce_the_closed_form(backend, horizon):
+def test_inactive_bounds_reproduce_the_closed_form(backend, horizon, coordinator_inputs):
     cfg = regulation_params(ControllerConfig(**{**IDEAL, "horizon": horizon}, backend=backend))
-    states, ns, g_ps = inputs(0)
+    states, ns, g_ps = coordinator_inputs(0)
     mpc, cf = make_coordinator(cfg), ClosedFormCoordinator(cfg)
     assert isinstance(mpc, RegulationMPC)
     for _ in range(2):
@@ -34,9 +33,9 @@ def test_inactive_bounds_reproduce_the_closed_form(backend, horizon):
 
 
 @pytest.mark.parametrize("backend", ["daqp", "osqp"])
-def test_active_bounds_are_respected(backend):
+def test_active_bounds_are_respected(backend, coordinator_inputs):
     cfg = regulation_params(ControllerConfig(**IDEAL, backend=backend, bound_force=1000.0, bound_displacement=0.002))
-    states, ns, g_ps = inputs(1)
+    states, ns, g_ps = coordinator_inputs(1)
     unconstrained = ClosedFormCoordinator(cfg).step(*states, ns, g_ps)
     assert np.abs(unconstrained[1]).max() > 1000.0          # the force bound must bind
     mpc = RegulationMPC(cfg)
@@ -47,9 +46,9 @@ def test_active_bounds_are_respected(backend):
     assert np.all(np.abs(mpc.solution) <= 1 + 1e-9)
 
 
-def test_backends_agree_with_active_bounds():
+def test_backends_agree_with_active_bounds(coordinator_inputs):
     cfg = dict(**IDEAL, bound_force=1000.0, bound_displacement=0.002)
-    states, ns, g_ps = inputs(2)
+    states, ns, g_ps = coordinator_inputs(2)
     out = {}
     for b in ("daqp", "osqp"):
         mpc = RegulationMPC(regulation_params(ControllerConfig(**cfg, backend=b)))
@@ -68,9 +67,9 @@ class FailingBackend:
         return np.full(g.shape, np.nan), QPStatus.MAX_ITER
 
 
-def test_a_failed_solve_falls_back_to_the_clipped_closed_form():
+def test_a_failed_solve_falls_back_to_the_clipped_closed_form(coordinator_inputs):
     cfg = regulation_params(ControllerConfig(**IDEAL, backend="daqp", bound_force=1000.0))
-    states, ns, g_ps = inputs(3)
+    states, ns, g_ps = coordinator_inputs(3)
     mpc = RegulationMPC(cfg, backend=FailingBackend())
     u_ps, u_ns = mpc.step(*states, ns, g_ps)
     assert mpc.solver_failures == 1

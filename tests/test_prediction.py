@@ -13,24 +13,10 @@ from controllers.prediction import (NX, ns_continuous_model, ns_model, ps_delay_
 DTP = 92 * DT      # paper Sec. 5.1: n = 92
 
 
-def random_ns(seed: int):
-    """Physically sensible NS terms: SPD M around the 550 kg box, damping, stiffness, J."""
-    rng = np.random.default_rng(seed)
-    a = rng.normal(size=(6, 6))
-    m = np.diag([550.0, 550.0, 550.0, 90.0, 80.0, 100.0]) + 5.0 * (a @ a.T)
-    j = rng.normal(size=(4, 6)) * 0.5
-    k = np.diag([3e3, 3e3, 1e2, 3e2, 3e2, 8e2]) + rng.normal(size=(6, 6)) * 50.0
-    c = np.diag([300.0, 300.0, 300.0, 30.0, 30.0, 30.0]) + rng.normal(size=(6, 6))
-    f = rng.normal(size=6) * 200.0
-    q = rng.normal(size=6) * 0.01
-    qd = rng.normal(size=6) * 0.05
-    return m, f, j, k, c, q, qd
-
-
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_continuous_model_reproduces_the_equation_of_motion(seed):
+def test_continuous_model_reproduces_the_equation_of_motion(seed, ns_sample):
     """At the linearization point, At x + Bt lam + ct = [qd; -M^-1 (f + J^T lam)], eq. (14)."""
-    m, f, j, k, c, q, qd = random_ns(seed)
+    m, f, j, k, c, q, qd = ns_sample(seed)
     lam = np.random.default_rng(seed + 10).normal(size=4) * 1e3
     at, bt, ct = ns_continuous_model(m, f, j, k, c, q, qd)
     xdot = at @ np.concatenate([q, qd]) + bt @ lam + ct
@@ -43,9 +29,9 @@ def test_continuous_model_reproduces_the_equation_of_motion(seed):
 
 
 @pytest.mark.parametrize("seed", [0, 3])
-def test_rk2_model_is_one_heun_step_with_linear_lambda(seed):
+def test_rk2_model_is_one_heun_step_with_linear_lambda(seed, ns_sample):
     """Eqs (33)-(34) = Heun on xdot = At x + Bt lam(t) + ct, lam linear from lam_j to u_j."""
-    m, f, j, k, c, q, qd = random_ns(seed)
+    m, f, j, k, c, q, qd = ns_sample(seed)
     rng = np.random.default_rng(seed + 20)
     at, bt, ct = ns_continuous_model(m, f, j, k, c, q, qd)
     a, b, cc = ns_model(m, f, j, k, c, q, qd, DTP)
@@ -111,7 +97,7 @@ def test_tension_falls_when_the_table_rises_toward_the_support():
     assert np.all(z1[12:] < 1742.0)
 
 
-def test_non_spd_mass_matrix_is_reported():
-    m, f, j, k, c, q, qd = random_ns(0)
+def test_non_spd_mass_matrix_is_reported(ns_sample):
+    m, f, j, k, c, q, qd = ns_sample(0)
     with pytest.raises(ValueError, match="positive definite"):
         ns_continuous_model(-m, f, j, k, c, q, qd)

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from bench.config import ControllerConfig
+from bench.coordinators import regulation_params
 from controllers.qp import QPStatus, make_backend
-from tests.test_condensing import _assembled
 
 BACKENDS = ["daqp", "osqp", "quadprog"]
 TOL_U = 1e-6
@@ -41,16 +41,20 @@ def kkt_violation(h, g, lb, ub, u) -> float:
                np.max(np.maximum(grad[at_up], 0), initial=0.0))
 
 
-def mpc_qp(horizon: int, seed: int):
-    cfg = ControllerConfig(horizon=horizon, prediction_steps=8, ts_model="lag",
-                           weight_increment=1.0)
-    _, _, h, g = _assembled(cfg, seed)
-    return h, g
+@pytest.fixture
+def mpc_qp(assembled_qp):
+    """(H, g) of a regulation QP: horizon N, lag model, n = 8, W = I, inputs of ``seed``."""
+    def make(horizon: int, seed: int):
+        cfg = regulation_params(ControllerConfig(horizon=horizon, prediction_steps=8,
+                                                 ts_model="lag", weight_increment=1.0))
+        _, _, h, g = assembled_qp(cfg, seed)
+        return h, g
+    return make
 
 
 @pytest.mark.parametrize("name", BACKENDS)
 @pytest.mark.parametrize("problem", ["random", "mpc1", "mpc5"])
-def test_inactive_bounds_give_the_unconstrained_solution(name, problem):
+def test_inactive_bounds_give_the_unconstrained_solution(name, problem, mpc_qp):
     h, g = random_qp(12, 0) if problem == "random" else mpc_qp(int(problem[3:]), 1)
     u_star = -np.linalg.solve(h, g)
     bound = 10.0 * max(1.0, np.abs(u_star).max())
@@ -64,7 +68,7 @@ def test_inactive_bounds_give_the_unconstrained_solution(name, problem):
 
 
 @pytest.mark.parametrize("problem", ["random", "mpc3"])
-def test_active_bounds_are_respected_and_backends_agree(problem):
+def test_active_bounds_are_respected_and_backends_agree(problem, mpc_qp):
     h, g = random_qp(20, 2) if problem == "random" else mpc_qp(3, 2)
     u_star = -np.linalg.solve(h, g)
     bound = 0.5 * np.abs(u_star).max()        # some bounds certainly active
@@ -84,7 +88,7 @@ def test_active_bounds_are_respected_and_backends_agree(problem):
         np.testing.assert_allclose(sols[name], sols["daqp"], rtol=0, atol=TOL_U * bound)
 
 
-def test_changing_data_between_solves():
+def test_changing_data_between_solves(mpc_qp):
     """H changes every step: each solve must use the new H, g and bounds."""
     backends = {name: make_backend(name) for name in BACKENDS}
     h0, g0 = mpc_qp(2, 3)

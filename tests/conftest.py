@@ -1,0 +1,67 @@
+"""Shared fixtures of the test suite: sample NS models and coordinator inputs.
+
+Each fixture returns a factory taking a seed, so a test draws as many samples as it needs:
+``ns_sample(seed)`` -> (M, f, J, K, C, q, qd), a physically sensible NS model near the
+550 kg box; ``coordinator_inputs(seed)`` -> (states, NSTerms, G), the eight arguments of a
+coordinator step; ``assembled_qp(params, seed)`` -> (par, ws, H, g), the regulation QP of
+eq. (42) assembled at those inputs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.base import NSTerms
+from controllers.condensing import NU
+from controllers.regulation import assemble, parameters, workspace
+
+
+def random_ns(seed: int):
+    """Physically sensible NS terms: SPD M around the 550 kg box, damping, stiffness, J."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(6, 6))
+    m = np.diag([550.0, 550.0, 550.0, 90.0, 80.0, 100.0]) + 5.0 * (a @ a.T)
+    j = rng.normal(size=(4, 6)) * 0.5
+    k = np.diag([3e3, 3e3, 1e2, 3e2, 3e2, 8e2]) + rng.normal(size=(6, 6)) * 50.0
+    c = np.diag([300.0, 300.0, 300.0, 30.0, 30.0, 30.0]) + rng.normal(size=(6, 6))
+    f = rng.normal(size=6) * 200.0
+    q = rng.normal(size=6) * 0.01
+    qd = rng.normal(size=6) * 0.05
+    return m, f, j, k, c, q, qd
+
+
+def random_inputs(seed: int):
+    """(states, NSTerms, G): measurement, NS state and models of one coordinator step."""
+    rng = np.random.default_rng(seed)
+    m, f, j, k, c, q_ns, qd_ns = random_ns(seed)
+    g_ps = rng.normal(size=(4, 6)) * 5e3
+    states = (rng.normal(size=6) * 0.01, rng.normal(size=6) * 0.02, 1742 + rng.normal(size=4) * 20,
+              q_ns, qd_ns, -1742 + rng.normal(size=4) * 20)
+    return states, NSTerms(m, f, j, k, c), g_ps
+
+
+def assemble_qp(params, seed: int):
+    """(par, ws, H, g) of the regulation QP assembled at :func:`random_inputs` (seed)."""
+    states, terms, g_ps = random_inputs(seed)
+    par = parameters(params)
+    ws = workspace(params.horizon)
+    h = np.zeros((NU * params.horizon,) * 2)
+    g = np.zeros(NU * params.horizon)
+    assert assemble(*states, *terms, g_ps, par, ws, h, g) == 0
+    return par, ws, h, g
+
+
+@pytest.fixture
+def ns_sample():
+    return random_ns
+
+
+@pytest.fixture
+def coordinator_inputs():
+    return random_inputs
+
+
+@pytest.fixture
+def assembled_qp():
+    return assemble_qp
