@@ -22,7 +22,10 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   timed by a step hook, with ``realtime_factor`` = simulated time / wall time of the run;
   the mujoco loop also carries ``ratio_to_mj_step_bare`` = its median step over
   (physics substeps x the median bare ``mj_step``), both measured in the same invocation,
-  and a breakdown of its step into ``.plant_step``, ``.controller`` and ``.other``.
+  and a breakdown of its step into ``.plant_step``, ``.controller`` and ``.other``;
+- ``run.end_to_end``: a whole warm ``rtht run`` of the default scenario as a subprocess, with
+  its loop's wall time beside it (``ratio_to_loop``); ``startup.cold``: a first run in an
+  empty numba cache (``wall_s``), see :func:`command_rows`.
 
 BLAS is limited to one thread (:func:`bench.realtime.limit_blas_threads`): its worker pool
 only adds wake-up latency at these sizes. The controllers are timed on realistic inputs:
@@ -80,6 +83,11 @@ class Settings:
     warmup: int         #: untimed calls before them
     loop_duration: float  #: simulated seconds of each timed loop run, s
     repeat: int = 1     #: repetitions of the whole set; a row keeps the run with the lowest median
+    #: The whole-command rows: the scenario and ``--set`` overrides of ``run.end_to_end`` (a
+    #: warm ``rtht run``) and of ``startup.cold`` (a first run in an empty numba cache).
+    end_to_end: tuple[str, ...] = ("mujoco",)
+    cold_start: tuple[str, ...] = ("mujoco",)
+    commands: int = 3   #: warm whole-command runs of ``run.end_to_end``
 
     def __post_init__(self) -> None:
         for name in ("calls", "warmup", "repeat"):
@@ -90,7 +98,9 @@ class Settings:
 
 
 FULL = Settings(calls=3000, warmup=300, loop_duration=3.0)
-SMOKE = Settings(calls=40, warmup=5, loop_duration=0.1)
+SMOKE = Settings(calls=40, warmup=5, loop_duration=0.1,
+                 end_to_end=("ideal", "run.duration=0.2"),
+                 cold_start=("reference", "run.duration=0.1"), commands=1)
 
 
 # -- timing primitives ---------------------------------------------------------------------
@@ -414,6 +424,56 @@ def loop_breakdown_rows(scenario_name: str, backend: str, settings: Settings, pl
             row(f"{name}.other", np.maximum(total - plant_us - controller_us, 1e-3))]
 
 
+# -- whole commands ----------------------------------------------------------------------------
+def _rtht_run(args: Sequence[str], out_dir: str, env: dict[str, str] | None = None
+              ) -> tuple[float, dict[str, Any]]:
+    """Wall time (s) of ``rtht run ARGS --quiet --out OUT_DIR`` as a subprocess, and the
+    metrics it wrote. Raises RuntimeError with its stderr if it did not complete."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scenario, *sets = args
+    command = [sys.executable, "-m", "bench.cli", "run", scenario, "--quiet", "--force",
+               "--out", out_dir]
+    for item in sets:
+        command += ["--set", item]
+    start = time.perf_counter()
+    proc = subprocess.run(command, capture_output=True, text=True, env=env, timeout=3600)
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(command)} exited {proc.returncode}: {proc.stderr[-500:]}")
+    return wall, json.loads((Path(out_dir) / "metrics.json").read_text())
+
+
+def command_rows(settings: Settings) -> list[dict[str, Any]]:
+    """``run.end_to_end``: a whole warm ``rtht run`` (start-up, loop, truth, scoring, files,
+    plots), ``commands`` times; ``loop_wall_s`` is the loop's own wall time (metrics.json
+    ``wall_s``) and ``ratio_to_loop`` the whole command over it (medians).
+    ``startup.cold``: the first run of a scenario in an empty numba cache directory
+    (``NUMBA_CACHE_DIR``), compilation included; ``wall_s`` is its wall time."""
+    import tempfile
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="rtht-bench-") as tmp:
+        _rtht_run(settings.end_to_end, f"{tmp}/warm")          # caches warm, files in place
+        walls, loops = [], []
+        for i in range(settings.commands):
+            wall, metrics = _rtht_run(settings.end_to_end, f"{tmp}/run{i}")
+            walls.append(wall)
+            loops.append(float(metrics["wall_s"]))
+        wall, loop = float(np.median(walls)), float(np.median(loops))
+        rows.append(row("run.end_to_end", np.array(walls) * 1e6, wall_s=wall, loop_wall_s=loop,
+                        ratio_to_loop=wall / loop if loop > 0 else math.inf,
+                        scenario=" ".join(settings.end_to_end)))
+        env = {**os.environ, "NUMBA_CACHE_DIR": f"{tmp}/numba-cache"}
+        wall, _ = _rtht_run(settings.cold_start, f"{tmp}/cold", env=env)
+        rows.append(row("startup.cold", np.array([wall * 1e6]), wall_s=wall,
+                        scenario=" ".join(settings.cold_start)))
+    return rows
+
+
 # -- the suite -------------------------------------------------------------------------------
 def run(settings: Settings = FULL, log: Callable[[str], None] | None = None
         ) -> list[dict[str, Any]]:
@@ -431,7 +491,8 @@ def run(settings: Settings = FULL, log: Callable[[str], None] | None = None
             for label, make in (("ns", lambda: ns_rows(settings, rec)),
                                 ("plants", lambda: plant_rows(settings, rec)),
                                 ("controllers", lambda: controller_rows(settings, rec)),
-                                ("loops", lambda: loop_rows(settings))):
+                                ("loops", lambda: loop_rows(settings)),
+                                ("whole commands", lambda: command_rows(settings))):
                 say(f"[{rep + 1}/{settings.repeat}] {label}")
                 for r in make():
                     name = r["name"]
@@ -517,6 +578,11 @@ def _extra(r: dict[str, Any]) -> str:
     parts = []
     if "realtime_factor" in r:
         parts.append(f"{r['realtime_factor']:.1f}x real time")
+    if "ratio_to_loop" in r:
+        parts.append(f"{r['wall_s']:.2f} s whole command, {r['ratio_to_loop']:.2f}x its loop "
+                     f"({r['loop_wall_s']:.2f} s)")
+    elif r["name"] == "startup.cold":
+        parts.append(f"{r['wall_s']:.1f} s, empty numba cache")
     if "ratio_to_mj_step_bare" in r:
         parts.append(f"{r['ratio_to_mj_step_bare']:.2f}x bare mj_step "
                      f"({r['mj_step_bare_us']:.1f} us, {r['substeps']} per step)")

@@ -19,7 +19,7 @@ EXPECTED = ["ns.eval", "ns.linearize", "ns.step", "plant.ideal.step", "plant.muj
             "controller.mpc.N10.daqp.bounds_active", "controller.mpc.N10.osqp.bounds_active",
             "loop.mujoco.closed_form", "loop.mujoco.closed_form.plant_step",
             "loop.mujoco.closed_form.controller", "loop.mujoco.closed_form.other",
-            "loop.ideal.closed_form", "loop.ideal.daqp"]
+            "loop.ideal.closed_form", "loop.ideal.daqp", "run.end_to_end", "startup.cold"]
 
 
 def _positive(value) -> bool:
@@ -90,3 +90,13 @@ def test_settings_are_validated():
         benchmarks.Settings(calls=0, warmup=0, loop_duration=1.0)
     with pytest.raises(ValueError, match="loop_duration"):
         benchmarks.Settings(calls=1, warmup=0, loop_duration=0.0)
+
+
+def test_whole_command_rows_carry_their_wall_times(smoke_rows):
+    rows, _ = smoke_rows
+    by_name = {r["name"]: r for r in rows}
+    end = by_name["run.end_to_end"]
+    assert _positive(end["wall_s"]) and _positive(end["loop_wall_s"])
+    assert end["ratio_to_loop"] == pytest.approx(end["wall_s"] / end["loop_wall_s"])
+    assert end["ratio_to_loop"] > 1.0        # the command includes its loop
+    assert _positive(by_name["startup.cold"]["wall_s"])
