@@ -194,6 +194,27 @@ class TransferConfig(Section):
                                          "that identification gives paper Table 4",
                                          doc="per-DOF transport delay of the mujoco plant", ge=0,
                                          length=6)
+    # Nonlinearities of the command path of the mujoco plant (bench/plants/nonlinearities.py),
+    # for either hexapod.actuator; the defaults leave the plant as it is.
+    delay_jitter: int = param(0, unit="control steps", source="assumed (0: off)",
+                              doc="seeded jitter of the transport delay: each control step all "
+                                  "DOFs' delays change by a uniform whole number in "
+                                  "[-delay_jitter, +delay_jitter]", ge=0, le=64)
+    delay_drift: float = param(0.0, unit="control steps", source="assumed (0: off)",
+                               doc="amplitude of a slow sinusoidal drift of the transport delay "
+                                   "(rounded to whole steps)", ge=0, le=256)
+    delay_drift_period: float = param(10.0, unit="s", source="assumed",
+                                      doc="period of the delay drift", gt=0)
+    dead_band: float = param(0.0, unit="m", source="assumed (0: off)",
+                             doc="dead zone of each leg setpoint about the neutral length: "
+                                 "|e| <= dead_band gives 0, beyond it e - dead_band sign(e)",
+                             ge=0, le=0.01)
+    backlash: float = param(0.0, unit="m", source="assumed (0: off)",
+                            doc="half-width of the play between each leg setpoint and the leg: "
+                                "the leg follows only once the setpoint has moved this far back",
+                            ge=0, le=0.01)
+    rate_limit: float | None = param(None, unit="m/s", source="assumed (empty: off)",
+                                     doc="largest rate of change of each leg setpoint", gt=0)
 
 
 @dataclass(frozen=True)
@@ -252,6 +273,11 @@ class HexapodConfig(Section):
     loop_timeconst: float = param(2.0, unit="physics steps", source="DESIGN.md §6 (solref about 2 dt)",
                                   doc="solref time constant of the loop-closure connects, in timesteps",
                                   ge=2.0)
+    actuator: str = param("servo", unit="-", source="assumed (servo: the PID position servos of "
+                                                    "the default plant)",
+                          doc="leg actuators: PID position servos, or servo-hydraulic cylinders "
+                              "(the hydraulic section, bench/plants/hydraulics.py)",
+                          choices=("servo", "hydraulic"))
 
     @property
     def substeps(self) -> int:
@@ -267,6 +293,108 @@ class HexapodConfig(Section):
         if not self.base_joint_height < self.platform_joint_height < self.surface_height:
             raise ConfigError("hexapod.platform_joint_height",
                               "must lie between hexapod.base_joint_height and hexapod.surface_height")
+
+
+#: Merritt, H. E., Hydraulic Control Systems, Wiley 1967, Sec. 2.8: an effective bulk modulus of
+#: 100 000 psi for design (oil with entrained air, hoses and cylinder walls), in Pa.
+MERRITT_BULK_MODULUS = 100_000 * 6894.757
+
+
+@dataclass(frozen=True)
+class HydraulicConfig(Section):
+    """Servo-hydraulic legs of the mujoco plant (``hexapod.actuator = "hydraulic"``), sized like
+    an MTS 353.20-class table: each leg a double-ended cylinder fed by a servo-valve, under a
+    table controller on the leg length (bench/plants/hydraulics.py has the equations).
+
+    The valve opening is the spool position normalized to its full stroke (1 = fully open);
+    ``valve_rated_flow`` flows at full opening across ``valve_rated_drop`` (both lands).
+    """
+
+    KEY = "hydraulic"
+    area: float = param(1.6e-3, unit="m^2", source="assumed (MTS 353.20-class leg: 33 kN at "
+                                                   "21 MPa)",
+                        doc="piston area A of each side of the double-ended cylinder", gt=0)
+    dead_volume: float = param(2.0e-4, unit="m^3", source="assumed (manifold, hoses, end "
+                                                          "clearance)",
+                               doc="oil volume of one chamber beyond the swept volume; a chamber "
+                                   "holds dead_volume + A (stroke +- x)", gt=0)
+    bulk_modulus: float = param(MERRITT_BULK_MODULUS, unit="Pa",
+                                source="Merritt 1967, Sec. 2.8 (100 000 psi effective, design value)",
+                                doc="effective bulk modulus beta of the oil column", gt=0)
+    supply_pressure: float = param(21.0e6, unit="Pa", source="assumed (3000 psi, the usual "
+                                                             "industrial supply)",
+                                   doc="supply pressure P_s", gt=0)
+    return_pressure: float = param(0.3e6, unit="Pa", source="assumed",
+                                   doc="return pressure P_r", ge=0)
+    valve_rated_flow: float = param(5.5e-4, unit="m^3/s", source="assumed (33 l/min: a no-load "
+                                                                 "leg speed of 0.6 m/s)",
+                                    doc="flow of the fully open valve at valve_rated_drop", gt=0)
+    valve_rated_drop: float = param(6.9e6, unit="Pa", source="assumed (1000 psi, the usual "
+                                                             "servo-valve rating)",
+                                    doc="pressure drop across both lands at which valve_rated_flow "
+                                        "is rated", gt=0)
+    valve_order: int = param(2, unit="-", source="assumed",
+                             doc="spool dynamics: 1 first-order lag, 2 second-order", ge=1, le=2)
+    valve_frequency: float = param(80.0, unit="Hz", source="assumed (two-stage servo-valve)",
+                                   doc="spool bandwidth: natural frequency (order 2) or corner "
+                                       "frequency (order 1)", gt=0)
+    valve_damping: float = param(0.7, unit="-", source="assumed",
+                                 doc="damping ratio of the second-order spool", gt=0)
+    spool_limit: float = param(1.0, unit="-", source="assumed (the spool's end stops)",
+                               doc="largest valve opening (share of full opening)", gt=0, le=1)
+    leakage: float = param(2.0e-12, unit="m^3/(s Pa)", source="assumed",
+                           doc="internal leakage coefficient across the piston", ge=0)
+    friction_coulomb: float = param(150.0, unit="N", source="assumed (about 0.5 % of P_s A)",
+                                    doc="Coulomb seal friction F_c", ge=0)
+    friction_static: float = param(250.0, unit="N", source="assumed",
+                                   doc="breakaway (static) seal friction F_s, >= F_c", ge=0)
+    stribeck_velocity: float = param(0.01, unit="m/s", source="assumed",
+                                     doc="Stribeck velocity v_s", gt=0)
+    friction_viscous: float = param(2000.0, unit="N/(m/s)", source="assumed",
+                                    doc="viscous seal friction sigma", ge=0)
+    friction_smoothing: float = param(0.002, unit="m/s", source="assumed (numerical: stable "
+                                                               "with an explicit force at DT)",
+                                      doc="velocity scale of the tanh that regularizes the "
+                                          "friction sign at rest", gt=0)
+    controller: str = param("tvc", unit="-", source="assumed",
+                            doc="table controller on the leg length: three-variable (tvc) or pid",
+                            choices=("tvc", "pid"))
+    gain_displacement: float = param(100.0, unit="1/m", source="assumed (position loop about "
+                                                               "60 /s, 10 Hz)",
+                                     doc="valve opening per metre of leg-length error", ge=0)
+    gain_velocity: float = param(0.0, unit="s/m", source="assumed",
+                                 doc="tvc: valve opening per m/s of leg velocity fed back", ge=0)
+    gain_acceleration: float = param(6.7e-3, unit="s^2/m", source="assumed (damps the oil "
+                                                                   "column to about 0.5)",
+                                     doc="tvc: valve opening per m/s^2 of leg acceleration fed "
+                                         "back", ge=0)
+    feedforward_velocity: float = param(0.0, unit="s/m", source="assumed (0: feedback only)",
+                                        doc="tvc: valve opening per m/s of setpoint velocity",
+                                        ge=0)
+    feedforward_acceleration: float = param(0.0, unit="s^2/m", source="assumed (0: feedback "
+                                                                      "only)",
+                                            doc="tvc: valve opening per m/s^2 of setpoint "
+                                                "acceleration", ge=0)
+    pid_integral: float = param(2.0, unit="1/s", source="assumed",
+                                doc="pid: integral rate, Ki = gain_displacement * pid_integral",
+                                ge=0)
+    pid_derivative: float = param(0.002, unit="s", source="assumed",
+                                  doc="pid: derivative time, Kd = gain_displacement * "
+                                      "pid_derivative (on the error rate)", ge=0)
+    substeps: int = param(8, unit="-", source="assumed (the spool and chamber pressures are "
+                                              "stiffer than the mechanics)",
+                          doc="integration steps of the valve and chambers per physics step",
+                          ge=1, le=256)
+
+    def check(self) -> None:
+        if self.return_pressure >= self.supply_pressure:
+            raise ConfigError("hydraulic.return_pressure", f"must be below "
+                              f"hydraulic.supply_pressure ({self.supply_pressure:g} Pa), got "
+                              f"{self.return_pressure:g}")
+        if self.friction_static < self.friction_coulomb:
+            raise ConfigError("hydraulic.friction_static", f"must be at least "
+                              f"hydraulic.friction_coulomb ({self.friction_coulomb:g} N), got "
+                              f"{self.friction_static:g}")
 
 
 @dataclass(frozen=True)
@@ -475,8 +603,9 @@ class FaultsConfig(Section):
 
 
 SECTIONS: dict[str, type[Section]] = {
-    cls.KEY: cls for cls in (NSConfig, CordsConfig, TransferConfig, HexapodConfig, SensorsConfig,
-                             ControllerConfig, RunConfig, InterlocksConfig, FaultsConfig)
+    cls.KEY: cls for cls in (NSConfig, CordsConfig, TransferConfig, HexapodConfig,
+                             HydraulicConfig, SensorsConfig, ControllerConfig, RunConfig,
+                             InterlocksConfig, FaultsConfig)
 }
 
 
@@ -490,6 +619,7 @@ class Scenario:
     cords: CordsConfig = field(default_factory=CordsConfig)
     transfer: TransferConfig = field(default_factory=TransferConfig)
     hexapod: HexapodConfig = field(default_factory=HexapodConfig)
+    hydraulic: HydraulicConfig = field(default_factory=HydraulicConfig)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     run: RunConfig = field(default_factory=RunConfig)

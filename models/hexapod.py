@@ -270,6 +270,7 @@ def hexapod_xml(scenario: Scenario) -> str:
     kp = leg_mass * omega ** 2
     kv = 2 * hx.servo_damping * leg_mass * omega
     ki = kp * hx.servo_integral
+    hydraulic = hx.actuator == "hydraulic"
 
     cyl_len = 0.55 * float(np.min(kinem))
     rod_len = 0.55 * float(np.min(kinem))
@@ -325,10 +326,16 @@ def hexapod_xml(scenario: Scenario) -> str:
     add(f'      <default class="loop_closure">')
     add(f'        <equality solref="{fmt(hx.loop_timeconst * dt)} 1" solimp="0.95 0.99 0.001 0.5 2"/>')
     add(f'      </default>')
-    add(f'      <default class="leg_servo">')
-    add(f'        <pid kp="{fmt(kp)}" kv="{fmt(kv)}" ki="{fmt(ki)}" input="pos" '
-        f'ctrlrange="{fmt(-hx.stroke)} {fmt(hx.stroke)}"/>')
-    add(f'      </default>')
+    if hydraulic:
+        # The piston force of bench/plants/hydraulics.py, set every physics step (N).
+        add(f'      <default class="leg_hydraulic">')
+        add(f'        <general gainprm="1" ctrllimited="false"/>')
+        add(f'      </default>')
+    else:
+        add(f'      <default class="leg_servo">')
+        add(f'        <pid kp="{fmt(kp)}" kv="{fmt(kv)}" ki="{fmt(ki)}" input="pos" '
+            f'ctrlrange="{fmt(-hx.stroke)} {fmt(hx.stroke)}"/>')
+        add(f'      </default>')
     add(f'      <default class="cord">')
     add(f'        <general {cord_attrs}/>')
     add(f'      </default>')
@@ -440,7 +447,10 @@ def hexapod_xml(scenario: Scenario) -> str:
     add(f'  </equality>')
     add(f'  <actuator>')
     for name in LEG_NAMES:
-        add(f'    <pid name="leg_{name}" class="leg_servo" joint="leg_{name}_stroke"/>')
+        if hydraulic:
+            add(f'    <general name="leg_{name}" class="leg_hydraulic" joint="leg_{name}_stroke"/>')
+        else:
+            add(f'    <pid name="leg_{name}" class="leg_servo" joint="leg_{name}_stroke"/>')
     for name in CELL_NAMES:
         add(f'    <general name="cord_{name}" class="cord" tendon="cord_{name}"/>')
     add(f'  </actuator>')

@@ -39,6 +39,9 @@ from numba.experimental import structref
 
 from bench.config import CELL_NAMES, DT, Scenario
 from bench.cordlaw import CordLaw, cord_step
+from bench.plants import hydraulics, nonlinearities
+from bench.plants.hydraulics import step_legs
+from bench.plants.nonlinearities import current_delays, leg_setpoints
 from bench.sensors import LoadCells, PoseSensor, read_forces_into, read_pose_into
 from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz,
                             hexapod_geometry)
@@ -62,6 +65,15 @@ def _pre_step(k, u, ring, delays, u_applied, base, plat, surface, neutral, strok
     n_clamped = _command(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext)
     for j in range(6):
         ctrl[leg0 + j] = ext[j]
+    _cord_controls(ctrl, cord0, ten_length, ten_velocity, ten0, rest_length, delta, z, last,
+                   offset, tension, stiffness, damping, f0, share, beta, gamma, z_max, clamped)
+    return n_clamped
+
+
+@numba.njit(cache=True, nogil=True)
+def _cord_controls(ctrl, cord0, ten_length, ten_velocity, ten0, rest_length, delta, z, last,
+                   offset, tension, stiffness, damping, f0, share, beta, gamma, z_max, clamped):
+    """Step 3: the cord law on the cord elongations, its rest force into the cord controls."""
     n = delta.shape[0]
     for i in range(n):
         delta[i] = ten_length[ten0 + i] - rest_length
@@ -69,7 +81,6 @@ def _pre_step(k, u, ring, delays, u_applied, base, plat, surface, neutral, strok
               share, beta, gamma, z_max, clamped)
     for i in range(n):
         ctrl[cord0 + i] = -offset[i]
-    return n_clamped
 
 
 @numba.njit(cache=True, nogil=True)
@@ -238,7 +249,13 @@ _PLANT_FIELDS = (
     # truth and forward kinematics
     "tare", "q_true", "lam_true", "from_legs", "q_legs", "jac", "res", "fk_iterations",
     # measurement outputs
-    "q", "qd", "lam")
+    "q", "qd", "lam",
+    # command-path nonlinearities (bench/plants/nonlinearities.py)
+    "general", "delays_now", "jitter", "drift", "drift_period", "rng", "max_delay",
+    "rate_state", "play_state", "rate_step", "dead_band", "backlash",
+    # hydraulic legs (bench/plants/hydraulics.py)
+    "hydraulic", "hyd", "hyd_state", "qvel", "qacc", "leg_dof", "ref_prev", "ref_v", "ref_a",
+    "leg_force", "physics_dt")
 _SENSOR_FIELDS = PoseSensor.KERNEL_FIELDS + LoadCells.KERNEL_FIELDS
 structref.define_proxy(StepBuffers, _StepBuffersType, list(_PLANT_FIELDS + _SENSOR_FIELDS))
 
@@ -259,6 +276,39 @@ def _pre(b, k, u):
                      b.ten_velocity, b.ten0, b.rest_length, b.delta, b.z, b.last, b.offset,
                      b.tension, b.stiffness, b.damping, b.f0, b.share, b.beta, b.gamma,
                      b.z_max, b.clamped)
+
+
+@numba.njit(cache=True, nogil=True)
+def _pre_general(b, k, u):
+    """Steps 1-3 with the command-path nonlinearities and either leg actuator: time-varying
+    delays, IK and clamp, rate limit / dead band / backlash of the leg setpoints; the servo
+    setpoints into ``ctrl`` (servo) or the setpoint rate and acceleration (hydraulic, whose
+    forces :func:`_legs` sets every physics step); the cord law. Returns the clamped legs."""
+    current_delays(k, b.delays, b.delays_now, b.jitter, b.drift, b.drift_period, b.rng,
+                   b.max_delay)
+    n_clamped = _command(k, u, b.ring, b.delays_now, b.u_applied, b.base, b.plat, b.surface,
+                         b.neutral, b.stroke, b.ext)
+    leg_setpoints(b.ext, b.rate_state, b.play_state, b.rate_step, b.dead_band, b.backlash)
+    if b.hydraulic:
+        for j in range(6):
+            rate = (b.ext[j] - b.ref_prev[j]) / DT
+            b.ref_a[j] = (rate - b.ref_v[j]) / DT
+            b.ref_v[j] = rate
+            b.ref_prev[j] = b.ext[j]
+    else:
+        for j in range(6):
+            b.ctrl[b.leg0 + j] = b.ext[j]
+    _cord_controls(b.ctrl, b.cord0, b.ten_length, b.ten_velocity, b.ten0, b.rest_length, b.delta,
+                   b.z, b.last, b.offset, b.tension, b.stiffness, b.damping, b.f0, b.share,
+                   b.beta, b.gamma, b.z_max, b.clamped)
+    return n_clamped
+
+
+@numba.njit(cache=True, nogil=True)
+def _legs(b):
+    """The hydraulic legs over one physics step: their forces into the leg actuators' ctrl."""
+    step_legs(b.hyd, b.hyd_state, b.qpos, b.leg_qpos, b.qvel, b.qacc, b.leg_dof, b.ext, b.ref_v,
+              b.ref_a, b.ctrl, b.leg0, b.leg_force, b.physics_dt)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -345,10 +395,28 @@ class MujocoPlant:
         self._site_xmat, self._site_xpos = d.site_xmat, d.site_xpos
         self._ten_length, self._ten_velocity = d.ten_length, d.ten_velocity
 
-        # Transport delay ring buffer (per DOF).
-        self.delay_steps = np.array(scenario.transfer.delay_steps, dtype=np.int64)
-        self._ring_len = int(self.delay_steps.max()) + 1
+        # Transport delay ring buffer (per DOF), long enough for the jitter and drift.
+        tr = scenario.transfer
+        self.delay_steps = np.array(tr.delay_steps, dtype=np.int64)
+        self._max_delay = int(self.delay_steps.max()) + tr.delay_jitter + math.ceil(tr.delay_drift)
+        self._ring_len = self._max_delay + 1
         self._ring = np.zeros((self._ring_len, 6))
+        # Leg actuators and the command-path nonlinearities: the original step unless needed.
+        self.hydraulic = hx.actuator == "hydraulic"
+        knobs = (tr.delay_jitter > 0 or tr.delay_drift > 0 or tr.dead_band > 0
+                 or tr.backlash > 0 or tr.rate_limit is not None)
+        self.general_step = self.hydraulic or knobs
+        self.delays_now = self.delay_steps.copy()
+        self._rng = nonlinearities.seed_state(scenario.run.seed)
+        self._rate_state = np.zeros(6)
+        self._play_state = np.zeros(6)
+        self.hydraulic_params = hydraulics.leg_params(scenario.hydraulic, hx.stroke)
+        self.hydraulic_state = hydraulics.initial_state(self.hydraulic_params)
+        self.leg_force = np.zeros(6)
+        self._ref_prev = np.zeros(6)
+        self._ref_v = np.zeros(6)
+        self._ref_a = np.zeros(6)
+        self._leg_dof = np.array([m.jnt_dofadr[m.joint(f"leg_{n}_stroke").id] for n in LEG_NAMES])
 
         # Preallocated buffers.
         self.q = np.zeros(6)
@@ -370,7 +438,8 @@ class MujocoPlant:
         self._bufs = self._step_buffers()
         # load the compiled step kernels now, not in the first step
         for kernel, args in ((_pre, (self._bufs, 0, self.u_applied)),
-                             (_post, (self._bufs, 0, 0, 0))):
+                             (_pre_general, (self._bufs, 0, self.u_applied)),
+                             (_legs, (self._bufs,)), (_post, (self._bufs, 0, 0, 0))):
             kernel.compile(tuple(numba.typeof(a) for a in args))
         self._rest_state = self._settle()
         self.reset(scenario.run.seed)
@@ -378,6 +447,7 @@ class MujocoPlant:
     def _step_buffers(self) -> StepBuffers:
         """The StepBuffers of this plant (shared arrays; scalars as float / int / bool)."""
         g, law = self.geometry, self.cord_law
+        tr = self.scenario.transfer
         plant = dict(
             ring=self._ring, delays=self.delay_steps, u_applied=self.u_applied,
             base=g.base_points, plat=g.platform_points, surface=g.surface_centre,
@@ -396,7 +466,18 @@ class MujocoPlant:
             clamped=bool(law.clamped), tare=self._tare, q_true=self.q_true,
             lam_true=self.lam_true, from_legs=bool(self.pose_from_legs), q_legs=self.q_legs,
             jac=self._jac, res=self._res, fk_iterations=int(FK_ITERATIONS), q=self.q,
-            qd=self.qd, lam=self.lam)
+            qd=self.qd, lam=self.lam,
+            general=bool(self.general_step), delays_now=self.delays_now,
+            jitter=int(tr.delay_jitter), drift=float(tr.delay_drift),
+            drift_period=float(tr.delay_drift_period / DT), rng=self._rng,
+            max_delay=int(self._max_delay), rate_state=self._rate_state,
+            play_state=self._play_state,
+            rate_step=math.inf if tr.rate_limit is None else float(tr.rate_limit * DT),
+            dead_band=float(tr.dead_band), backlash=float(tr.backlash),
+            hydraulic=bool(self.hydraulic), hyd=self.hydraulic_params,
+            hyd_state=self.hydraulic_state, qvel=self.data.qvel, qacc=self.data.qacc,
+            leg_dof=self._leg_dof, ref_prev=self._ref_prev, ref_v=self._ref_v, ref_a=self._ref_a,
+            leg_force=self.leg_force, physics_dt=float(self.model.opt.timestep))
         sensors = {**self.pose_sensor.kernel_fields(), **self.load_cells.kernel_fields()}
         if tuple(plant) != _PLANT_FIELDS or tuple(sensors) != _SENSOR_FIELDS:
             raise RuntimeError("StepBuffers fields out of step with the plant or sensors")
@@ -412,6 +493,8 @@ class MujocoPlant:
         # Settle with a fast integrator (SETTLE_INTEGRAL), then hand over to the operating
         # integral gain with the same integral force (act scaled by the gain ratio), so that
         # a slow operating integrator starts with the table weight already taken up.
+        if self.hydraulic:
+            return self._settle_hydraulic()
         legs = self._leg_slice
         ki = m.actuator_gainprm[legs, 0].copy()
         kp = -m.actuator_biasprm[legs, 1]
@@ -428,6 +511,30 @@ class MujocoPlant:
         mujoco.mj_getState(m, d, state, spec)
         return state
 
+    def _settle_hydraulic(self) -> np.ndarray:
+        """Settling of the hydraulic legs: SETTLE_TIME of their table controllers at the neutral
+        setpoint (the chambers take up the table weight); their state is kept with the rest
+        state (``_rest_hydraulic``)."""
+        m, d = self.model, self.data
+        self.hydraulic_state[:] = hydraulics.initial_state(self.hydraulic_params)
+        self.leg_setpoint[:] = 0.0
+        self._ref_v[:] = 0.0
+        self._ref_a[:] = 0.0
+        mujoco.mj_forward(m, d)
+        b = self._bufs
+        for _ in range(round(SETTLE_TIME / m.opt.timestep)):
+            _legs(b)
+            mujoco.mj_step(m, d)
+        self.hydraulic_state[:, hydraulics.INTEGRAL] = 0.0 if \
+            self.hydraulic_params.pid == 0.0 else self.hydraulic_state[:, hydraulics.INTEGRAL]
+        self._rest_hydraulic = self.hydraulic_state.copy()
+        self._rest_ctrl = d.ctrl[self._leg_slice].copy()
+        spec = mujoco.mjtState.mjSTATE_PHYSICS
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        d.qvel[:] = 0.0
+        mujoco.mj_getState(m, d, state, spec)
+        return state
+
     # -- protocol ------------------------------------------------------------------------
     def reset(self, seed: int = 0) -> None:
         """Rest at the neutral pose, t = 0, empty delay line, reseeded sensors."""
@@ -437,8 +544,19 @@ class MujocoPlant:
         d.time = 0.0
         self.cord_law.reset()
         d.ctrl[self._leg_slice] = 0.0
+        if self.hydraulic:
+            self.hydraulic_state[:] = self._rest_hydraulic
+            d.ctrl[self._leg_slice] = self._rest_ctrl
+            self.leg_force[:] = self._rest_ctrl
         d.ctrl[self._cord_slice] = -self.cord_law.offset
         mujoco.mj_forward(m, d)
+        self._rng[:] = nonlinearities.seed_state(seed)
+        self.delays_now[:] = self.delay_steps
+        self._rate_state[:] = 0.0
+        self._play_state[:] = 0.0
+        self._ref_prev[:] = 0.0
+        self._ref_v[:] = 0.0
+        self._ref_a[:] = 0.0
         self._ring[:] = 0.0
         self.u_applied[:] = 0.0
         self.leg_setpoint[:] = 0.0
@@ -456,8 +574,18 @@ class MujocoPlant:
     def step(self, u_ps: np.ndarray) -> None:
         """Advance one control period DT holding the command ``u_ps`` (6,)."""
         b = self._bufs
-        self.stroke_clamped += _pre(b, self.k, u_ps)
-        mujoco.mj_step(self.model, self.data, self.substeps)
+        if not self.general_step:
+            self.stroke_clamped += _pre(b, self.k, u_ps)
+            mujoco.mj_step(self.model, self.data, self.substeps)
+        else:
+            self.stroke_clamped += _pre_general(b, self.k, u_ps)
+            if self.hydraulic:
+                m, d = self.model, self.data
+                for _ in range(self.substeps):
+                    _legs(b)
+                    mujoco.mj_step(m, d)
+            else:
+                mujoco.mj_step(self.model, self.data, self.substeps)
         k = self.k = self.k + 1
         _post(b, k, self.pose_sensor.noise_row(k), self.load_cells.noise_row(k))
 
