@@ -326,8 +326,8 @@ class HydraulicConfig(Section):
                                    doc="supply pressure P_s", gt=0)
     return_pressure: float = param(0.3e6, unit="Pa", source="assumed",
                                    doc="return pressure P_r", ge=0)
-    valve_rated_flow: float = param(5.5e-4, unit="m^3/s", source="assumed (33 l/min: a no-load "
-                                                                 "leg speed of 0.6 m/s)",
+    valve_rated_flow: float = param(3.7e-4, unit="m^3/s", source="assumed (22 l/min: a no-load "
+                                                                 "leg speed of 0.40 m/s)",
                                     doc="flow of the fully open valve at valve_rated_drop", gt=0)
     valve_rated_drop: float = param(6.9e6, unit="Pa", source="assumed (1000 psi, the usual "
                                                              "servo-valve rating)",
@@ -359,13 +359,14 @@ class HydraulicConfig(Section):
     controller: str = param("tvc", unit="-", source="assumed",
                             doc="table controller on the leg length: three-variable (tvc) or pid",
                             choices=("tvc", "pid"))
-    gain_displacement: float = param(100.0, unit="1/m", source="assumed (position loop about "
-                                                               "60 /s, 10 Hz)",
+    gain_displacement: float = param(150.0, unit="1/m", source="assumed (position loop gain "
+                                                               "150 x 0.40 m/s = 60 /s)",
                                      doc="valve opening per metre of leg-length error", ge=0)
     gain_velocity: float = param(0.0, unit="s/m", source="assumed",
                                  doc="tvc: valve opening per m/s of leg velocity fed back", ge=0)
-    gain_acceleration: float = param(6.7e-3, unit="s^2/m", source="assumed (damps the oil "
-                                                                   "column to about 0.5)",
+    gain_acceleration: float = param(0.018, unit="s^2/m", source="assumed (damps the "
+                                                                  "oil-column modes: +6 dB at "
+                                                                  "13 Hz in x)",
                                      doc="tvc: valve opening per m/s^2 of leg acceleration fed "
                                          "back", ge=0)
     feedforward_velocity: float = param(0.0, unit="s/m", source="assumed (0: feedback only)",

@@ -146,13 +146,178 @@ def plot_identification(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def run_identification(scenario: Scenario, out_dir: str | Path) -> dict[str, Any]:
+# -- frequency response ----------------------------------------------------------------------
+#: Band of the frequency-response test, Hz (issue 15: 0.1-30 Hz).
+FRF_BAND = (0.1, 30.0)
+#: Period of the periodic multi-sine, s: its lines are multiples of 1 / FRF_PERIOD (0.1 Hz).
+FRF_PERIOD = 10.0
+#: Lead-in before the analysed period (transients die out), s (assumed).
+FRF_LEAD_IN = 2.0
+#: Number of lines of the multi-sine, log-spaced over FRF_BAND (assumed).
+FRF_LINES = 28
+#: Amplitude of each line per DOF: 0.2 mm, 0.02 degree (assumed: a 30 Hz line moves the table
+#: at 38 mm/s; the whole signal stays within a few mm / tenths of a degree).
+FRF_LINE_AMPLITUDE = (2e-4, 2e-4, 2e-4, np.radians(0.02), np.radians(0.02), np.radians(0.02))
+#: The amplitude-dependent lag: one DOF, one frequency, several amplitudes (assumed; peaks of
+#: 1 to 25 mm at 5.12 Hz, a whole 400 control steps per cycle: the table at up to 0.8 m/s, the
+#: legs beyond the hydraulic valves' no-load speed, 0.40 m/s).
+LAG_DOF = "z"
+LAG_FREQUENCY = 5.12
+LAG_AMPLITUDES = (1e-3, 10e-3, 20e-3, 25e-3)
+#: Cycles per amplitude, the last LAG_ANALYSED of them analysed (assumed).
+LAG_CYCLES = 12
+LAG_ANALYSED = 8
+
+
+def frf_lines(band: tuple[float, float] = FRF_BAND, lines: int = FRF_LINES,
+              period: float = FRF_PERIOD) -> np.ndarray:
+    """Frequencies (Hz) of the multi-sine: log-spaced over ``band``, rounded to multiples of
+    1 / ``period`` (so that a period holds whole cycles of each), duplicates removed."""
+    df = 1.0 / period
+    f = np.round(np.geomspace(band[0], band[1], lines) / df) * df
+    return np.unique(f[f > 0])
+
+
+def _fourier(x: np.ndarray, freqs: np.ndarray) -> np.ndarray:
+    """Complex amplitudes of x (whole periods of every line) at ``freqs`` (Hz)."""
+    t = np.arange(len(x)) * DT
+    return 2.0 / len(x) * np.exp(-2j * np.pi * freqs[:, None] * t[None, :]) @ x
+
+
+def frequency_response(scenario: Scenario, seed: int = 0, plant: Any = None,
+                       dofs: tuple[str, ...] = DOF_NAMES, period: float = FRF_PERIOD,
+                       lines: int = FRF_LINES, scale: float = 1.0) -> dict[str, Any]:
+    """Measured frequency response, command -> measured pose, of each DOF alone.
+
+    The DOF is commanded with a periodic random-phase multi-sine (lines :func:`frf_lines`,
+    ``scale`` x FRF_LINE_AMPLITUDE each); after FRF_LEAD_IN, one period of the command u and of
+    the pose the table controller measures from its legs, ``q_legs`` (before the noise and the
+    20 Hz conditioning filter, which would hide the oil column) gives H(f) = Y(f) / U(f). The
+    phase includes the transport delay and the one-sample lag of the loop (measurement at k + 1).
+    Returns ``{"frequency": (F,), dof: {"gain": (F,), "phase_deg": (F,), "lag_ms": (F,)}}``.
+    """
+    plant = _default_plant(scenario) if plant is None else plant
+    freqs = frf_lines(lines=lines, period=period)
+    lead, n = round(FRF_LEAD_IN / DT), round(period / DT)
+    t = np.arange(lead + n) * DT
+    out: dict[str, Any] = {"frequency": freqs}
+    u = np.zeros(6)
+    for name in dofs:
+        i = DOF_NAMES.index(name)
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0xF5, i)))
+        phases = rng.uniform(0.0, 2 * np.pi, len(freqs))
+        command = scale * FRF_LINE_AMPLITUDE[i] * np.sin(
+            2 * np.pi * freqs[None, :] * t[:, None] + phases[None, :]).sum(axis=1)
+        command *= np.minimum(t / 0.5, 1.0)
+        measured = np.empty(lead + n)
+        plant.reset(seed)
+        for k in range(lead + n):
+            u[i] = command[k]
+            plant.step(u)
+            measured[k] = plant.q_legs[i]
+        u[i] = 0.0
+        # measured[k] is the pose after step k, i.e. at k + 1: shift the command to match.
+        h = _fourier(measured[lead:], freqs) / _fourier(command[lead:], freqs)
+        phase = np.unwrap(np.angle(h)) - 2 * np.pi * freqs * DT
+        out[name] = {"gain": np.abs(h), "phase_deg": np.degrees(phase),
+                     "lag_ms": -1e3 * phase / (2 * np.pi * freqs)}
+    return out
+
+
+def amplitude_lag(scenario: Scenario, seed: int = 0, plant: Any = None, dof: str = LAG_DOF,
+                  frequency: float = LAG_FREQUENCY,
+                  amplitudes: tuple[float, ...] = LAG_AMPLITUDES) -> dict[str, Any]:
+    """Gain and lag (command -> ``q_legs``, as :func:`frequency_response`) of one sine of each
+    amplitude at one frequency: ``{"amplitude": (A,), "gain": (A,), "lag_ms": (A,)}``."""
+    plant = _default_plant(scenario) if plant is None else plant
+    i = DOF_NAMES.index(dof)
+    per = round(1.0 / (frequency * DT))
+    if abs(per * DT * frequency - 1.0) > 1e-12:
+        raise ValueError(f"{frequency:g} Hz is not a whole number of control steps per cycle")
+    steps, keep = LAG_CYCLES * per, LAG_ANALYSED * per
+    t = np.arange(steps) * DT
+    freq = np.array([frequency])
+    gains, lags = [], []
+    u = np.zeros(6)
+    for amp in amplitudes:
+        command = amp * np.sin(2 * np.pi * frequency * t) * np.minimum(t / 0.5, 1.0)
+        measured = np.empty(steps)
+        plant.reset(seed)
+        for k in range(steps):
+            u[i] = command[k]
+            plant.step(u)
+            measured[k] = plant.q_legs[i]
+        h = (_fourier(measured[-keep:], freq) / _fourier(command[-keep:], freq))[0]
+        phase = np.angle(h) - 2 * np.pi * frequency * DT
+        phase = phase - 2 * np.pi if phase > 0 else phase
+        gains.append(abs(h))
+        lags.append(-1e3 * phase / (2 * np.pi * frequency))
+    u[i] = 0.0
+    return {"dof": dof, "frequency": frequency, "amplitude": np.array(amplitudes),
+            "gain": np.array(gains), "lag_ms": np.array(lags)}
+
+
+def write_frequency_response(frf: dict[str, Any], lag: dict[str, Any], out: Path) -> None:
+    """``out/frequency_response.csv`` (dof, frequency_hz, gain, gain_db, phase_deg, lag_ms),
+    ``out/amplitude_lag.csv`` and the Bode plot ``out/bode.png``."""
+    rows = ["dof,frequency_hz,gain,gain_db,phase_deg,lag_ms"]
+    for name in DOF_NAMES:
+        if name not in frf:
+            continue
+        r = frf[name]
+        for j, f in enumerate(frf["frequency"]):
+            rows.append(f"{name},{f:.4g},{r['gain'][j]:.6g},{20 * np.log10(r['gain'][j]):.4f},"
+                        f"{r['phase_deg'][j]:.4f},{r['lag_ms'][j]:.4f}")
+    (out / "frequency_response.csv").write_text("\n".join(rows) + "\n")
+    rows = ["dof,frequency_hz,amplitude,gain,lag_ms"]
+    for a, g, l in zip(lag["amplitude"], lag["gain"], lag["lag_ms"]):
+        rows.append(f"{lag['dof']},{lag['frequency']:g},{a:.6g},{g:.6g},{l:.4f}")
+    (out / "amplitude_lag.csv").write_text("\n".join(rows) + "\n")
+    plot_bode(frf, lag, out / "bode.png")
+
+
+def plot_bode(frf: dict[str, Any], lag: dict[str, Any], path: Path) -> None:
+    """Bode plot of the measured responses, with the amplitude-dependent lag as a legend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_g, ax_p) = plt.subplots(2, 1, figsize=(9, 7), sharex=True, constrained_layout=True)
+    f = frf["frequency"]
+    for name in DOF_NAMES:
+        if name in frf:
+            ax_g.semilogx(f, 20 * np.log10(frf[name]["gain"]), ".-", lw=1, label=name)
+            ax_p.semilogx(f, frf[name]["phase_deg"], ".-", lw=1, label=name)
+    ax_g.set_ylabel("gain [dB]")
+    ax_g.grid(True, which="both", alpha=0.3)
+    ax_g.legend(ncol=6, fontsize=8)
+    ax_p.set_ylabel("phase [deg]")
+    ax_p.set_xlabel("frequency [Hz]")
+    ax_p.grid(True, which="both", alpha=0.3)
+    text = ", ".join(f"{1e3 * a:g} mm: {l:.1f} ms" for a, l in zip(lag["amplitude"], lag["lag_ms"]))
+    ax_p.set_title(f"lag of {lag['dof']} at {lag['frequency']:g} Hz by amplitude: {text}",
+                   fontsize=9)
+    fig.suptitle("Measured frequency response, command -> pose measured from the legs")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_identification(scenario: Scenario, out_dir: str | Path,
+                       frequency: bool = True) -> dict[str, Any]:
     """Identify the delays of ``scenario``'s plant (seed ``run.seed``); write
-    ``out_dir/delay.json`` and ``out_dir/identification.png``; return the delay.json content."""
+    ``out_dir/delay.json`` and ``out_dir/identification.png``, and with ``frequency`` the
+    measured frequency response (``frequency_response.csv``, ``amplitude_lag.csv``,
+    ``bode.png``); return the delay.json content."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result = identify(scenario, scenario.run.seed)
+    plant = _default_plant(scenario)
+    result = identify(scenario, scenario.run.seed, plant)
     summary = {"lag_steps": result["lag_steps"], "tau_ms": result["tau_ms"]}
     (out / "delay.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot_identification(result, out / "identification.png")
+    if frequency:
+        frf = frequency_response(scenario, scenario.run.seed, plant)
+        lag = amplitude_lag(scenario, scenario.run.seed, plant)
+        write_frequency_response(frf, lag, out)
     return summary

@@ -45,6 +45,22 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
                            "ts_model": "delay", "weight_velocity": 0.0, "weight_increment": 0.0},
         },
     ),
+    "mujoco-hydraulic": (
+        "the mujoco scenario with servo-hydraulic legs (valves, oil columns, seal friction, "
+        "three-variable controllers; bench/plants/hydraulics.py)",
+        {
+            "run": {"plant": "mujoco"},
+            "hexapod": {"actuator": "hydraulic"},
+            "cords": {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
+                      "yield_elongation": 0.001},
+            # Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps) minus the lag of the hydraulic
+            # plant without transport delay (legs + filter + one sample: 79 steps in every DOF,
+            # measured by bench.identify; models/README.md).
+            "transfer": {"delay_steps": (24, 18, 13, 5, 10, 11)},
+            "controller": {"backend": "closed_form", "horizon": 1, "prediction_steps": 92,
+                           "ts_model": "delay", "weight_velocity": 0.0, "weight_increment": 0.0},
+        },
+    ),
     "ideal": (
         "general MPC on the ideal plant (first-order-lag TS, linear cords), paper Sec. 4 vRTHT",
         {
