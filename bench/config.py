@@ -357,7 +357,9 @@ class HydraulicConfig(Section):
                                       doc="velocity scale of the tanh that regularizes the "
                                           "friction sign at rest", gt=0)
     controller: str = param("tvc", unit="-", source="assumed",
-                            doc="table controller on the leg length: three-variable (tvc) or pid",
+                            doc="table controller on the leg length: three-variable (tvc) or pid "
+                                "(without acceleration feedback a pid needs gain_displacement "
+                                "below about 90 /m: the oil column's damping limits it)",
                             choices=("tvc", "pid"))
     gain_displacement: float = param(150.0, unit="1/m", source="assumed (position loop gain "
                                                                "150 x 0.40 m/s = 60 /s)",
@@ -376,7 +378,7 @@ class HydraulicConfig(Section):
                                                                       "only)",
                                             doc="tvc: valve opening per m/s^2 of setpoint "
                                                 "acceleration", ge=0)
-    pid_integral: float = param(2.0, unit="1/s", source="assumed",
+    pid_integral: float = param(0.5, unit="1/s", source="assumed",
                                 doc="pid: integral rate, Ki = gain_displacement * pid_integral",
                                 ge=0)
     pid_derivative: float = param(0.002, unit="s", source="assumed",
