@@ -11,6 +11,9 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
 - ``plant.ideal.step``, ``plant.mujoco.step``: one control step of each plant;
 - ``plant.mujoco.mj_step_bare``: one bare ``mujoco.mj_step`` on the plant's own model and
   data, no Python work around it;
+- ``plant.mujoco_hydraulic.step``: one control step of the mujoco-hydraulic scenario's plant
+  (servo-hydraulic legs, bench/plants/hydraulics.py: the legs' kernel and ``mj_step`` per
+  physics step);
 - ``controller.closed_form``: ns.linearize + the predictive-cord gain + the coordinator step
   of the mujoco scenario's controller (N = 1, n = 92, delay model): "linearization included";
 - ``controller.mpc.N<N>.<backend>``: the same with the box-constrained MPC of the ideal
@@ -230,6 +233,12 @@ def plant_rows(settings: Settings, rec: Recording) -> list[dict[str, Any]]:
     rows.append(row("plant.mujoco.step", time_calls(lambda i: plant.step(commands[i % n]), c, w),
                     substeps=plant.substeps))
     rows.append(mj_step_row(plant, mujoco, settings))
+    hydraulic = MujocoPlant(_scenario("mujoco-hydraulic"))
+    hydraulic.reset(0)
+    rows.append(row("plant.mujoco_hydraulic.step",
+                    time_calls(lambda i: hydraulic.step(commands[i % n]), c, w),
+                    substeps=hydraulic.substeps,
+                    hydraulic_substeps=hydraulic.scenario.hydraulic.substeps))
     return rows
 
 
