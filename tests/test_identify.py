@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from bench.config import DOF_NAMES
-from bench.identify import command_signal, estimate_lag, identify, run_identification
+from bench.identify import (amplitude_lag, command_signal, estimate_lag, frf_lines, identify,
+                            run_identification)
 from bench.scenarios import load
 
 # Source: paper Table 4, identified lags (control steps), commanded -> filtered.
@@ -31,7 +32,7 @@ def test_command_signal_is_seeded_and_small():
 
 
 def test_default_plant_gives_table_4(tmp_path):
-    summary = run_identification(load("mujoco"), tmp_path)
+    summary = run_identification(load("mujoco"), tmp_path, frequency=False)
     lags = summary["lag_steps"]
     print("identified lags:", lags)
     for name in DOF_NAMES:
@@ -51,3 +52,54 @@ def test_another_delay_is_found_not_table_4():
     print("identified lags with +20 steps:", lags)
     for name in DOF_NAMES:
         assert abs(lags[name] - (TABLE_4[name] + 20)) <= TOLERANCE, name
+
+
+def _csv(path):
+    lines = path.read_text().splitlines()
+    head = lines[0].split(",")
+    return [dict(zip(head, line.split(","))) for line in lines[1:]]
+
+
+def test_hydraulic_plant_gives_table_4_and_its_frequency_response(tmp_path):
+    scenario = load("mujoco-hydraulic")
+    lags = run_identification(scenario, tmp_path)["lag_steps"]
+    print("identified lags, mujoco-hydraulic:", lags)
+    for name in DOF_NAMES:
+        assert abs(lags[name] - TABLE_4[name]) <= TOLERANCE, name
+    assert (tmp_path / "bode.png").stat().st_size > 10_000
+    rows = _csv(tmp_path / "frequency_response.csv")
+    assert len(rows) == 6 * len(frf_lines())
+    by = {(r["dof"], round(float(r["frequency_hz"]), 3)): r for r in rows}
+    hx = scenario.hydraulic
+    # Below 1 Hz the table follows its command (gain 1 within 1 %) with the lag of the
+    # transport delay plus that of the position loop, 1 / K, K = K_d v_0 (v_0 the no-load
+    # velocity at full opening, the loop's flow gain): a first-order loop well below K / 2 pi.
+    v0 = (hx.valve_rated_flow / np.sqrt(hx.valve_rated_drop / 2)
+          * np.sqrt((hx.supply_pressure - hx.return_pressure) / 2) / hx.area)
+    loop = hx.gain_displacement * v0
+    for i, name in enumerate(DOF_NAMES):
+        low = [by[(name, round(f, 3))] for f in frf_lines() if f <= 1.0]
+        assert all(abs(float(r["gain"]) - 1) < 0.01 for r in low), name
+        expected = 1e3 * (scenario.transfer.delay_steps[i] / 2048 + 1 / loop)
+        lag_1hz = float(by[(name, 1.0)]["lag_ms"])
+        print(f"{name}: lag at 1 Hz {lag_1hz:.2f} ms, delay + 1/K = {expected:.2f} ms")
+        assert abs(lag_1hz - expected) < 1.0, name
+    # The oil column: the horizontal modes of the table on the legs' oil columns peak
+    # (+6 dB at 12.9 Hz in x); nothing above 1 dB in z, whose oil-column mode is far higher.
+    peak_x = max(float(r["gain_db"]) for r in rows if r["dof"] == "x")
+    peak_z = max(float(r["gain_db"]) for r in rows if r["dof"] == "z")
+    print(f"largest gain: x {peak_x:.2f} dB, z {peak_z:.2f} dB")
+    assert peak_x > 3.0 and peak_z < 1.0
+    # The lag grows with amplitude once the valves saturate.
+    lag = _csv(tmp_path / "amplitude_lag.csv")
+    print("lag by amplitude:", [(r["amplitude"], r["lag_ms"]) for r in lag])
+    small, large = float(lag[0]["lag_ms"]), float(lag[-1]["lag_ms"])
+    assert large > small + 5.0 and float(lag[-1]["gain"]) < 0.9
+
+
+def test_servo_lag_does_not_depend_on_amplitude():
+    """The linear servo plant (PID servos, no saturation) has the same lag at every amplitude:
+    the contrast to the hydraulic legs."""
+    result = amplitude_lag(load("mujoco"))
+    print("servo plant, lag by amplitude (ms):", result["lag_ms"])
+    assert np.ptp(result["lag_ms"]) < 0.1 and np.ptp(result["gain"]) < 0.002
