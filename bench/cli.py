@@ -62,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="pace the loop to the wall clock (soft real time); jitter and missed "
                           "deadlines go to metrics.json 'realtime'")
     _video_args(run)
-    identify = sub.add_parser("identify", help="open-loop delay identification (paper Sec. 5.1)")
+    identify = sub.add_parser("identify", help="open-loop delay identification (paper Sec. 5.1) "
+                              "and the measured frequency response")
     _scenario_args(identify)
     render = sub.add_parser("render", help="offscreen mp4 of a run: the plant and a ghost of the NS")
     _scenario_args(render)
@@ -267,6 +268,8 @@ def cmd_identify(args) -> int:
     if not args.quiet:
         lags = found["lag_steps"]
         print("lag [steps]: " + ", ".join(f"{k} {v}" for k, v in lags.items()))
+        print("frequency response (command -> pose from the legs): frequency_response.csv, "
+              "amplitude_lag.csv, bode.png")
     print(f"completed: results in {out}")
     return EXIT_OK
 
