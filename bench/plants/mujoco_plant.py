@@ -17,6 +17,16 @@ One control step (DT) of :meth:`MujocoPlant.step`, in this order:
    then ``q``, ``qd`` through :class:`bench.sensors.PoseSensor`; ``lam`` through
    :class:`bench.sensors.LoadCells` (noise, hum, quantization, Chebyshev II filter).
 
+With servo-hydraulic legs (``hexapod.actuator = "hydraulic"``) the leg actuators are force
+actuators: step 2 keeps the setpoints (and their rate and acceleration), and before each of the
+``hexapod.substeps`` MuJoCo steps :func:`bench.plants.hydraulics.step_legs` advances the legs'
+controllers, valves and oil columns over that physics step from the stroke joints' position,
+velocity and acceleration and sets the piston forces, so that the table, the cords and the NS
+coupling load the actuators back. The command-path nonlinearities of ``transfer``
+(time-varying delay, rate limit, dead band, backlash; bench/plants/nonlinearities.py) act in
+steps 1-2 with either actuator. With the servo legs and every such knob off, a step is the
+original one (``_pre``), bit for bit.
+
 The force sensors and the tendon quantities of the last physics step are those MuJoCo computed
 at the start of that step (one physics step, DT / substeps, before the control instant).
 
@@ -525,8 +535,6 @@ class MujocoPlant:
         for _ in range(round(SETTLE_TIME / m.opt.timestep)):
             _legs(b)
             mujoco.mj_step(m, d)
-        self.hydraulic_state[:, hydraulics.INTEGRAL] = 0.0 if \
-            self.hydraulic_params.pid == 0.0 else self.hydraulic_state[:, hydraulics.INTEGRAL]
         self._rest_hydraulic = self.hydraulic_state.copy()
         self._rest_ctrl = d.ctrl[self._leg_slice].copy()
         spec = mujoco.mjtState.mjSTATE_PHYSICS
