@@ -196,8 +196,8 @@ QUIET = ["sensors.enabled=false", "sensors.filter=false"]
 def test_hydraulic_plant_rests_and_carries_the_table():
     plant = MujocoPlant(load("mujoco-hydraulic", QUIET))
     assert plant.hydraulic and plant.general_step
-    # The leg forces carry the table against the cords' pull: they sum (projected on z) to the
-    # weight of the table and legs' rods minus the cords' vertical pull, within the friction.
+    # At rest the legs push (they carry the table's weight less the cords' upward pull) and the
+    # table stays within 0.1 mm of its neutral pose (the controllers' leakage error).
     assert np.all(np.abs(plant.q_true[:3]) < 1e-4)
     assert np.all(plant.leg_force > 0)
     for _ in range(1024):
