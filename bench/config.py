@@ -269,12 +269,12 @@ class HexapodConfig(Section):
                                   doc="integral rate of the leg position loop, ki = kp * servo_integral",
                                   ge=0)
     timestep: float = param(DT, unit="s", source="assumed (one physics step per control step: loop gap "
-                                                  "< 5 um, the cost budget of DESIGN.md §5)",
+                                                  "< 5 um, the cost budget of docs/design.md §5)",
                             doc="physics timestep; must divide the control period DT", gt=0)
     pose_from: str = param("legs", unit="-", source="assumed (the table controller measures its legs)",
                            doc="the measured table pose: forward kinematics of the leg lengths, or "
                                "the plate's own pose", choices=("legs", "plate"))
-    loop_timeconst: float = param(2.0, unit="physics steps", source="DESIGN.md §6 (solref about 2 dt)",
+    loop_timeconst: float = param(2.0, unit="physics steps", source="docs/design.md §6 (solref about 2 dt)",
                                   doc="solref time constant of the loop-closure connects, in timesteps",
                                   ge=2.0)
     actuator: str = param("servo", unit="-", source="assumed (servo: the PID position servos of "
@@ -491,11 +491,11 @@ class RunConfig(Section):
     """What to run and for how long."""
 
     KEY = "run"
-    plant: str = param("mujoco", unit="-", source="DESIGN.md §1", doc="the PS + TS stand-in",
+    plant: str = param("mujoco", unit="-", source="docs/design.md §1", doc="the PS + TS stand-in",
                        choices=("ideal", "mujoco", "twin", "reference", "reference-linear"))
     duration: float = param(10.0, unit="s", source="assumed", doc="simulated time", gt=0, le=3600)
     seed: int = param(0, unit="-", source="assumed", doc="seed of every random stream", ge=0)
-    compare_reference: bool = param(True, unit="-", source="DESIGN.md §3",
+    compare_reference: bool = param(True, unit="-", source="docs/design.md §3",
                                     doc="also run the plant's monolithic truth for reference_error")
 
 

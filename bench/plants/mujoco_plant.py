@@ -1,5 +1,5 @@
 """The mujoco plant: the hexapod table, test bench, cords and load cells of models/hexapod.py,
-behind the transfer system and the measurement chains (DESIGN.md §1, plant 2).
+behind the transfer system and the measurement chains (docs/design.md §1, plant 2).
 
 One control step (DT) of :meth:`MujocoPlant.step`, in this order:
 
