@@ -49,3 +49,13 @@ def test_write_scene_smoke(capsys):
     script = _load("write_scene")
     assert script.main(["--smoke"]) == 0
     assert "compile" in capsys.readouterr().out
+
+
+def test_make_figures_smoke(capsys):
+    """The README's figures are made by one script; its smoke mode makes all four."""
+    script = _load("make_figures")
+    assert script.main(["--smoke"]) == 0
+    out = capsys.readouterr().out
+    for name in ("ideal-coordinates.png", "mujoco-coordinates.png", "mujoco-hysteresis.png",
+                 "video-frame.png"):
+        assert name in out
