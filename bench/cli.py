@@ -275,6 +275,17 @@ def cmd_sweep(args) -> int:
     sweep = sweeps.load(args.sweep, duration=args.duration)
     if args.workers < 1:
         raise ConfigError("--workers", f"must be at least 1, got {args.workers}")
+    if args.scheduler is not None:
+        import importlib.util
+
+        try:
+            found = importlib.util.find_spec("distributed") is not None
+        except ImportError:
+            found = False
+        if not found:
+            raise ConfigError("--scheduler", "needs Dask, which is not installed: "
+                                             "pip install \"rtht-bench[dask]\" (or \".[dask]\" "
+                                             "in a checkout)")
     if args.out is None and not args.force:
         out = default_out_dir(f"sweep-{sweep.name}")
     else:

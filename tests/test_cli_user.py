@@ -169,3 +169,26 @@ def test_a_rerun_without_out_writes_the_next_numbered_folder(tmp_path):
     assert "runs/reference-2" in second.stdout
     again = rtht(*args, "--out", "runs/reference", cwd=tmp_path)
     assert again.returncode == 2 and "--force" in again.stderr
+
+
+def test_a_dask_sweep_without_dask_exits_2_before_writing(tmp_path):
+    """Without the dask extra, --scheduler names the extra to install; nothing is written."""
+    blocker = tmp_path / "site"
+    blocker.mkdir()
+    # A sitecustomize that hides the 'distributed' package, as if the extra were missing.
+    (blocker / "sitecustomize.py").write_text(
+        "import sys\n"
+        "class _Hide:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'distributed' or name.startswith('distributed.'):\n"
+        "            raise ModuleNotFoundError(name)\n"
+        "        return None\n"
+        "sys.meta_path.insert(0, _Hide())\n")
+    env = {**ENV, "PYTHONPATH": f"{blocker}{os.pathsep}{ROOT}"}
+    out = tmp_path / "sweep"
+    proc = rtht("sweep", "paper-table3", "--scheduler", "local", "--out", str(out),
+                cwd=tmp_path, env=env)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--scheduler" in lines[0] and "[dask]" in lines[0], lines
+    assert not out.exists()
