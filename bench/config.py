@@ -29,7 +29,7 @@ CELL_NAMES = ("1", "2", "3", "4")
 
 
 #: Built-in coordinators (``controller.kind``), built by bench/coordinators.py.
-COORDINATOR_KINDS = ("regulation",)
+COORDINATOR_KINDS = ("regulation", "naive", "horiuchi", "model_based", "tracking_mpc")
 
 
 def param(
@@ -342,6 +342,25 @@ class ControllerConfig(Section):
                                          doc="per-DOF lag from command to measured pose that "
                                              "the coordinator is told (RunInfo.delay_steps)",
                                          ge=0, le=4096, length=6)
+    horiuchi_order: int = param(3, unit="-", source="Horiuchi et al. 1999, paper ref. [19] "
+                                "(third-order polynomial)",
+                                doc="order p of the extrapolating polynomial (kind horiuchi)",
+                                ge=0, le=6)
+    horiuchi_sample_spacing: int = param(31, unit="control steps",
+                                         source="assumed (the fit spans 3 x 31 = 93 steps, "
+                                                "about the mean delay of paper Table 4)",
+                                         doc="steps between the NS poses the polynomial is "
+                                             "fitted to (kind horiuchi)", ge=1, le=1024)
+    model_based_known_load: bool = param(True, unit="-", source="Carrion and Spencer 2007, "
+                                         "paper ref. [21] (excitation in the prediction)",
+                                         doc="predict with the known future external load; "
+                                             "false holds it (kind model_based)")
+    tracking_mpc_horizon: int = param(5, unit="prediction steps", source="assumed",
+                                      doc="horizon N of the tracking MPC (kind tracking_mpc)",
+                                      ge=1, le=50)
+    tracking_mpc_weight_increment: float = param(0.01, unit="-", source="assumed",
+                                                 doc="R on command increments, Q = I on the "
+                                                     "pose error (kind tracking_mpc)", ge=0)
 
     def check(self) -> None:
         kind = self.kind

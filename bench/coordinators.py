@@ -56,11 +56,54 @@ def _regulation(scenario: Scenario):
     return make_regulation(regulation_params(scenario.controller))
 
 
+def _naive(scenario: Scenario):
+    from controllers.naive import NaiveCoordinator
+
+    return NaiveCoordinator()
+
+
+def _horiuchi(scenario: Scenario):
+    from controllers.horiuchi import HoriuchiCoordinator, HoriuchiParams
+
+    c = scenario.controller
+    return HoriuchiCoordinator(HoriuchiParams(order=c.horiuchi_order,
+                                              sample_spacing=c.horiuchi_sample_spacing),
+                               c.delay_steps)
+
+
+def _model_based(scenario: Scenario):
+    from controllers.model_based import ModelBasedCoordinator, ModelBasedParams
+
+    c = scenario.controller
+    return ModelBasedCoordinator(ModelBasedParams(height=scenario.ns.height,
+                                                  known_load=c.model_based_known_load),
+                                 DT, c.delay_steps)
+
+
+def _tracking_mpc(scenario: Scenario):
+    from controllers.tracking_mpc import TrackingMPC, TrackingParams
+
+    c = scenario.controller
+    return TrackingMPC(TrackingParams(
+        dt=DT, backend=c.backend, horizon=c.tracking_mpc_horizon,
+        prediction_steps=c.prediction_steps, ts_model=c.ts_model, tau_model=c.tau_model,
+        weight_increment=c.tracking_mpc_weight_increment,
+        bound_displacement=c.bound_displacement, bound_rotation=c.bound_rotation,
+        height=scenario.ns.height), c.delay_steps)
+
+
 #: Built-in kinds: name -> (one line for ``rtht list``, builder(scenario)). Keep in step with
 #: config.COORDINATOR_KINDS (a test checks).
 BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
     "regulation": ("the paper's regulation MPC, eq. (27) (controller.backend = osqp, daqp) or "
                    "its closed form, eq. (46) (closed_form)", _regulation),
+    "naive": ("no delay compensation: u_PS = q_NS, u_NS = -lam_PS (the lower bound)", _naive),
+    "horiuchi": ("polynomial extrapolation of q_NS over controller.delay_steps (Horiuchi et "
+                 "al. 1999, paper ref. [19])", _horiuchi),
+    "model_based": ("the NS model predicts q_NS over controller.delay_steps, known load "
+                    "included (Carrion and Spencer 2007, paper ref. [21])", _model_based),
+    "tracking_mpc": ("trajectory-tracking MPC of the table towards the predicted NS pose "
+                     "(Tsokanas et al., paper ref. [27])", _tracking_mpc),
 }
 
 
