@@ -18,6 +18,8 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
 - ``controller.mpc.N10.<backend>.bounds_active``: N = 10 with box bounds (ACTIVE_BOUNDS)
   that the pulse response hits, so that the active-set work is timed too; ``active_share``
   is the fraction of calls that ended with a bound active;
+- ``controller.<kind>``: ns.linearize + cords.update + the step of each built-in baseline
+  coordinator (naive, horiuchi, model_based, tracking_mpc) with the mujoco scenario's settings;
 - ``loop.<scenario>.<controller>``: the whole loop (:func:`bench.loop.run_hybrid`) per step,
   timed by a step hook, with ``realtime_factor`` = simulated time / wall time of the run;
   the mujoco loop also carries ``ratio_to_mj_step_bare`` = its median step over
@@ -59,6 +61,8 @@ MPC_BACKENDS = ("daqp", "osqp")
 #: 0.07 rad), for the rows with active constraints (assumed: half the peaks).
 ACTIVE_BOUNDS = {"bound_displacement": 0.03, "bound_rotation": 0.035}
 ACTIVE_HORIZON = 10
+#: Built-in baseline coordinators timed on the mujoco scenario's settings (``controller.<kind>``).
+BASELINE_KINDS = ("naive", "horiuchi", "model_based", "tracking_mpc")
 #: Loops timed: (scenario, controller backend).
 LOOPS = (("mujoco", "closed_form"), ("ideal", "closed_form"), ("ideal", "daqp"))
 #: Horizons and cord counts of the scaling study.
@@ -245,7 +249,7 @@ def mj_step_row(plant, mujoco, settings: Settings) -> dict[str, Any]:
 def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
     """(fn, prepare, coordinator, active count) timing ns.linearize + cords.update +
     coordinator.step on the recorded inputs, replayed in order from step ``start``."""
-    from bench.coordinators import make_coordinator
+    from bench.coordinators import make_coordinator, run_info
     from bench.ns import NumericalSubstructure
     from bench.ps_model import PredictiveCords
     from controllers.base import NSTerms
@@ -253,6 +257,7 @@ def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
     ns = NumericalSubstructure(scenario)
     cords = PredictiveCords(scenario)
     coordinator = make_coordinator(scenario)
+    coordinator.bind(run_info(scenario))
     coordinator.reset()
     terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
     n = len(rec)
@@ -261,7 +266,8 @@ def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
     active = [0]
 
     def prepare(i: int) -> None:
-        if i and np.any(np.abs(coordinator.solution) >= 1.0 - 1e-9):
+        solution = getattr(coordinator, "solution", None)
+        if i and solution is not None and np.any(np.abs(solution) >= 1.0 - 1e-9):
             active[0] += 1           # the previous call ended with a bound active
         j = (start + i) % n
         ns.q[:] = rec.q_ns[j]
@@ -315,6 +321,9 @@ def controller_rows(settings: Settings, rec: Recording,
         rows.append(controller_row(f"controller.mpc.N{ACTIVE_HORIZON}.{backend}.bounds_active",
                                    mpc_scenario(ACTIVE_HORIZON, backend, ACTIVE_BOUNDS), rec,
                                    settings, horizon=ACTIVE_HORIZON))
+    for kind in BASELINE_KINDS:
+        rows.append(controller_row(f"controller.{kind}", _scenario("mujoco", controller={
+            "kind": kind}), rec, settings))
     return rows
 
 

@@ -4,8 +4,8 @@ Horiuchi, Inoue, Konno and Namita (1999), "Real-time hybrid experimental system 
 actuator delay compensation and its application to a piping system with energy absorber",
 compensate a known actuator delay by commanding the actuator with the displacement the
 numerical model will have one delay later, extrapolated by a polynomial through its last
-computed displacements; the classical form is the third-order (cubic) polynomial through
-the last four samples.
+computed displacements. The default order is 3 (the cubic through the last four samples,
+the form usually cited for the method); the sample spacing is assumed (bench/config.py).
 
 Here, per DOF i with delay d_i control steps (RunInfo.delay_steps, ``controller.delay_steps``,
 default paper Table 4), the polynomial P of order p through the p + 1 NS poses

@@ -3,9 +3,8 @@
 In the spirit of Carrion and Spencer (2007), "Model-based strategies for real-time hybrid
 testing" (paper ref. [21]): instead of extrapolating past displacements (controllers/horiuchi.py),
 the response one delay ahead is predicted from the model of the numerical substructure,
-including its structural properties and the known external excitation. (Carrion and Spencer
-combine such a prediction with a model of the actuator; here the actuator is represented by
-its delay alone, ``controller.delay_steps``.)
+including its structural properties and the known external excitation (the paper, Sec. 1).
+The transfer system is represented by its delay alone, ``controller.delay_steps``.
 
 At step k the NS model given to the coordinator (NSTerms: M, f, J, K_ns, C_ns at the current
 state, the loop's linearization of eqs (33)-(35)) gives the continuous model of eq. (35),

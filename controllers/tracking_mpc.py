@@ -21,8 +21,8 @@ measured force, u_NS = -lam_PS (eq. (18)). At step k:
        subject to |u_j| <= bound_displacement (x, y, z) / bound_rotation (angles),
 
    with Q = I on poses (m and rad alike), R = ``controller.tracking_mpc_weight_increment``
-   and u_{-1} the command applied at the previous control step (increments as Tsokanas et
-   al. penalise them, the first one included). The QP is solved, scaled like the regulation
+   and u_{-1} the command applied at the previous control step (the first increment is
+   penalised too; assumed). The QP is solved, scaled like the regulation
    QP (|v| <= 1, max diag H = 1), by the backend of ``controller.backend`` (controllers/qp.py:
    daqp, osqp), or in closed form without the bounds (``closed_form``). Only u_0 is applied.
 

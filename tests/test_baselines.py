@@ -302,5 +302,9 @@ def test_compensation_beats_no_compensation(mujoco_runs):
     """Every delay-compensating kind couples the substructures better than naive does."""
     naive = mujoco_runs["naive"]["J2"]["overall"]
     for kind in ("horiuchi", "model_based", "tracking_mpc"):
-        # measured on 3 s: see the report in each module; J2 at least 3x below naive
-        assert mujoco_runs[kind]["J2"]["overall"] < naive / 3, kind
+        # measured on these 3 s runs: J2 naive 9.94 %, horiuchi 0.418 %, model_based 0.420 %,
+        # tracking_mpc 0.463 % (21-24x below naive)
+        assert mujoco_runs[kind]["J2"]["overall"] < naive / 10, kind
+        # and the NS follows the monolithic truth: reference error 0.15-0.19 % against 13.7 %
+        assert (mujoco_runs[kind]["reference_error"]["overall"]
+                < mujoco_runs["naive"]["reference_error"]["overall"] / 10), kind

@@ -17,6 +17,8 @@ EXPECTED = ["ns.eval", "ns.linearize", "ns.step", "plant.ideal.step", "plant.muj
             "plant.mujoco.mj_step_bare", "controller.closed_form",
             *[f"controller.mpc.N{n}.{b}" for b in ("daqp", "osqp") for n in (1, 5, 10, 20)],
             "controller.mpc.N10.daqp.bounds_active", "controller.mpc.N10.osqp.bounds_active",
+            "controller.naive", "controller.horiuchi", "controller.model_based",
+            "controller.tracking_mpc",
             "loop.mujoco.closed_form", "loop.mujoco.closed_form.plant_step",
             "loop.mujoco.closed_form.controller", "loop.mujoco.closed_form.other",
             "loop.ideal.closed_form", "loop.ideal.daqp"]
