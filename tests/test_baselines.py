@@ -63,7 +63,7 @@ def test_lagrange_weights_match_numpy_polyfit(order, spacing):
         y = rng.normal(size=order + 1)
         coef = npoly.polyfit(nodes, y, order)
         want = npoly.polyval(ahead, coef)
-        # measured: max |diff| / max |want| 4e-15 .. 3e-13
+        # measured: max |diff| / max |want| 8.6e-15
         np.testing.assert_allclose(w @ y, want, rtol=1e-9, atol=1e-9 * np.max(np.abs(want)))
     # weights of a polynomial through its nodes sum to one (it reproduces constants)
     np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=0, atol=1e-9)
@@ -83,11 +83,18 @@ def test_horiuchi_is_exact_on_polynomials_up_to_its_order():
         u, _ = c.step(ZERO6, ZERO6, ZERO4, q, ZERO6, ZERO4, None, None)
     k_last = p * s + 39
     want = sum(coef[m] * (k_last + d.astype(float)) ** m for m in range(p + 1))
-    # measured: max relative error 2e-13
+    # measured: max relative error 3.3e-15
     np.testing.assert_allclose(u, want, rtol=1e-9)
-    # a polynomial of order p + 1 is not reproduced
-    cubic_plus = coef[0] + 1e-9 * np.arange(k_last + 1.0)[-1] ** 4
-    assert not np.allclose(u, cubic_plus, rtol=1e-6)
+    # order p + 1: the error is the Lagrange remainder, c prod_m (d + m s) for c tau^(p+1)
+    c.reset()
+    scale = 1e-12
+    for k in range(p * s + 40):
+        q = np.full(6, scale * float(k - k_last) ** (p + 1))
+        u, _ = c.step(ZERO6, ZERO6, ZERO4, q, ZERO6, ZERO4, None, None)
+    true = scale * d.astype(float) ** (p + 1)
+    remainder = scale * np.prod([d + m * s for m in range(p + 1)], axis=0).astype(float)
+    # measured: max relative error 6.5e-16
+    np.testing.assert_allclose(true - u, remainder, rtol=1e-8)
 
 
 def test_horiuchi_starts_from_a_constant_history():
@@ -115,7 +122,7 @@ def test_load_map_matches_the_generated_ns_code():
         for fx, fy in ((1.0, 0.0), (0.0, 1.0)):
             gen.ns_terms(p, q, qd, fx, fy, m, f, j)
             cols.append(f0 - f)            # linear in the load: exact differences
-        # measured: max |diff| 3e-17
+        # measured: max |diff| 6.6e-14
         np.testing.assert_allclose(load_map(q, NSConfig().height)[:, :2], np.array(cols).T,
                                    atol=1e-12)
 
@@ -196,7 +203,9 @@ def test_model_based_uses_the_known_future_load():
     # measured: max |diff| 5.2e-7 on max |want| 1.3e-2 (4e-5 of it), Heun's O(dt^2) error
     # (1.3e-7 at DT/2, 3.2e-8 at DT/4); holding the load instead is far worse
     np.testing.assert_allclose(results[True], want, rtol=0, atol=1e-4 * scale)
-    assert np.max(np.abs(results[False] - want)) > 10 * np.max(np.abs(results[True] - want))
+    # measured: holding the load at F(t_k) instead errs 1.6e4 times more
+    err_held = np.max(np.abs(results[False] - want))
+    assert err_held > 100 * np.max(np.abs(results[True] - want))
 
 
 # ---------------------------------------------------------------- tracking_mpc
@@ -241,7 +250,7 @@ def test_tracking_qp_equals_least_squares_with_inactive_bounds(ts_model):
         coord = TrackingMPC(TrackingParams(**{**params.__dict__, "backend": backend}))
         u, ok = coord.plan(q_ps, ZERO6, np.full(4, 1742.0), ref, u_prev)
         assert ok
-        # measured: max |diff| 1e-17 (closed form, daqp) .. 3e-12 (osqp) m on 1e-2 m
+        # measured: max |diff| 1.4e-17 .. 2.3e-17 m on 1e-2 m, every backend
         np.testing.assert_allclose(u, want, rtol=0, atol=1e-9)
 
 
@@ -258,14 +267,14 @@ def test_tracking_qp_respects_an_active_bound_like_quadprog():
     qp = make_backend("quadprog")
     want, _ = qp.solve(a.T @ a, -a.T @ b, -bound, bound)
     unconstrained = np.linalg.lstsq(a, b, rcond=None)[0]
-    assert np.max(np.abs(unconstrained) - bound) > 0.005        # the bound matters
+    assert np.max(np.abs(unconstrained) - bound) > 0.005        # the bound matters (0.038)
     for backend in ("daqp", "osqp"):
         coord = TrackingMPC(TrackingParams(**{**params.__dict__, "backend": backend}))
         u, ok = coord.plan(q_ps, ZERO6, np.full(4, 1742.0), ref, u_prev)
         assert ok
         assert np.all(np.abs(u.ravel()) <= bound * (1 + 1e-9))
         assert np.max(np.abs(u.ravel()) - bound) > -1e-12        # it sits on the bound
-        # measured: max |diff| 2e-16 (daqp), 4e-13 (osqp)
+        # measured: max |diff| 3.5e-18 (daqp), 6.9e-18 (osqp); 3 bounds active
         np.testing.assert_allclose(u.ravel(), want, rtol=0, atol=1e-9)
 
 
