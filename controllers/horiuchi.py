@@ -1,4 +1,4 @@
-"""Polynomial extrapolation of the NS pose over the actuator delay (Horiuchi et al., paper ref. [19]).
+"""Polynomial extrapolation of the NS pose over the delay (Horiuchi et al., paper ref. [19]).
 
 Horiuchi, Inoue, Konno and Namita (1999), "Real-time hybrid experimental system with
 actuator delay compensation and its application to a piping system with energy absorber",
@@ -15,7 +15,8 @@ default paper Table 4), the polynomial P of order p through the p + 1 NS poses
 is evaluated d_i steps ahead. In the sample coordinate tau (control steps, tau_m = -m s) its
 value at tau = d_i is the Lagrange form
 
-    u_PS,i(t_k) = sum_m w_im q_NS,i(t_k - m s dt),   w_im = prod_{l != m} (d_i - tau_l) / (tau_m - tau_l),
+    u_PS,i(t_k) = sum_m w_im q_NS,i(t_k - m s dt),
+    w_im = prod_{l != m} (d_i - tau_l) / (tau_m - tau_l),
 
 with the weights w (6, p + 1) precomputed once per run (they depend only on p, s and d_i).
 The NS receives the measured force, u_NS = -lam_PS (eq. (18)). Until p s steps of history
