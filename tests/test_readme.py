@@ -1,0 +1,145 @@
+"""The README's commands run as written, in order, in one fresh folder.
+
+Every line of the README's ```bash blocks runs in a temporary working directory, in the order
+the README gives them, after the TOML files the README shows (a ```toml block whose first line
+is ``# NAME.toml``) are written there; ```python blocks run as scripts. What the README says
+is what a user types: the test changes a command only to make it short (:func:`shortened`:
+fewer simulated seconds, the smoke mode of the benchmarks and scripts) and never changes a
+folder or an option. The installation line of the quickstart is the environment the suite runs
+in; its last command (``.venv/bin/rtht run``) runs as ``rtht run``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+#: Simulated seconds of every run the README's commands start (assumed: long enough to start
+#: the plant and the coordinator and to write every output, short enough for the suite).
+SHORT = 0.3
+
+
+def blocks(text: str, language: str) -> list[str]:
+    """The bodies of the fenced code blocks of ``language``, in order."""
+    return re.findall(rf"^```{language}\n(.*?)^```", text, flags=re.S | re.M)
+
+
+def command_lines(text: str) -> list[str]:
+    """Every command line of the ```bash blocks (comments and blank lines dropped)."""
+    lines = []
+    for block in blocks(text, "bash"):
+        for line in block.splitlines():
+            line = re.sub(r"\s+#.*$", "", line).strip()
+            if line and not line.startswith("#"):
+                lines.append(line)
+    return lines
+
+
+def toml_files(text: str) -> dict[str, str]:
+    """The TOML files the README shows: {name: text} of blocks whose first line names them."""
+    out = {}
+    for block in blocks(text, "toml"):
+        first = block.splitlines()[0].strip()
+        match = re.fullmatch(r"#\s*([\w.-]+\.toml)", first)
+        if match:
+            out[match.group(1)] = block
+    return out
+
+
+def shortened(words: list[str]) -> list[str]:
+    """The same command, made short: runs last SHORT s, benchmarks and scripts smoke."""
+    if words[:1] == ["rtht"]:
+        words = [sys.executable, "-m", "bench.cli", *words[1:]]
+        sub = words[3] if len(words) > 3 else ""
+        if sub == "run":
+            words += ["--set", f"run.duration={SHORT}"]
+        elif sub in ("render", "sweep"):
+            words += ["--duration", str(SHORT)]
+        elif sub == "bench":
+            words += ["--smoke"]
+    elif words[:1] in (["python"], ["python3"]) and words[1:2] and words[1].endswith(".py"):
+        words = [sys.executable, str(ROOT / words[1]), *words[2:], "--smoke"]
+    return words
+
+
+def split(line: str) -> tuple[dict[str, str], list[list[str]]]:
+    """(environment assignments, commands) of a line of commands joined by ``&&``."""
+    env: dict[str, str] = {}
+    commands = []
+    for part in line.split("&&"):
+        words = shlex.split(part)
+        while words and re.fullmatch(r"[A-Z_]+=\S*", words[0]):
+            key, _, value = words.pop(0).partition("=")
+            env[key] = value
+        if words[:1] == ["python3"] and words[1:3] == ["-m", "venv"]:
+            continue                       # the environment the suite runs in
+        if words and words[0].endswith("/pip"):
+            continue
+        if words and words[0].endswith("/rtht"):
+            words[0] = "rtht"
+        if words:
+            commands.append(words)
+    return env, commands
+
+
+def test_the_readme_has_the_two_command_quickstart():
+    text = README.read_text(encoding="utf-8")
+    quick = text.split("## Quickstart", 1)[1].split("\n## ", 1)[0]
+    lines = command_lines(quick)
+    assert len(lines) == 2
+    assert lines[0].endswith(".venv/bin/rtht run") and 'pip install -e ".[test]"' in lines[0]
+    assert lines[1] == '.venv/bin/python -m pytest -m "not slow"'
+
+
+def test_every_readme_command_runs_in_order(tmp_path):
+    text = README.read_text(encoding="utf-8")
+    for name, body in toml_files(text).items():
+        (tmp_path / name).write_text(body, encoding="utf-8")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": "egl"}
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    ran, expected = 0, 0
+    for line in command_lines(text):
+        extra, commands = split(line)
+        for words in commands:
+            if "pytest" in words:
+                continue                   # the suite itself
+            expected += 1
+            proc = subprocess.run(shortened(words), cwd=tmp_path, env={**env, **extra},
+                                  capture_output=True, text=True, timeout=900)
+            if words[:2] == ["rtht", "view"]:
+                # The viewer needs a display, and there is none here: one line, exit 2.
+                assert proc.returncode == 2 and "no display" in proc.stderr, proc.stderr
+            else:
+                assert proc.returncode == 0, f"{line}\n{proc.stderr[-2000:]}"
+            ran += 1
+    assert ran == expected and ran >= 5    # every command ran; the parser found the README's
+
+
+def test_the_readme_python_examples_run(tmp_path):
+    text = README.read_text(encoding="utf-8")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for i, block in enumerate(blocks(text, "python")):
+        script = tmp_path / f"example_{i}.py"
+        script.write_text(block, encoding="utf-8")
+        proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=900)
+        assert proc.returncode == 0, f"example {i}:\n{proc.stderr[-2000:]}"
+
+
+@pytest.mark.parametrize("line, expected", [
+    ("rtht run soft.toml --out runs/soft", ["run", "soft.toml", "--out", "runs/soft", "--set",
+                                            f"run.duration={SHORT}"]),
+    ("rtht bench", ["bench", "--smoke"]),
+])
+def test_shortening_keeps_the_command(line, expected):
+    _, commands = split(line)
+    assert shortened(commands[0])[3:] == expected
