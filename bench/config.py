@@ -29,7 +29,7 @@ CELL_NAMES = ("1", "2", "3", "4")
 
 
 #: Built-in coordinators (``controller.kind``), built by bench/coordinators.py.
-COORDINATOR_KINDS = ("regulation",)
+COORDINATOR_KINDS = ("regulation", "regulation_adaptive")
 
 
 def param(
@@ -342,6 +342,30 @@ class ControllerConfig(Section):
                                          doc="per-DOF lag from command to measured pose that "
                                              "the coordinator is told (RunInfo.delay_steps)",
                                          ge=0, le=4096, length=6)
+    ts_lag: tuple[float, ...] = param((0.0,) * 6, unit="s", source="assumed (pure delay)",
+                                      doc="regulation_adaptive: per-DOF first-order lag of the "
+                                          "TS model after the delay (0 = pure delay)",
+                                      ge=0, le=1, length=6)
+    ts_model_file: str = param("", unit="-", source="assumed",
+                               doc="regulation_adaptive: a ts_model.json of rtht identify "
+                                   "(per-DOF delay and lag); empty = delay_steps, ts_lag")
+    adapt: bool = param(True, unit="-", source="assumed",
+                        doc="regulation_adaptive: estimate delays and cord stiffness online "
+                            "(false = frozen at the initial model)")
+    adapt_start: float = param(0.5, unit="s", source="assumed",
+                               doc="regulation_adaptive: time before the estimates move", ge=0)
+    adapt_memory: float = param(1.0, unit="s", source="assumed",
+                                doc="regulation_adaptive: forgetting time of the estimates",
+                                gt=0, le=100)
+    adapt_delay_range: int = param(40, unit="control steps", source="assumed",
+                                   doc="regulation_adaptive: delays searched either side of "
+                                       "the initial model", ge=1, le=400)
+    adapt_delay_rate: float = param(20.0, unit="control steps/s", source="assumed",
+                                    doc="regulation_adaptive: largest rate of change of a "
+                                        "delay estimate", ge=0)
+    adapt_stiffness_rate: float = param(0.5, unit="1/s", source="assumed",
+                                        doc="regulation_adaptive: largest rate of change of "
+                                            "the stiffness factor k_seen / k_model", ge=0)
 
     def check(self) -> None:
         kind = self.kind

@@ -36,8 +36,8 @@ from bench.errors import ConfigError
 from controllers.base import CoordinatorBase, NSTerms, RunInfo, StepClock
 from controllers.params import RegulationParams
 
-__all__ = ["BUILDERS", "CoordinatorError", "PluginCoordinator", "as_coordinator",
-           "make_coordinator", "regulation_params", "run_info"]
+__all__ = ["BUILDERS", "CoordinatorError", "PluginCoordinator", "adaptive_params",
+           "as_coordinator", "make_coordinator", "regulation_params", "run_info"]
 
 
 class CoordinatorError(ValueError):
@@ -56,11 +56,39 @@ def _regulation(scenario: Scenario):
     return make_regulation(regulation_params(scenario.controller))
 
 
+def adaptive_params(cfg: ControllerConfig, dt: float = DT):
+    """The adaptive regulation coordinator's parameters from ``controller.*``: the TS model
+    from ``ts_model_file`` if given, else ``delay_steps`` and ``ts_lag``."""
+    from controllers.regulation_adaptive import AdaptiveParams
+
+    delay, lag = tuple(float(d) for d in cfg.delay_steps), tuple(cfg.ts_lag)
+    if cfg.ts_model_file:
+        from bench.ts_model import load_ts_model
+
+        model = load_ts_model(cfg.ts_model_file, key="controller.ts_model_file")
+        delay, lag = model.delay_steps, model.lag
+    return AdaptiveParams(dt=dt, delay_steps=delay, lag=lag, adapt=cfg.adapt,
+                          adapt_start=cfg.adapt_start, memory=cfg.adapt_memory,
+                          delay_range=cfg.adapt_delay_range, delay_rate=cfg.adapt_delay_rate,
+                          stiffness_rate=cfg.adapt_stiffness_rate,
+                          bound_displacement=cfg.bound_displacement,
+                          bound_rotation=cfg.bound_rotation, bound_force=cfg.bound_force)
+
+
+def _regulation_adaptive(scenario: Scenario):
+    from controllers.regulation_adaptive import RegulationAdaptive
+
+    return RegulationAdaptive(adaptive_params(scenario.controller))
+
+
 #: Built-in kinds: name -> (one line for ``rtht list``, builder(scenario)). Keep in step with
 #: config.COORDINATOR_KINDS (a test checks).
 BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
     "regulation": ("the paper's regulation MPC, eq. (27) (controller.backend = osqp, daqp) or "
                    "its closed form, eq. (46) (closed_form)", _regulation),
+    "regulation_adaptive": ("multi-rate regulation with a per-DOF delay + lag TS model and "
+                            "online delay and stiffness estimates (controllers/"
+                            "regulation_adaptive.py)", _regulation_adaptive),
 }
 
 

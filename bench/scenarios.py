@@ -45,6 +45,19 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
                            "ts_model": "delay", "weight_velocity": 0.0, "weight_increment": 0.0},
         },
     ),
+    "mujoco-adaptive": (
+        "the mujoco plant with the multi-rate adaptive regulation coordinator "
+        "(controllers/regulation_adaptive.py), started from the configured delays",
+        {
+            "run": {"plant": "mujoco"},
+            "cords": {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
+                      "yield_elongation": 0.001},
+            "transfer": {"delay_steps": (23, 17, 15, 7, 12, 13)},
+            # The initial TS model is the configured default (paper Table 4 delays as pure
+            # delays, ts_lag = 0), not an identification of this plant: adaptation has work.
+            "controller": {"kind": "regulation_adaptive"},
+        },
+    ),
     "ideal": (
         "general MPC on the ideal plant (first-order-lag TS, linear cords), paper Sec. 4 vRTHT",
         {

@@ -1,0 +1,106 @@
+"""Per-DOF transfer-system model (delay + first-order lag) fitted to command / measurement
+records, and its file format ``ts_model.json``.
+
+Model of DOF i, from the command u(k) issued at control instant k to the measured
+(conditioned) pose y(k) the coordinator sees at instant k (controllers/regulation_adaptive.py,
+eq. (A2)):
+
+    w(k) = w(k-1) + (1 - e) (u(k) - w(k-1)),   y(k + D) = w(k),   e = exp(-DT / tau).
+
+It lumps the servo and the conditioning filter into the lag tau after a pure delay of D
+steps. :func:`fit_dof` fits it by least squares: for every candidate D, the one-step
+equation ``y(k+1) - y(k) = (1 - e) (u(k+1-D) - y(k))`` is linear in c = 1 - e, solved in
+closed form; the D with the smallest residual wins (tau = 0 when c >= 1).
+
+File (JSON): ``{"dt": DT, "dofs": {"x": {"delay_steps": D, "lag_s": tau,
+"rms_residual": r}, ...}, "source": "..."}``; :func:`load_ts_model` reads it back for
+``controller.ts_model_file``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bench.config import DOF_NAMES, DT
+from bench.errors import ConfigError
+
+#: Delays tried by the fit, control steps (assumed; paper Table 4's lags are 84-103).
+FIT_MAX_DELAY = 400
+
+
+@dataclass(frozen=True)
+class TSModel:
+    """Per-DOF delays D (control steps) and lags tau (s), in the order of DOF_NAMES."""
+
+    delay_steps: tuple[float, ...]
+    lag: tuple[float, ...]
+    rms_residual: tuple[float, ...] = (0.0,) * 6
+
+
+def fit_dof(u: np.ndarray, y: np.ndarray, max_delay: int = FIT_MAX_DELAY,
+            dt: float = DT) -> tuple[int, float, float]:
+    """(D, tau (s), rms one-step residual) of the delay + lag model for one DOF's record."""
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    dy = y[1:] - y[:-1]
+    best = (1, 0.0, math.inf)
+    for d in range(1, min(max_delay, len(u) - 2) + 1):
+        # y(k+1) - y(k) = c (u(k+1-d) - y(k)), k = d-1 .. T-2
+        v = u[: len(u) - d] - y[d - 1:-1]
+        target = dy[d - 1:]
+        den = float(v @ v)
+        if den <= 0.0:
+            continue
+        c = float(v @ target) / den
+        resid = float(np.sqrt(np.mean((target - c * v) ** 2)))
+        if resid < best[2]:
+            best = (d, c, resid)
+    d, c, resid = best
+    tau = -dt / math.log(1.0 - c) if 0.0 < c < 1.0 else 0.0
+    return d, tau, resid
+
+
+def fit_ts_model(signals: dict[str, dict[str, np.ndarray]]) -> TSModel:
+    """Fit every DOF of an identification record (``bench.identify.identify()["signals"]``:
+    per DOF ``commanded`` and ``filtered`` arrays)."""
+    fits = [fit_dof(signals[name]["commanded"], signals[name]["filtered"])
+            for name in DOF_NAMES]
+    return TSModel(delay_steps=tuple(float(f[0]) for f in fits),
+                   lag=tuple(f[1] for f in fits), rms_residual=tuple(f[2] for f in fits))
+
+
+def save_ts_model(model: TSModel, path: str | Path, source: str = "rtht identify") -> None:
+    """Write ``model`` as ts_model.json."""
+    dofs = {name: {"delay_steps": d, "lag_s": tau, "rms_residual": r}
+            for name, d, tau, r in zip(DOF_NAMES, model.delay_steps, model.lag,
+                                       model.rms_residual)}
+    Path(path).write_text(json.dumps({"dt": DT, "dofs": dofs, "source": source}, indent=2)
+                          + "\n")
+
+
+def load_ts_model(path: str | Path, key: str = "ts_model_file") -> TSModel:
+    """Read a ts_model.json; ConfigError naming ``key`` if it is missing or malformed."""
+    p = Path(path).expanduser()
+    try:
+        data = json.loads(p.read_text())
+        dofs = data["dofs"]
+        if abs(float(data.get("dt", DT)) - DT) > 1e-15:
+            raise ConfigError(key, f"{p} was fitted at dt = {data['dt']} s, not {DT} s")
+        delay = tuple(float(dofs[n]["delay_steps"]) for n in DOF_NAMES)
+        lag = tuple(float(dofs[n]["lag_s"]) for n in DOF_NAMES)
+        resid = tuple(float(dofs[n].get("rms_residual", 0.0)) for n in DOF_NAMES)
+    except ConfigError:
+        raise
+    except FileNotFoundError:
+        raise ConfigError(key, f"{p} does not exist") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(key, f"{p} is not a ts_model.json ({type(exc).__name__}: "
+                               f"{exc})") from None
+    if min(delay) < 2 or any(t < 0 or not math.isfinite(t) for t in lag):
+        raise ConfigError(key, f"{p}: delays must be >= 2 steps and lags >= 0")
+    return TSModel(delay_steps=delay, lag=lag, rms_residual=resid)

@@ -1,0 +1,386 @@
+"""A time-consistent, identified, adaptive regulation coordinator (``regulation_adaptive``).
+
+The paper's reduced form (Sec. 5.2, N = 1, one prediction step dtp = n DT for both inputs)
+predicts the PS force ``lam_PS`` at t + dtp (45 ms ahead) and hands it to the NS, which
+applies it at t + DT (eq. (32)). This coordinator keeps the regulation residuals of eq. (19),
+
+    y = [q_PS - q_NS;  qdot_PS - qdot_NS;  lam_PS + lam_NS],
+
+but evaluates each channel at the instant its input takes effect (a multi-rate prediction):
+
+* **NS interface force, one control step.** ``u_NS`` is reached by the NS at t_{k+1}
+  (eq. (32)), so the force residual is taken at t_{k+1}:
+
+      u_NS = -lam_PS(k+1),   lam_PS(k+1) = lam_PS(k) - s G (w(k+1-D) - w(k-D))        (A1)
+
+  with G (4, 6) the predictive cord gain of eq. (30) at the measured pose, s the online
+  stiffness factor (below) and w the TS model output (below) of the commands already sent.
+  The paper predicts the same force over dtp = 45 ms (the "force lead").
+* **Table command, over the transfer-system delay, per DOF.** The TS model of DOF i is a
+  delay of D_i control steps followed by a first-order lag tau_i (the servo and the
+  conditioning filter lumped; tau_i = 0 is a pure delay), from the command u(k) to the
+  *measured* pose y:
+
+      w_i(k) = w_i(k-1) + (1 - e_i) (u_i(k) - w_i(k-1)),  e_i = exp(-DT / tau_i),
+      y_i(k + D_i) = w_i(k).                                                         (A2)
+
+  The kinematic residual of DOF i is taken at t + D_i DT, where u(k) first acts; the
+  command that zeroes it and its rate, for the NS trajectory q_NS(t), is the model inverse
+
+      u_i(k) = q_NS,i(t + D_i DT) + tau_i qdot_NS,i(t + D_i DT).                     (A3)
+
+  The pose and the load cells pass the same conditioning filter, so in the *measured* time
+  of (A2) the measured force is consistent with the measured pose: when y tracks q_NS, the
+  force (A1) is the one the cords exert at the NS's own pose.
+* **NS prediction.** Over the delay the NS is predicted with its model linearized at the
+  current state (eq. (35), ``xdot = At x + Bt lam + ct``) *coupled to the predictive cords*,
+  lam_NS(s) = lam_NS(t) + s G (q(s) - q_NS(t)) (the NS will feel the PS that tracks it):
+  ``xdot = Ac x + cc`` with Ac = At + s Bt [G 0], cc = ct + Bt (lam_NS - s G q_NS). Its exact
+  solution is evaluated by the Taylor series of exp(Ac h) to order 6 (six matrix-vector
+  products once, then a weighted sum per DOF with its own h = D_i DT; truncation
+  (omega h)^7 / 7! < 2e-5 for the 2.2 Hz modes at h = 50 ms).
+
+Cost and bounds: with W = 0 and Q diagonal (positions and forces weighted, velocities
+through (A3)) the N = 1 problem is separable, its Hessian diagonal, so the box-constrained
+minimiser of eq. (27) is the unconstrained one clipped to the bounds, which is what any QP
+backend returns; none is called. Only N = 1 is implemented.
+
+Online adaptation (``adapt``), each estimate moving toward its target at a bounded rate:
+
+* **delay** D_i: exponentially weighted (memory T) least-squares match of the measured pose
+  increments to the delayed model-output increments, score(L) = 2 C_L - P_L with
+  C_L = sum b^(k-j) dy(j) dw(j-L), P_L = sum b^(k-j) dw(j-L)^2, b = exp(-DT / T), for
+  L within ``delay_range`` steps of the configured delay; the target is the parabolic
+  maximum of the score; D_i moves by at most ``delay_rate`` DT steps per control step.
+* **stiffness** s (k seen at the load cells / k of the model): RLS with the same memory of
+  dlam = -s G dq over a span of ``STIFFNESS_SPAN`` steps (both measured, both through the
+  same filter): target = -sum(G dq . dlam) / sum |G dq|^2, moved by at most
+  ``stiffness_rate`` DT per step, kept in [STIFFNESS_MIN, STIFFNESS_MAX].
+
+Both start after ``adapt_start`` s. Where this departs from the paper: (i) two prediction
+instants (DT for the force, D_i DT per DOF for the command) instead of one dtp; (ii) a
+per-DOF delay-plus-lag TS model in measured time instead of one pure delay n = 92;
+(iii) the NS predicted coupled to its cords, by the exact (series) solution instead of one
+Heun step; (iv) online estimates of D_i and k; (v) N = 1 only, no QP solver call.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from controllers.base import CoordinatorBase, RunInfo
+from controllers.prediction import NLAM, NQ, NX, fill_ns_continuous
+
+__all__ = ["AdaptiveParams", "RegulationAdaptive"]
+
+#: Span of the stiffness estimate's increments, control steps (assumed: 8 ms, long against
+#: the sensor noise, short against the 0.4-2.2 Hz motion).
+STIFFNESS_SPAN = 16
+#: Bounds of the stiffness factor s (assumed).
+STIFFNESS_MIN = 0.2
+STIFFNESS_MAX = 5.0
+#: Order of the Taylor series of exp(Ac h).
+SERIES_ORDER = 6
+#: Smallest delay the predictor supports: (A1) needs w(k + 1 - D) of a command already sent.
+MIN_DELAY = 2.0
+
+
+@dataclass(frozen=True)
+class AdaptiveParams:
+    """Settings of :class:`RegulationAdaptive` (SI units; the bench's ``controller.*``).
+
+    ``delay_steps`` (6,) D_i, control steps (the initial model); ``lag`` (6,) tau_i, s;
+    ``adapt`` estimate online; ``adapt_start`` s; ``memory`` T, s; ``delay_range`` steps
+    searched either side of the initial delay; ``delay_rate`` steps/s; ``stiffness_rate``
+    1/s; bounds as in :class:`controllers.params.RegulationParams`.
+    """
+
+    dt: float
+    delay_steps: tuple[float, ...] = (103.0, 97.0, 92.0, 84.0, 89.0, 90.0)
+    lag: tuple[float, ...] = (0.0,) * 6
+    adapt: bool = True
+    adapt_start: float = 0.5
+    memory: float = 1.0
+    delay_range: int = 40
+    delay_rate: float = 20.0
+    stiffness_rate: float = 0.5
+    bound_displacement: float = 0.2
+    bound_rotation: float = 0.35
+    bound_force: float = 2.0e4
+
+
+#: Layout of the scalar state vector.
+S_STIFF, S_NUM, S_DEN, S_K = 0, 1, 2, 3
+STATE_SIZE = 4
+
+
+@njit(cache=True)
+def _interp(hist: np.ndarray, col: int, pos: float, size: int) -> float:
+    """hist[pos, col] at a fractional (non-negative) step index, ring buffer of ``size``."""
+    i0 = math.floor(pos)
+    frac = pos - i0
+    a = hist[int(i0) % size, col]
+    b = hist[(int(i0) + 1) % size, col]
+    return a + frac * (b - a)
+
+
+@njit(cache=True)
+def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, delay0,
+                  lag_e, lag, cfg, state, delay, hist_w, hist_y, hist_lam, corr, power,
+                  at, bt, ct, ac, cc, series, nsw, u_ps, u_ns, log_delay, log_stiff) -> bool:
+    """One control step (equations in the module docstring); False if M is not SPD.
+
+    ``cfg`` = [dt, adapt, adapt_start, memory, delay_range, delay_rate, stiffness_rate,
+    bound_displacement, bound_rotation, bound_force]; ``state`` (STATE_SIZE,); ``delay`` (6,)
+    current D_i; ring buffers ``hist_*`` (H, 6|4); ``corr``, ``power`` (6, 2 range + 1);
+    ``scratch`` (SERIES_ORDER + 3, 12) and ``nsw`` (6, 23) work; outputs ``u_ps``, ``u_ns``,
+    and row k of ``log_delay`` (steps, 6), ``log_stiff`` (steps,).
+    """
+    dt = cfg[0]
+    k = int(state[S_K])
+    size = hist_w.shape[0]
+    row = k % size
+    for i in range(NQ):
+        hist_y[row, i] = q_ps[i]
+    for r in range(NLAM):
+        hist_lam[row, r] = lam_ps[r]
+    s = state[S_STIFF]
+    # -- online estimates ----------------------------------------------------------------
+    if cfg[1] != 0.0 and k >= 1:
+        beta = math.exp(-dt / cfg[3])
+        n_l = corr.shape[1]
+        rng = int(cfg[4])
+        active = k * dt >= cfg[2]
+        for i in range(NQ):
+            dy = q_ps[i] - hist_y[(row - 1) % size, i]
+            base = int(delay0[i]) - rng
+            best = -1
+            best_v = -1e300
+            for li in range(n_l):
+                lag_l = base + li
+                if lag_l < 1 or lag_l + 1 > k:
+                    corr[i, li] *= beta
+                    power[i, li] *= beta
+                    continue
+                dw = hist_w[(k - lag_l) % size, i] - hist_w[(k - lag_l - 1) % size, i]
+                corr[i, li] = beta * corr[i, li] + dy * dw
+                power[i, li] = beta * power[i, li] + dw * dw
+                v = 2.0 * corr[i, li] - power[i, li]
+                if power[i, li] > 0.0 and v > best_v:
+                    best_v = v
+                    best = li
+            if active and best > 0 and best < n_l - 1 and corr[i, best] > 0.0:
+                vm = 2.0 * corr[i, best - 1] - power[i, best - 1]
+                vp = 2.0 * corr[i, best + 1] - power[i, best + 1]
+                curv = vm - 2.0 * best_v + vp
+                off = 0.0
+                if curv < 0.0:
+                    off = 0.5 * (vm - vp) / curv
+                target = base + best + off
+                step_max = cfg[5] * dt
+                d = delay[i]
+                if target > d + step_max:
+                    d += step_max
+                elif target < d - step_max:
+                    d -= step_max
+                else:
+                    d = target
+                delay[i] = max(MIN_DELAY, d)
+        if k >= STIFFNESS_SPAN:
+            old = (k - STIFFNESS_SPAN) % size
+            num = 0.0
+            den = 0.0
+            for r in range(NLAM):
+                gq = 0.0
+                for c in range(NQ):
+                    gq += g_ps[r, c] * (q_ps[c] - hist_y[old, c])
+                num -= gq * (lam_ps[r] - hist_lam[old, r])
+                den += gq * gq
+            state[S_NUM] = beta * state[S_NUM] + num
+            state[S_DEN] = beta * state[S_DEN] + den
+            if active and state[S_DEN] > 0.0:
+                target = state[S_NUM] / state[S_DEN]
+                target = min(STIFFNESS_MAX, max(STIFFNESS_MIN, target))
+                step_max = cfg[6] * dt
+                if target > s + step_max:
+                    s += step_max
+                elif target < s - step_max:
+                    s -= step_max
+                else:
+                    s = target
+                state[S_STIFF] = s
+    # -- NS predicted over each DOF's delay, coupled to the predictive cords --------------
+    if not fill_ns_continuous(m, f, j, k_ns, c_ns, q_ns, qd_ns, at, bt, ct, nsw):
+        return False
+    x = series[0]
+    for i in range(NQ):
+        x[i] = q_ns[i]
+        x[NQ + i] = qd_ns[i]
+    for r in range(NX):              # Ac = At + s Bt [G 0], cc = ct + Bt (lam_NS - s G q_NS)
+        for c in range(NX):
+            ac[r, c] = at[r, c]
+        v = ct[r]
+        for p in range(NLAM):
+            v += bt[r, p] * lam_ns[p]
+        cc[r] = v
+    for r in range(NQ, NX):
+        for c in range(NQ):
+            v = 0.0
+            for p in range(NLAM):
+                v += bt[r, p] * g_ps[p, c]
+            ac[r, c] += s * v
+            cc[r] -= s * v * q_ns[c]
+    for n in range(1, SERIES_ORDER + 1):   # series[n] = d^n x / dt^n at t
+        prev = series[n - 1]
+        cur = series[n]
+        for r in range(NX):
+            v = cc[r] if n == 1 else 0.0
+            for c in range(NX):
+                v += ac[r, c] * prev[c]
+            cur[r] = v
+    lim_d = cfg[7]
+    lim_r = cfg[8]
+    for i in range(NQ):
+        h = delay[i] * dt
+        q = 0.0
+        qd = 0.0
+        fac = 1.0
+        for n in range(SERIES_ORDER + 1):
+            if n > 0:
+                fac *= h / n
+            q += fac * series[n, i]
+            qd += fac * series[n, NQ + i]
+        u = q + lag[i] * qd                          # (A3)
+        lim = lim_d if i < 3 else lim_r
+        u_ps[i] = min(lim, max(-lim, u))
+    # -- NS interface force at t_{k+1}, (A1) ---------------------------------------------
+    for r in range(NLAM):
+        v = lam_ps[r]
+        for c in range(NQ):
+            pos = k + 1.0 - max(MIN_DELAY, delay[c])
+            inc = _interp(hist_w, c, pos + size, size) - _interp(hist_w, c, pos - 1.0 + size, size)
+            v -= s * g_ps[r, c] * inc
+        u_ns[r] = min(cfg[9], max(-cfg[9], -v))
+    # -- the TS model's output of this command, (A2), and the logs -----------------------
+    for i in range(NQ):
+        prev = hist_w[(row - 1) % size, i]
+        hist_w[row, i] = prev + (1.0 - lag_e[i]) * (u_ps[i] - prev)
+    if k < log_stiff.shape[0]:
+        for i in range(NQ):
+            log_delay[k, i] = delay[i]
+        log_stiff[k] = s
+    state[S_K] = k + 1
+    return True
+
+
+def _history_size(params: AdaptiveParams) -> int:
+    """Ring-buffer rows: a power of two above the longest delay searched plus a margin."""
+    longest = max(params.delay_steps) + params.delay_range + STIFFNESS_SPAN + 4
+    return 1 << int(math.ceil(math.log2(longest)))
+
+
+class RegulationAdaptive(CoordinatorBase):
+    """The multi-rate, identified, adaptive regulation coordinator (module docstring).
+
+    ``step`` returns internal buffers (u_ps (6,) m / rad, u_ns (4,) N). ``delay`` (6,) and
+    ``stiffness`` are the current estimates; ``solution`` the last input scaled by the box
+    bounds (|v| = 1 on a bound). :meth:`diagnostics` returns their histories.
+    """
+
+    def __init__(self, params: AdaptiveParams) -> None:
+        if len(params.delay_steps) != NQ or len(params.lag) != NQ:
+            raise ValueError("delay_steps and lag need one value per DOF")
+        if min(params.delay_steps) < MIN_DELAY:
+            raise ValueError(f"every delay must be at least {MIN_DELAY:g} control steps")
+        self.params = params
+        p = params
+        self._delay0 = np.array(p.delay_steps, dtype=float)
+        self._lag = np.array(p.lag, dtype=float)
+        self._lag_e = np.array([math.exp(-p.dt / t) if t > 0 else 0.0 for t in p.lag])
+        self._cfg = np.array([p.dt, float(p.adapt), p.adapt_start, p.memory, p.delay_range,
+                              p.delay_rate, p.stiffness_rate, p.bound_displacement,
+                              p.bound_rotation, p.bound_force])
+        self._scale = np.array([p.bound_displacement] * 3 + [p.bound_rotation] * 3
+                               + [p.bound_force] * NLAM)
+        size = _history_size(p)
+        n_l = 2 * p.delay_range + 1
+        self._state = np.zeros(STATE_SIZE)
+        self.delay = np.zeros(NQ)
+        self._hist_w = np.zeros((size, NQ))
+        self._hist_y = np.zeros((size, NQ))
+        self._hist_lam = np.zeros((size, NLAM))
+        self._corr = np.zeros((NQ, n_l))
+        self._power = np.zeros((NQ, n_l))
+        self._at = np.zeros((NX, NX))
+        self._bt = np.zeros((NX, NLAM))
+        self._ct = np.zeros(NX)
+        self._ac = np.zeros((NX, NX))
+        self._cc = np.zeros(NX)
+        self._series = np.zeros((SERIES_ORDER + 1, NX))
+        self._nsw = np.zeros((NQ, 3 * NQ + NLAM + 1))
+        self.u_ps = np.zeros(NQ)
+        self.u_ns = np.zeros(NLAM)
+        self.solution = np.zeros(NQ + NLAM)
+        self._log_delay = np.zeros((0, NQ))
+        self._log_stiff = np.zeros(0)
+        self.reset()
+
+    def bind(self, info: RunInfo) -> None:
+        self.info = info
+        self._log_delay = np.zeros((info.steps + 1, NQ))
+        self._log_stiff = np.zeros(info.steps + 1)
+
+    @property
+    def stiffness(self) -> float:
+        """Current estimate of k seen at the load cells / k of the predictive model."""
+        return float(self._state[S_STIFF])
+
+    def reset(self) -> None:
+        self._state[:] = 0.0
+        self._state[S_STIFF] = 1.0
+        self.delay[:] = self._delay0
+        for arr in (self._hist_w, self._hist_y, self._hist_lam, self._corr, self._power,
+                    self._log_delay, self._log_stiff, self.u_ps, self.u_ns, self.solution):
+            arr[...] = 0.0
+        self.solver_failures = 0
+        self.last_status = "solved"
+
+    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
+        """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
+        m, f, j, k_ns, c_ns = ns_terms
+        ok = adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, G,
+                           self._delay0, self._lag_e, self._lag, self._cfg, self._state,
+                           self.delay, self._hist_w, self._hist_y, self._hist_lam, self._corr,
+                           self._power, self._at, self._bt, self._ct, self._ac, self._cc,
+                           self._series, self._nsw, self.u_ps, self.u_ns, self._log_delay,
+                           self._log_stiff)
+        if not ok:
+            self.solver_failures += 1
+            self.last_status = "NS mass matrix not positive definite"
+            return self.u_ps, self.u_ns
+        self.last_status = "solved"
+        self.solution[:NQ] = self.u_ps
+        self.solution[NQ:] = self.u_ns
+        self.solution /= self._scale
+        return self.u_ps, self.u_ns
+
+    def diagnostics(self, steps: int) -> tuple[dict[str, np.ndarray], dict]:
+        """Series ``delay_steps`` (steps, 6) and ``stiffness_factor`` (steps,); a summary with
+        the initial and final estimates and the adaptation settings."""
+        n = min(steps, self._log_stiff.shape[0])
+        delay = self._log_delay[:n].copy()
+        stiff = self._log_stiff[:n].copy()
+        names = ("x", "y", "z", "roll", "pitch", "yaw")
+        summary = {
+            "adapt": bool(self.params.adapt),
+            "delay_initial_steps": dict(zip(names, map(float, self._delay0))),
+            "delay_final_steps": dict(zip(names, (float(v) for v in
+                                                  (delay[-1] if n else self._delay0)))),
+            "lag_s": dict(zip(names, map(float, self._lag))),
+            "stiffness_factor_final": float(stiff[-1]) if n else 1.0,
+        }
+        return {"delay_steps": delay, "stiffness_factor": stiff}, summary
