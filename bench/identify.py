@@ -11,8 +11,9 @@ reproduced its command instantly would give L = 1: the measurement at k + 1 is t
 see the command of k (so does the lab's loop).
 
 :func:`identify` runs the tests; :func:`run_identification` also writes ``DIR/delay.json`` =
-``{"lag_steps": {"x": ..., ..., "average": ...}, "tau_ms": {...}}`` and a figure like the
-paper's Fig. 12, ``DIR/identification.png``.
+``{"lag_steps": {"x": ..., ..., "average": ...}, "tau_ms": {...}}``, a figure like the
+paper's Fig. 12, ``DIR/identification.png``, and ``DIR/ts_model.json``, the per-DOF delay +
+lag model of bench/ts_model.py fitted to the same records (``controller.ts_model_file``).
 """
 
 from __future__ import annotations
@@ -148,11 +149,15 @@ def plot_identification(result: dict[str, Any], path: Path) -> None:
 
 def run_identification(scenario: Scenario, out_dir: str | Path) -> dict[str, Any]:
     """Identify the delays of ``scenario``'s plant (seed ``run.seed``); write
-    ``out_dir/delay.json`` and ``out_dir/identification.png``; return the delay.json content."""
+    ``out_dir/delay.json``, ``out_dir/ts_model.json`` and ``out_dir/identification.png``;
+    return the delay.json content."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     result = identify(scenario, scenario.run.seed)
     summary = {"lag_steps": result["lag_steps"], "tau_ms": result["tau_ms"]}
     (out / "delay.json").write_text(json.dumps(summary, indent=2) + "\n")
+    from bench.ts_model import fit_ts_model, save_ts_model
+
+    save_ts_model(fit_ts_model(result["signals"]), out / "ts_model.json")
     plot_identification(result, out / "identification.png")
     return summary

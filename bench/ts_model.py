@@ -8,12 +8,11 @@ eq. (A2)):
     w(k) = w(k-1) + (1 - e) (u(k) - w(k-1)),   y(k + D) = w(k),   e = exp(-DT / tau).
 
 It lumps the servo and the conditioning filter into the lag tau after a pure delay of D
-steps. :func:`fit_dof` fits it by least squares: for every candidate D, the one-step
-equation ``y(k+1) - y(k) = (1 - e) (u(k+1-D) - y(k))`` is linear in c = 1 - e, solved in
-closed form; the D with the smallest residual wins (tau = 0 when c >= 1).
+steps. :func:`fit_dof` fits it by output error (the simulated model against the record,
+least squares over a grid of D and tau).
 
 File (JSON): ``{"dt": DT, "dofs": {"x": {"delay_steps": D, "lag_s": tau,
-"rms_residual": r}, ...}, "source": "..."}``; :func:`load_ts_model` reads it back for
+"rms_residual": r (output error)}, ...}, "source": "..."}``; :func:`load_ts_model` reads it back for
 ``controller.ts_model_file``.
 """
 
@@ -25,12 +24,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy import signal
 
 from bench.config import DOF_NAMES, DT
 from bench.errors import ConfigError
 
 #: Delays tried by the fit, control steps (assumed; paper Table 4's lags are 84-103).
 FIT_MAX_DELAY = 400
+#: Lags tried by the fit, s: 0 to 60 ms by 0.25 ms (assumed; the servo and filter of the
+#: mujoco plant together lag by about 40 ms, models/README.md).
+FIT_LAGS = np.arange(0.0, 0.060 + 1e-12, 0.00025)
 
 
 @dataclass(frozen=True)
@@ -44,25 +47,34 @@ class TSModel:
 
 def fit_dof(u: np.ndarray, y: np.ndarray, max_delay: int = FIT_MAX_DELAY,
             dt: float = DT) -> tuple[int, float, float]:
-    """(D, tau (s), rms one-step residual) of the delay + lag model for one DOF's record."""
+    """(D, tau (s), rms output error) of the delay + lag model for one DOF's record.
+
+    Output error: for every tau on a grid (:data:`FIT_LAGS`) the lag's output w = lag(u) is
+    simulated, and sum_k (y(k) - w(k - D))^2 over the record is evaluated for every D at
+    once from one cross-correlation; the (D, tau) with the smallest error wins.
+    """
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
-    dy = y[1:] - y[:-1]
+    n = len(u)
+    max_delay = min(max_delay, n - 2)
     best = (1, 0.0, math.inf)
-    for d in range(1, min(max_delay, len(u) - 2) + 1):
-        # y(k+1) - y(k) = c (u(k+1-d) - y(k)), k = d-1 .. T-2
-        v = u[: len(u) - d] - y[d - 1:-1]
-        target = dy[d - 1:]
-        den = float(v @ v)
-        if den <= 0.0:
-            continue
-        c = float(v @ target) / den
-        resid = float(np.sqrt(np.mean((target - c * v) ** 2)))
-        if resid < best[2]:
-            best = (d, c, resid)
-    d, c, resid = best
-    tau = -dt / math.log(1.0 - c) if 0.0 < c < 1.0 else 0.0
-    return d, tau, resid
+    yy = float(y @ y)
+    for tau in FIT_LAGS:
+        if tau > 0:
+            e = math.exp(-dt / tau)
+            w = signal.lfilter([1.0 - e], [1.0, -e], u)
+        else:
+            w = u
+        # sum_k y(k) w(k - D) for D = 0 .. n-1, and sum over the overlap of w(k - D)^2
+        cross = signal.correlate(y, w, mode="full", method="fft")[n - 1:]
+        w2 = np.cumsum(w * w)
+        d = np.arange(1, max_delay + 1)
+        sse = yy - 2.0 * cross[d] + w2[n - 1 - d]
+        i = int(np.argmin(sse))
+        if sse[i] < best[2]:
+            best = (int(d[i]), float(tau), float(sse[i]))
+    d, tau, sse = best
+    return d, tau, math.sqrt(max(sse, 0.0) / n)
 
 
 def fit_ts_model(signals: dict[str, dict[str, np.ndarray]]) -> TSModel:

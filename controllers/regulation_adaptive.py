@@ -50,8 +50,8 @@ Online adaptation (``adapt``), each estimate moving toward its target at a bound
 * **delay** D_i: exponentially weighted (memory T) least-squares match of the measured pose
   increments to the delayed model-output increments, score(L) = 2 C_L - P_L with
   C_L = sum b^(k-j) dy(j) dw(j-L), P_L = sum b^(k-j) dw(j-L)^2, b = exp(-DT / T), for
-  L within ``delay_range`` steps of the configured delay; the target is the parabolic
-  maximum of the score; D_i moves by at most ``delay_rate`` DT steps per control step.
+  L within ``delay_range`` steps of the configured delay; the target is the vertex of the
+  least-squares parabola through the score within ``PEAK_HALF_WIDTH`` steps of its maximum; D_i moves by at most ``delay_rate`` DT steps per control step.
 * **stiffness** s (k seen at the load cells / k of the model): RLS with the same memory of
   dlam = -s G dq over a span of ``STIFFNESS_SPAN`` steps (both measured, both through the
   same filter): target = -sum(G dq . dlam) / sum |G dq|^2, moved by at most
@@ -83,6 +83,9 @@ STIFFNESS_SPAN = 16
 #: Bounds of the stiffness factor s (assumed).
 STIFFNESS_MIN = 0.2
 STIFFNESS_MAX = 5.0
+#: Half width of the least-squares parabola through the delay score, control steps (assumed:
+#: the score of a 0.4-2.2 Hz motion is a parabola over +-8 steps = +-4 ms).
+PEAK_HALF_WIDTH = 8
 #: Order of the Taylor series of exp(Ac h).
 SERIES_ORDER = 6
 #: Smallest delay the predictor supports: (A1) needs w(k + 1 - D) of a command already sent.
@@ -162,7 +165,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
             best_v = -1e300
             for li in range(n_l):
                 lag_l = base + li
-                if lag_l < 1 or lag_l + 1 > k:
+                if lag_l < 1 or lag_l > k:
                     corr[i, li] *= beta
                     power[i, li] *= beta
                     continue
@@ -173,13 +176,26 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                 if power[i, li] > 0.0 and v > best_v:
                     best_v = v
                     best = li
-            if active and best > 0 and best < n_l - 1 and corr[i, best] > 0.0:
-                vm = 2.0 * corr[i, best - 1] - power[i, best - 1]
-                vp = 2.0 * corr[i, best + 1] - power[i, best + 1]
-                curv = vm - 2.0 * best_v + vp
+            if (active and best >= PEAK_HALF_WIDTH and best < n_l - PEAK_HALF_WIDTH
+                    and corr[i, best] > 0.0):
+                # least-squares parabola through the score at best +- PEAK_HALF_WIDTH
+                s0 = 0.0
+                s1 = 0.0
+                s2 = 0.0
+                for o in range(-PEAK_HALF_WIDTH, PEAK_HALF_WIDTH + 1):
+                    v = 2.0 * corr[i, best + o] - power[i, best + o]
+                    s0 += v
+                    s1 += o * v
+                    s2 += o * o * v
+                n_p = 2 * PEAK_HALF_WIDTH + 1
+                m2 = PEAK_HALF_WIDTH * (PEAK_HALF_WIDTH + 1) * n_p / 3.0       # sum o^2
+                m4 = m2 * (3.0 * PEAK_HALF_WIDTH * (PEAK_HALF_WIDTH + 1) - 1.0) / 5.0
+                curv = (n_p * s2 - m2 * s0) / (n_p * m4 - m2 * m2)
+                slope = s1 / m2
                 off = 0.0
                 if curv < 0.0:
-                    off = 0.5 * (vm - vp) / curv
+                    off = min(float(PEAK_HALF_WIDTH), max(-float(PEAK_HALF_WIDTH),
+                                                          -0.5 * slope / curv))
                 target = base + best + off
                 step_max = cfg[5] * dt
                 d = delay[i]

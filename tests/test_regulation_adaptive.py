@@ -1,0 +1,175 @@
+"""The adaptive regulation coordinator (controllers/regulation_adaptive.py) and the TS model fit
+(bench/ts_model.py): each equation against an independent oracle, and the estimators on
+synthetic plants whose delay and stiffness are known."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy import linalg, signal
+
+from bench import coordinators, scenarios
+from bench.config import DT, ControllerConfig
+from bench.errors import ConfigError
+from bench.ts_model import TSModel, fit_dof, load_ts_model, save_ts_model
+from controllers.base import NSTerms, RunInfo
+from controllers.prediction import ns_continuous_model
+from controllers.regulation_adaptive import AdaptiveParams, RegulationAdaptive
+from tests.test_prediction import random_ns
+
+DELAYS = (103.0, 97.0, 92.0, 84.0, 89.0, 90.0)
+
+
+def _coupled_expm_prediction(m, f, j, k, c, q, qd, lam_ns, g_ps, h):
+    """x(h) of xdot = At x + Bt lam(t) + ct with lam = lam_ns + G (q(t) - q), by expm."""
+    at, bt, ct = ns_continuous_model(m, f, j, k, c, q, qd)
+    ac = at.copy()
+    ac[:, :6] += bt @ g_ps
+    cc = ct + bt @ (lam_ns - g_ps @ q)
+    aug = np.zeros((13, 13))
+    aug[:12, :12] = ac
+    aug[:12, 12] = cc
+    return (linalg.expm(aug * h) @ np.concatenate([q, qd, [1.0]]))[:12]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_command_is_the_coupled_ns_prediction_over_each_delay(seed):
+    """(A3) with the NS coupled to its cords: the series solution equals expm per DOF."""
+    m, f, j, k, c, q, qd = random_ns(seed)
+    rng = np.random.default_rng(seed)
+    g_ps = rng.normal(size=(4, 6)) * 2e3
+    lam_ns = -1742.0 + rng.normal(size=4) * 20
+    lag = (0.0, 0.004, 0.0, 0.01, 0.0, 0.002)
+    coord = RegulationAdaptive(AdaptiveParams(dt=DT, delay_steps=DELAYS, lag=lag, adapt=False,
+                                              bound_displacement=10.0, bound_rotation=10.0))
+    u_ps, _ = coord.step(q, qd, -lam_ns, q, qd, lam_ns, NSTerms(m, f, j, k, c), g_ps)
+    for i in range(6):
+        x = _coupled_expm_prediction(m, f, j, k, c, q, qd, lam_ns, g_ps, DELAYS[i] * DT)
+        want = x[i] + lag[i] * x[6 + i]
+        # order-6 series against expm: omega h <= ~1 here, measured error < 1e-7 of the motion
+        assert abs(u_ps[i] - want) <= 1e-6 * (abs(want - q[i]) + 1e-6), i
+
+
+def _free_terms():
+    """NS terms of a free box (M = 550 I, no forces, no stiffness): q(h) = q + h qd."""
+    m = np.diag([550.0] * 3 + [60.0] * 3)
+    z6 = np.zeros((6, 6))
+    return NSTerms(m, np.zeros(6), np.zeros((4, 6)), z6, z6)
+
+
+def test_force_is_predicted_one_control_step_ahead():
+    """(A1) with a pure-delay model: u_NS = -(lam_PS - G (u(k+1-D) - u(k-D)))."""
+    d = (5.0, 6.0, 7.0, 8.0, 9.0, 10.0)
+    coord = RegulationAdaptive(AdaptiveParams(dt=DT, delay_steps=d, adapt=False,
+                                              delay_range=1))
+    terms = _free_terms()
+    rng = np.random.default_rng(3)
+    g_ps = rng.normal(size=(4, 6)) * 3e3
+    commands = []
+    for step in range(30):
+        q_ns = rng.normal(size=6) * 1e-3
+        qd_ns = rng.normal(size=6) * 1e-2
+        lam_ps = 1742.0 + rng.normal(size=4)
+        u_ps, u_ns = coord.step(q_ns, qd_ns, lam_ps, q_ns, qd_ns, -lam_ps, terms, g_ps)
+        commands.append(u_ps.copy())
+        np.testing.assert_allclose(u_ps, q_ns + np.array(d) * DT * qd_ns, rtol=1e-12,
+                                   atol=1e-15)
+        u = np.array(commands)
+        inc = np.array([(u[step + 1 - int(di), i] if step + 1 - int(di) >= 0 else 0.0)
+                        - (u[step - int(di), i] if step - int(di) >= 0 else 0.0)
+                        for i, di in enumerate(d)])
+        np.testing.assert_allclose(u_ns, -(lam_ps - g_ps @ inc), rtol=1e-12)
+
+
+def _closed_loop(coord, true_delay, true_scale, steps, g_ps, seed=0):
+    """Drive ``coord`` with a multi-sine NS (faded in from rest) and a pure-delay plant
+    y(k) = u(k - D_true),
+    lam_PS = 1742 - true_scale G y (+ noise): the estimates' synthetic test bed."""
+    terms = _free_terms()
+    rng = np.random.default_rng(seed)
+    freqs = np.array([0.44, 0.87, 1.1, 2.2])
+    phases = rng.uniform(0, 2 * np.pi, (6, 4))
+    hist = np.zeros((steps + 1, 6))
+    for k in range(steps):
+        t = k * DT
+        arg = 2 * np.pi * freqs[None, :] * t + phases
+        fade = 0.5 - 0.5 * math.cos(math.pi * min(1.0, t / 0.25))   # start at rest
+        q_ns = fade * 2e-3 * (np.sin(arg) - np.sin(phases)).sum(axis=1)
+        qd_ns = fade * 2e-3 * (2 * np.pi * freqs[None, :] * np.cos(arg)).sum(axis=1)
+        y = np.array([hist[k - int(d), i] if k >= d else 0.0 for i, d in enumerate(true_delay)])
+        y += rng.normal(size=6) * 1e-6
+        lam = 1742.0 - true_scale * g_ps @ y + rng.normal(size=4) * 0.1
+        u_ps, _ = coord.step(y, np.zeros(6), lam, q_ns, qd_ns, -lam, terms, g_ps)
+        hist[k] = u_ps
+    return coord
+
+
+def test_delay_and_stiffness_estimates_converge_and_can_be_frozen():
+    true_delay = tuple(d + s for d, s in zip(DELAYS, (15, -15, 10, -10, 5, 0)))
+    g_ps = np.abs(np.random.default_rng(1).normal(size=(4, 6))) * 2e3
+    params = AdaptiveParams(dt=DT, delay_steps=DELAYS, adapt_start=0.2, memory=1.0,
+                            delay_rate=20.0, stiffness_rate=0.5)
+    coord = RegulationAdaptive(params)
+    coord.bind(RunInfo(dt=DT, steps=8192, delay_steps=tuple(map(int, DELAYS)),
+                       load=np.zeros((8193, 3)), mass=550.0, pretension=1742.0,
+                       cord_stiffness=1e4))
+    coord.reset()
+    _closed_loop(coord, true_delay, 1.3, 8192, g_ps)
+    # measured: delays within 0.02 steps, stiffness factor within 4e-4 after 4 s
+    np.testing.assert_allclose(coord.delay, true_delay, atol=0.2)
+    assert abs(coord.stiffness - 1.3) < 0.01
+    series, summary = coord.diagnostics(8192)
+    assert series["delay_steps"].shape == (8192, 6)
+    assert np.all(np.abs(np.diff(series["delay_steps"], axis=0)) <= 20.0 * DT + 1e-12)
+    assert np.all(np.abs(np.diff(series["stiffness_factor"])) <= 0.5 * DT + 1e-12)
+    assert summary["delay_final_steps"]["x"] == pytest.approx(true_delay[0], abs=0.3)
+    frozen = _closed_loop(RegulationAdaptive(AdaptiveParams(dt=DT, delay_steps=DELAYS,
+                                                            adapt=False)),
+                          true_delay, 1.3, 2048, g_ps)
+    np.testing.assert_array_equal(frozen.delay, DELAYS)
+    assert frozen.stiffness == 1.0
+
+
+@pytest.mark.parametrize("delay,tau", [(80, 0.0), (70, 0.006), (40, 0.02)])
+def test_ts_model_fit_recovers_delay_and_lag(delay, tau):
+    """Records generated by scipy.signal.lfilter (the lag) and a shift (the delay)."""
+    rng = np.random.default_rng(delay)
+    u = signal.lfilter(*signal.butter(2, 8.0, fs=1 / DT), rng.normal(size=8192)) * 1e-2
+    if tau > 0:
+        e = math.exp(-DT / tau)
+        w = signal.lfilter([1 - e], [1, -e], u)
+    else:
+        w = u
+    y = np.concatenate([np.zeros(delay), w[:-delay]]) + rng.normal(size=8192) * 1e-7
+    d, tau_fit, _ = fit_dof(u, y)
+    assert d == delay
+    assert tau_fit == pytest.approx(tau, abs=2e-4)       # measured |error| < 5e-5 s
+
+
+def test_ts_model_file_round_trip_and_errors(tmp_path):
+    model = TSModel(delay_steps=(80.0, 81.0, 78.0, 70.0, 75.0, 76.0),
+                    lag=(0.01, 0.01, 0.008, 0.006, 0.006, 0.006))
+    path = tmp_path / "ts_model.json"
+    save_ts_model(model, path)
+    back = load_ts_model(path)
+    assert back.delay_steps == model.delay_steps and back.lag == model.lag
+    scenario = scenarios.load("mujoco-adaptive", [f"controller.ts_model_file={path}"])
+    params = coordinators.adaptive_params(scenario.controller)
+    assert params.delay_steps == model.delay_steps and params.lag == model.lag
+    with pytest.raises(ConfigError, match="controller.ts_model_file"):
+        coordinators.adaptive_params(ControllerConfig(ts_model_file=str(tmp_path / "none")))
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"dofs": {"x": {}}}))
+    with pytest.raises(ConfigError, match="not a ts_model.json"):
+        load_ts_model(bad)
+
+
+def test_the_builtin_scenario_builds_the_adaptive_coordinator():
+    scenario = scenarios.load("mujoco-adaptive")
+    coord = coordinators.make_coordinator(scenario)
+    assert isinstance(coord, RegulationAdaptive)
+    assert coord.params.delay_steps == DELAYS and coord.params.adapt
+    assert scenarios.load("mujoco").controller.kind == "regulation"
