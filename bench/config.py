@@ -366,6 +366,9 @@ class ControllerConfig(Section):
     adapt_stiffness_rate: float = param(0.5, unit="1/s", source="assumed",
                                         doc="regulation_adaptive: largest rate of change of "
                                             "the stiffness factor k_seen / k_model", ge=0)
+    adapt_gain_rate: float = param(0.05, unit="1/s", source="assumed",
+                                   doc="regulation_adaptive: largest rate of change of a "
+                                       "DOF's transfer-system gain estimate", ge=0)
 
     def check(self) -> None:
         kind = self.kind

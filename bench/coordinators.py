@@ -70,7 +70,7 @@ def adaptive_params(cfg: ControllerConfig, dt: float = DT):
     return AdaptiveParams(dt=dt, delay_steps=delay, lag=lag, adapt=cfg.adapt,
                           adapt_start=cfg.adapt_start, memory=cfg.adapt_memory,
                           delay_range=cfg.adapt_delay_range, delay_rate=cfg.adapt_delay_rate,
-                          stiffness_rate=cfg.adapt_stiffness_rate,
+                          stiffness_rate=cfg.adapt_stiffness_rate, gain_rate=cfg.adapt_gain_rate,
                           bound_displacement=cfg.bound_displacement,
                           bound_rotation=cfg.bound_rotation, bound_force=cfg.bound_force)
 

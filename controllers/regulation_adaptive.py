@@ -86,6 +86,9 @@ STIFFNESS_MAX = 5.0
 #: Half width of the least-squares parabola through the delay score, control steps (assumed:
 #: the score of a 0.4-2.2 Hz motion is a parabola over +-8 steps = +-4 ms).
 PEAK_HALF_WIDTH = 8
+#: Bounds of the TS gain estimate a_i (assumed).
+GAIN_MIN = 0.5
+GAIN_MAX = 2.0
 #: Order of the Taylor series of exp(Ac h).
 SERIES_ORDER = 6
 #: Smallest delay the predictor supports: (A1) needs w(k + 1 - D) of a command already sent.
@@ -111,6 +114,7 @@ class AdaptiveParams:
     delay_range: int = 40
     delay_rate: float = 20.0
     stiffness_rate: float = 0.5
+    gain_rate: float = 0.05
     bound_displacement: float = 0.2
     bound_rotation: float = 0.35
     bound_force: float = 2.0e4
@@ -133,8 +137,8 @@ def _interp(hist: np.ndarray, col: int, pos: float, size: int) -> float:
 
 @njit(cache=True)
 def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, delay0,
-                  lag_e, lag, cfg, state, delay, hist_w, hist_y, hist_lam, corr, power,
-                  at, bt, ct, ac, cc, series, nsw, u_ps, u_ns, log_delay, log_stiff) -> bool:
+                  lag_e, lag, cfg, state, delay, gain, hist_w, hist_y, hist_lam, corr, power,
+                  at, bt, ct, ac, cc, series, nsw, u_ps, u_ns, log_delay, log_gain, log_stiff) -> bool:
     """One control step (equations in the module docstring); False if M is not SPD.
 
     ``cfg`` = [dt, adapt, adapt_start, memory, delay_range, delay_rate, stiffness_rate,
@@ -206,6 +210,19 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                 else:
                     d = target
                 delay[i] = max(MIN_DELAY, d)
+                # gain: least-squares dy = a dw(L) at the estimated delay (the nearer lag)
+                li = int(round(delay[i])) - base
+                if 0 <= li < n_l and power[i, li] > 0.0 and k * dt >= cfg[2] + cfg[3]:
+                    target = min(GAIN_MAX, max(GAIN_MIN, corr[i, li] / power[i, li]))
+                    step_max = cfg[10] * dt
+                    a = gain[i]
+                    if target > a + step_max:
+                        a += step_max
+                    elif target < a - step_max:
+                        a -= step_max
+                    else:
+                        a = target
+                    gain[i] = a
         if k >= STIFFNESS_SPAN:
             old = (k - STIFFNESS_SPAN) % size
             num = 0.0
@@ -270,7 +287,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                 fac *= h / n
             q += fac * series[n, i]
             qd += fac * series[n, NQ + i]
-        u = q + lag[i] * qd                          # (A3)
+        u = (q + lag[i] * qd) / gain[i]              # (A3)
         lim = lim_d if i < 3 else lim_r
         u_ps[i] = min(lim, max(-lim, u))
     # -- NS interface force at t_{k+1}, (A1) ---------------------------------------------
@@ -279,7 +296,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
         for c in range(NQ):
             pos = k + 1.0 - max(MIN_DELAY, delay[c])
             inc = _interp(hist_w, c, pos + size, size) - _interp(hist_w, c, pos - 1.0 + size, size)
-            v -= s * g_ps[r, c] * inc
+            v -= s * g_ps[r, c] * gain[c] * inc
         u_ns[r] = min(cfg[9], max(-cfg[9], -v))
     # -- the TS model's output of this command, (A2), and the logs -----------------------
     for i in range(NQ):
@@ -288,6 +305,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
     if k < log_stiff.shape[0]:
         for i in range(NQ):
             log_delay[k, i] = delay[i]
+            log_gain[k, i] = gain[i]
         log_stiff[k] = s
     state[S_K] = k + 1
     return True
@@ -319,13 +337,14 @@ class RegulationAdaptive(CoordinatorBase):
         self._lag_e = np.array([math.exp(-p.dt / t) if t > 0 else 0.0 for t in p.lag])
         self._cfg = np.array([p.dt, float(p.adapt), p.adapt_start, p.memory, p.delay_range,
                               p.delay_rate, p.stiffness_rate, p.bound_displacement,
-                              p.bound_rotation, p.bound_force])
+                              p.bound_rotation, p.bound_force, p.gain_rate])
         self._scale = np.array([p.bound_displacement] * 3 + [p.bound_rotation] * 3
                                + [p.bound_force] * NLAM)
         size = _history_size(p)
         n_l = 2 * p.delay_range + 1
         self._state = np.zeros(STATE_SIZE)
         self.delay = np.zeros(NQ)
+        self.gain = np.ones(NQ)
         self._hist_w = np.zeros((size, NQ))
         self._hist_y = np.zeros((size, NQ))
         self._hist_lam = np.zeros((size, NLAM))
@@ -342,12 +361,14 @@ class RegulationAdaptive(CoordinatorBase):
         self.u_ns = np.zeros(NLAM)
         self.solution = np.zeros(NQ + NLAM)
         self._log_delay = np.zeros((0, NQ))
+        self._log_gain = np.zeros((0, NQ))
         self._log_stiff = np.zeros(0)
         self.reset()
 
     def bind(self, info: RunInfo) -> None:
         self.info = info
         self._log_delay = np.zeros((info.steps + 1, NQ))
+        self._log_gain = np.zeros((info.steps + 1, NQ))
         self._log_stiff = np.zeros(info.steps + 1)
 
     @property
@@ -359,8 +380,9 @@ class RegulationAdaptive(CoordinatorBase):
         self._state[:] = 0.0
         self._state[S_STIFF] = 1.0
         self.delay[:] = self._delay0
+        self.gain[:] = 1.0
         for arr in (self._hist_w, self._hist_y, self._hist_lam, self._corr, self._power,
-                    self._log_delay, self._log_stiff, self.u_ps, self.u_ns, self.solution):
+                    self._log_delay, self._log_gain, self._log_stiff, self.u_ps, self.u_ns, self.solution):
             arr[...] = 0.0
         self.solver_failures = 0
         self.last_status = "solved"
@@ -370,10 +392,10 @@ class RegulationAdaptive(CoordinatorBase):
         m, f, j, k_ns, c_ns = ns_terms
         ok = adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, G,
                            self._delay0, self._lag_e, self._lag, self._cfg, self._state,
-                           self.delay, self._hist_w, self._hist_y, self._hist_lam, self._corr,
+                           self.delay, self.gain, self._hist_w, self._hist_y, self._hist_lam, self._corr,
                            self._power, self._at, self._bt, self._ct, self._ac, self._cc,
                            self._series, self._nsw, self.u_ps, self.u_ns, self._log_delay,
-                           self._log_stiff)
+                           self._log_gain, self._log_stiff)
         if not ok:
             self.solver_failures += 1
             self.last_status = "NS mass matrix not positive definite"
@@ -389,6 +411,7 @@ class RegulationAdaptive(CoordinatorBase):
         the initial and final estimates and the adaptation settings."""
         n = min(steps, self._log_stiff.shape[0])
         delay = self._log_delay[:n].copy()
+        gain = self._log_gain[:n].copy()
         stiff = self._log_stiff[:n].copy()
         names = ("x", "y", "z", "roll", "pitch", "yaw")
         summary = {
@@ -397,6 +420,7 @@ class RegulationAdaptive(CoordinatorBase):
             "delay_final_steps": dict(zip(names, (float(v) for v in
                                                   (delay[-1] if n else self._delay0)))),
             "lag_s": dict(zip(names, map(float, self._lag))),
+            "gain_final": dict(zip(names, (float(v) for v in (gain[-1] if n else np.ones(NQ))))),
             "stiffness_factor_final": float(stiff[-1]) if n else 1.0,
         }
-        return {"delay_steps": delay, "stiffness_factor": stiff}, summary
+        return {"delay_steps": delay, "ts_gain": gain, "stiffness_factor": stiff}, summary
