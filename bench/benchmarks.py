@@ -13,6 +13,8 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   data, no Python work around it;
 - ``controller.closed_form``: ns.linearize + the predictive-cord gain + the coordinator step
   of the mujoco scenario's controller (N = 1, n = 92, delay model): "linearization included";
+- ``controller.regulation_adaptive``: the same with the mujoco-adaptive scenario's
+  coordinator (controllers/regulation_adaptive.py, online estimates running);
 - ``controller.mpc.N<N>.<backend>``: the same with the box-constrained MPC of the ideal
   scenario (lag model, n = 1) at horizon N, for each QP backend;
 - ``controller.mpc.N10.<backend>.bounds_active``: N = 10 with box bounds (ACTIVE_BOUNDS)
@@ -305,7 +307,9 @@ def controller_rows(settings: Settings, rec: Recording,
                     horizons: Sequence[int] = MPC_HORIZONS,
                     backends: Sequence[str] = MPC_BACKENDS) -> list[dict[str, Any]]:
     rows = [controller_row("controller.closed_form", _scenario("mujoco"), rec, settings,
-                           horizon=1)]
+                           horizon=1),
+            controller_row("controller.regulation_adaptive", _scenario("mujoco-adaptive"), rec,
+                           settings, horizon=1)]
     for backend in backends:
         for horizon in horizons:
             rows.append(controller_row(f"controller.mpc.N{horizon}.{backend}",

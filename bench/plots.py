@@ -233,6 +233,51 @@ def plot_timing(out_dir: str | os.PathLike, series: Mapping[str, Any],
     return _save(fig, out_dir, name)
 
 
+def draw_adaptation(fig, series: Mapping[str, Any], reference: Mapping[str, Any] | None = None,
+                    title: str | None = None) -> bool:
+    """Online estimates of an adaptive coordinator (``coordinator_delay_steps`` (T, 6),
+    ``coordinator_ts_gain`` (T, 6), ``coordinator_stiffness_factor`` (T,)) into ``fig``;
+    ``reference`` optional {"delay_steps": (6,)} drawn dashed. False if there are none."""
+    delay = _get(series, "coordinator_delay_steps", 6)
+    if delay is None or len(delay) == 0:
+        return False
+    gain = _get(series, "coordinator_ts_gain", 6)
+    stiff = _get(series, "coordinator_stiffness_factor")
+    n = len(delay)
+    t = _time(series, n)
+    sl = slice(None, None, _stride(n))
+    axes = fig.subplots(3, 1, sharex=True)
+    names = ("x", "y", "z", "roll", "pitch", "yaw")
+    for i, name in enumerate(names):
+        (line,) = axes[0].plot(t[sl], delay[sl, i], lw=1.0, label=name)
+        if reference is not None and "delay_steps" in reference:
+            axes[0].axhline(reference["delay_steps"][i], color=line.get_color(), ls="--",
+                            lw=0.8)
+        if gain is not None:
+            axes[1].plot(t[sl], gain[sl, i], lw=1.0, label=name)
+    axes[0].set_ylabel("delay D [steps]")
+    axes[0].legend(fontsize=7, ncol=6, loc="upper right")
+    axes[1].set_ylabel("TS gain a [-]")
+    if stiff is not None and stiff.ndim == 1 and len(stiff) == n:
+        axes[2].plot(t[sl], stiff[sl], color="k", lw=1.0)
+    axes[2].set_ylabel("k seen / k model [-]")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title or "online estimates of the adaptive coordinator", loc="left",
+                      fontsize=10)
+    return True
+
+
+def plot_adaptation(out_dir: str | os.PathLike, series: Mapping[str, Any],
+                    name: str = "adaptation.png") -> Path | None:
+    """The adaptive coordinator's estimates over the run (:func:`draw_adaptation`)."""
+    fig = _figure(9, 7)
+    if not draw_adaptation(fig, series):
+        return None
+    return _save(fig, out_dir, name)
+
+
 def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
              metrics: Mapping[str, Any] | None = None) -> list[Path]:
     """Every figure the series allow, written into ``out_dir``; the paths written.
@@ -244,7 +289,7 @@ def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
     written = [plot_coordinates(out_dir, series, title=title),
                plot_forces(out_dir, series, title=title),
                plot_residuals(out_dir, series), plot_hysteresis(out_dir, series),
-               plot_timing(out_dir, series)]
+               plot_timing(out_dir, series), plot_adaptation(out_dir, series)]
     return [path for path in written if path is not None]
 
 

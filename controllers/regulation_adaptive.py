@@ -11,7 +11,7 @@ but evaluates each channel at the instant its input takes effect (a multi-rate p
 * **NS interface force, one control step.** ``u_NS`` is reached by the NS at t_{k+1}
   (eq. (32)), so the force residual is taken at t_{k+1}:
 
-      u_NS = -lam_PS(k+1),   lam_PS(k+1) = lam_PS(k) - s G (w(k+1-D) - w(k-D))        (A1)
+      u_NS = -lam_PS(k+1),   lam_PS(k+1) = lam_PS(k) - s G a (w(k+1-D) - w(k-D))      (A1)
 
   with G (4, 6) the predictive cord gain of eq. (30) at the measured pose, s the online
   stiffness factor (below) and w the TS model output (below) of the commands already sent.
@@ -22,12 +22,13 @@ but evaluates each channel at the instant its input takes effect (a multi-rate p
   *measured* pose y:
 
       w_i(k) = w_i(k-1) + (1 - e_i) (u_i(k) - w_i(k-1)),  e_i = exp(-DT / tau_i),
-      y_i(k + D_i) = w_i(k).                                                         (A2)
+      y_i(k + D_i) = a_i w_i(k),                                                     (A2)
 
-  The kinematic residual of DOF i is taken at t + D_i DT, where u(k) first acts; the
-  command that zeroes it and its rate, for the NS trajectory q_NS(t), is the model inverse
+  with a_i its gain (1 initially). The kinematic residual of DOF i is taken at t + D_i DT,
+  where u(k) first acts; the command that zeroes it and its rate, for the NS trajectory
+  q_NS(t), is the model inverse
 
-      u_i(k) = q_NS,i(t + D_i DT) + tau_i qdot_NS,i(t + D_i DT).                     (A3)
+      u_i(k) = (q_NS,i(t + D_i DT) + tau_i qdot_NS,i(t + D_i DT)) / a_i.             (A3)
 
   The pose and the load cells pass the same conditioning filter, so in the *measured* time
   of (A2) the measured force is consistent with the measured pose: when y tracks q_NS, the
@@ -51,17 +52,22 @@ Online adaptation (``adapt``), each estimate moving toward its target at a bound
   increments to the delayed model-output increments, score(L) = 2 C_L - P_L with
   C_L = sum b^(k-j) dy(j) dw(j-L), P_L = sum b^(k-j) dw(j-L)^2, b = exp(-DT / T), for
   L within ``delay_range`` steps of the configured delay; the target is the vertex of the
-  least-squares parabola through the score within ``PEAK_HALF_WIDTH`` steps of its maximum; D_i moves by at most ``delay_rate`` DT steps per control step.
+  least-squares parabola through the score within ``PEAK_HALF_WIDTH`` steps of its
+  maximum; D_i moves by at most ``delay_rate`` DT steps per control step.
+* **gain** a_i: the least-squares gain of the same fit at the estimated delay, C_L / P_L
+  (L the nearest lag), moved by at most ``gain_rate`` DT per step, kept in [GAIN_MIN,
+  GAIN_MAX], starting one memory T after the delay estimates;
 * **stiffness** s (k seen at the load cells / k of the model): RLS with the same memory of
   dlam = -s G dq over a span of ``STIFFNESS_SPAN`` steps (both measured, both through the
   same filter): target = -sum(G dq . dlam) / sum |G dq|^2, moved by at most
   ``stiffness_rate`` DT per step, kept in [STIFFNESS_MIN, STIFFNESS_MAX].
 
-Both start after ``adapt_start`` s. Where this departs from the paper: (i) two prediction
-instants (DT for the force, D_i DT per DOF for the command) instead of one dtp; (ii) a
-per-DOF delay-plus-lag TS model in measured time instead of one pure delay n = 92;
+The delay and stiffness estimates start after ``adapt_start`` s. Where this departs from
+the paper: (i) two prediction instants (DT for the force, D_i DT per DOF for the command)
+instead of one dtp; (ii) a per-DOF delay-plus-lag TS model in measured time instead of one
+pure delay n = 92;
 (iii) the NS predicted coupled to its cords, by the exact (series) solution instead of one
-Heun step; (iv) online estimates of D_i and k; (v) N = 1 only, no QP solver call.
+Heun step; (iv) online estimates of D_i, a_i and k; (v) N = 1 only, no QP solver call.
 """
 
 from __future__ import annotations
@@ -102,7 +108,7 @@ class AdaptiveParams:
     ``delay_steps`` (6,) D_i, control steps (the initial model); ``lag`` (6,) tau_i, s;
     ``adapt`` estimate online; ``adapt_start`` s; ``memory`` T, s; ``delay_range`` steps
     searched either side of the initial delay; ``delay_rate`` steps/s; ``stiffness_rate``
-    1/s; bounds as in :class:`controllers.params.RegulationParams`.
+    and ``gain_rate`` 1/s; bounds as in :class:`controllers.params.RegulationParams`.
     """
 
     dt: float
@@ -138,7 +144,8 @@ def _interp(hist: np.ndarray, col: int, pos: float, size: int) -> float:
 @njit(cache=True)
 def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, delay0,
                   lag_e, lag, cfg, state, delay, gain, hist_w, hist_y, hist_lam, corr, power,
-                  at, bt, ct, ac, cc, series, nsw, u_ps, u_ns, log_delay, log_gain, log_stiff) -> bool:
+                  at, bt, ct, ac, cc, series, nsw, u_ps, u_ns, log_delay, log_gain,
+                  log_stiff) -> bool:
     """One control step (equations in the module docstring); False if M is not SPD.
 
     ``cfg`` = [dt, adapt, adapt_start, memory, delay_range, delay_rate, stiffness_rate,
@@ -382,7 +389,8 @@ class RegulationAdaptive(CoordinatorBase):
         self.delay[:] = self._delay0
         self.gain[:] = 1.0
         for arr in (self._hist_w, self._hist_y, self._hist_lam, self._corr, self._power,
-                    self._log_delay, self._log_gain, self._log_stiff, self.u_ps, self.u_ns, self.solution):
+                    self._log_delay, self._log_gain, self._log_stiff, self.u_ps, self.u_ns,
+                    self.solution):
             arr[...] = 0.0
         self.solver_failures = 0
         self.last_status = "solved"
@@ -392,9 +400,9 @@ class RegulationAdaptive(CoordinatorBase):
         m, f, j, k_ns, c_ns = ns_terms
         ok = adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, G,
                            self._delay0, self._lag_e, self._lag, self._cfg, self._state,
-                           self.delay, self.gain, self._hist_w, self._hist_y, self._hist_lam, self._corr,
-                           self._power, self._at, self._bt, self._ct, self._ac, self._cc,
-                           self._series, self._nsw, self.u_ps, self.u_ns, self._log_delay,
+                           self.delay, self.gain, self._hist_w, self._hist_y, self._hist_lam,
+                           self._corr, self._power, self._at, self._bt, self._ct, self._ac,
+                           self._cc, self._series, self._nsw, self.u_ps, self.u_ns, self._log_delay,
                            self._log_gain, self._log_stiff)
         if not ok:
             self.solver_failures += 1

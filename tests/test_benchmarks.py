@@ -14,7 +14,7 @@ import pytest
 from bench import benchmarks
 
 EXPECTED = ["ns.eval", "ns.linearize", "ns.step", "plant.ideal.step", "plant.mujoco.step",
-            "plant.mujoco.mj_step_bare", "controller.closed_form",
+            "plant.mujoco.mj_step_bare", "controller.closed_form", "controller.regulation_adaptive",
             *[f"controller.mpc.N{n}.{b}" for b in ("daqp", "osqp") for n in (1, 5, 10, 20)],
             "controller.mpc.N10.daqp.bounds_active", "controller.mpc.N10.osqp.bounds_active",
             "loop.mujoco.closed_form", "loop.mujoco.closed_form.plant_step",

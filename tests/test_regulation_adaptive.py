@@ -173,3 +173,17 @@ def test_the_builtin_scenario_builds_the_adaptive_coordinator():
     assert isinstance(coord, RegulationAdaptive)
     assert coord.params.delay_steps == DELAYS and coord.params.adapt
     assert scenarios.load("mujoco").controller.kind == "regulation"
+
+
+def test_run_directory_plot_of_the_estimates(tmp_path):
+    from bench import plots
+
+    n = 500
+    series = {"t": np.arange(n) * DT,
+              "coordinator_delay_steps": np.tile(np.array(DELAYS), (n, 1)),
+              "coordinator_ts_gain": np.ones((n, 6)),
+              "coordinator_stiffness_factor": np.linspace(1.0, 0.9, n)}
+    path = plots.plot_adaptation(tmp_path, series)
+    assert path is not None and path.stat().st_size > 10_000
+    assert plots.plot_adaptation(tmp_path, {"t": series["t"]}) is None
+    assert path in plots.plot_run(tmp_path, series)

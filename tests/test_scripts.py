@@ -49,3 +49,12 @@ def test_write_scene_smoke(capsys):
     script = _load("write_scene")
     assert script.main(["--smoke"]) == 0
     assert "compile" in capsys.readouterr().out
+
+
+def test_adaptation_plot_smoke(tmp_path, capsys):
+    """The adaptation figure's pipeline: a 1 s mujoco-adaptive run drawn into a PNG."""
+    script = _load("adaptation_plot")
+    out = tmp_path / "adaptation.png"
+    assert script.main(["--smoke", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    assert "smoke mode" in capsys.readouterr().out
