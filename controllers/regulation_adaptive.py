@@ -56,11 +56,13 @@ Online adaptation (``adapt``), each estimate moving toward its target at a bound
   maximum; D_i moves by at most ``delay_rate`` DT steps per control step.
 * **gain** a_i: the least-squares gain of the same fit at the estimated delay, C_L / P_L
   (L the nearest lag), moved by at most ``gain_rate`` DT per step, kept in [GAIN_MIN,
-  GAIN_MAX], starting one memory T after the delay estimates;
+  GAIN_MAX], starting one memory T after the delay estimates (and, like them, only while
+  the fit is excited: C_L > MIN_CORRELATION sqrt(P_L sum b^(k-j) dy(j)^2));
 * **stiffness** s (k seen at the load cells / k of the model): RLS with the same memory of
   dlam = -s G dq over a span of ``STIFFNESS_SPAN`` steps (both measured, both through the
   same filter): target = -sum(G dq . dlam) / sum |G dq|^2, moved by at most
-  ``stiffness_rate`` DT per step, kept in [STIFFNESS_MIN, STIFFNESS_MAX].
+  ``stiffness_rate`` DT per step, kept in [STIFFNESS_MIN, STIFFNESS_MAX], only while the
+  numerator exceeds MIN_CORRELATION sqrt(sum |G dq|^2 sum |dlam|^2).
 
 The delay and stiffness estimates start after ``adapt_start`` s. Where this departs from
 the paper: (i) two prediction instants (DT for the force, D_i DT per DOF for the command)
@@ -92,6 +94,10 @@ STIFFNESS_MAX = 5.0
 #: Half width of the least-squares parabola through the delay score, control steps (assumed:
 #: the score of a 0.4-2.2 Hz motion is a parabola over +-8 steps = +-4 ms).
 PEAK_HALF_WIDTH = 8
+#: Excitation gate (assumed): an estimate moves only while its fit's normalized correlation,
+#: C / sqrt(P sum dy^2) (delay, gain) or the same for the stiffness fit, exceeds this: the
+#: model explains the measured increments better than their noise does.
+MIN_CORRELATION = 0.5
 #: Bounds of the TS gain estimate a_i (assumed).
 GAIN_MIN = 0.5
 GAIN_MAX = 2.0
@@ -127,8 +133,9 @@ class AdaptiveParams:
 
 
 #: Layout of the scalar state vector.
-S_STIFF, S_NUM, S_DEN, S_K = 0, 1, 2, 3
-STATE_SIZE = 4
+S_STIFF, S_NUM, S_DEN, S_K, S_LAM2 = 0, 1, 2, 3, 4
+S_Y = 5              # (6,) sum b^(k-j) dy(j)^2 per DOF
+STATE_SIZE = S_Y + NQ
 
 
 @njit(cache=True)
@@ -171,6 +178,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
         active = k * dt >= cfg[2]
         for i in range(NQ):
             dy = q_ps[i] - hist_y[(row - 1) % size, i]
+            state[S_Y + i] = beta * state[S_Y + i] + dy * dy
             base = int(delay0[i]) - rng
             best = -1
             best_v = -1e300
@@ -188,7 +196,8 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                     best_v = v
                     best = li
             if (active and best >= PEAK_HALF_WIDTH and best < n_l - PEAK_HALF_WIDTH
-                    and corr[i, best] > 0.0):
+                    and corr[i, best] > MIN_CORRELATION * math.sqrt(power[i, best]
+                                                                    * state[S_Y + i])):
                 # least-squares parabola through the score at best +- PEAK_HALF_WIDTH
                 s0 = 0.0
                 s1 = 0.0
@@ -233,16 +242,21 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
         if k >= STIFFNESS_SPAN:
             old = (k - STIFFNESS_SPAN) % size
             num = 0.0
+            lam2 = 0.0
             den = 0.0
             for r in range(NLAM):
                 gq = 0.0
                 for c in range(NQ):
                     gq += g_ps[r, c] * (q_ps[c] - hist_y[old, c])
-                num -= gq * (lam_ps[r] - hist_lam[old, r])
+                dl = lam_ps[r] - hist_lam[old, r]
+                num -= gq * dl
                 den += gq * gq
+                lam2 += dl * dl
             state[S_NUM] = beta * state[S_NUM] + num
             state[S_DEN] = beta * state[S_DEN] + den
-            if active and state[S_DEN] > 0.0:
+            state[S_LAM2] = beta * state[S_LAM2] + lam2
+            if active and state[S_NUM] > MIN_CORRELATION * math.sqrt(state[S_DEN]
+                                                                     * state[S_LAM2]):
                 target = state[S_NUM] / state[S_DEN]
                 target = min(STIFFNESS_MAX, max(STIFFNESS_MIN, target))
                 step_max = cfg[6] * dt
