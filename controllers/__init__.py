@@ -12,7 +12,8 @@ arrays only. The bench chooses and builds coordinators (``controller.kind``) in
 Modules: base (the Coordinator protocol, NSTerms, RunInfo), params (RegulationParams),
 prediction (eqs (29)-(35)), condensing (eqs (39)-(45)), regulation (assembly of the QP of
 eq. (27) in one compiled call), qp (OSQP / DAQP / quadprog backends), mpc (RegulationMPC),
-closed_form (eq. (46)), linalg (compiled factorizations).
+closed_form (eq. (46)), regulation_adaptive (the multi-rate adaptive coordinator), linalg
+(compiled factorizations).
 
 Note on numba's on-disk cache (``cache=True``): a cached kernel is invalidated only when its
 own source file changes, not when a kernel it calls (in another module) changes. After

@@ -39,7 +39,8 @@ but evaluates each channel at the instant its input takes effect (a multi-rate p
   ``xdot = Ac x + cc`` with Ac = At + s Bt [G 0], cc = ct + Bt (lam_NS - s G q_NS). Its exact
   solution is evaluated by the Taylor series of exp(Ac h) to order 6 (six matrix-vector
   products once, then a weighted sum per DOF with its own h = D_i DT; truncation
-  (omega h)^7 / 7! < 2e-5 for the 2.2 Hz modes at h = 50 ms).
+  (omega h)^7 / 7! < 2e-5 for the 2.2 Hz modes at h = 50 ms). The known external load
+  is held at its current value over the prediction (as in eq. (35)).
 
 Cost and bounds: with W = 0 and Q diagonal (positions and forces weighted, velocities
 through (A3)) the N = 1 problem is separable, its Hessian diagonal, so the box-constrained
@@ -156,10 +157,11 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
     """One control step (equations in the module docstring); False if M is not SPD.
 
     ``cfg`` = [dt, adapt, adapt_start, memory, delay_range, delay_rate, stiffness_rate,
-    bound_displacement, bound_rotation, bound_force]; ``state`` (STATE_SIZE,); ``delay`` (6,)
-    current D_i; ring buffers ``hist_*`` (H, 6|4); ``corr``, ``power`` (6, 2 range + 1);
-    ``scratch`` (SERIES_ORDER + 3, 12) and ``nsw`` (6, 23) work; outputs ``u_ps``, ``u_ns``,
-    and row k of ``log_delay`` (steps, 6), ``log_stiff`` (steps,).
+    bound_displacement, bound_rotation, bound_force, gain_rate]; ``state`` (STATE_SIZE,);
+    ``delay``, ``gain`` (6,) the current D_i, a_i; ring buffers ``hist_*`` (H, 6|4);
+    ``corr``, ``power`` (6, 2 range + 1); work ``at`` (12, 12), ``bt`` (12, 4), ``ct``, ``cc``
+    (12,), ``ac`` (12, 12), ``series`` (SERIES_ORDER + 1, 12), ``nsw`` (6, 23); outputs
+    ``u_ps``, ``u_ns`` and row k of ``log_delay``, ``log_gain`` (steps, 6), ``log_stiff``.
     """
     dt = cfg[0]
     k = int(state[S_K])
@@ -316,7 +318,8 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
         v = lam_ps[r]
         for c in range(NQ):
             pos = k + 1.0 - max(MIN_DELAY, delay[c])
-            inc = _interp(hist_w, c, pos + size, size) - _interp(hist_w, c, pos - 1.0 + size, size)
+            inc = (_interp(hist_w, c, pos + size, size)
+                   - _interp(hist_w, c, pos - 1.0 + size, size))
             v -= s * g_ps[r, c] * gain[c] * inc
         u_ns[r] = min(cfg[9], max(-cfg[9], -v))
     # -- the TS model's output of this command, (A2), and the logs -----------------------

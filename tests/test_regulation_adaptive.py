@@ -187,3 +187,15 @@ def test_run_directory_plot_of_the_estimates(tmp_path):
     assert path is not None and path.stat().st_size > 10_000
     assert plots.plot_adaptation(tmp_path, {"t": series["t"]}) is None
     assert path in plots.plot_run(tmp_path, series)
+
+
+def test_identify_writes_a_loadable_ts_model(tmp_path):
+    """rtht identify's ts_model.json: its delay + lag (in steps) is the cross-correlation lag
+    of delay.json to within a few steps (measured: 0.5, 0.5, 0.8, 0.5, 0.5, 0.8)."""
+    from bench.identify import run_identification
+
+    summary = run_identification(scenarios.load("mujoco"), tmp_path)
+    model = load_ts_model(tmp_path / "ts_model.json")
+    for i, name in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
+        lumped = model.delay_steps[i] + model.lag[i] / DT
+        assert abs(lumped - summary["lag_steps"][name]) < 3.0, name
