@@ -67,6 +67,10 @@ def adaptive_params(cfg: ControllerConfig, dt: float = DT):
 
         model = load_ts_model(cfg.ts_model_file, key="controller.ts_model_file")
         delay, lag = model.delay_steps, model.lag
+    elif min(delay) < 2:
+        raise ConfigError("controller.delay_steps", "regulation_adaptive needs every delay "
+                                                    ">= 2 control steps (the force of eq. (A1)"
+                                                    " uses commands already sent)")
     return AdaptiveParams(dt=dt, delay_steps=delay, lag=lag, adapt=cfg.adapt,
                           adapt_start=cfg.adapt_start, memory=cfg.adapt_memory,
                           delay_range=cfg.adapt_delay_range, delay_rate=cfg.adapt_delay_rate,

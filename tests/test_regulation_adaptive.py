@@ -199,3 +199,8 @@ def test_identify_writes_a_loadable_ts_model(tmp_path):
     for i, name in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
         lumped = model.delay_steps[i] + model.lag[i] / DT
         assert abs(lumped - summary["lag_steps"][name]) < 3.0, name
+
+
+def test_a_delay_below_two_steps_is_refused_naming_the_key():
+    with pytest.raises(ConfigError, match="controller.delay_steps"):
+        coordinators.adaptive_params(ControllerConfig(delay_steps=(1, 97, 92, 84, 89, 90)))
