@@ -36,8 +36,8 @@ from bench.errors import ConfigError
 from controllers.base import CoordinatorBase, NSTerms, RunInfo, StepClock
 from controllers.params import RegulationParams
 
-__all__ = ["BUILDERS", "CoordinatorError", "PluginCoordinator", "as_coordinator",
-           "make_coordinator", "regulation_params", "run_info"]
+__all__ = ["BUILDERS", "CoordinatorError", "PluginCoordinator", "adaptive_params",
+           "as_coordinator", "make_coordinator", "regulation_params", "run_info"]
 
 
 class CoordinatorError(ValueError):
@@ -90,6 +90,33 @@ def _tracking_mpc(scenario: Scenario):
         weight_increment=c.tracking_mpc_weight_increment,
         bound_displacement=c.bound_displacement, bound_rotation=c.bound_rotation,
         height=scenario.ns.height), c.delay_steps)
+def adaptive_params(cfg: ControllerConfig, dt: float = DT):
+    """The adaptive regulation coordinator's parameters from ``controller.*``: the TS model
+    from ``ts_model_file`` if given, else ``delay_steps`` and ``ts_lag``."""
+    from controllers.regulation_adaptive import AdaptiveParams
+
+    delay, lag = tuple(float(d) for d in cfg.delay_steps), tuple(cfg.ts_lag)
+    if cfg.ts_model_file:
+        from bench.ts_model import load_ts_model
+
+        model = load_ts_model(cfg.ts_model_file, key="controller.ts_model_file")
+        delay, lag = model.delay_steps, model.lag
+    elif min(delay) < 2:
+        raise ConfigError("controller.delay_steps", "regulation_adaptive needs every delay "
+                                                    ">= 2 control steps (the force of eq. (A1)"
+                                                    " uses commands already sent)")
+    return AdaptiveParams(dt=dt, delay_steps=delay, lag=lag, adapt=cfg.adapt,
+                          adapt_start=cfg.adapt_start, memory=cfg.adapt_memory,
+                          delay_range=cfg.adapt_delay_range, delay_rate=cfg.adapt_delay_rate,
+                          stiffness_rate=cfg.adapt_stiffness_rate, gain_rate=cfg.adapt_gain_rate,
+                          bound_displacement=cfg.bound_displacement,
+                          bound_rotation=cfg.bound_rotation, bound_force=cfg.bound_force)
+
+
+def _regulation_adaptive(scenario: Scenario):
+    from controllers.regulation_adaptive import RegulationAdaptive
+
+    return RegulationAdaptive(adaptive_params(scenario.controller))
 
 
 #: Built-in kinds: name -> (one line for ``rtht list``, builder(scenario)). Keep in step with
@@ -104,6 +131,9 @@ BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
                     "included (Carrion and Spencer 2007, paper ref. [21])", _model_based),
     "tracking_mpc": ("trajectory-tracking MPC of the table towards the predicted NS pose "
                      "(Tsokanas et al., paper ref. [27])", _tracking_mpc),
+    "regulation_adaptive": ("multi-rate regulation with a per-DOF delay + lag TS model and "
+                            "online delay and stiffness estimates (controllers/"
+                            "regulation_adaptive.py)", _regulation_adaptive),
 }
 
 

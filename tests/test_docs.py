@@ -44,6 +44,8 @@ def test_every_cited_document_exists():
     for path in files:
         if path.suffix not in (".py", ".md", ".toml", ".txt") or not path.is_file():
             continue
+        if path.resolve() == Path(__file__).resolve():
+            continue                       # this file's own examples of citations
         for doc in cited_documents(path.read_text(encoding="utf-8", errors="replace")):
             found = doc in paths if "/" in doc else doc in names
             if not found:
