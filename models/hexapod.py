@@ -1,9 +1,13 @@
 """The mujoco plant's MJCF: a Stewart-platform hexapod table carrying the test bench, four load
 cells, four bungee cords up to the support point O, and the scene around it.
 
-Everything is generated from a :class:`bench.config.Scenario` (geometry, masses, servo gains,
-cord law), so each number lives in one place, the configuration; ``models/README.md`` says
-where each one comes from. The layout (z up, x longitudinal)::
+The MJCF text is the package-data template ``models/hexapod.xml.template`` (with the lab and
+cords it shares with the twin, ``models/shared.xml.template``, spliced in by
+:mod:`models.scene`); this module fills in what varies with the :class:`bench.config.Scenario`
+(geometry, masses, servo gains, timestep, solref, cord law, the leg drive), so each of those
+numbers lives in one place, the configuration. The fixed numbers that code uses are the named
+constants below; ``models/README.md`` says where each number comes from. The layout (z up,
+x longitudinal)::
 
                     O  support_point (ns.support_height above the table surface)
                .´ /   \\ `.          cords: tendons cord_i from cord_anchor_i up to O,
@@ -32,6 +36,7 @@ import numpy as np
 
 from bench.config import CELL_NAMES, HexapodConfig, Scenario
 from bench.errors import ConfigError
+from models.scene import cord_anchor_points, fmt, fmt_vec, look_at, render, scene_values
 
 #: Largest leg stroke as a share of the shortest neutral leg length (assumed, see
 #: hexapod_geometry).
@@ -44,14 +49,40 @@ MAX_JACOBIAN_CONDITION = 1e3
 LEG_NAMES = ("1", "2", "3", "4", "5", "6")
 #: Name of the packaged scene of the default scenario.
 SCENE_FILE = "scene.xml"
+#: The rig's MJCF template (package data of ``models``), filled in by :func:`hexapod_values`.
+TEMPLATE = "hexapod.xml.template"
+#: Length of a leg's cylinder and of its rod, each, as a share of the shortest neutral leg
+#: (assumed: with MAX_STROKE_SHARE the rod stays in its cylinder over the whole stroke).
+LEG_PART_SHARE = 0.55
+#: Radius of a leg cylinder and of a rod, m (assumed; for their inertia and drawing).
+CYLINDER_RADIUS = 0.07
+ROD_RADIUS = 0.035
 #: Half extent of the table plate, m (assumed: carries the 1000 x 1100 mm load-cell layout).
 PLATE_HALF = 0.8
 #: Height of the test bench frame above the plate, m (assumed).
 BENCH_HEIGHT = 0.1
 #: Thickness of the table plate, m (assumed).
 PLATE_THICKNESS = 0.08
-#: Cord actuator force bound, N (numerical bound of the clamp; far above any cord force).
-CORD_FORCE_BOUND = 1.0e6
+#: Height of the box whose inertia stands for table plate + bench: 2 PLATE_HALF wide, centre
+#: of mass half of it below the surface, m (assumed).
+TABLE_INERTIA_HEIGHT = 0.3
+#: Gap between the bench bars' tops and the table surface, room for the load cells, m (assumed).
+BENCH_CLEARANCE = 0.04
+#: Half width of a bench bar, m (assumed, drawing only).
+BENCH_BAR_HALF_WIDTH = 0.04
+#: Length by which the bench rails reach past the load cells in y, m (assumed, drawing only).
+BENCH_RAIL_OVERHANG = 0.06
+#: Radius r of a load cell's inertia m r^2 / 2 about each of its axes, m (assumed; the cell
+#: is tared and its inertia barely matters).
+LOAD_CELL_INERTIA_RADIUS = 0.04
+#: Radius of the base mount pedestals under the base joints, m (assumed, drawing only).
+BASE_MOUNT_RADIUS = 0.1
+#: Radius and half length of the hanger drawn above O, m (assumed, drawing only).
+HANGER_RADIUS = 0.03
+HANGER_HALF_LENGTH = 0.06
+#: (position, target) of the cameras ``overview`` (the whole rig) and ``side``, m (assumed).
+OVERVIEW_CAMERA = ((5.2, -2.1, 2.9), (0.0, 0.0, 1.3))
+SIDE_CAMERA = ((0.0, -5.5, 1.8), (0.0, 0.0, 1.6))
 
 
 def rotation_xyz(angles: np.ndarray) -> np.ndarray:
@@ -119,8 +150,8 @@ def hexapod_geometry(cfg: HexapodConfig) -> HexapodGeometry:
     platform_points = np.array(plat)
     surface_centre = np.array([0.0, 0.0, cfg.surface_height])
     lengths = np.linalg.norm(surface_centre + platform_points - base_points, axis=1)
-    # Cylinder and rod are each 0.55 of the shortest neutral leg (hexapod_xml): a stroke past
-    # 0.4 of it would pull the rod out of its cylinder (assumed margin).
+    # Cylinder and rod are each LEG_PART_SHARE of the shortest neutral leg: a stroke past
+    # MAX_STROKE_SHARE of it would pull the rod out of its cylinder (assumed margin).
     if cfg.stroke > MAX_STROKE_SHARE * lengths.min():
         raise ConfigError("hexapod.stroke", f"must be at most {MAX_STROKE_SHARE:g} of the "
                           f"shortest neutral leg ({lengths.min():.3f} m), got {cfg.stroke:g} m")
@@ -194,16 +225,6 @@ class HexapodKinematics:
         raise RuntimeError(f"forward kinematics did not converge (residual {np.max(np.abs(residual)):.3g} m)")
 
 
-def fmt(x: float) -> str:
-    """A number as MJCF text (10 significant digits)."""
-    return f"{x:.10g}"
-
-
-def fmt_vec(values) -> str:
-    """A vector as MJCF text."""
-    return " ".join(fmt(float(x)) for x in values)
-
-
 def _quat_z_to(direction: np.ndarray) -> np.ndarray:
     """Unit quaternion (w x y z) turning the z axis onto ``direction``."""
     u = direction / np.linalg.norm(direction)
@@ -216,256 +237,91 @@ def _quat_z_to(direction: np.ndarray) -> np.ndarray:
     return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
 
 
-def look_at(pos, target) -> str:
-    """xyaxes of a camera at ``pos`` looking at ``target`` with z up."""
-    fwd = np.asarray(target, float) - np.asarray(pos, float)
-    fwd /= np.linalg.norm(fwd)
-    x = np.cross(fwd, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(x, fwd)
-    return fmt_vec(np.concatenate([x, y]))
+def servo_gains(hx: HexapodConfig) -> tuple[float, float, float]:
+    """(kp, kv, ki) of the leg servos from the loop's natural frequency and damping ratio.
 
-
-def cord_anchor_points(scenario: Scenario) -> np.ndarray:
-    """P1..P4 (4, 3) relative to the table-surface centre (paper eqs (A.3)-(A.4))."""
-    w, b = scenario.ns.width, scenario.ns.depth
-    return np.array([[-w / 2, b / 2, 0.0], [w / 2, b / 2, 0.0], [w / 2, -b / 2, 0.0],
-                     [-w / 2, -b / 2, 0.0]])
-
-
-def cord_actuator_xml(scenario: Scenario) -> tuple[str, str]:
-    """(default-class attributes, per-cord bias) of the cord actuators, shared with the twin.
-
-    A cord actuator is a ``general`` actuator on the cord tendon with force
-    ``ctrl + k l0 - k L - c dL/dt`` (L the tendon length): the elastic and viscous parts of the
-    cord law act at every physics step, and ``ctrl`` carries the rest (pretension, hysteresis,
-    clamp), set once per control step by :class:`bench.cordlaw.CordLaw`. A positive tendon force
-    pushes, so the tension is minus the actuator force. Tension-only laws clamp the force to
-    ``<= 0`` (never pushes when slack, at every physics step).
+    The effective mass a leg moves is its rod plus a sixth of the table (assumed, the legs
+    share the table about equally): kp = m w^2, kv = 2 zeta m w, ki = kp * servo_integral.
     """
-    cords = scenario.cords
-    k = cords.stiffness
-    c = 0.0 if cords.law == "linear" else cords.damping
-    l0 = scenario.cord_rest_length
-    limited = "false" if cords.law == "linear" else "true"
-    attrs = (f'gainprm="1" biastype="affine" biasprm="{fmt(k * l0)} {fmt(-k)} {fmt(-c)}" '
-             f'ctrllimited="false" forcelimited="{limited}" forcerange="{fmt(-CORD_FORCE_BOUND)} 0"')
-    return attrs, ""
+    leg_mass = hx.rod_mass + hx.table_mass / len(LEG_NAMES)
+    omega = 2 * math.pi * hx.servo_frequency
+    kp = leg_mass * omega ** 2
+    return kp, 2 * hx.servo_damping * leg_mass * omega, kp * hx.servo_integral
+
+
+def _cylinder_inertia(mass: float, radius: float, length: float) -> str:
+    """diaginertia (transverse, transverse, axial) of a solid cylinder about its centre."""
+    transverse = mass * (3 * radius ** 2 + length ** 2) / 12
+    return fmt_vec((transverse, transverse, 0.5 * mass * radius ** 2))
+
+
+def hexapod_values(scenario: Scenario) -> dict[str, str]:
+    """Every number of ``hexapod.xml.template`` (and of the shared scene) for ``scenario``."""
+    hx, ns = scenario.hexapod, scenario.ns
+    geo = hexapod_geometry(hx)
+    surface = geo.surface_centre
+    o_point = surface + np.array([0.0, 0.0, ns.support_height])
+    solref = fmt_vec((hx.loop_timeconst * hx.timestep, 1.0))
+    kp, kv, ki = servo_gains(hx)
+    part = LEG_PART_SHARE * float(np.min(geo.neutral_lengths))
+    plate_width = 2 * PLATE_HALF
+    rail_half_height = BENCH_HEIGHT / 2 - BENCH_CLEARANCE / 2
+    rail_z = -BENCH_HEIGHT / 2 - BENCH_CLEARANCE / 2
+    w2, b2 = ns.width / 2, ns.depth / 2
+    values = {
+        "timestep": fmt(hx.timestep),
+        "gravity": fmt_vec((0.0, 0.0, -ns.gravity)),
+        "stroke_range": fmt_vec((-hx.stroke, hx.stroke)),
+        "loop_solref": solref,
+        "servo_kp": fmt(kp), "servo_kv": fmt(kv), "servo_ki": fmt(ki),
+        "side_pos": fmt_vec(SIDE_CAMERA[0]), "side_xyaxes": look_at(*SIDE_CAMERA),
+        "support_hanger_size": fmt_vec((HANGER_RADIUS, HANGER_HALF_LENGTH)),
+        "support_hanger": fmt_vec((o_point[0], o_point[1], o_point[2] + HANGER_HALF_LENGTH)),
+        "table_pos": fmt_vec(surface),
+        "table_com": fmt_vec((0.0, 0.0, -TABLE_INERTIA_HEIGHT / 2)),
+        "table_mass": fmt(hx.table_mass),
+        "table_inertia": fmt_vec((hx.table_mass * (plate_width ** 2 + TABLE_INERTIA_HEIGHT ** 2) / 12,) * 2
+                                 + (hx.table_mass * 2 * plate_width ** 2 / 12,)),
+        "plate_size": fmt_vec((PLATE_HALF, PLATE_HALF, PLATE_THICKNESS / 2)),
+        "plate_pos": fmt_vec((0.0, 0.0, -BENCH_HEIGHT - PLATE_THICKNESS / 2)),
+        "bench_rail_size": fmt_vec((BENCH_BAR_HALF_WIDTH, b2 + BENCH_RAIL_OVERHANG, rail_half_height)),
+        "bench_rail_x_pos": fmt_vec((w2, 0.0, rail_z)),
+        "bench_rail_x_neg": fmt_vec((-w2, 0.0, rail_z)),
+        "bench_cross_size": fmt_vec((w2, BENCH_BAR_HALF_WIDTH, rail_half_height)),
+        "bench_cross_pos": fmt_vec((0.0, 0.0, rail_z)),
+        "load_cell_mass": fmt(hx.load_cell_mass),
+        "load_cell_inertia": fmt_vec((hx.load_cell_mass * LOAD_CELL_INERTIA_RADIUS ** 2 / 2,) * 3),
+        "cylinder_com": fmt_vec((0.0, 0.0, part / 2)),
+        "cylinder_mass": fmt(hx.cylinder_mass),
+        "cylinder_inertia": _cylinder_inertia(hx.cylinder_mass, CYLINDER_RADIUS, part),
+        "cylinder_size": fmt_vec((CYLINDER_RADIUS, part / 2)),
+        "rod_mass": fmt(hx.rod_mass),
+        "rod_inertia": _cylinder_inertia(hx.rod_mass, ROD_RADIUS, part),
+        "rod_size": fmt_vec((ROD_RADIUS, part / 2)),
+        "leg_actuator": "general" if hx.actuator == "hydraulic" else "pid",
+        "leg_class": "leg_hydraulic" if hx.actuator == "hydraulic" else "leg_servo",
+        "home_ctrl": fmt_vec([0.0] * len(LEG_NAMES) + [-scenario.pretension] * len(CELL_NAMES)),
+    }
+    for j, name in enumerate(LEG_NAMES):
+        base = geo.base_points[j]
+        length = float(geo.neutral_lengths[j])
+        values[f"base_mount_{name}_size"] = fmt_vec((BASE_MOUNT_RADIUS, base[2] / 2))
+        values[f"base_mount_{name}"] = fmt_vec((base[0], base[1], base[2] / 2))
+        values[f"table_joint_{name}"] = fmt_vec(geo.platform_points[j])
+        values[f"leg_{name}_base"] = fmt_vec(base)
+        values[f"leg_{name}_quat"] = fmt_vec(_quat_z_to(surface + geo.platform_points[j] - base))
+        values[f"leg_{name}_rod_com"] = fmt_vec((0.0, 0.0, length - part / 2))
+        values[f"leg_{name}_tip"] = fmt_vec((0.0, 0.0, length))
+    for i, name in enumerate(CELL_NAMES):
+        values[f"cord_anchor_{name}"] = fmt_vec(cord_anchor_points(scenario)[i])
+    values.update(scene_values(scenario, o_point, *OVERVIEW_CAMERA))
+    return values
 
 
 def hexapod_xml(scenario: Scenario) -> str:
-    """The whole MJCF (hexapod, bench, load cells, cords, support, scene) of ``scenario``."""
-    hx, ns = scenario.hexapod, scenario.ns
-    geo = hexapod_geometry(hx)
-    dt = hx.timestep
-    kinem = geo.neutral_lengths
-    surface = geo.surface_centre
-    o_point = surface + np.array([0.0, 0.0, ns.support_height])
-    anchors = cord_anchor_points(scenario)
-
-    # Leg servo gains from the loop's natural frequency: the effective mass a leg moves is its
-    # rod plus a sixth of the table (assumed, the legs share the table about equally).
-    leg_mass = hx.rod_mass + hx.table_mass / 6
-    omega = 2 * math.pi * hx.servo_frequency
-    kp = leg_mass * omega ** 2
-    kv = 2 * hx.servo_damping * leg_mass * omega
-    ki = kp * hx.servo_integral
-    hydraulic = hx.actuator == "hydraulic"
-
-    cyl_len = 0.55 * float(np.min(kinem))
-    rod_len = 0.55 * float(np.min(kinem))
-    cyl_r, rod_r = 0.07, 0.035
-    i_cyl_ax = 0.5 * hx.cylinder_mass * cyl_r ** 2
-    i_cyl_tr = hx.cylinder_mass * (3 * cyl_r ** 2 + cyl_len ** 2) / 12
-    i_rod_ax = 0.5 * hx.rod_mass * rod_r ** 2
-    i_rod_tr = hx.rod_mass * (3 * rod_r ** 2 + rod_len ** 2) / 12
-    # Table plate + bench as a box 2 PLATE_HALF wide and 0.3 m tall (assumed), centre of mass
-    # 0.15 m below the surface.
-    tb_h = 0.3
-    i_tab_x = hx.table_mass * ((2 * PLATE_HALF) ** 2 + tb_h ** 2) / 12
-    i_tab_z = hx.table_mass * 2 * (2 * PLATE_HALF) ** 2 / 12
-    lc = hx.load_cell_mass
-    i_lc = lc * 0.04 ** 2 / 2
-    plate_top = -BENCH_HEIGHT
-    plate_z = plate_top - PLATE_THICKNESS / 2
-    z_pj = float(geo.platform_points[0, 2])
-    post = 0.95
-    top_z = float(o_point[2]) + 0.12
-    cord_attrs, _ = cord_actuator_xml(scenario)
-    cam_pos = (5.2, -2.1, 2.9)
-    cam_target = (0.0, 0.0, 1.3)
-
-    lines: list[str] = []
-    add = lines.append
-    add(f'<mujoco model="hexapod_rig">')
-    add(f'  <compiler angle="radian" autolimits="true"/>')
-    add(f'  <option timestep="{fmt(dt)}" integrator="implicitfast" gravity="0 0 {fmt(-ns.gravity)}">')
-    add(f'    <flag contact="disable"/>')
-    add(f'  </option>')
-    add(f'  <statistic center="0 0 1.3" extent="3.5"/>')
-    add(f'  <visual>')
-    add(f'    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>')
-    add(f'    <global azimuth="135" elevation="-20" offwidth="1280" offheight="720"/>')
-    add(f'  </visual>')
-    add(f'  <default>')
-    add(f'    <default class="rig">')
-    add(f'      <geom contype="0" conaffinity="0"/>')
-    add(f'      <default class="visual">')
-    add(f'        <geom group="2" density="0" material="steel"/>')
-    add(f'      </default>')
-    add(f'      <default class="collision">')
-    add(f'        <geom group="3" contype="1" conaffinity="1"/>')
-    add(f'      </default>')
-    add(f'      <default class="universal">')
-    add(f'        <joint type="hinge" armature="0.1" damping="10"/>')
-    add(f'      </default>')
-    add(f'      <default class="stroke">')
-    add(f'        <joint type="slide" axis="0 0 1" range="{fmt(-hx.stroke)} {fmt(hx.stroke)}" armature="0.1" '
-        f'solreflimit="{fmt(hx.loop_timeconst * dt)} 1"/>')
-    add(f'      </default>')
-    add(f'      <default class="loop_closure">')
-    add(f'        <equality solref="{fmt(hx.loop_timeconst * dt)} 1" solimp="0.95 0.99 0.001 0.5 2"/>')
-    add(f'      </default>')
-    if hydraulic:
-        # The piston force of bench/plants/hydraulics.py, set every physics step (N).
-        add(f'      <default class="leg_hydraulic">')
-        add(f'        <general gainprm="1" ctrllimited="false"/>')
-        add(f'      </default>')
-    else:
-        add(f'      <default class="leg_servo">')
-        add(f'        <pid kp="{fmt(kp)}" kv="{fmt(kv)}" ki="{fmt(ki)}" input="pos" '
-            f'ctrlrange="{fmt(-hx.stroke)} {fmt(hx.stroke)}"/>')
-        add(f'      </default>')
-    add(f'      <default class="cord">')
-    add(f'        <general {cord_attrs}/>')
-    add(f'      </default>')
-    add(f'      <default class="load_cell">')
-    add(f'        <site size="0.02" rgba="0.9 0.6 0.1 1" group="4"/>')
-    add(f'      </default>')
-    add(f'    </default>')
-    add(f'  </default>')
-    add(f'  <asset>')
-    add(f'    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.8" rgb2="0.1 0.12 0.15" '
-        f'width="512" height="512"/>')
-    add(f'    <texture name="grid" type="2d" builtin="checker" rgb1="0.32 0.34 0.36" rgb2="0.26 0.28 0.3" '
-        f'width="512" height="512"/>')
-    add(f'    <material name="floor" texture="grid" texrepeat="8 8"/>')
-    add(f'    <material name="steel" rgba="0.62 0.64 0.68 1"/>')
-    add(f'    <material name="table" rgba="0.25 0.42 0.62 1"/>')
-    add(f'    <material name="bench" rgba="0.85 0.55 0.15 1"/>')
-    add(f'    <material name="cylinder" rgba="0.3 0.3 0.33 1"/>')
-    add(f'    <material name="rod" rgba="0.85 0.86 0.9 1"/>')
-    add(f'    <material name="load_cell" rgba="0.8 0.15 0.15 1"/>')
-    add(f'    <material name="support" rgba="0.45 0.5 0.4 1"/>')
-    add(f'  </asset>')
-    add(f'  <worldbody>')
-    add(f'    <light name="key" pos="3 -3 6" dir="-0.45 0.45 -0.77" directional="true" castshadow="false"/>')
-    add(f'    <light name="fill" pos="-3 3 5" dir="0.5 -0.5 -0.7" directional="true" diffuse="0.3 0.3 0.3" '
-        f'castshadow="false"/>')
-    add(f'    <camera name="overview" pos="{fmt_vec(cam_pos)}" xyaxes="{look_at(cam_pos, cam_target)}"/>')
-    side = (0.0, -5.5, 1.8)
-    add(f'    <camera name="side" pos="{fmt_vec(side)}" xyaxes="{look_at(side, (0, 0, 1.6))}"/>')
-    add(f'    <geom name="floor" class="collision" group="0" type="plane" size="0 0 0.05" material="floor"/>')
-    add(f'    <site name="support_point" pos="{fmt_vec(o_point)}" size="0.03" rgba="0.9 0.9 0.2 1"/>')
-    for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1)), start=1):
-        add(f'    <geom name="support_post_{i}" class="visual" type="box" material="support" '
-            f'size="0.05 0.05 {fmt(top_z / 2)}" pos="{fmt(sx * post)} {fmt(sy * post)} {fmt(top_z / 2)}"/>')
-    diag = math.hypot(post, post)
-    for i, yaw in enumerate((math.pi / 4, -math.pi / 4), start=1):
-        add(f'    <geom name="support_beam_{i}" class="visual" type="box" material="support" '
-            f'size="{fmt(diag)} 0.05 0.05" pos="0 0 {fmt(top_z + 0.05)}" euler="0 0 {fmt(yaw)}"/>')
-    add(f'    <geom name="support_hanger" class="visual" type="cylinder" material="support" size="0.03 0.06" '
-        f'pos="{fmt(o_point[0])} {fmt(o_point[1])} {fmt(o_point[2] + 0.06)}"/>')
-    for j, name in enumerate(LEG_NAMES):
-        bp = geo.base_points[j]
-        add(f'    <geom name="base_mount_{name}" class="visual" type="cylinder" size="0.1 {fmt(bp[2] / 2)}" '
-            f'pos="{fmt(bp[0])} {fmt(bp[1])} {fmt(bp[2] / 2)}" material="cylinder"/>')
-    # The table: a free body; its frame is the table surface (origin at the surface centre).
-    add(f'    <body name="table" pos="{fmt_vec(surface)}">')
-    add(f'      <freejoint name="table"/>')
-    add(f'      <inertial pos="0 0 {fmt(-tb_h / 2)}" mass="{fmt(hx.table_mass)}" '
-        f'diaginertia="{fmt(i_tab_x)} {fmt(i_tab_x)} {fmt(i_tab_z)}"/>')
-    add(f'      <geom name="table_plate" class="visual" type="box" material="table" '
-        f'size="{fmt(PLATE_HALF)} {fmt(PLATE_HALF)} {fmt(PLATE_THICKNESS / 2)}" pos="0 0 {fmt(plate_z)}"/>')
-    w2, b2 = ns.width / 2, ns.depth / 2
-    add(f'      <geom name="bench_rail_x_pos" class="visual" type="box" material="bench" '
-        f'size="0.04 {fmt(b2 + 0.06)} {fmt(BENCH_HEIGHT / 2 - 0.02)}" pos="{fmt(w2)} 0 {fmt(-BENCH_HEIGHT / 2 - 0.02)}"/>')
-    add(f'      <geom name="bench_rail_x_neg" class="visual" type="box" material="bench" '
-        f'size="0.04 {fmt(b2 + 0.06)} {fmt(BENCH_HEIGHT / 2 - 0.02)}" pos="{fmt(-w2)} 0 {fmt(-BENCH_HEIGHT / 2 - 0.02)}"/>')
-    add(f'      <geom name="bench_cross" class="visual" type="box" material="bench" '
-        f'size="{fmt(w2)} 0.04 {fmt(BENCH_HEIGHT / 2 - 0.02)}" pos="0 0 {fmt(-BENCH_HEIGHT / 2 - 0.02)}"/>')
-    add(f'      <site name="table_surface" pos="0 0 0" size="0.02" rgba="0.2 0.9 0.2 1" group="4"/>')
-    for j, name in enumerate(LEG_NAMES):
-        pp = geo.platform_points[j]
-        add(f'      <site name="table_joint_{name}" pos="{fmt_vec(pp)}" size="0.03" group="4"/>')
-        add(f'      <geom name="table_clevis_{name}" class="visual" type="sphere" size="0.06" pos="{fmt_vec(pp)}"/>')
-    for i, name in enumerate(CELL_NAMES):
-        p = anchors[i]
-        add(f'      <body name="load_cell_{name}" pos="{fmt_vec(p)}">')
-        add(f'        <inertial pos="0 0 0" mass="{fmt(lc)}" diaginertia="{fmt(i_lc)} {fmt(i_lc)} {fmt(i_lc)}"/>')
-        add(f'        <geom name="load_cell_{name}" class="visual" type="cylinder" size="0.045 0.03" '
-            f'pos="0 0 -0.03" material="load_cell"/>')
-        add(f'        <site name="load_cell_{name}" class="load_cell"/>')
-        add(f'        <site name="cord_anchor_{name}" size="0.015" rgba="0.1 0.1 0.1 1"/>')
-        add(f'      </body>')
-    add(f'    </body>')
-    # Legs: a cylinder on a universal joint at the base, a rod sliding in it; the rod tip is
-    # the spherical joint at the plate (connect equality below).
-    for j, name in enumerate(LEG_NAMES):
-        bp = geo.base_points[j]
-        tip = surface + geo.platform_points[j]
-        quat = _quat_z_to(tip - bp)
-        length = float(kinem[j])
-        add(f'    <body name="leg_{name}_cylinder" pos="{fmt_vec(bp)}" quat="{fmt_vec(quat)}">')
-        add(f'      <joint name="leg_{name}_base_x" class="universal" axis="1 0 0"/>')
-        add(f'      <joint name="leg_{name}_base_y" class="universal" axis="0 1 0"/>')
-        add(f'      <inertial pos="0 0 {fmt(cyl_len / 2)}" mass="{fmt(hx.cylinder_mass)}" '
-            f'diaginertia="{fmt(i_cyl_tr)} {fmt(i_cyl_tr)} {fmt(i_cyl_ax)}"/>')
-        add(f'      <geom name="leg_{name}_cylinder" class="visual" type="cylinder" material="cylinder" '
-            f'size="{fmt(cyl_r)} {fmt(cyl_len / 2)}" pos="0 0 {fmt(cyl_len / 2)}"/>')
-        add(f'      <body name="leg_{name}_rod">')
-        add(f'        <joint name="leg_{name}_stroke" class="stroke"/>')
-        add(f'        <inertial pos="0 0 {fmt(length - rod_len / 2)}" mass="{fmt(hx.rod_mass)}" '
-            f'diaginertia="{fmt(i_rod_tr)} {fmt(i_rod_tr)} {fmt(i_rod_ax)}"/>')
-        add(f'        <geom name="leg_{name}_rod" class="visual" type="cylinder" material="rod" '
-            f'size="{fmt(rod_r)} {fmt(rod_len / 2)}" pos="0 0 {fmt(length - rod_len / 2)}"/>')
-        add(f'        <site name="leg_{name}_tip" pos="0 0 {fmt(length)}" size="0.02" group="4"/>')
-        add(f'      </body>')
-        add(f'    </body>')
-    add(f'  </worldbody>')
-    add(f'  <tendon>')
-    for name in CELL_NAMES:
-        add(f'    <spatial name="cord_{name}" width="0.012" rgba="0.1 0.1 0.1 1">')
-        add(f'      <site site="cord_anchor_{name}"/>')
-        add(f'      <site site="support_point"/>')
-        add(f'    </spatial>')
-    add(f'  </tendon>')
-    add(f'  <equality>')
-    for name in LEG_NAMES:
-        add(f'    <connect name="leg_{name}_ball" class="loop_closure" site1="leg_{name}_tip" '
-            f'site2="table_joint_{name}"/>')
-    add(f'  </equality>')
-    add(f'  <actuator>')
-    for name in LEG_NAMES:
-        if hydraulic:
-            add(f'    <general name="leg_{name}" class="leg_hydraulic" joint="leg_{name}_stroke"/>')
-        else:
-            add(f'    <pid name="leg_{name}" class="leg_servo" joint="leg_{name}_stroke"/>')
-    for name in CELL_NAMES:
-        add(f'    <general name="cord_{name}" class="cord" tendon="cord_{name}"/>')
-    add(f'  </actuator>')
-    add(f'  <sensor>')
-    for name in CELL_NAMES:
-        add(f'    <force name="load_cell_{name}" site="load_cell_{name}"/>')
-    for name in LEG_NAMES:
-        add(f'    <jointpos name="leg_{name}_stroke" joint="leg_{name}_stroke"/>')
-    add(f'  </sensor>')
-    home_ctrl = [0.0] * len(LEG_NAMES) + [-scenario.pretension] * len(CELL_NAMES)
-    add(f'  <keyframe>')
-    add(f'    <key name="home" ctrl="{fmt_vec(home_ctrl)}"/>')
-    add(f'  </keyframe>')
-    add(f'</mujoco>')
-    return "\n".join(lines) + "\n"
+    """The whole MJCF (hexapod, bench, load cells, cords, support, scene) of ``scenario``:
+    ``hexapod.xml.template`` filled in by :func:`hexapod_values`."""
+    return render(TEMPLATE, hexapod_values(scenario))
 
 
 def build_model(scenario: Scenario) -> mujoco.MjModel:
