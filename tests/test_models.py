@@ -1,8 +1,10 @@
-"""Model lint and kinematics of models/hexapod.py and models/twin.py."""
+"""Model lint and kinematics of models/hexapod.py and models/twin.py, and the compiled models
+against a stored fingerprint."""
 
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -13,8 +15,10 @@ from bench.config import DT, HexapodConfig
 from bench.errors import ConfigError
 from bench.scenarios import load
 from models.hexapod import (HexapodKinematics, build_model, euler_rate_matrix, euler_xyz,
-                            hexapod_geometry, hexapod_xml, packaged_scene, rotation_xyz)
-from models.twin import build_twin, twin_xml
+                            hexapod_geometry, hexapod_values, hexapod_xml, packaged_scene,
+                            rotation_xyz)
+from models.scene import SHARED_TEMPLATE, read_template, render
+from models.twin import build_twin, twin_values, twin_xml
 
 SCENARIO = load("mujoco")
 BUILDERS = {"hexapod": (build_model, hexapod_xml), "twin": (build_twin, twin_xml)}
@@ -146,3 +150,119 @@ def test_infeasible_hexapod_geometry_is_refused(overrides, key):
     with pytest.raises(ConfigError) as info:
         hexapod_geometry(load("mujoco", overrides).hexapod)
     assert info.value.key == key
+
+
+# -- the compiled models against a stored fingerprint ---------------------------------------
+FINGERPRINT = Path(__file__).resolve().parent / "data" / "model_fingerprint.npz"
+#: The compiled models the fingerprint holds: (builder, scenario overrides of ``mujoco``).
+FINGERPRINT_CASES = {"mujoco": (build_model, []),
+                     "hydraulic": (build_model, ["hexapod.actuator=hydraulic"]),
+                     "twin": (build_twin, [])}
+#: MjModel arrays of the physics (and of everything they index): bodies, joints, dofs, geoms,
+#: sites, actuators, tendons, equalities, sensors, keyframes and the options.
+PHYSICS_PREFIXES = ("body_", "jnt_", "dof_", "geom_", "site_", "actuator_", "tendon_", "wrap_",
+                    "eq_", "sensor_", "key_")
+#: ... except what only draws (colours, materials, visibility groups), user data and MuJoCo's
+#: internal bounding-volume trees.
+NOT_PHYSICS = ("rgba", "matid", "group", "user", "bvh", "plugin")
+
+
+def physics_fields(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Every numeric physics array of ``model`` by name (``opt.*`` for the options)."""
+    fields = {}
+    for name in dir(model):
+        if name.startswith(PHYSICS_PREFIXES) and not any(s in name for s in NOT_PHYSICS):
+            value = getattr(model, name)
+            if isinstance(value, np.ndarray):
+                fields[name] = value
+    for name in dir(model.opt):
+        value = getattr(model.opt, name)
+        if not name.startswith("_") and isinstance(value, (int, float, np.ndarray)):
+            fields[f"opt.{name}"] = np.asarray(value)
+    return fields
+
+
+def fingerprint() -> dict[str, np.ndarray]:
+    """``{"<case>/<field>": array}`` of every case of FINGERPRINT_CASES."""
+    out = {}
+    for case, (build, overrides) in FINGERPRINT_CASES.items():
+        for name, value in physics_fields(build(load("mujoco", overrides))).items():
+            out[f"{case}/{name}"] = value
+    return out
+
+
+def save_fingerprint(path: Path, fields: dict[str, np.ndarray]) -> None:
+    """``fields`` as one float64 vector (each array flattened, in key order), its keys, shapes
+    and dtypes (a few kB instead of one zip entry per array), and the MuJoCo version."""
+    keys = sorted(fields)
+    np.savez_compressed(
+        path, mujoco_version=np.array(mujoco.__version__), keys=np.array(keys),
+        shapes=np.array([",".join(map(str, fields[k].shape)) for k in keys]),
+        dtypes=np.array([fields[k].dtype.str for k in keys]),
+        values=np.concatenate([fields[k].astype(np.float64).ravel() for k in keys]))
+
+
+def load_fingerprint(path: Path) -> tuple[str, dict[str, np.ndarray]]:
+    """(MuJoCo version, fields) of a file written by :func:`save_fingerprint`."""
+    stored = np.load(path)
+    fields, start = {}, 0
+    for key, shape, dtype in zip(stored["keys"], stored["shapes"], stored["dtypes"]):
+        shape = tuple(int(n) for n in str(shape).split(",") if n)
+        size = int(np.prod(shape))
+        fields[str(key)] = stored["values"][start:start + size].reshape(shape).astype(np.dtype(str(dtype)))
+        start += size
+    return str(stored["mujoco_version"]), fields
+
+
+def test_compiled_models_match_the_fingerprint(tmp_path):
+    """Every physics array of the compiled rig (servo and hydraulic legs) and twin against
+    tests/data/model_fingerprint.npz, made from the MJCF generator before the templates
+    (commit 085ffd5): equal to 1e-12 (measured: bit-identical). A change of the model that is
+    meant shows here; then replace the stored file with the one this test writes."""
+    version, stored = load_fingerprint(FINGERPRINT)
+    if version != mujoco.__version__:
+        pytest.skip(f"fingerprint made with MuJoCo {version}")
+    current = fingerprint()
+    save_fingerprint(tmp_path / FINGERPRINT.name, current)
+    hint = f"if the change is meant, copy {tmp_path / FINGERPRINT.name} to {FINGERPRINT}"
+    assert sorted(current) == sorted(stored), hint
+    for key, b in stored.items():
+        a = current[key]
+        assert a.shape == b.shape and a.dtype == b.dtype, f"{key}: {a.shape} {a.dtype} vs {b.shape} {b.dtype}; {hint}"
+        if a.dtype.kind == "f":
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=f"{key}; {hint}")
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=f"{key}; {hint}")
+
+
+def test_fingerprint_sees_a_changed_number():
+    """The fingerprint can fail: a 1 % heavier table shows in body_mass (and only in fields
+    that depend on masses)."""
+    base = physics_fields(build_model(SCENARIO))
+    heavier = physics_fields(build_model(load("mujoco", [f"hexapod.table_mass={SCENARIO.hexapod.table_mass * 1.01}"])))
+    changed = {k for k in base if not np.array_equal(base[k], heavier[k])}
+    assert "body_mass" in changed and "geom_size" not in changed and "jnt_range" not in changed
+
+
+@pytest.mark.parametrize("template", ["hexapod.xml.template", "twin.xml.template"])
+def test_every_placeholder_is_filled_and_every_value_used(template):
+    values = {"hexapod.xml.template": hexapod_values, "twin.xml.template": twin_values}[template](SCENARIO)
+    text = render(template, values)
+    assert "${" not in text and "$" not in text
+    with pytest.raises(KeyError):
+        render(template, {k: v for k, v in values.items() if k != "timestep"})
+    with pytest.raises(ValueError, match="no placeholder"):
+        render(template, {**values, "not_in_the_template": "1"})
+
+
+def test_shared_scene_is_drawn_by_both_models():
+    """The rig and the twin both carry every element of the shared template, with the same
+    attributes where they do not depend on the model (the cords, the support frame's names)."""
+    names = re.findall(r' name="(\w+)"', read_template(SHARED_TEMPLATE))
+    for _, text_of in BUILDERS.values():
+        text = text_of(SCENARIO)
+        for name in names:
+            assert f'name="{name}"' in text, name
+    rig, twin = build_model(SCENARIO), build_twin(SCENARIO)
+    for field in ("tendon_width", "actuator_biasprm", "actuator_forcerange", "actuator_gainprm"):
+        np.testing.assert_array_equal(getattr(rig, field)[-4:], getattr(twin, field)[-4:], err_msg=field)
