@@ -265,6 +265,8 @@ def hexapod_values(scenario: Scenario) -> dict[str, str]:
     kp, kv, ki = servo_gains(hx)
     part = LEG_PART_SHARE * float(np.min(geo.neutral_lengths))
     plate_width = 2 * PLATE_HALF
+    table_roll_pitch = hx.table_mass * (plate_width ** 2 + TABLE_INERTIA_HEIGHT ** 2) / 12
+    table_yaw = hx.table_mass * 2 * plate_width ** 2 / 12
     rail_half_height = BENCH_HEIGHT / 2 - BENCH_CLEARANCE / 2
     rail_z = -BENCH_HEIGHT / 2 - BENCH_CLEARANCE / 2
     w2, b2 = ns.width / 2, ns.depth / 2
@@ -280,11 +282,11 @@ def hexapod_values(scenario: Scenario) -> dict[str, str]:
         "table_pos": fmt_vec(surface),
         "table_com": fmt_vec((0.0, 0.0, -TABLE_INERTIA_HEIGHT / 2)),
         "table_mass": fmt(hx.table_mass),
-        "table_inertia": fmt_vec((hx.table_mass * (plate_width ** 2 + TABLE_INERTIA_HEIGHT ** 2) / 12,) * 2
-                                 + (hx.table_mass * 2 * plate_width ** 2 / 12,)),
+        "table_inertia": fmt_vec((table_roll_pitch, table_roll_pitch, table_yaw)),
         "plate_size": fmt_vec((PLATE_HALF, PLATE_HALF, PLATE_THICKNESS / 2)),
         "plate_pos": fmt_vec((0.0, 0.0, -BENCH_HEIGHT - PLATE_THICKNESS / 2)),
-        "bench_rail_size": fmt_vec((BENCH_BAR_HALF_WIDTH, b2 + BENCH_RAIL_OVERHANG, rail_half_height)),
+        "bench_rail_size": fmt_vec((BENCH_BAR_HALF_WIDTH, b2 + BENCH_RAIL_OVERHANG,
+                                    rail_half_height)),
         "bench_rail_x_pos": fmt_vec((w2, 0.0, rail_z)),
         "bench_rail_x_neg": fmt_vec((-w2, 0.0, rail_z)),
         "bench_cross_size": fmt_vec((w2, BENCH_BAR_HALF_WIDTH, rail_half_height)),

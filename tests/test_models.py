@@ -209,7 +209,8 @@ def load_fingerprint(path: Path) -> tuple[str, dict[str, np.ndarray]]:
     for key, shape, dtype in zip(stored["keys"], stored["shapes"], stored["dtypes"]):
         shape = tuple(int(n) for n in str(shape).split(",") if n)
         size = int(np.prod(shape))
-        fields[str(key)] = stored["values"][start:start + size].reshape(shape).astype(np.dtype(str(dtype)))
+        values = stored["values"][start:start + size]
+        fields[str(key)] = values.reshape(shape).astype(np.dtype(str(dtype)))
         start += size
     return str(stored["mujoco_version"]), fields
 
@@ -228,7 +229,7 @@ def test_compiled_models_match_the_fingerprint(tmp_path):
     assert sorted(current) == sorted(stored), hint
     for key, b in stored.items():
         a = current[key]
-        assert a.shape == b.shape and a.dtype == b.dtype, f"{key}: {a.shape} {a.dtype} vs {b.shape} {b.dtype}; {hint}"
+        assert (a.shape, a.dtype) == (b.shape, b.dtype), f"{key}: {a.shape} {a.dtype}; {hint}"
         if a.dtype.kind == "f":
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=f"{key}; {hint}")
         else:
@@ -239,16 +240,18 @@ def test_fingerprint_sees_a_changed_number():
     """The fingerprint can fail: a 1 % heavier table shows in body_mass (and only in fields
     that depend on masses)."""
     base = physics_fields(build_model(SCENARIO))
-    heavier = physics_fields(build_model(load("mujoco", [f"hexapod.table_mass={SCENARIO.hexapod.table_mass * 1.01}"])))
+    mass = SCENARIO.hexapod.table_mass * 1.01
+    heavier = physics_fields(build_model(load("mujoco", [f"hexapod.table_mass={mass}"])))
     changed = {k for k in base if not np.array_equal(base[k], heavier[k])}
     assert "body_mass" in changed and "geom_size" not in changed and "jnt_range" not in changed
 
 
-@pytest.mark.parametrize("template", ["hexapod.xml.template", "twin.xml.template"])
-def test_every_placeholder_is_filled_and_every_value_used(template):
-    values = {"hexapod.xml.template": hexapod_values, "twin.xml.template": twin_values}[template](SCENARIO)
+@pytest.mark.parametrize("template, values_of", [("hexapod.xml.template", hexapod_values),
+                                                  ("twin.xml.template", twin_values)])
+def test_every_placeholder_is_filled_and_every_value_used(template, values_of):
+    values = values_of(SCENARIO)
     text = render(template, values)
-    assert "${" not in text and "$" not in text
+    assert "$" not in text
     with pytest.raises(KeyError):
         render(template, {k: v for k, v in values.items() if k != "timestep"})
     with pytest.raises(ValueError, match="no placeholder"):
@@ -265,4 +268,5 @@ def test_shared_scene_is_drawn_by_both_models():
             assert f'name="{name}"' in text, name
     rig, twin = build_model(SCENARIO), build_twin(SCENARIO)
     for field in ("tendon_width", "actuator_biasprm", "actuator_forcerange", "actuator_gainprm"):
-        np.testing.assert_array_equal(getattr(rig, field)[-4:], getattr(twin, field)[-4:], err_msg=field)
+        np.testing.assert_array_equal(getattr(rig, field)[-4:], getattr(twin, field)[-4:],
+                                      err_msg=field)
