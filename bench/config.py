@@ -163,6 +163,42 @@ class NSConfig(Section):
                                doc="standard deviation of the Gaussian pulse Gamma(t)", gt=0)
     integrator: str = param("rk2", unit="-", source="paper eqs (33)-(34)",
                             doc="fixed-step NS integrator", choices=("rk2", "rk4"))
+    load_kind: str = param("pulse", unit="-", source="paper eq. (5) (pulse); assumed (others)",
+                           doc="external load f(t) at C (bench/loads.py): the Gaussian pulse, a "
+                               "multi-sine, band-limited random, a train of pulses or a file",
+                           choices=("pulse", "multisine", "random", "pulse_train", "file"))
+    load_frequencies: tuple[float, ...] = param((0.45, 1.1, 2.2), unit="Hz",
+                                                source="assumed (near the modes 0.44-2.2 Hz)",
+                                                doc="multisine: frequencies of the sines", gt=0)
+    load_band: tuple[float, ...] = param((0.2, 3.0), unit="Hz",
+                                         source="assumed (covers the modes 0.44-2.2 Hz)",
+                                         doc="random: [f_low, f_high] of the band-limited load",
+                                         ge=0, length=2)
+    load_seed: int = param(-1, unit="-", source="assumed",
+                           doc="random: seed of the load (-1: run.seed)", ge=-1)
+    load_ramp: float = param(1.0, unit="s", source="assumed",
+                             doc="multisine, random: half-cosine fade-in from t = 0", ge=0)
+    load_period: float = param(2.0, unit="s", source="assumed",
+                               doc="pulse_train: time between pulse centres", gt=0)
+    load_count: int = param(4, unit="-", source="assumed", doc="pulse_train: number of pulses",
+                            ge=1)
+    load_file: str = param("", unit="-", source="user",
+                           doc="file: CSV (t, f_x, f_y) or npz (t (T,), force (T, 2)); s, N")
+
+    def check(self) -> None:
+        if self.load_band[0] >= self.load_band[1]:
+            raise ConfigError("ns.load_band", f"f_low must be below f_high, got "
+                              f"{self.load_band[0]:g} >= {self.load_band[1]:g}")
+        nyquist = CONTROL_RATE_HZ  # of the DT/2 load table (bench/loads.py)
+        for key, values in (("ns.load_band", self.load_band),
+                            ("ns.load_frequencies", self.load_frequencies)):
+            if max(values, default=0.0) >= nyquist:
+                raise ConfigError(key, f"must be below {nyquist} Hz (the load table's Nyquist "
+                                  f"frequency), got {max(values):g}")
+        if not self.load_frequencies:
+            raise ConfigError("ns.load_frequencies", "needs at least one frequency")
+        if self.load_kind == "file" and not self.load_file:
+            raise ConfigError("ns.load_file", "is required when ns.load_kind = \"file\"")
 
 
 @dataclass(frozen=True)
@@ -543,6 +579,10 @@ class Scenario:
                               f"{max(self.transfer.delay_steps)} steps is not shorter than the "
                               f"run ({steps} steps)")
         self._check_safety(steps, hybrid)
+        if self.ns.load_kind == "file":
+            from bench.loads import read_history
+
+            read_history(self.ns.load_file)  # validated before anything runs
 
     def _check_safety(self, steps: int, hybrid: bool) -> None:
         """Interlocks and faults against the rest of the scenario (bench/interlocks.py)."""

@@ -66,10 +66,10 @@ BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
 
 def run_info(scenario: Scenario, clock: StepClock | None = None) -> RunInfo:
     """What a run tells its coordinator before it starts (:class:`controllers.base.RunInfo`)."""
-    from bench.ns import external_load, load_parameters
+    from bench.loads import external_load, load_vector
 
     steps = scenario.steps
-    lp = load_parameters(scenario.ns)
+    lp = load_vector(scenario)
     load = np.zeros((steps + 1, 3))
     for k in range(steps + 1):
         load[k, 0], load[k, 1] = external_load(lp, k * DT)

@@ -24,6 +24,23 @@ All indices are computed per channel (DOF x..yaw of q, load cell 1..4 of lambda)
 - **reference_error**, percent: sqrt(sum (q_NS - q_ref)^2 / sum q_ref^2) x 100 against the
   plant's monolithic truth, over the samples both records have (an aborted run is shorter).
 
+Indices that rank coordinators against the truth (on top of the paper's):
+
+- **reference_error_rms**, SI (m for x, y, z; rad for roll, pitch, yaw): sqrt(mean (q_NS -
+  q_ref)^2) per DOF; "translation" (m) and "rotation" (rad) are the RMS of the error vector's
+  length, sqrt(mean |e|^2) over (x, y, z) and (roll, pitch, yaw) (no "overall": metres and
+  radians do not add).
+- **reference_error_peak**, SI: max |q_NS - q_ref| per DOF, max |e| for translation / rotation.
+- **J2_true**, percent: eq. (37) on the true table pose q_PS_true (noise- and filter-free)
+  instead of the measured one: what the coupling achieves, not what the sensors say.
+
+A percentage against a signal that has not moved is meaningless (a run that aborts before the
+load acts reads 1e5-1e12 %): reference_error and J2_true are None for every channel when the
+record stops before ``load_onset`` (the load pulse's centre, :func:`bench.loads.onset`), and
+for a channel whose normalising RMS (of q_ref, resp. q_NS) over the record is below
+:data:`NORMALISING_FLOOR`; ``null_reasons`` says why, per index and channel. ``signals`` names
+the signals each index uses.
+
 "Overall" J2/J3 sums numerators and denominators over the channels (NRMS of the stacked
 record). A channel whose denominator is zero, or whose data are not finite, gets None
 (JSON null) and is left out of "overall"; an "overall" with no channel left is None.
@@ -45,6 +62,24 @@ MAX_LAG_STEPS = 300
 DEADLINE_US = DT * 1e6
 
 OVERALL = "overall"
+TRANSLATION, ROTATION = "translation", "rotation"
+#: Smallest RMS of a normalising signal (m or rad) for which a percentage is reported (assumed:
+#: 20 times below the pose noise of 2e-5 m, far above rounding; at rest before the load acts
+#: the truth's z and yaw move by about 1e-9).
+NORMALISING_FLOOR = 1e-6
+#: Which signals each index compares (metrics.json "signals").
+SIGNALS = {
+    "J1": "q_ns vs measured q_ps (noisy, filtered), eq. (36)",
+    "J2": "q_ns vs measured q_ps (noisy, filtered), eq. (37)",
+    "J2_true": "q_ns vs true q_ps_true (noise- and filter-free table pose), eq. (37)",
+    "J3": "lam_ns vs measured lam_ps (noisy, filtered), total force, eq. (38)",
+    "J3_dynamic": "lam_ns - lam_ns[0] vs measured lam_ps - lam_ps[0], eq. (38)",
+    "reference_error": "q_ns vs q_ref, the monolithic truth (twin for mujoco, reference for "
+                       "ideal); NRMS, percent",
+    "reference_error_rms": "q_ns vs q_ref; RMS in m (x, y, z, translation) and rad (roll, "
+                           "pitch, yaw, rotation)",
+    "reference_error_peak": "q_ns vs q_ref; max absolute error in m and rad",
+}
 
 
 def cross_correlation(q_ns: np.ndarray, q_ps: np.ndarray,
@@ -135,6 +170,60 @@ def nrms_percent(error: np.ndarray, scale: np.ndarray,
     return out
 
 
+def _dof_unit(name: str) -> str:
+    return "m" if name in DOF_NAMES[:3] else "rad"
+
+
+def rms_and_peak(error: np.ndarray) -> tuple[dict[str, float | None], dict[str, float | None]]:
+    """RMS and peak of a pose error (T, 6) per DOF and for translation / rotation, SI units.
+
+    Every entry is None for an empty or non-finite record.
+    """
+    error = np.asarray(error, dtype=float)
+    keys = (*DOF_NAMES, TRANSLATION, ROTATION)
+    if len(error) == 0 or not np.all(np.isfinite(error)):
+        return {k: None for k in keys}, {k: None for k in keys}
+    rms = {name: float(np.sqrt(np.mean(error[:, c] ** 2))) for c, name in enumerate(DOF_NAMES)}
+    peak = {name: float(np.max(np.abs(error[:, c]))) for c, name in enumerate(DOF_NAMES)}
+    for key, part in ((TRANSLATION, error[:, :3]), (ROTATION, error[:, 3:])):
+        length2 = np.sum(part * part, axis=1)
+        rms[key] = float(np.sqrt(np.mean(length2)))
+        peak[key] = float(np.sqrt(np.max(length2)))
+    return rms, peak
+
+
+def guarded_nrms(error: np.ndarray, scale: np.ndarray, t_end: float | None,
+                 load_onset: float | None, what: str,
+                 floor: float = NORMALISING_FLOOR) -> tuple[dict[str, float | None], dict[str, str]]:
+    """:func:`nrms_percent` of pose records (T, 6), with None where a percentage means nothing.
+
+    Returns (values, reasons): every channel None when the record ends (``t_end``, s) before
+    ``load_onset`` (s); else a channel None when the RMS of ``scale`` (``what``, named in the
+    reason) is below ``floor`` (m or rad). "overall" stacks the channels left.
+    """
+    names = DOF_NAMES
+    reasons: dict[str, str] = {}
+    if load_onset is not None and (t_end is None or t_end < load_onset):
+        stop = "before the first step" if t_end is None else f"at t = {t_end:.4g} s"
+        reason = f"the run stopped {stop}, before the load acts (t = {load_onset:g} s)"
+        return ({n: None for n in (*names, OVERALL)},
+                {n: reason for n in (*names, OVERALL)})
+    keep = []
+    for c, name in enumerate(names):
+        rms = float(np.sqrt(np.mean(scale[:, c] ** 2))) if len(scale) else 0.0
+        if not rms >= floor:
+            reasons[name] = (f"the RMS of {what} over the completed steps, {rms:.3g} "
+                             f"{_dof_unit(name)}, is below the floor {floor:g}")
+        else:
+            keep.append(c)
+    values = nrms_percent(error[:, keep], scale[:, keep], tuple(names[c] for c in keep))
+    out = {name: values.get(name) for name in names}
+    out[OVERALL] = values[OVERALL]
+    if out[OVERALL] is None and OVERALL not in reasons and not keep:
+        reasons[OVERALL] = "no channel left"
+    return out, reasons
+
+
 def _check(name: str, array: np.ndarray | None, width: int, length: int | None) -> np.ndarray:
     a = np.asarray(array, dtype=float)
     if a.ndim != 2 or a.shape[1] != width or (length is not None and a.shape[0] != length):
@@ -146,14 +235,19 @@ def _check(name: str, array: np.ndarray | None, width: int, length: int | None) 
 def compute_metrics(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray, lam_ns: np.ndarray,
                     lam_ps: np.ndarray, q_ref: np.ndarray | None = None,
                     max_lag: int = MAX_LAG_STEPS,
-                    normalise_overall_j1: bool = True) -> dict[str, dict[str, Any]]:
-    """The indices of DESIGN.md §3: {"J1", "J2", "J3", "J3_dynamic", "reference_error"}.
+                    normalise_overall_j1: bool = True, q_ps_true: np.ndarray | None = None,
+                    load_onset: float | None = None) -> dict[str, dict[str, Any]]:
+    """The indices of the module docstring: {"J1", "J2", "J3", "J3_dynamic",
+    "reference_error", "reference_error_rms", "reference_error_peak", "J2_true",
+    "null_reasons", "signals"}.
 
     t: (T,) s; q_ns, q_ps: (T, 6) m/rad; lam_ns, lam_ps: (T, 4) N with the paper's signs
     (lam_ns + lam_ps = 0 at equilibrium); q_ref: (T_ref, 6) or None (then every
-    reference_error entry is None). J1 in steps (int), the others in percent (float).
-    ``max_lag``: half-width of the J1 search, steps; ``normalise_overall_j1``: see
-    :func:`overall_lag_steps`.
+    reference_error entry is None); q_ps_true: (T, 6) the true table pose or None (then
+    J2_true is None). J1 in steps (int), J2, J3, reference_error in percent (float), the
+    reference_error_rms / _peak in m and rad. ``max_lag``: half-width of the J1 search,
+    steps; ``normalise_overall_j1``: see :func:`overall_lag_steps`; ``load_onset`` (s): see
+    :func:`guarded_nrms` (None: only the floor applies).
     """
     length = len(np.asarray(t))
     q_ns = _check("q_ns", q_ns, len(DOF_NAMES), length)
@@ -170,18 +264,40 @@ def compute_metrics(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray, lam_ns: n
         dyn_ps = lam_ps - lam_ps[0]
     else:
         dyn_ns = dyn_ps = lam_ns
+    t_end = float(np.asarray(t)[-1]) if length else None
+    nulls: dict[str, dict[str, str]] = {}
+    none_pose = {name: None for name in (*DOF_NAMES, OVERALL)}
+    none_abs = {name: None for name in (*DOF_NAMES, TRANSLATION, ROTATION)}
     if q_ref is None:
-        reference = {name: None for name in (*DOF_NAMES, OVERALL)}
+        reference, rms, peak = dict(none_pose), dict(none_abs), dict(none_abs)
+        nulls["reference_error"] = {OVERALL: "no monolithic truth (run.compare_reference "
+                                             "off, or a plant without one)"}
     else:
         q_ref = _check("q_ref", q_ref, len(DOF_NAMES), None)
         common = min(length, len(q_ref))
-        reference = nrms_percent(q_ns[:common] - q_ref[:common], q_ref[:common], DOF_NAMES)
+        error = q_ns[:common] - q_ref[:common]
+        t_common = float(np.asarray(t)[common - 1]) if common else None
+        reference, nulls["reference_error"] = guarded_nrms(
+            error, q_ref[:common], t_common, load_onset, "the truth q_ref")
+        rms, peak = rms_and_peak(error)
+    if q_ps_true is None:
+        j2_true = dict(none_pose)
+        nulls["J2_true"] = {OVERALL: "no true table pose recorded"}
+    else:
+        q_ps_true = _check("q_ps_true", q_ps_true, len(DOF_NAMES), length)
+        j2_true, nulls["J2_true"] = guarded_nrms(q_ns - q_ps_true, q_ns, t_end, load_onset,
+                                                 "q_ns")
     return {
         "J1": j1,
         "J2": nrms_percent(q_ns - q_ps, q_ns, DOF_NAMES),
         "J3": nrms_percent(lam_ns + lam_ps, lam_ns, CELL_NAMES),
         "J3_dynamic": nrms_percent(dyn_ns + dyn_ps, dyn_ns, CELL_NAMES),
         "reference_error": reference,
+        "reference_error_rms": rms,
+        "reference_error_peak": peak,
+        "J2_true": j2_true,
+        "null_reasons": {k: v for k, v in nulls.items() if v},
+        "signals": dict(SIGNALS),
     }
 
 

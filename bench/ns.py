@@ -12,14 +12,14 @@ is allocated per call when it is omitted, for tests and one-off calls).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
+from bench import loads
 from bench import ns_generated as gen
 from bench.config import DT, NSConfig, Scenario
 from bench.kane import CORD_PARAMETERS, NS_PARAMETERS
+from bench.loads import external_load
 from controllers.linalg import cholesky_inplace, cholesky_solve_vec
 
 
@@ -42,17 +42,15 @@ def cord_parameters(scenario: Scenario, stiffness: float) -> np.ndarray:
     return np.array([names[n] for n in CORD_PARAMETERS], dtype=float)
 
 
-def load_parameters(cfg: NSConfig) -> np.ndarray:
-    """[load_x, load_y, pulse_center, pulse_width] of the external load, eq. (5)."""
-    return np.array([cfg.load_x, cfg.load_y, cfg.pulse_center, cfg.pulse_width], dtype=float)
-
-
-@njit(cache=True, nogil=True)
-def external_load(lp, t):
-    """(f_x, f_y) in N at time t: amplitudes times the Gaussian pulse Gamma(t), eq. (5)."""
-    s = (t - lp[2]) / lp[3]
-    gamma = math.exp(-0.5 * s * s)
-    return lp[0] * gamma, lp[1] * gamma
+def load_parameters(source: Scenario | NSConfig) -> np.ndarray:
+    """The load vector ``lp`` of :func:`bench.loads.external_load`: of a whole scenario (every
+    ``ns.load_kind``), or of an NSConfig alone (the paper's pulse, eq. (5))."""
+    if isinstance(source, Scenario):
+        return loads.load_vector(source)
+    if source.load_kind != "pulse":
+        raise ValueError("a load other than the pulse needs the whole scenario (its duration "
+                         "and seed): pass the Scenario")
+    return loads.pulse_vector(source)
 
 
 @njit(cache=True, nogil=True)
@@ -155,7 +153,7 @@ class NumericalSubstructure:
 
     def __init__(self, scenario: Scenario) -> None:
         self.p = ns_parameters(scenario.ns)
-        self.lp = load_parameters(scenario.ns)
+        self.lp = load_parameters(scenario)
         self.integrator = scenario.ns.integrator
         self.x = np.zeros(12)
         self.q = self.x[:6]

@@ -191,15 +191,43 @@ def _rows(metrics: Mapping[str, Any], names: tuple[str, ...],
     return lines
 
 
+#: Display scale of the SI reference errors: m -> mm for x, y, z; rad -> mrad for rotations.
+MILLI = 1e3
+
+
+def _milli(values: Mapping[str, Any] | None) -> dict[str, Any]:
+    return {k: (None if v is None else MILLI * float(v)) for k, v in (values or {}).items()}
+
+
 def format_metrics_table(metrics: Mapping[str, Any]) -> str:
-    """A text table of J1, J2 and the reference error per DOF, J3 per load cell, timing."""
+    """A text table of J1, J2 (measured and true pose) and the reference error per DOF, J3
+    per load cell, timing; the signals each index uses are named below it."""
     lines = []
     if "status" in metrics:
         lines.append(f"status: {metrics['status']}")
-    lines += _rows(metrics, DOF_NAMES, (("J1", "J1 [steps]", 0), ("J2", "J2 [%]", 3),
-                                        ("reference_error", "ref. error [%]", 3)))
+    scaled = {**metrics, "_rms": _milli(metrics.get("reference_error_rms")),
+              "_peak": _milli(metrics.get("reference_error_peak"))}
+    lines += _rows(scaled, DOF_NAMES, (("J1", "J1 [steps]", 0), ("J2", "J2 [%]", 3),
+                                       ("J2_true", "J2 true pose [%]", 3),
+                                       ("reference_error", "ref. error [%]", 3),
+                                       ("_rms", "ref. RMS [mm|mrad]", 3),
+                                       ("_peak", "ref. peak [mm|mrad]", 3)))
     lines += _rows(metrics, CELL_NAMES, (("J3", "J3 [%]", 3),
                                          ("J3_dynamic", "J3 dynamic [%]", 3)))
+    rms, peak = scaled["_rms"], scaled["_peak"]
+    if rms:
+        lines.append("ref. error RMS / peak: translation "
+                     f"{_cell(rms.get('translation'), 3)} / {_cell(peak.get('translation'), 3)} mm,"
+                     f" rotation {_cell(rms.get('rotation'), 3)} / "
+                     f"{_cell(peak.get('rotation'), 3)} mrad (x, y, z in mm; roll, pitch, yaw "
+                     "in mrad)")
+    if "signals" in metrics:
+        lines.append("signals: J1, J2, J3 on the measured q_ps, lam_ps (noisy, filtered); "
+                     "J2 true pose on q_ps_true; ref. on the monolithic truth q_ref")
+    for index, reasons in (metrics.get("null_reasons") or {}).items():
+        if index in ("reference_error", "J2_true") and reasons:
+            channels = ", ".join(reasons)
+            lines.append(f"{index} null ({channels}): {next(iter(reasons.values()))}")
     timing = metrics.get("controller_time_us")
     if timing:
         text = ", ".join(f"{k} {_cell(timing.get(k), 1)}" for k in ("median", "p99", "max"))

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from bench import metrics as metrics_mod
-from bench import realtime, reference, results
+from bench import loads, realtime, reference, results
 from bench.config import DOF_NAMES, DT, Scenario
 from bench.loop import LoopResult, StepHook, run_hybrid
 
@@ -52,6 +52,9 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
     cells = {name: None for name in ("1", "2", "3", "4", "overall")}
     scores: dict[str, Any] = {"J1": dict(empty), "J2": dict(empty), "J3": dict(cells),
                               "J3_dynamic": dict(cells), "reference_error": dict(empty)}
+    absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
+    scores.update({"reference_error_rms": dict(absolute), "reference_error_peak": dict(absolute),
+                   "J2_true": dict(empty), "signals": dict(metrics_mod.SIGNALS)})
     if plant == "reference-linear" and scenario.run.compare_reference:
         truth = reference.simulate(scenario)
         series["q_ref"] = truth["q"]
@@ -87,7 +90,9 @@ def score(scenario: Scenario, result: LoopResult,
         # the cords' dissipation, not the conditioning filter's lag.
         series["elongation"] = cord_elongations(scenario, series["q_ps"])
     scores = metrics_mod.compute_metrics(series["t"], series["q_ns"], series["q_ps"],
-                                         series["lam_ns"], series["lam_ps"], q_ref=q_ref)
+                                         series["lam_ns"], series["lam_ps"], q_ref=q_ref,
+                                         q_ps_true=series.get("q_ps_true"),
+                                         load_onset=loads.onset(scenario))
     timing, misses = metrics_mod.timing_summary(series["controller_time_us"])
     scores["controller_time_us"] = timing
     scores["deadline_misses"] = misses

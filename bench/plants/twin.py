@@ -3,8 +3,10 @@
 The NS box hangs from the plant's cords (the same :class:`bench.cordlaw.CordLaw`) under the NS
 loads of paper eq. (5): gravity; translational damping -c_t v^C at C; rotational damping
 -c_r omega; the yaw spring -k_psi q_psi a_z (q_psi the space-fixed X-Y-Z yaw angle, a_z the
-body's z axis); and the pulse f_x = ns.load_x Gamma(t), f_y = ns.load_y Gamma(t) at C with
-Gamma(t) = exp(-1/2 ((t - ns.pulse_center) / ns.pulse_width)^2).
+body's z axis); and the external load (f_x, f_y) at C of :mod:`bench.loads` (by default the
+pulse f_x = ns.load_x Gamma(t), f_y = ns.load_y Gamma(t), Gamma(t) = exp(-1/2 ((t -
+ns.pulse_center) / ns.pulse_width)^2), evaluated here as it always was; the other load kinds
+through the run's load table, whose DT/2 grid holds the step midpoints).
 
 Per control step k (t = k DT): the state is brought up to date (``mj_forward``), q, qd and
 the cord tensions recorded, the cord law stepped, the loads (evaluated at the midpoint of the
@@ -21,6 +23,7 @@ import numpy as np
 
 from bench.config import CELL_NAMES, DT, Scenario
 from bench.cordlaw import CordLaw
+from bench.loads import external_load, load_vector
 from models.hexapod import euler_rate_matrix, euler_xyz
 from models.twin import TOP_FACE_HEIGHT, TWIN_SUBSTEPS, build_twin
 
@@ -62,6 +65,7 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
     l0 = scenario.cord_rest_length
     c_t, c_r, k_psi = ns.damping_translational, ns.damping_rotational, ns.yaw_stiffness
     arm_local = np.array([0.0, 0.0, -ns.height / 2])
+    lp = None if ns.load_kind == "pulse" else load_vector(scenario)
 
     t = np.arange(steps) * DT
     q = np.empty((steps, 6))
@@ -88,9 +92,13 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
         data.ctrl[act] = -law.offset
         # Loads at C, held over the control step (xfrc_applied acts at the body's centre of mass).
         v_c = v_top + np.cross(omega, r @ arm_local)
-        gamma = pulse(scenario, (k + 0.5) * DT)
-        xfrc[0] = ns.load_x * gamma - c_t * v_c[0]
-        xfrc[1] = ns.load_y * gamma - c_t * v_c[1]
+        if lp is None:
+            gamma = pulse(scenario, (k + 0.5) * DT)
+            fx, fy = ns.load_x * gamma, ns.load_y * gamma
+        else:
+            fx, fy = external_load(lp, (k + 0.5) * DT)
+        xfrc[0] = fx - c_t * v_c[0]
+        xfrc[1] = fy - c_t * v_c[1]
         xfrc[2] = -c_t * v_c[2]
         xfrc[3:6] = -c_r * omega - k_psi * angles[2] * r[:, 2]
         mujoco.mj_step(model, data, TWIN_SUBSTEPS)

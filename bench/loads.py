@@ -1,0 +1,249 @@
+"""The external load on the NS box: the paper's Gaussian pulse and the other load cases.
+
+The load is the force f = (f_x, f_y) at the box's centre C in the fixed frame (paper eq. (5)),
+chosen by ``ns.load_kind``:
+
+- ``pulse`` (default): f = (load_x, load_y) Gamma(t), Gamma(t) = exp(-1/2 ((t - pulse_center)
+  / pulse_width)^2), paper eq. (5) (Gaussian shape assumed). Evaluated analytically, exactly as
+  before load cases existed (bit-identical results).
+- ``multisine``: Gamma(t) = r(t) (1/n) sum_i sin(2 pi f_i t + phi_i) over the n frequencies
+  ``ns.load_frequencies`` with Schroeder's phases phi_i = -pi i (i - 1) / n (low crest factor;
+  M. R. Schroeder, "Synthesis of low-peak-factor signals...", IEEE Trans. Inf. Theory 16, 1970),
+  so |Gamma| <= 1.
+- ``random``: Gamma(t) = r(t) g(t), g a band-limited Gaussian noise of unit RMS: white noise of
+  the table's length, its spectrum cut to ``ns.load_band`` = [f_low, f_high] Hz (rfft, bins
+  outside zeroed, irfft), seeded from ``ns.load_seed`` (-1: ``run.seed``). The draw covers the
+  run's duration, so a longer run is a different record.
+- ``pulse_train``: ``ns.load_count`` pulses like ``pulse``, centred at pulse_center + i
+  ``ns.load_period``.
+- ``file``: a user-supplied history ``ns.load_file``: a CSV (columns t [s], f_x [N], f_y [N],
+  optional header line, ``#`` comments) or an npz (arrays ``t`` (T,) and ``force`` (T, 2));
+  time strictly increasing, values finite; linearly interpolated, held constant outside its
+  time range; load_x and load_y are not used. A relative path is relative to the working
+  directory.
+
+r(t) is a half-cosine fade-in over ``ns.load_ramp`` seconds (no step at t = 0).
+
+Every kind but ``pulse`` is tabulated once per run at DT/2 (every time an integrator asks for:
+RK2 uses t_k and t_k + DT, RK4 and the reference also t_k + DT/2, the twin t_k + DT/2) and
+interpolated linearly (exact at the grid points). :func:`external_load` reads a parameter
+vector ``lp`` either way, allocation-free, inside the compiled NS kernels:
+
+- pulse: ``[PULSE, load_x, load_y, pulse_center, pulse_width]``;
+- table: ``[TABLE, h, n, f_x[0..n-1], f_y[0..n-1]]`` with samples at t = j h.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from bench.config import DT, NSConfig, Scenario
+from bench.errors import ConfigError
+
+#: Codes in lp[0].
+PULSE = 0.0
+TABLE = 1.0
+#: Spacing of a load table, s: half a control period (RK midpoints fall on the grid).
+TABLE_STEP = DT / 2
+#: Offset of the first sample in a table vector.
+TABLE_HEADER = 3
+#: Samples beyond the run's last step, so that t = steps DT (and a little more) is inside.
+TABLE_MARGIN = 4
+#: First entry of the random load's seed-sequence spawn key (keeps its stream apart from the
+#: sensors' and any other user of ``SeedSequence(seed)``; assumed).
+SPAWN_TAG = 0x10AD
+#: Relative tolerance within which t / h counts as a grid point.
+GRID_TOLERANCE = 1e-9
+KEY_FILE = "ns.load_file"
+
+
+@njit(cache=True, nogil=True)
+def external_load(lp, t):
+    """(f_x, f_y) in N at time t from a load vector ``lp`` (see the module docstring)."""
+    if lp[0] == PULSE:
+        s = (t - lp[3]) / lp[4]
+        gamma = math.exp(-0.5 * s * s)
+        return lp[1] * gamma, lp[2] * gamma
+    h = lp[1]
+    n = int(lp[2])
+    s = t / h
+    if s <= 0.0:
+        return lp[TABLE_HEADER], lp[TABLE_HEADER + n]
+    if s >= n - 1:
+        return lp[TABLE_HEADER + n - 1], lp[TABLE_HEADER + 2 * n - 1]
+    i = int(math.floor(s))
+    frac = s - i
+    if frac <= GRID_TOLERANCE * (1.0 + s):
+        return lp[TABLE_HEADER + i], lp[TABLE_HEADER + n + i]
+    if frac >= 1.0 - GRID_TOLERANCE * (1.0 + s):
+        return lp[TABLE_HEADER + i + 1], lp[TABLE_HEADER + n + i + 1]
+    a = TABLE_HEADER + i
+    b = TABLE_HEADER + n + i
+    return (lp[a] + frac * (lp[a + 1] - lp[a]), lp[b] + frac * (lp[b + 1] - lp[b]))
+
+
+def pulse_vector(cfg: NSConfig) -> np.ndarray:
+    """The load vector of the paper's pulse, eq. (5)."""
+    return np.array([PULSE, cfg.load_x, cfg.load_y, cfg.pulse_center, cfg.pulse_width])
+
+
+def table_times(steps: int) -> np.ndarray:
+    """The grid of a load table covering ``steps`` control steps, s."""
+    return np.arange(2 * steps + 1 + TABLE_MARGIN) * TABLE_STEP
+
+
+def table_vector(force: np.ndarray) -> np.ndarray:
+    """The load vector of a table ``force`` (n, 2) sampled at t = j TABLE_STEP."""
+    force = np.asarray(force, dtype=float)
+    n = len(force)
+    return np.concatenate([[TABLE, TABLE_STEP, float(n)], force[:, 0], force[:, 1]])
+
+
+def fade_in(t: np.ndarray, ramp: float) -> np.ndarray:
+    """r(t): 0.5 (1 - cos(pi t / ramp)) for t < ramp, 1 after (all ones when ramp = 0)."""
+    if ramp <= 0:
+        return np.ones_like(t)
+    return np.where(t < ramp, 0.5 * (1.0 - np.cos(np.pi * np.clip(t, 0.0, ramp) / ramp)), 1.0)
+
+
+def multisine(t: np.ndarray, frequencies: tuple[float, ...]) -> np.ndarray:
+    """(1/n) sum_i sin(2 pi f_i t + phi_i) with Schroeder's phases (module docstring)."""
+    n = len(frequencies)
+    out = np.zeros_like(t)
+    for i, f in enumerate(frequencies, start=1):
+        out += np.sin(2 * np.pi * f * t - np.pi * i * (i - 1) / n)
+    return out / n
+
+
+def band_limited_noise(n: int, h: float, band: tuple[float, float], seed: int) -> np.ndarray:
+    """Gaussian noise (n,) of unit RMS sampled at spacing h, its spectrum inside ``band`` Hz."""
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed),
+                                                                     spawn_key=(SPAWN_TAG,))))
+    spectrum = np.fft.rfft(rng.standard_normal(n))
+    freq = np.fft.rfftfreq(n, h)
+    spectrum[(freq < band[0]) | (freq > band[1])] = 0.0
+    g = np.fft.irfft(spectrum, n)
+    rms = float(np.sqrt(np.mean(g * g)))
+    return g / rms if rms > 0 else g
+
+
+def read_history(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t (T,), force (T, 2)) of a load file; ConfigError naming ``ns.load_file`` if invalid."""
+    file = Path(path).expanduser()
+    if not str(path):
+        raise ConfigError(KEY_FILE, "is required when ns.load_kind = \"file\"")
+    if not file.is_file():
+        raise ConfigError(KEY_FILE, f"load file {str(path)!r} does not exist")
+    suffix = file.suffix.lower()
+    try:
+        if suffix == ".npz":
+            with np.load(file, allow_pickle=False) as data:
+                missing = [k for k in ("t", "force") if k not in data.files]
+                if missing:
+                    raise ConfigError(KEY_FILE, f"{str(path)!r} has no array {missing[0]!r} "
+                                                "(an npz needs t (T,) and force (T, 2))")
+                t, force = np.asarray(data["t"], dtype=float), np.asarray(data["force"], dtype=float)
+        elif suffix == ".csv":
+            lines = [ln for ln in file.read_text(encoding="utf-8").splitlines()
+                     if ln.strip() and not ln.lstrip().startswith("#")]
+            if lines and not _numeric_line(lines[0]):
+                lines = lines[1:]  # a header
+            rows = [[float(v) for v in ln.split(",")] for ln in lines]
+            widths = {len(r) for r in rows}
+            if widths != {3}:
+                raise ConfigError(KEY_FILE, f"{str(path)!r} must have 3 columns (t, f_x, f_y) "
+                                            f"on every line, got {sorted(widths)}")
+            table = np.array(rows, dtype=float)
+            t, force = table[:, 0], table[:, 1:]
+        else:
+            raise ConfigError(KEY_FILE, f"{str(path)!r} must be a .csv or .npz file")
+    except ConfigError:
+        raise
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(KEY_FILE, f"cannot read {str(path)!r}: "
+                                    f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+    if t.ndim != 1 or force.ndim != 2 or force.shape != (len(t), 2):
+        raise ConfigError(KEY_FILE, f"{str(path)!r}: t must have shape (T,) and force (T, 2), "
+                                    f"got {t.shape} and {force.shape}")
+    if len(t) < 2:
+        raise ConfigError(KEY_FILE, f"{str(path)!r} needs at least 2 samples, got {len(t)}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(force))):
+        raise ConfigError(KEY_FILE, f"{str(path)!r} holds NaN or infinite values")
+    if not np.all(np.diff(t) > 0):
+        raise ConfigError(KEY_FILE, f"{str(path)!r}: time must be strictly increasing")
+    return t, force
+
+
+def _numeric_line(line: str) -> bool:
+    try:
+        [float(v) for v in line.split(",")]
+    except ValueError:
+        return False
+    return True
+
+
+def shape(scenario: Scenario, t: np.ndarray) -> np.ndarray:
+    """Gamma(t) (dimensionless) of every kind but ``file``, on the times t (a table grid)."""
+    ns = scenario.ns
+    kind = ns.load_kind
+    if kind == "pulse":
+        return np.exp(-0.5 * ((t - ns.pulse_center) / ns.pulse_width) ** 2)
+    if kind == "pulse_train":
+        centres = ns.pulse_center + ns.load_period * np.arange(ns.load_count)
+        return np.exp(-0.5 * ((t[:, None] - centres[None, :]) / ns.pulse_width) ** 2).sum(axis=1)
+    if kind == "multisine":
+        return fade_in(t, ns.load_ramp) * multisine(t, ns.load_frequencies)
+    if kind == "random":
+        seed = scenario.run.seed if ns.load_seed < 0 else ns.load_seed
+        band = (ns.load_band[0], ns.load_band[1])
+        return fade_in(t, ns.load_ramp) * band_limited_noise(len(t), TABLE_STEP, band, seed)
+    raise ValueError(f"no shape for load kind {kind!r}")
+
+
+def load_table(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(t (n,), force (n, 2)) on the table grid of the run, N."""
+    t = table_times(scenario.steps)
+    ns = scenario.ns
+    if ns.load_kind == "file":
+        times, force = read_history(ns.load_file)
+        return t, np.column_stack([np.interp(t, times, force[:, 0]),
+                                   np.interp(t, times, force[:, 1])])
+    gamma = shape(scenario, t)
+    return t, np.column_stack([ns.load_x * gamma, ns.load_y * gamma])
+
+
+def load_vector(scenario: Scenario) -> np.ndarray:
+    """The load vector ``lp`` of a run for :func:`external_load`."""
+    if scenario.ns.load_kind == "pulse":
+        return pulse_vector(scenario.ns)
+    return table_vector(load_table(scenario)[1])
+
+
+def history(scenario: Scenario, times: np.ndarray) -> np.ndarray:
+    """The load (len(times), 2), N, at ``times`` as the NS sees it (through :func:`external_load`)."""
+    lp = load_vector(scenario)
+    out = np.empty((len(times), 2))
+    for k, t in enumerate(np.asarray(times, dtype=float)):
+        out[k] = external_load(lp, t)
+    return out
+
+
+def onset(scenario: Scenario) -> float:
+    """When the load has acted, s: a run stopped before it has no meaningful percentage errors.
+
+    The pulse's centre (pulse, pulse_train), the end of the fade-in (multisine, random), the
+    first time the file's |f| reaches half its peak (file).
+    """
+    ns = scenario.ns
+    if ns.load_kind in ("pulse", "pulse_train"):
+        return ns.pulse_center
+    if ns.load_kind in ("multisine", "random"):
+        return ns.load_ramp
+    t, force = load_table(scenario)
+    magnitude = np.hypot(force[:, 0], force[:, 1])
+    peak = magnitude.max()
+    return float(t[np.argmax(magnitude >= 0.5 * peak)]) if peak > 0 else 0.0
