@@ -60,10 +60,26 @@ CASES_DIR = "cases"
 #: synchronization error, %) stays below this (assumed: a coupling that does not keep the
 #: substructures within the size of the motion itself has lost them).
 STABLE_J2_LIMIT = 100.0
-#: The metrics of a summary row: (metrics.json key, column name, label in summary.md).
-METRIC_COLUMNS = (("J1", "J1", "J1 overall [steps]"), ("J2", "J2", "J2 overall [%]"),
-                  ("J3", "J3", "J3 overall [%]"), ("J3_dynamic", "J3_dynamic", "J3 dynamic [%]"),
-                  ("reference_error", "reference_error", "ref. error [%]"))
+#: The metrics of a summary row: (metrics.json key, entry, column name in summary.csv (SI
+#: units, named in it), label in summary.md, display scale of summary.md).
+METRIC_COLUMNS = (
+    ("J1", "overall", "J1", "J1 [steps]", 1.0),
+    ("J2", "overall", "J2", "J2 [%]", 1.0),
+    ("J2_true", "overall", "J2_true", "J2 true pose [%]", 1.0),
+    ("J3", "overall", "J3", "J3 [%]", 1.0),
+    ("J3_dynamic", "overall", "J3_dynamic", "J3 dynamic [%]", 1.0),
+    ("reference_error", "overall", "reference_error", "ref. error [%]", 1.0),
+    ("reference_error_rms", "translation", "reference_error_rms_translation_m",
+     "ref. RMS transl. [mm]", 1e3),
+    ("reference_error_rms", "rotation", "reference_error_rms_rotation_rad",
+     "ref. RMS rot. [mrad]", 1e3),
+    ("reference_error_peak", "translation", "reference_error_peak_translation_m",
+     "ref. peak transl. [mm]", 1e3),
+    ("reference_error_peak", "rotation", "reference_error_peak_rotation_rad",
+     "ref. peak rot. [mrad]", 1e3),
+)
+#: Columns of every summary naming the coordinator of a case.
+COORDINATOR_KEYS = ("controller.kind", "controller.backend")
 KINDS = ("grid", "monte_carlo")
 #: summary.png: panels per row; a log axis when the values span more than LOG_SPAN.
 PLOT_COLUMNS = 3
@@ -98,12 +114,17 @@ class Sweep:
     scenarios: tuple[Scenario, ...]
     one_at_a_time: bool = False
     paper: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: A league table: summary.md ranked by reference error, summary.png per coordinator
+    #: across the plant variants (``variants`` {case id: variant label}).
+    league: bool = False
+    variants: dict[str, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "description": self.description, "base": self.base,
                 "keys": list(self.keys),
                 "cases": [{"id": c.id, "label": c.label, "overrides": c.overrides}
-                          for c in self.cases]}
+                          for c in self.cases],
+                "league": self.league, "variants": dict(self.variants)}
 
 
 # -- keys and values -------------------------------------------------------------------------
@@ -148,7 +169,8 @@ def _format_value(value: Any) -> str:
 
 def build(name: str, description: str, base: str, cases: Sequence[Case], keys: Sequence[str],
           duration: float | None = None, fixed: dict[str, Any] | None = None,
-          one_at_a_time: bool = False, paper: dict | None = None) -> Sweep:
+          one_at_a_time: bool = False, paper: dict | None = None, league: bool = False,
+          variants: dict[str, str] | None = None) -> Sweep:
     """Validate every case (keys and values) by resolving its scenario; nothing runs."""
     if not cases:
         raise ConfigError("sweep", f"sweep {name!r} has no cases")
@@ -166,7 +188,7 @@ def build(name: str, description: str, base: str, cases: Sequence[Case], keys: S
         resolved.append(scenarios.load(base, extra=_tables(overrides)))
     return Sweep(name=name, description=description, base=base, cases=tuple(cases),
                  keys=tuple(keys), scenarios=tuple(resolved), one_at_a_time=one_at_a_time,
-                 paper=dict(paper or {}))
+                 paper=dict(paper or {}), league=league, variants=dict(variants or {}))
 
 
 # -- built-in sweeps -------------------------------------------------------------------------
@@ -214,12 +236,83 @@ def _robustness(duration: float | None) -> Sweep:
                  [key for key, _, _ in one], duration, one_at_a_time=True)
 
 
+def coordinator_variants(base: Scenario) -> list[tuple[str, str, dict[str, Any]]]:
+    """(id, label, overrides) of the plant variants of the ``coordinators`` sweep: the mujoco
+    scenario, its cords linear, tension-only and fully hysteretic, the plant's transport delays
+    15 steps shorter (clipped at 0) and longer than the calibration (the coordinator keeps
+    controller.delay_steps), sensors off and their noise doubled, and a band-limited random
+    load (RMS 100 N / 50 N, a third of the pulse's peak, assumed) instead of the pulse."""
+    delays = np.array(base.transfer.delay_steps)
+    sensors = base.sensors
+    return [
+        ("default", "the mujoco scenario", {}),
+        ("cords_linear", "linear cords", {"cords.law": "linear"}),
+        ("cords_tension_only", "tension-only cords", {"cords.law": "tension_only"}),
+        ("cords_hysteretic", "fully hysteretic cords",
+         {"cords.law": "hysteretic", "cords.hysteresis": 1.0}),
+        ("delay_minus15", "plant delays -15 steps",
+         {"transfer.delay_steps": tuple(int(v) for v in np.maximum(0, delays - 15))}),
+        ("delay_plus15", "plant delays +15 steps",
+         {"transfer.delay_steps": tuple(int(v) for v in delays + 15)}),
+        ("noise_off", "sensors off", {"sensors.enabled": False}),
+        ("noise_double", "noise x2", {"sensors.force_noise": 2 * sensors.force_noise,
+                                      "sensors.hum_amplitude": 2 * sensors.hum_amplitude,
+                                      "sensors.pose_noise": 2 * sensors.pose_noise}),
+        ("load_random", "random load", {"ns.load_kind": "random", "ns.load_x": 100.0,
+                                        "ns.load_y": 50.0}),
+    ]
+
+
+def coordinator_entries() -> list[tuple[str, str, dict[str, Any]]]:
+    """(id, label, overrides) of every built-in coordinator, read from the registry
+    (:data:`bench.coordinators.BUILDERS`) when called; ``regulation`` twice, with its closed
+    form (eq. (46)) and the constrained MPC on DAQP (eq. (27))."""
+    from bench.coordinators import BUILDERS
+
+    entries = []
+    for kind in BUILDERS:
+        if kind == "regulation":
+            entries.append(("regulation", "regulation/closed_form",
+                            {"controller.kind": kind, "controller.backend": "closed_form"}))
+            entries.append(("regulation_daqp", "regulation/daqp",
+                            {"controller.kind": kind, "controller.backend": "daqp"}))
+        else:
+            entries.append((kind, kind, {"controller.kind": kind}))
+    return entries
+
+
+def coordinators_sweep(duration: float | None, variants: Sequence[str] | None = None,
+                       kinds: Sequence[str] | None = None,
+                       fixed: dict[str, Any] | None = None) -> Sweep:
+    """The league of coordinators: every built-in coordinator on every plant variant.
+
+    ``variants`` / ``kinds`` keep only those variant ids / coordinator ids (e.g. a smoke
+    run); by default all of :func:`coordinator_variants` x :func:`coordinator_entries`.
+    ``fixed`` overrides of every case (e.g. an earlier pulse for a short run).
+    """
+    base = scenarios.load("mujoco")
+    plants = [v for v in coordinator_variants(base) if variants is None or v[0] in variants]
+    entries = [e for e in coordinator_entries() if kinds is None or e[0] in kinds]
+    cases, labels = [], {}
+    for variant, variant_label, plant in plants:
+        for entry, entry_label, overrides in entries:
+            case_id = f"{variant}-{entry}"
+            cases.append(Case(case_id, f"{entry_label} on {variant_label}", {**plant, **overrides}))
+            labels[case_id] = variant_label
+    return build("coordinators", BUILTIN["coordinators"][0], "mujoco", cases,
+                 COORDINATOR_KEYS, duration, fixed=fixed, league=True, variants=labels)
+
+
 #: name -> (one-line description, factory(duration) -> Sweep).
 BUILTIN: dict[str, tuple[str, Callable[[float | None], Sweep]]] = {
     "paper-table3": ("model mismatch on the ideal plant: k_model = k/2, 2k; tau_model = tau/2, "
                      "2 tau (paper Table 3)", _paper_table3),
     "robustness": ("mujoco plant, one factor at a time: cord hysteresis, stiffness and delay "
                    "mismatch, per-DOF delay spread, load-cell noise, NS mass", _robustness),
+    "coordinators": ("a league table: every built-in coordinator (controller.kind) on the "
+                     "mujoco plant and 8 variants (cord laws, delays +-15 steps, noise off / "
+                     "x2, a random load), ranked by the error against the monolithic truth",
+                     coordinators_sweep),
 }
 
 
@@ -356,8 +449,10 @@ def _finite(value: Any) -> float | None:
 def summary_row(metrics: dict[str, Any]) -> dict[str, Any]:
     """Overall metrics, status and stability of one case from its metrics dict."""
     row: dict[str, Any] = {"status": metrics.get("status", "failed: no status")}
-    for key, column, _ in METRIC_COLUMNS:
-        row[column] = _finite((metrics.get(key) or {}).get("overall"))
+    for key, entry, column, _, _ in METRIC_COLUMNS:
+        row[column] = _finite((metrics.get(key) or {}).get(entry))
+    reasons = (metrics.get("null_reasons") or {}).get("reference_error") or {}
+    row["reference_error_null"] = reasons.get("overall", "")
     row["wall_s"] = _finite(metrics.get("wall_s"))
     j2, j3 = row["J2"], row["J3"]
     row["stable"] = bool(row["status"] == "completed" and j2 is not None and j3 is not None
@@ -368,8 +463,8 @@ def summary_row(metrics: dict[str, Any]) -> dict[str, Any]:
 
 def _failed(message: str) -> dict[str, Any]:
     row: dict[str, Any] = {"status": f"failed: {message}", "stable": False, "wall_s": None,
-                           "error": message}
-    for _, column, _ in METRIC_COLUMNS:
+                           "error": message, "reference_error_null": ""}
+    for _, _, column, _, _ in METRIC_COLUMNS:
         row[column] = None
     return row
 
@@ -503,16 +598,16 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
         case, scenario = sweep.cases[i], sweep.scenarios[i]
         row.pop("files", None)
         full = {"id": case.id, "label": case.label,
-                **{key: value_of(scenario, key) for key in sweep.keys}, **row}
+                **{key: value_of(scenario, key) for key in row_keys(sweep)}, **row}
         rows[i] = full
         if log is not None:
             finished = sum(r is not None for r in rows)
             log(f"  [{finished}/{len(rows)}] {case.id}: {full['status']}, "
-                f"J2 {_cell(full['J2'])} %, J3 {_cell(full['J3'])} %")
+                f"J2 {_cell(full['J2'])} %, ref. error {_cell(full['reference_error'])} %")
 
     def summarize(missing: str) -> list[dict[str, Any]]:
         final = [row if row is not None else {"id": c.id, "label": c.label,
-                                              **{k: value_of(s, k) for k in sweep.keys},
+                                              **{k: value_of(s, k) for k in row_keys(sweep)},
                                               **_failed(missing)}
                  for row, c, s in zip(rows, sweep.cases, sweep.scenarios)]
         write_summary(sweep, final, out)
@@ -527,6 +622,38 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
         summarize("not run (the sweep was interrupted)")  # what finished stays summarized
         raise
     return summarize("not run")
+
+
+def read_sweep(out_dir: str | os.PathLike) -> tuple[Sweep, list[dict[str, Any]]]:
+    """A finished (or interrupted) sweep folder: its definition (sweep.json, without resolved
+    scenarios) and the summary rows rebuilt from each case's metrics.json (a case without
+    one is "not run"). ConfigError ("--from") if the folder holds no sweep."""
+    from bench import results
+
+    out = Path(out_dir)
+    try:
+        spec = json.loads((out / SWEEP_JSON).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ConfigError("--from", f"{str(out)!r} holds no readable {SWEEP_JSON}: {exc}") from None
+    cases = tuple(Case(c["id"], c["label"], c.get("overrides", {})) for c in spec["cases"])
+    sweep = Sweep(name=spec["name"], description=spec["description"], base=spec["base"],
+                  cases=cases, keys=tuple(spec["keys"]), scenarios=(),
+                  league=bool(spec.get("league")), variants=dict(spec.get("variants") or {}))
+    rows = []
+    for case in cases:
+        head = {"id": case.id, "label": case.label}
+        try:
+            run = results.load(out / CASES_DIR / case.id)
+        except results.ResultsNotFound:
+            rows.append({**head, **_failed("not run")})
+            continue
+        scenario = run.scenario
+        for key in row_keys(sweep):
+            section, name = key.split(".")
+            value = (scenario.get(section) or {}).get(name)
+            head[key] = tuple(value) if isinstance(value, list) else value
+        rows.append({**head, **summary_row(run.metrics)})
+    return sweep, rows
 
 
 # -- summaries -------------------------------------------------------------------------------
@@ -548,54 +675,161 @@ def _cell(value: Any, digits: int = 3) -> str:
     return str(value)
 
 
+def row_keys(sweep: Sweep) -> list[str]:
+    """The scenario fields of a summary row: the swept keys, then the coordinator's."""
+    return list(dict.fromkeys((*sweep.keys, *COORDINATOR_KEYS)))
+
+
+def _variant(sweep: Sweep, row: dict[str, Any]) -> str:
+    return sweep.variants.get(row["id"], row.get("label", row["id"]))
+
+
+def coordinator_name(row: dict[str, Any]) -> str:
+    """controller.kind, with its backend for the regulation MPC (closed form or a QP)."""
+    kind = str(row.get("controller.kind", "?"))
+    return f"{kind}/{row['controller.backend']}" if kind == "regulation" else kind
+
+
+def ranked(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows sorted by reference error overall (ascending); cases without one go last."""
+    return sorted(rows, key=lambda r: (r.get("reference_error") is None,
+                                       r.get("reference_error") or 0.0))
+
+
 def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike) -> None:
-    """summary.csv, summary.md and summary.png of ``rows``."""
+    """summary.csv (SI units, named in the columns), summary.md and summary.png of ``rows``."""
     out = Path(out_dir)
-    columns = ["id", "label", *sweep.keys, "status", "stable",
-               *(c for _, c, _ in METRIC_COLUMNS), "wall_s", "error"]
+    keys = row_keys(sweep)
+    columns = ["id", "label", *(["variant"] if sweep.league else []), *keys, "status", "stable",
+               *(c for _, _, c, _, _ in METRIC_COLUMNS), "reference_error_null", "wall_s",
+               "error"]
+    order = ranked(rows) if sweep.league else rows
     with open(out / SUMMARY_CSV, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(columns)
-        for row in rows:
-            writer.writerow(["" if row.get(c) is None else
-                             _format_value(row[c]) if c in sweep.keys else row[c]
+        for row in order:
+            full = {**row, "variant": _variant(sweep, row)}
+            writer.writerow(["" if full.get(c) is None else
+                             _format_value(full[c]) if c in keys else full[c]
                              for c in columns])
     (out / SUMMARY_MD).write_text(format_markdown(sweep, rows) + "\n")
-    plot_summary(sweep, rows, out / SUMMARY_PNG)
+    if sweep.league:
+        plot_league(sweep, rows, out / SUMMARY_PNG)
+    else:
+        plot_summary(sweep, rows, out / SUMMARY_PNG)
+
+
+def _metric_cells(row: dict[str, Any]) -> list[str]:
+    cells = []
+    for _, _, column, _, scale in METRIC_COLUMNS:
+        value = row.get(column)
+        if column == "J1":
+            cells.append(_cell(value, 0))
+        else:
+            cells.append(_cell(None if value is None else scale * value, 3))
+    return cells
 
 
 def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
-    """A Markdown table of the cases: overall J1, J2, J3, J3 dynamic, reference error, status
-    (and the paper's J2 and J3 where the sweep reproduces a table of it)."""
-    head = ["case", *(label for _, _, label in METRIC_COLUMNS)]
+    """A Markdown table of the cases: the coordinator (controller.kind, backend), overall J1,
+    J2 (measured and true pose), J3, J3 dynamic, the reference error (%, RMS and peak in mm
+    and mrad), stability and status; a league sweep ranks the cases by reference error and
+    adds a table per coordinator (and the paper's J2 and J3 where the sweep reproduces it)."""
+    head = ["case", "coordinator", *(label for _, _, _, label, _ in METRIC_COLUMNS)]
+    if sweep.league:
+        head = ["rank", "coordinator", "plant variant",
+                *(label for _, _, _, label, _ in METRIC_COLUMNS)]
     if sweep.paper:
         head += ["paper J2 [%]", "paper J3 [%]"]
     head += ["stable", "status"]
     lines = [f"### Sweep `{sweep.name}`: {sweep.description}", "",
-             f"Base scenario `{Path(sweep.base).name}`; "
-             f"{len(rows)} cases; J1 in control steps, J2, J3 and the reference error in percent "
-             "(paper eqs (36)-(38)).", "",
+             f"Base scenario `{Path(sweep.base).name}`; {len(rows)} cases"
+             + (", ranked by the reference error" if sweep.league else "") + ". "
+             "J1 in control steps; J2, J3 on the measured signals (paper eqs (36)-(38)); "
+             "J2 true pose on the noise- and filter-free table pose; ref. error: q_NS against "
+             "the monolithic truth (twin for mujoco, reference for ideal), NRMS in percent, "
+             "RMS and peak of the error vector in mm (translation) and mrad (rotation).", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for row in rows:
-        cells = [f"{row['id']} ({row['label']})"]
-        for _, column, _ in METRIC_COLUMNS:
-            value = row.get(column)
-            cells.append(_cell(value, 0 if column == "J1" else 3))
+    order = ranked(rows) if sweep.league else rows
+    for rank, row in enumerate(order, start=1):
+        if sweep.league:
+            cells = [str(rank) if row.get("reference_error") is not None else "-",
+                     coordinator_name(row), _variant(sweep, row)]
+        else:
+            cells = [f"{row['id']} ({row['label']})", coordinator_name(row)]
+        cells += _metric_cells(row)
         if sweep.paper:
             j2, j3 = sweep.paper.get(row["id"], (None, None))
             cells += [_cell(j2), _cell(j3)]
-        cells += ["yes" if row.get("stable") else "**no**", str(row["status"]).replace("|", "/")]
+        status = str(row["status"]).replace("|", "/")
+        if row.get("reference_error_null"):
+            status += f" (ref. error null: {row['reference_error_null']})"
+        cells += ["yes" if row.get("stable") else "**no**", status]
         lines.append("| " + " | ".join(cells) + " |")
+    if sweep.league:
+        lines += ["", *format_coordinator_table(sweep, rows)]
     return "\n".join(lines)
+
+
+def format_coordinator_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
+    """Markdown lines: per coordinator, the median and worst reference error over the plant
+    variants, its mean rank among the coordinators on each variant, and its stable cases."""
+    by_name: dict[str, list[dict[str, Any]]] = {}
+    for row in rows:
+        by_name.setdefault(coordinator_name(row), []).append(row)
+    variants: dict[str, list[dict[str, Any]]] = {}
+    for row in rows:
+        variants.setdefault(_variant(sweep, row), []).append(row)
+    ranks: dict[str, list[int]] = {name: [] for name in by_name}
+    for members in variants.values():
+        for place, row in enumerate(ranked(members), start=1):
+            if row.get("reference_error") is not None:
+                ranks[coordinator_name(row)].append(place)
+    table = []
+    for name, members in by_name.items():
+        errors = [r["reference_error"] for r in members if r.get("reference_error") is not None]
+        table.append((float(np.median(errors)) if errors else math.inf, name, errors, members))
+    table.sort(key=lambda item: item[0])
+    lines = ["| coordinator | median ref. error [%] | worst ref. error [%] | mean rank per "
+             "variant | stable cases |", "|---|---|---|---|---|"]
+    for median, name, errors, members in table:
+        mean_rank = f"{np.mean(ranks[name]):.2f}" if ranks[name] else "-"
+        lines.append(f"| {name} | {_cell(median if errors else None)} | "
+                     f"{_cell(max(errors) if errors else None)} | {mean_rank} | "
+                     f"{sum(bool(r.get('stable')) for r in members)}/{len(members)} |")
+    return lines
 
 
 def _numeric(values: list[Any]) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
+def axis_label(key: str) -> str:
+    """A swept key with its unit from the configuration, e.g. "ns.mass [kg]"."""
+    if key == "case":
+        return "case"
+    section, name = split_key(key)
+    unit = next(f.metadata["unit"] for f in dataclasses.fields(SECTIONS[section])
+                if f.name == name)
+    return f"{key} [{unit}]" if unit and unit != "-" else key
+
+
+#: summary.png of a plain sweep: (row metric, colour, label).
+PLOT_METRICS = (("J2", "tab:blue", "J2 overall [%]"),
+                ("J3_dynamic", "tab:orange", "J3 dynamic overall [%]"))
+#: summary.png of a league: (column, scale, axis label).
+LEAGUE_PANELS = (("reference_error", 1.0, "ref. error overall [%]"),
+                 ("reference_error_rms_translation_m", 1e3, "ref. RMS translation [mm]"),
+                 ("reference_error_rms_rotation_rad", 1e3, "ref. RMS rotation [mrad]"),
+                 ("J2_true", 1.0, "J2 true pose overall [%]"),
+                 ("J2", 1.0, "J2 measured overall [%]"),
+                 ("J3_dynamic", 1.0, "J3 dynamic overall [%]"))
+MARKERS = "osD^vP*Xh<>"
+
+
 def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
-    """J2 (top) and J3 (bottom) overall against each swept key; unstable cases as red crosses
-    (drawn at the top edge when their metric is not finite)."""
+    """J2 (top) and J3 dynamic (bottom) overall against each swept key; unstable cases as red
+    crosses (drawn at the top edge when their metric is not finite)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -627,7 +861,7 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
             labels = list(dict.fromkeys(_format_value(v) for v in raw))
             xs = [float(labels.index(_format_value(v))) for v in raw]
             ticks = labels
-        for row_ax, (metric, colour) in enumerate((("J2", "tab:blue"), ("J3", "tab:orange"))):
+        for row_ax, (metric, colour, label) in enumerate(PLOT_METRICS):
             ax = grid[2 * (col // ncols) + row_ax][col % ncols]
             values = [rows[i].get(metric) for i in members]
             finite = [v for v in values if v is not None and v > 0]
@@ -644,14 +878,68 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
                 ax.ticklabel_format(axis="y", useOffset=False)
             if ticks is not None:
                 ax.set_xticks(range(len(ticks)), ticks, rotation=20, fontsize=7)
-            ax.set_ylabel(f"{metric} overall [%]", fontsize=8)
+            ax.set_ylabel(label, fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(True, alpha=0.3)
             if row_ax == 1:
-                ax.set_xlabel(key, fontsize=8)
-    grid[0][0].plot([], [], "o", color="grey", label="stable")
+                ax.set_xlabel(axis_label(key), fontsize=8)
+    for metric, colour, label in PLOT_METRICS:
+        grid[0][0].plot([], [], "o", color=colour, label=f"{label.split(' overall')[0]}, stable")
     grid[0][0].plot([], [], "x", color="tab:red", mew=2, label="unstable / failed")
     grid[0][0].legend(fontsize=7, loc="best")
+    fig.savefig(path, dpi=110)
+    return Path(path)
+
+
+def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
+    """One panel per index (reference error in %, mm and mrad; J2 on the true and the
+    measured pose; J3 dynamic), the plant variants along x, one colour and marker per
+    coordinator (legend); a failed or unstable case is a hollow marker at its value (at the
+    panel's top edge when it has none)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    variants = list(dict.fromkeys(_variant(sweep, r) for r in rows))
+    names = list(dict.fromkeys(coordinator_name(r) for r in rows))
+    colours = [f"C{i % 10}" for i in range(len(names))]
+    ncols = 3
+    nrows = -(-len(LEAGUE_PANELS) // ncols)
+    fig = Figure(figsize=(max(9.0, 0.9 * len(variants) * ncols), 3.2 * nrows + 0.8),
+                 layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    fig.suptitle(f"sweep {sweep.name}: {len(names)} coordinators x {len(variants)} plant "
+                 "variants", fontsize=10)
+    width = 0.6 / max(1, len(names))
+    for ax, (column, scale, label) in zip(axes, LEAGUE_PANELS):
+        values = [r.get(column) for r in rows]
+        finite = [scale * v for v in values if v is not None and v > 0]
+        top = max(finite) * 2 if finite else 1.0
+        for j, name in enumerate(names):
+            for r in rows:
+                if coordinator_name(r) != name:
+                    continue
+                x = variants.index(_variant(sweep, r)) + (j - (len(names) - 1) / 2) * width
+                v = r.get(column)
+                y = scale * v if v is not None else top
+                filled = bool(r.get("stable")) and v is not None
+                ax.plot(x, y, MARKERS[j % len(MARKERS)], color=colours[j], ms=6,
+                        mfc=colours[j] if filled else "none")
+        if finite and max(finite) > LOG_SPAN * min(finite):
+            ax.set_yscale("log")
+        ax.set_xticks(range(len(variants)), variants, rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel(label, fontsize=8)
+        ax.set_xlabel("plant variant", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(True, alpha=0.3)
+    for extra in axes[len(LEAGUE_PANELS):]:
+        extra.set_visible(False)
+    for j, name in enumerate(names):
+        axes[0].plot([], [], MARKERS[j % len(MARKERS)], color=colours[j], label=name)
+    axes[0].plot([], [], "o", color="grey", mfc="none", label="unstable / failed")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center",
+               ncols=min(6, len(names) + 1), fontsize=8, title="coordinator (controller.kind)",
+               title_fontsize=8)
     fig.savefig(path, dpi=110)
     return Path(path)
 

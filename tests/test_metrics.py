@@ -55,8 +55,9 @@ def test_keys_are_the_contract():
     q = _smooth(0)
     lam_ns, lam_ps = _lam()
     m = compute_metrics(np.arange(T) * DT, q, q, lam_ns, lam_ps)
-    assert set(m) == {"J1", "J2", "J3", "J3_dynamic", "reference_error"}
-    for key in ("J1", "J2", "reference_error"):
+    assert set(m) == {"J1", "J2", "J3", "J3_dynamic", "reference_error", "reference_error_rms",
+                      "reference_error_peak", "J2_true", "null_reasons", "signals"}
+    for key in ("J1", "J2", "reference_error", "J2_true"):
         assert tuple(m[key]) == CHANNELS_Q
     for key in ("J3", "J3_dynamic"):
         assert tuple(m[key]) == CHANNELS_LAM

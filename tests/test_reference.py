@@ -123,7 +123,7 @@ def test_linear_model_matches_central_differences_of_the_nonlinear_reference():
     p, lp = ns_parameters(scenario.ns), load_parameters(scenario.ns)
     pc = cord_parameters(scenario, scenario.cords.stiffness)
     lp_off = lp.copy()
-    lp_off[:2] = 0.0
+    lp_off[1:3] = 0.0  # [kind, load_x, load_y, centre, width] (bench/loads.py)
     # scratch: M, f, J, cord J, tension, lam, Cholesky factor
     buffers = (np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6)), np.zeros((4, 6)), np.zeros(4),
                np.zeros(4), np.zeros((6, 6)))
@@ -146,9 +146,9 @@ def test_linear_model_matches_central_differences_of_the_nonlinear_reference():
     # loads: xdot is affine in (f_x, f_y); a unit load at the pulse peak (Gamma = 1)
     for column in range(2):
         unit = lp.copy()
-        unit[:2] = 0.0
-        unit[column] = 1.0
-        response = xdot(x0, unit, t=lp[2]) - xdot(x0)
+        unit[1:3] = 0.0
+        unit[1 + column] = 1.0
+        response = xdot(x0, unit, t=lp[3]) - xdot(x0)
         np.testing.assert_allclose(B[:, column], response, rtol=0, atol=1e-12)
 
 

@@ -49,3 +49,16 @@ def test_write_scene_smoke(capsys):
     script = _load("write_scene")
     assert script.main(["--smoke"]) == 0
     assert "compile" in capsys.readouterr().out
+
+
+def test_league_table_smoke(capsys, tmp_path):
+    """The league table script runs its 2-case sweep and prints the ranked table; --from
+    reads the finished folder back to the same table."""
+    script = _load("league_table")
+    assert script.main(["--smoke", "--out", str(tmp_path), "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "| rank | coordinator | plant variant |" in printed
+    assert printed.count("| regulation/closed_form |") == 2
+    assert script.main(["--from", str(tmp_path)]) == 0
+    assert capsys.readouterr().out == printed
+    assert script.main(["--from", str(tmp_path / "none")]) == 2
