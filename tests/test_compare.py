@@ -251,7 +251,7 @@ import numpy as np
 class Naive:
     """u_ps = q_ns (no delay compensation), u_ns = -lam_ps (eq. (18))."""
 
-    def __init__(self):
+    def __init__(self, scenario):
         self.u_ps, self.u_ns = np.zeros(6), np.zeros(4)
 
     def reset(self):

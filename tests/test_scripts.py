@@ -58,7 +58,7 @@ def test_league_table_smoke(capsys, tmp_path):
     assert script.main(["--smoke", "--out", str(tmp_path), "--workers", "1"]) == 0
     printed = capsys.readouterr().out
     assert "| rank | coordinator | plant variant |" in printed
-    assert printed.count("| regulation/closed_form |") == 2
+    assert printed.count("| regulation/closed_form |") == 3  # 2 cases + its summary row
     assert script.main(["--from", str(tmp_path)]) == 0
     assert capsys.readouterr().out == printed
     assert script.main(["--from", str(tmp_path / "none")]) == 2
