@@ -696,6 +696,13 @@ def ranked(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                                        r.get("reference_error") or 0.0))
 
 
+def _rank(row: dict[str, Any], rows: list[dict[str, Any]]) -> int:
+    """1 + the number of rows with a smaller reference error (ties share a rank)."""
+    value = row["reference_error"]
+    return 1 + sum(r.get("reference_error") is not None and r["reference_error"] < value
+                   for r in rows)
+
+
 def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike) -> None:
     """summary.csv (SI units, named in the columns), summary.md and summary.png of ``rows``."""
     out = Path(out_dir)
@@ -751,9 +758,9 @@ def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
              "RMS and peak of the error vector in mm (translation) and mrad (rotation).", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     order = ranked(rows) if sweep.league else rows
-    for rank, row in enumerate(order, start=1):
+    for row in order:
         if sweep.league:
-            cells = [str(rank) if row.get("reference_error") is not None else "-",
+            cells = [str(_rank(row, rows)) if row.get("reference_error") is not None else "-",
                      coordinator_name(row), _variant(sweep, row)]
         else:
             cells = [f"{row['id']} ({row['label']})", coordinator_name(row)]
@@ -782,9 +789,9 @@ def format_coordinator_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[s
         variants.setdefault(_variant(sweep, row), []).append(row)
     ranks: dict[str, list[int]] = {name: [] for name in by_name}
     for members in variants.values():
-        for place, row in enumerate(ranked(members), start=1):
+        for row in members:
             if row.get("reference_error") is not None:
-                ranks[coordinator_name(row)].append(place)
+                ranks[coordinator_name(row)].append(_rank(row, members))
     table = []
     for name, members in by_name.items():
         errors = [r["reference_error"] for r in members if r.get("reference_error") is not None]

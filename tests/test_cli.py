@@ -126,8 +126,9 @@ def test_existing_output_is_not_overwritten_without_force(tmp_path, capsys):
     assert (out / "keep.txt").read_text() == "lab notes"
 
 
-def test_readme_scenario_and_sweep_examples_are_valid(tmp_path):
-    """The TOML examples of the README load (scenario) and expand (sweep) as written."""
+def test_readme_scenario_and_sweep_examples_are_valid(tmp_path, monkeypatch):
+    """The TOML examples of the README load (scenario) and expand (sweep) as written (its
+    plug-in example given a my_file.py with the class Mine)."""
     import re
     from pathlib import Path
 
@@ -136,6 +137,10 @@ def test_readme_scenario_and_sweep_examples_are_valid(tmp_path):
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     blocks = re.findall(r"```toml\n(.*?)```", readme, re.S)
     assert len(blocks) >= 2
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "my_file.py").write_text(
+        "class Mine:\n    def __init__(self, scenario): pass\n    def reset(self): pass\n"
+        "    def step(self, *args): return None\n")
     for i, block in enumerate(blocks):
         path = tmp_path / f"example{i}.toml"
         path.write_text(block)
