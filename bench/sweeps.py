@@ -63,10 +63,10 @@ STABLE_J2_LIMIT = 100.0
 #: The metrics of a summary row: (metrics.json key, entry, column name in summary.csv (SI
 #: units, named in it), label in summary.md, display scale of summary.md).
 METRIC_COLUMNS = (
-    ("J1", "overall", "J1", "J1 [steps]", 1.0),
-    ("J2", "overall", "J2", "J2 [%]", 1.0),
-    ("J2_true", "overall", "J2_true", "J2 true pose [%]", 1.0),
-    ("J3", "overall", "J3", "J3 [%]", 1.0),
+    ("J1", "overall", "J1", "J1 overall [steps]", 1.0),
+    ("J2", "overall", "J2", "J2 overall [%]", 1.0),
+    ("J2_true", "overall", "J2_true", "J2 true pose overall [%]", 1.0),
+    ("J3", "overall", "J3", "J3 overall [%]", 1.0),
     ("J3_dynamic", "overall", "J3_dynamic", "J3 dynamic [%]", 1.0),
     ("reference_error", "overall", "reference_error", "ref. error [%]", 1.0),
     ("reference_error_rms", "translation", "reference_error_rms_translation_m",

@@ -240,7 +240,7 @@ def test_league_markdown_ranks_by_reference_error():
              or "mujoco scenario |" in ln]
     ranks = [ln.split(" | ")[0] for ln in table]
     assert ranks == ["| 1", "| 2", "| 3", "| -"]
-    assert "ref. RMS transl. [mm]" in text and "J2 true pose [%]" in text
+    assert "ref. RMS transl. [mm]" in text and "J2 true pose overall [%]" in text
     assert "| regulation/closed_form | 2.000 |" in text  # median of 3.0 and 1.0
 
 
