@@ -5,7 +5,10 @@ This is what ``rtht run`` does; scripts and sweeps call :func:`execute` too.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -33,6 +36,39 @@ def truth_of(scenario: Scenario, steps: int | None = None) -> dict[str, np.ndarr
 
         return simulate_twin(scenario)
     return None
+
+
+def truth_key(scenario: Scenario) -> str:
+    """A name for the monolithic truth of ``scenario``: a hash of what the truth depends on
+    (the plant, the NS and its load, the cords, the duration and the seed), not of the
+    coordinator, transfer system or sensors."""
+    data = scenario.to_dict()
+    inputs = {"plant": scenario.run.plant, "ns": data["ns"], "cords": data["cords"],
+              "steps": scenario.steps, "seed": scenario.run.seed}
+    text = json.dumps(inputs, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:24]
+
+
+def cached_truth(scenario: Scenario,
+                 cache_dir: str | os.PathLike | None) -> dict[str, np.ndarray] | None:
+    """:func:`truth_of`, read from ``cache_dir/<truth_key>.npz`` when an earlier case of the
+    same plant wrote it (written atomically otherwise); no cache when ``cache_dir`` is None.
+
+    The cache is only valid for one version of the code: a sweep makes a fresh one per run.
+    """
+    if cache_dir is None:
+        return truth_of(scenario)
+    path = Path(cache_dir) / f"{truth_key(scenario)}.npz"
+    if path.is_file():
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    truth = truth_of(scenario)
+    if truth is not None:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as handle:
+            np.savez(handle, **{k: np.asarray(v) for k, v in truth.items()})
+        os.replace(tmp, path)
+    return truth
 
 
 def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, Any], float]:
@@ -110,7 +146,8 @@ def score(scenario: Scenario, result: LoopResult,
 def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             progress: Progress | None = None, plots: bool = True,
             on_step: StepHook | None = None,
-            pacer: realtime.Pacer | None = None, coordinator: Any = None) -> dict[str, Any]:
+            pacer: realtime.Pacer | None = None, coordinator: Any = None,
+            truth_cache: str | os.PathLike | None = None) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     This is the one public call for a whole run, with the same metrics as ``rtht run``:
@@ -126,6 +163,9 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     (:class:`bench.realtime.Pacer`) runs after ``on_step`` at every step and its summary
     becomes the ``"realtime"`` section of the metrics (jitter, late starts, deadline misses).
 
+    ``truth_cache``: a folder where the monolithic truth is shared between runs of the same
+    plant (:func:`cached_truth`; a sweep passes one).
+
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
     if scenario.run.plant in MONOLITHIC:
@@ -136,7 +176,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             pacer.reset()
         result = run_hybrid(scenario, progress=progress, on_step=realtime.chain(on_step, pacer),
                             coordinator=coordinator)
-        truth = truth_of(scenario) if scenario.run.compare_reference else None
+        truth = cached_truth(scenario, truth_cache) if scenario.run.compare_reference else None
         series, scores = score(scenario, result, truth)
         if pacer is not None:
             scores["realtime"] = pacer.summary(series["controller_time_us"])

@@ -469,9 +469,12 @@ def _failed(message: str) -> dict[str, Any]:
     return row
 
 
-def run_case(scenario: Scenario, out_dir: str | None) -> dict[str, Any]:
+def run_case(scenario: Scenario, out_dir: str | None,
+             truth_dir: str | None = None) -> dict[str, Any]:
     """Run one case (in a worker); never raises. With ``out_dir`` None the run directory is
-    returned as {"files": {name: bytes}} for the caller to write (remote Dask workers)."""
+    returned as {"files": {name: bytes}} for the caller to write (remote Dask workers).
+    ``truth_dir``: a folder shared by the cases to compute the truth once per distinct plant
+    (:func:`bench.runner.cached_truth`)."""
     tmp = None
     try:
         from bench import realtime, runner
@@ -483,7 +486,7 @@ def run_case(scenario: Scenario, out_dir: str | None) -> dict[str, Any]:
             target = tmp
         Path(target).mkdir(parents=True, exist_ok=True)
         try:
-            metrics = runner.execute(scenario, target)
+            metrics = runner.execute(scenario, target, truth_cache=truth_dir)
             row = summary_row(metrics)
         except Exception as exc:  # a failed case is recorded, never raised
             row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
@@ -499,7 +502,7 @@ def run_case(scenario: Scenario, out_dir: str | None) -> dict[str, Any]:
 
 
 def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
-              done: Callable[[int, dict], None]) -> None:
+              done: Callable[[int, dict], None], truth_dir: str | None = None) -> None:
     """Run ``jobs`` (index, scenario, out_dir) in a process pool; a case whose worker dies
     is retried alone in a fresh pool, and recorded as failed if its worker dies again."""
     import multiprocessing
@@ -514,7 +517,7 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
         broken: list[tuple[int, Scenario, str]] = []
         with ProcessPoolExecutor(max_workers=1 if alone else min(workers, len(batch)),
                                  mp_context=context) as pool:
-            futures = {pool.submit(run_case, scenario, out): (i, scenario, out)
+            futures = {pool.submit(run_case, scenario, out, truth_dir): (i, scenario, out)
                        for i, scenario, out in batch}
             for future in as_completed(futures):
                 job = futures[future]
@@ -549,7 +552,7 @@ def _dask_client(scheduler: str, workers: int):
 
 
 def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: int,
-              done: Callable[[int, dict], None]) -> None:
+              done: Callable[[int, dict], None], truth_dir: str | None = None) -> None:
     """Run ``jobs`` on Dask. A LocalCluster shares this filesystem, so its workers write their
     run directories; remote workers send them back and they are written here."""
     from distributed import as_completed
@@ -559,7 +562,8 @@ def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: in
     try:
         futures = {}
         for i, scenario, out in jobs:
-            future = client.submit(run_case, scenario, out if local else None, pure=False,
+            future = client.submit(run_case, scenario, out if local else None,
+                                   truth_dir if local else None, pure=False,
                                    key=f"rtht-case-{os.getpid()}-{i}-{Path(out).name}")
             futures[future] = (i, out)
         for future in as_completed(list(futures)):
@@ -613,14 +617,19 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
         write_summary(sweep, final, out)
         return final
 
+    # The monolithic truth once per distinct plant, shared by the cases through this folder
+    # (fresh for every sweep run, so never stale; removed at the end).
+    truth_dir = tempfile.mkdtemp(dir=out, prefix=".truth-")
     try:
         if scheduler:
-            _run_dask(jobs, scheduler, workers, done)
+            _run_dask(jobs, scheduler, workers, done, truth_dir)
         else:
-            _run_pool(jobs, workers, done)
+            _run_pool(jobs, workers, done, truth_dir)
     except KeyboardInterrupt:
         summarize("not run (the sweep was interrupted)")  # what finished stays summarized
         raise
+    finally:
+        shutil.rmtree(truth_dir, ignore_errors=True)
     return summarize("not run")
 
 

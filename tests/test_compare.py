@@ -296,7 +296,9 @@ def test_league_sweep_end_to_end(tmp_path):
     rows = sweeps.run_sweep(sweep, tmp_path, workers=2)
     assert [r["status"] for r in rows] == ["completed", "completed"]
     text = (tmp_path / "summary.md").read_text()
-    assert "| 1 | regulation/" in text and "| 2 | regulation/" in text
+    # N = 1, no bound active: DAQP returns the closed form's minimiser (a tie shares rank 1)
+    assert text.count("| 1 | regulation/") + text.count("| 2 | regulation/") == 2
+    assert text.count("| 1 | regulation/") >= 1
     with open(tmp_path / "summary.csv") as handle:
         csv_rows = list(csv.DictReader(handle))
     values = [float(r["reference_error"]) for r in csv_rows]
@@ -305,3 +307,18 @@ def test_league_sweep_end_to_end(tmp_path):
     assert again.league and [r["reference_error"] for r in reread] == \
         [r["reference_error"] for r in rows]
     assert (tmp_path / "summary.png").stat().st_size > 0
+
+
+def test_the_truth_is_computed_once_per_distinct_plant(tmp_path, monkeypatch):
+    calls = []
+    truth_of = runner.truth_of
+    monkeypatch.setattr(runner, "truth_of", lambda s, *a: calls.append(s) or truth_of(s, *a))
+    base = ["run.duration=0.6", "ns.pulse_center=0.3", "ns.pulse_width=0.05"]
+    plain = runner.execute(scenarios.load("ideal", base), plots=False)
+    cached = [runner.execute(scenarios.load("ideal", [*base, *extra]), plots=False,
+                             truth_cache=tmp_path)
+              for extra in ([], ["controller.horizon=3"], ["cords.stiffness=12000"])]
+    assert len(calls) == 1 + 2  # uncached; then one per distinct plant (the cords differ)
+    assert cached[0]["reference_error"] == plain["reference_error"]
+    assert cached[1]["reference_error"] != plain["reference_error"]  # another coordinator
+    assert len(list(tmp_path.glob("*.npz"))) == 2
