@@ -36,6 +36,7 @@ vector ``lp`` either way, allocation-free, inside the compiled NS kernels:
 from __future__ import annotations
 
 import math
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -146,7 +147,8 @@ def read_history(path: str) -> tuple[np.ndarray, np.ndarray]:
                 if missing:
                     raise ConfigError(KEY_FILE, f"{str(path)!r} has no array {missing[0]!r} "
                                                 "(an npz needs t (T,) and force (T, 2))")
-                t, force = np.asarray(data["t"], dtype=float), np.asarray(data["force"], dtype=float)
+                t = np.asarray(data["t"], dtype=float)
+                force = np.asarray(data["force"], dtype=float)
         elif suffix == ".csv":
             lines = [ln for ln in file.read_text(encoding="utf-8").splitlines()
                      if ln.strip() and not ln.lstrip().startswith("#")]
@@ -163,9 +165,9 @@ def read_history(path: str) -> tuple[np.ndarray, np.ndarray]:
             raise ConfigError(KEY_FILE, f"{str(path)!r} must be a .csv or .npz file")
     except ConfigError:
         raise
-    except (OSError, ValueError, UnicodeDecodeError) as exc:
-        raise ConfigError(KEY_FILE, f"cannot read {str(path)!r}: "
-                                    f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+    except (OSError, ValueError, UnicodeDecodeError, zipfile.BadZipFile) as exc:
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(KEY_FILE, f"cannot read {str(path)!r}: {detail}") from None
     if t.ndim != 1 or force.ndim != 2 or force.shape != (len(t), 2):
         raise ConfigError(KEY_FILE, f"{str(path)!r}: t must have shape (T,) and force (T, 2), "
                                     f"got {t.shape} and {force.shape}")
@@ -224,7 +226,7 @@ def load_vector(scenario: Scenario) -> np.ndarray:
 
 
 def history(scenario: Scenario, times: np.ndarray) -> np.ndarray:
-    """The load (len(times), 2), N, at ``times`` as the NS sees it (through :func:`external_load`)."""
+    """The load (len(times), 2), N, at ``times`` as the NS sees it (:func:`external_load`)."""
     lp = load_vector(scenario)
     out = np.empty((len(times), 2))
     for k, t in enumerate(np.asarray(times, dtype=float)):

@@ -194,7 +194,8 @@ def rms_and_peak(error: np.ndarray) -> tuple[dict[str, float | None], dict[str, 
 
 def guarded_nrms(error: np.ndarray, scale: np.ndarray, t_end: float | None,
                  load_onset: float | None, what: str,
-                 floor: float = NORMALISING_FLOOR) -> tuple[dict[str, float | None], dict[str, str]]:
+                 floor: float = NORMALISING_FLOOR
+                 ) -> tuple[dict[str, float | None], dict[str, str]]:
     """:func:`nrms_percent` of pose records (T, 6), with None where a percentage means nothing.
 
     Returns (values, reasons): every channel None when the record ends (``t_end``, s) before

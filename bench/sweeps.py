@@ -827,7 +827,7 @@ def axis_label(key: str) -> str:
     section, name = split_key(key)
     unit = next(f.metadata["unit"] for f in dataclasses.fields(SECTIONS[section])
                 if f.name == name)
-    return f"{key} [{unit}]" if unit and unit != "-" else key
+    return f"{key} [{unit or '-'}]"  # "-": dimensionless
 
 
 #: summary.png of a plain sweep: (row metric, colour, label).
