@@ -21,3 +21,7 @@ is indexed in :mod:`controllers`):
 | Sec. 5.1, Table 4 | delay identification; conditioning filter | bench.identify, bench.filters, bench.sensors |
 | Tables 1-3, 5-6 | reproduction of the studies | scripts/reproduce_paper.py, bench.sweeps (paper-table3) |
 """
+
+from controllers.numba_cache import use_versioned_cache
+
+use_versioned_cache()  # numba's cache keyed by the sources, before any bench kernel is defined

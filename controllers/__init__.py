@@ -15,16 +15,19 @@ eq. (27) in one compiled call), qp (OSQP / DAQP / quadprog backends), mpc (Regul
 closed_form (eq. (46)), regulation_adaptive (the multi-rate adaptive coordinator), linalg
 (compiled factorizations).
 
-Note on numba's on-disk cache (``cache=True``): a cached kernel is invalidated only when its
-own source file changes, not when a kernel it calls (in another module) changes. After
-editing linalg.py, prediction.py or condensing.py, delete ``controllers/__pycache__/*.nbi``
-and ``*.nbc`` (or touch the calling modules) before timing or testing.
+numba's on-disk cache (``cache=True``) lives in a folder keyed by a hash of the sources of
+every module that compiles kernels (controllers/numba_cache.py): numba itself invalidates a
+kernel only when its own file changes, not when a kernel it inlines from another module does.
 """
 
-from controllers.base import Coordinator, CoordinatorBase, NSTerms, RunInfo, StepClock
-from controllers.closed_form import ClosedFormCoordinator
-from controllers.mpc import RegulationMPC, make_regulation
-from controllers.params import RegulationParams
+from controllers.numba_cache import use_versioned_cache
+
+use_versioned_cache()  # before any kernel below is defined
+
+from controllers.base import Coordinator, CoordinatorBase, NSTerms, RunInfo, StepClock  # noqa: E402
+from controllers.closed_form import ClosedFormCoordinator  # noqa: E402
+from controllers.mpc import RegulationMPC, make_regulation  # noqa: E402
+from controllers.params import RegulationParams  # noqa: E402
 
 __all__ = ["ClosedFormCoordinator", "Coordinator", "CoordinatorBase", "NSTerms",
            "RegulationMPC", "RegulationParams", "RunInfo", "StepClock", "make_regulation"]
