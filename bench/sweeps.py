@@ -51,6 +51,7 @@ import numpy as np
 
 from bench import scenarios
 from bench.config import SECTIONS, Scenario
+from bench.paper import TABLE_3
 from bench.errors import ConfigError
 
 SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, SWEEP_JSON = ("summary.csv", "summary.md", "summary.png",
@@ -204,9 +205,8 @@ def _paper_table3(duration: float | None) -> Sweep:
         Case("tau_half", "tau_model = tau / 2", {"controller.tau_model": tau / 2}),
         Case("tau_double", "tau_model = 2 tau", {"controller.tau_model": 2 * tau}),
     ]
-    # Source: paper Table 3 (J2 overall %, J3 overall %).
-    paper = {"baseline": (0.017, 0.011), "k_half": (0.319, 0.020), "k_double": (0.207, 0.006),
-             "tau_half": (2.321, 0.018), "tau_double": (1.353, 0.010)}
+    # paper Table 3 (J2 overall %, J3 overall %), bench/paper.py.
+    paper = {case: values[1:] for case, values in TABLE_3.items()}
     return build("paper-table3", BUILTIN["paper-table3"][0], "ideal", cases,
                  ("controller.stiffness_scale", "controller.tau_model"), duration,
                  one_at_a_time=True, paper=paper)
@@ -756,7 +756,9 @@ def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
         head = ["rank", "coordinator", "plant variant",
                 *(label for _, _, _, label, _ in METRIC_COLUMNS)]
     if sweep.paper:
-        head += ["paper J2 [%]", "paper J3 [%]"]
+        # The paper's J3 fits an index on the dynamic force: compare it with J3 dynamic
+        # (bench/paper.py).
+        head += ["paper J2 [%]", "paper J3 [%] (cf. J3 dynamic)"]
     head += ["stable", "status"]
     lines = [f"### Sweep `{sweep.name}`: {sweep.description}", "",
              f"Base scenario `{Path(sweep.base).name}`; {len(rows)} cases"
