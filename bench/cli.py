@@ -32,7 +32,11 @@ def _scenario_args(parser: argparse.ArgumentParser, out: bool = True) -> None:
         parser.add_argument("--out", type=Path, default=None,
                             help="output directory (default: runs/<scenario>)")
         parser.add_argument("--force", action="store_true",
-                            help="write into an existing, non-empty output directory")
+                            help="replace an existing, non-empty output directory (swapped in "
+                                 "whole when the run ends)")
+    parser.add_argument("--allow-large", action="store_true",
+                        help="run even when the estimated logs or controller cost exceed the "
+                             "limits of bench/limits.py")
     parser.add_argument("--quiet", action="store_true", help="print only the final line")
 
 
@@ -74,7 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", type=Path, default=None,
                        help="output directory (default: runs/sweep-<name>)")
     sweep.add_argument("--force", action="store_true",
-                       help="write into an existing, non-empty output directory")
+                       help="replace an existing, non-empty output directory (swapped in "
+                            "whole when the sweep ends)")
+    sweep.add_argument("--allow-large", action="store_true",
+                       help="run even a sweep of more cases, or cases with larger logs or "
+                            "controller costs, than the limits of bench/limits.py")
     sweep.add_argument("--workers", type=int, default=2,
                        help="parallel runs (processes, or Dask workers of a local cluster)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS|local",
@@ -112,11 +120,13 @@ def _controller_name(scenario) -> str:
     return f"{c.kind}/{c.backend}" if c.kind == "regulation" else c.kind
 
 
-def _out_dir(args, scenario, suffix: str = "") -> Path:
-    from bench import results
+def _out_folder(args, scenario, suffix: str = ""):
+    """The locked, checked output folder of a command (bench/outdir.py); it writes into
+    ``folder.stage`` and swaps it in with ``folder.commit()``."""
+    from bench import limits, outdir
 
     out = args.out if args.out is not None else Path("runs") / f"{scenario.name}{suffix}"
-    return results.prepare_out_dir(out, force=args.force)
+    return outdir.OutputFolder(out, force=args.force, need=limits.output_bytes(scenario))
 
 
 def _progress_printer(quiet: bool):
@@ -179,7 +189,10 @@ def _realtime_line(rt: dict) -> str:
 def cmd_run(args) -> int:
     from bench import realtime, results, runner
 
+    from bench import limits
+
     scenario = _load(args)
+    limits.check_cost(scenario, args.allow_large)
     realtime.limit_blas_threads(1)  # the loop's matrices are tiny: a BLAS pool only adds latency
     pacer = None
     if args.realtime:
@@ -194,21 +207,32 @@ def cmd_run(args) -> int:
         _check_video(args, scenario)
         render.check_camera(scenario, args.camera)
         recorder = render.FrameRecorder(scenario, args.fps)
-    out = _out_dir(args, scenario)
-    if not args.quiet:
-        print(f"rtht run {scenario.name}: plant {scenario.run.plant}, {scenario.run.duration:g} s, "
-              f"controller {_controller_name(scenario)} -> {out}", file=sys.stderr)
-    metrics = runner.execute(scenario, out, progress=_progress_printer(args.quiet),
-                             on_step=recorder, pacer=pacer)
+    interrupts = args.interrupts
+    with _out_folder(args, scenario) as folder:
+        out = folder.target
+        if not args.quiet:
+            print(f"rtht run {scenario.name}: plant {scenario.run.plant}, "
+                  f"{scenario.run.duration:g} s, controller {_controller_name(scenario)} -> {out}",
+                  file=sys.stderr)
+        metrics = runner.execute(scenario, folder.stage, progress=_progress_printer(args.quiet),
+                                 on_step=recorder, pacer=pacer, interrupts=interrupts)
+        if recorder is not None and not interrupts.interrupted:
+            try:
+                info = render.render_recording(scenario, recorder, folder.stage, args.camera,
+                                               args.width, args.height, args.panel)
+                if not args.quiet:
+                    print(_video_line(info))
+            except (Exception, KeyboardInterrupt) as exc:
+                print(f"rtht: video not written: {type(exc).__name__}: {exc}".splitlines()[0],
+                      file=sys.stderr)
+                metrics["status"] = "failed after the loop: video"
+                results.write_metrics(folder.stage, metrics)
+        with interrupts.deferred():
+            folder.commit()
     if not args.quiet:
         print(results.format_metrics_table(metrics))
-        if pacer is not None:
+        if pacer is not None and "realtime" in metrics:
             print(_realtime_line(metrics["realtime"]))
-    if recorder is not None:
-        info = render.render_recording(scenario, recorder, out, args.camera, args.width,
-                                       args.height, args.panel)
-        if not args.quiet:
-            print(_video_line(info))
     print(f"{metrics['status']}: results in {out}")
     return EXIT_OK if metrics["status"] == "completed" else EXIT_ABORTED
 
@@ -223,13 +247,17 @@ def cmd_render(args) -> int:
         scenario = scenarios.replace(scenario, {"run": {"duration": args.duration}})
     _check_video(args, scenario)
     render.check_camera(scenario, args.camera)
-    out = _out_dir(args, scenario, "-render")
-    if not args.quiet:
-        print(f"rtht render {scenario.name}: plant {scenario.run.plant}, "
-              f"{scenario.run.duration:g} s at {args.fps:g} fps, camera {args.camera}, "
-              f"{args.width}x{args.height} -> {out}", file=sys.stderr)
-    info = render.render_run(scenario, out, args.camera, args.width, args.height, args.fps,
-                             args.panel, progress=_progress_printer(args.quiet))
+    with _out_folder(args, scenario, "-render") as folder:
+        out = folder.target
+        if not args.quiet:
+            print(f"rtht render {scenario.name}: plant {scenario.run.plant}, "
+                  f"{scenario.run.duration:g} s at {args.fps:g} fps, camera {args.camera}, "
+                  f"{args.width}x{args.height} -> {out}", file=sys.stderr)
+        info = render.render_run(scenario, folder.stage, args.camera, args.width, args.height,
+                                 args.fps, args.panel, progress=_progress_printer(args.quiet))
+        with args.interrupts.deferred():
+            folder.commit()
+        info["path"] = out / Path(info["path"]).name
     if not args.quiet:
         print(_video_line(info))
     print(f"{info['status']}: video in {info['path']}")
@@ -237,19 +265,34 @@ def cmd_render(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from bench import results, sweeps
+    from bench import limits, outdir, sweeps
 
-    sweep = sweeps.load(args.sweep, duration=args.duration)
+    limits.check_scheduler(args.scheduler)
     if args.workers < 1:
         raise ConfigError("--workers", f"must be at least 1, got {args.workers}")
+    sweep = sweeps.load(args.sweep, duration=args.duration, allow_large=args.allow_large)
+    for case, scenario in zip(sweep.cases, sweep.scenarios):
+        try:
+            limits.check_cost(scenario, args.allow_large)
+        except ConfigError as exc:
+            raise ConfigError(f"case {case.id}", str(exc)) from None
     out = args.out if args.out is not None else Path("runs") / f"sweep-{sweep.name}"
-    out = results.prepare_out_dir(out, force=args.force)
+    need = sum(limits.output_bytes(s) for s in sweep.scenarios)
     log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    if log is not None:
-        where = (f"Dask scheduler {args.scheduler}" if args.scheduler
-                 else f"{args.workers} worker processes")
-        log(f"rtht sweep {sweep.name}: {len(sweep.cases)} cases on {where} -> {out}")
-    rows = sweeps.run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, log=log)
+    with outdir.OutputFolder(out, force=args.force, need=need) as folder:
+        if log is not None:
+            where = (f"Dask scheduler {args.scheduler}" if args.scheduler
+                     else f"{args.workers} worker processes")
+            log(f"rtht sweep {sweep.name}: {len(sweep.cases)} cases on {where} -> {out}")
+        try:
+            rows = sweeps.run_sweep(sweep, folder.stage, workers=args.workers,
+                                    scheduler=args.scheduler, log=log)
+        except KeyboardInterrupt:
+            with args.interrupts.deferred():  # the summary of what finished is written
+                folder.commit()
+            raise
+        with args.interrupts.deferred():
+            folder.commit()
     if not args.quiet:
         print(sweeps.format_markdown(sweep, rows))
     failed = sum(1 for row in rows if row["status"] != "completed")
@@ -271,8 +314,11 @@ def cmd_identify(args) -> int:
     from bench import identify
 
     scenario = _load(args)
-    out = _out_dir(args, scenario, "-identify")
-    found = identify.run_identification(scenario, out)
+    with _out_folder(args, scenario, "-identify") as folder:
+        out = folder.target
+        found = identify.run_identification(scenario, folder.stage)
+        with args.interrupts.deferred():
+            folder.commit()
     if not args.quiet:
         lags = found["lag_steps"]
         print("lag [steps]: " + ", ".join(f"{k} {v}" for k, v in lags.items()))
@@ -309,9 +355,14 @@ COMMANDS = {"list": cmd_list, "run": cmd_run, "identify": cmd_identify, "render"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from bench.signals import Interrupts
+
+    interrupts = Interrupts()
     try:
-        args = build_parser().parse_args(argv)
-        return COMMANDS[args.command](args)
+        with interrupts:  # SIGINT, SIGTERM and SIGHUP alike (bench/signals.py)
+            args = build_parser().parse_args(argv)
+            args.interrupts = interrupts
+            return COMMANDS[args.command](args)
     except ConfigError as exc:
         print(f"rtht: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -18,6 +18,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
+from bench import limits
 from bench.errors import ConfigError
 
 #: Control period of the bench, Δt = 2⁻¹¹ s (2048 Hz, paper Sec. 2.2); exact in binary.
@@ -55,17 +56,29 @@ def param(
 
 def _check_number(key: str, value: Any, want: type) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(key, f"must be a number, got {value!r}")
+        raise ConfigError(key, f"must be a number, got {_short_repr(value)}")
+    if isinstance(value, int):
+        limits.check_int(key, value)  # before float(): huge integers overflow it
     if want is int:
         if isinstance(value, float):
             if not value.is_integer():
-                raise ConfigError(key, f"must be an integer, got {value!r}")
+                raise ConfigError(key, f"must be an integer, got {_short_repr(value)}")
+            limits.check_float(key, value)
             value = int(value)
         return value
     value = float(value)
     if not math.isfinite(value):
-        raise ConfigError(key, f"must be finite, got {value!r}")
-    return value
+        raise ConfigError(key, f"must be finite, got {_short_repr(value)}")
+    return limits.check_float(key, value)
+
+
+def _short_repr(value: Any) -> str:
+    """``repr(value)``, cut to 60 characters (a hostile value may be megabytes long)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer of more than 4300 digits
+        return "a huge integer"
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _check_range(key: str, value: float, meta: dict) -> None:
@@ -90,7 +103,7 @@ def coerce(key: str, value: Any, annotation: Any, meta: dict) -> Any:
         return coerce(key, value, inner[0], meta)
     if annotation is bool:
         if not isinstance(value, bool):
-            raise ConfigError(key, f"must be true or false, got {value!r}")
+            raise ConfigError(key, f"must be true or false, got {_short_repr(value)}")
         return value
     if annotation in (int, float):
         number = _check_number(key, value, annotation)
@@ -98,13 +111,13 @@ def coerce(key: str, value: Any, annotation: Any, meta: dict) -> Any:
         return number
     if annotation is str:
         if not isinstance(value, str):
-            raise ConfigError(key, f"must be a string, got {value!r}")
+            raise ConfigError(key, f"must be a string, got {_short_repr(value)}")
         if meta["choices"] is not None and value not in meta["choices"]:
-            raise ConfigError(key, f"must be one of {', '.join(meta['choices'])}; got {value!r}")
+            raise ConfigError(key, f"must be one of {', '.join(meta['choices'])}; got {_short_repr(value)}")
         return value
     if origin is tuple:
         if not isinstance(value, (tuple, list)):
-            raise ConfigError(key, f"must be a list, got {value!r}")
+            raise ConfigError(key, f"must be a list, got {_short_repr(value)}")
         if meta["length"] is not None and len(value) != meta["length"]:
             raise ConfigError(key, f"must have {meta['length']} entries, got {len(value)}")
         item = args[0]
@@ -158,9 +171,13 @@ class NSConfig(Section):
                                   doc="height l of the cord support point O above the top face", gt=0)
     load_x: float = param(300.0, unit="N", source="paper eq. (5)", doc="amplitude of f_x(t)")
     load_y: float = param(150.0, unit="N", source="paper eq. (5)", doc="amplitude of f_y(t)")
-    pulse_center: float = param(2.0, unit="s", source="paper eq. (5)", doc="centre of the pulse Gamma(t)")
+    pulse_center: float = param(2.0, unit="s", source="paper eq. (5)", doc="centre of the pulse "
+                                "Gamma(t) (within +-3600 s, the longest run: t - centre must stay "
+                                "representable next to t)", ge=-3600.0, le=3600.0)
     pulse_width: float = param(0.25, unit="s", source="assumed",
-                               doc="standard deviation of the Gaussian pulse Gamma(t)", gt=0)
+                               doc="standard deviation of the Gaussian pulse Gamma(t) (at least "
+                                   "one control step: a narrower pulse falls between the "
+                                   "samples and (t - centre) / width overflows)", ge=DT)
     integrator: str = param("rk2", unit="-", source="paper eqs (33)-(34)",
                             doc="fixed-step NS integrator", choices=("rk2", "rk4"))
 
@@ -249,7 +266,9 @@ class HexapodConfig(Section):
                                   ge=0)
     timestep: float = param(DT, unit="s", source="assumed (one physics step per control step: loop gap "
                                                   "< 5 um, the cost budget of DESIGN.md §5)",
-                            doc="physics timestep; must divide the control period DT", gt=0)
+                            doc="physics timestep; must divide the control period DT (at most "
+                                "64 physics steps per control step: the cost budget)",
+                            ge=DT / 64)
     pose_from: str = param("legs", unit="-", source="assumed (the table controller measures its legs)",
                            doc="the measured table pose: forward kinematics of the leg lengths, or "
                                "the plate's own pose", choices=("legs", "plate"))
@@ -287,10 +306,14 @@ class SensorsConfig(Section):
     pose_noise: float = param(2.0e-5, unit="m or rad", source="assumed",
                               doc="white-noise std of the measured table pose", ge=0)
     filter: bool = param(True, unit="-", source="paper Sec. 5.1", doc="apply the Chebyshev II conditioning filter")
-    filter_pass: float = param(20.0, unit="Hz", source="paper Sec. 5.1", doc="filter passband edge", gt=0)
+    filter_pass: float = param(20.0, unit="Hz", source="paper Sec. 5.1", doc="filter passband edge "
+                               "(>= 0.01 Hz: below it the filter design is singular)", ge=0.01)
     filter_stop: float = param(30.0, unit="Hz", source="paper Sec. 5.1", doc="filter stopband edge", gt=0)
-    filter_ripple: float = param(1.0, unit="dB", source="assumed", doc="max passband loss", gt=0)
-    filter_attenuation: float = param(40.0, unit="dB", source="assumed", doc="min stopband attenuation", gt=0)
+    filter_ripple: float = param(1.0, unit="dB", source="assumed", doc="max passband loss (<= 10 "
+                                 "dB: more is no longer a passband)", gt=0, le=10)
+    filter_attenuation: float = param(40.0, unit="dB", source="assumed", doc="min stopband "
+                                      "attenuation (<= 150 dB: below float64's precision "
+                                      "beyond)", gt=0, le=150)
 
     def check(self) -> None:
         if self.filter_stop <= self.filter_pass:
@@ -299,6 +322,15 @@ class SensorsConfig(Section):
         if self.filter_stop >= CONTROL_RATE_HZ / 2:
             raise ConfigError("sensors.filter_stop", f"must be below the Nyquist frequency "
                               f"{CONTROL_RATE_HZ / 2:g} Hz, got {self.filter_stop:g}")
+        if self.filter_attenuation <= self.filter_ripple:
+            raise ConfigError("sensors.filter_attenuation", f"must exceed sensors.filter_ripple "
+                              f"({self.filter_ripple:g} dB), got {self.filter_attenuation:g}")
+        order = limits.chebyshev_order(self.filter_pass, self.filter_stop, self.filter_ripple,
+                                       self.filter_attenuation, CONTROL_RATE_HZ)
+        if self.filter and order > limits.MAX_FILTER_ORDER:
+            raise ConfigError("sensors.filter_attenuation", f"the filter specification needs "
+                              f"order {order:.3g} > {limits.MAX_FILTER_ORDER} (bench/limits.py); "
+                              "widen the transition band or relax the attenuation")
 
 
 @dataclass(frozen=True)
@@ -532,6 +564,14 @@ class Scenario:
             raise ConfigError("ns", "the cord geometry (ns.width, ns.depth, ns.support_height) "
                               "and pretension (ns.mass, ns.gravity, cords.pretension) must give a "
                               "finite cord length and pretension")
+        # The explicit integrators at DT (NS RK2/RK4, the reference) need the cord mode
+        # omega = sqrt(4 k / m) (four cords in parallel) well inside their stability limit
+        # (|omega DT| < 2 for RK2 with damping, 2.8 for RK4): omega DT <= 0.5 (assumed margin).
+        omega_dt = math.sqrt(4 * self.cords.stiffness / self.ns.mass) * DT
+        if omega_dt > 0.5:
+            raise ConfigError("cords.stiffness", f"the cord mode sqrt(4 k / m) = "
+                              f"{omega_dt / DT:.4g} rad/s is too fast for the fixed control "
+                              f"step (omega DT = {omega_dt:.3g} > 0.5)")
         hybrid = self.run.plant in ("ideal", "mujoco")
         c = self.controller
         if hybrid and c.prediction_steps * c.horizon > steps:

@@ -112,6 +112,8 @@ class LoopResult:
     #: What the coordinator recorded (controllers.base.CoordinatorBase.diagnostics).
     coordinator_series: dict = field(default_factory=dict)
     coordinator_summary: dict = field(default_factory=dict)
+    #: The run was stopped by a signal (SIGINT, SIGTERM, SIGHUP: bench/signals.py).
+    interrupted: bool = False
 
     def series(self) -> dict[str, np.ndarray]:
         """Rows 0..completed_steps-1 of the log, plus the safe stop as ``stop_*``."""
@@ -179,6 +181,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     now_ns = time.perf_counter_ns
     start = time.perf_counter()
     status = "completed"
+    interrupted = False
     k = 0
     try:
         for k in range(steps if trip is None else 0):
@@ -225,6 +228,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             k = steps if trip is None else 0
     except KeyboardInterrupt:
         status = f"aborted: interrupted by the user at t = {k * DT:.3f} s"
+        interrupted = True
     stop = None
     if trip is not None:
         status = trip.status
@@ -237,4 +241,5 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                       coordinator_series=diag_series, coordinator_summary=diag_summary,
                       solver_failures=coordinator.solver_failures,
                       trip=trip, stop=stop, fault=fault,
-                      max_solver_failure_streak=guard.max_failure_streak)
+                      max_solver_failure_streak=guard.max_failure_streak,
+                      interrupted=interrupted)

@@ -16,7 +16,9 @@ import numpy as np
 from bench import metrics as metrics_mod
 from bench import realtime, reference, results
 from bench.config import DOF_NAMES, DT, Scenario
+from bench.errors import BenchError
 from bench.loop import LoopResult, StepHook, run_hybrid
+from bench.signals import Interrupts, NoInterrupts
 
 Progress = Callable[[int, int, float], None]
 
@@ -105,7 +107,8 @@ def score(scenario: Scenario, result: LoopResult,
 def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             progress: Progress | None = None, plots: bool = True,
             on_step: StepHook | None = None,
-            pacer: realtime.Pacer | None = None, coordinator: Any = None) -> dict[str, Any]:
+            pacer: realtime.Pacer | None = None, coordinator: Any = None,
+            interrupts: Interrupts | None = None) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     This is the one public call for a whole run, with the same metrics as ``rtht run``:
@@ -121,32 +124,113 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     (:class:`bench.realtime.Pacer`) runs after ``on_step`` at every step and its summary
     becomes the ``"realtime"`` section of the metrics (jitter, late starts, deadline misses).
 
+    After the loop (hybrid plants) its series are written first; the truth, scoring and
+    plots follow, and a failure or an interrupt in any of them is recorded in ``"stages"``
+    and the status ("failed after the loop: ..." or "aborted: interrupted ..."), never losing
+    what the loop produced. ``interrupts`` (:class:`bench.signals.Interrupts`, the CLI's
+    handler) tells whether a signal arrived, and its deferred spans protect the writes.
+
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
+    interrupts = interrupts if interrupts is not None else NoInterrupts()
+    stages: dict[str, str] = {}
     if scenario.run.plant in MONOLITHIC:
-        series, scores, wall = _monolithic(scenario)
+        try:
+            series, scores, wall = _monolithic(scenario)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            raise BenchError(f"the {scenario.run.plant} simulation failed: "
+                             f"{_one_line(exc)}") from None
         status, steps = "completed", scenario.steps
+        stages["simulation"] = "completed"
     else:
         if pacer is not None:
             pacer.reset()
         result = run_hybrid(scenario, progress=progress, on_step=realtime.chain(on_step, pacer),
                             coordinator=coordinator)
-        truth = truth_of(scenario) if scenario.run.compare_reference else None
-        series, scores = score(scenario, result, truth)
-        if pacer is not None:
-            scores["realtime"] = pacer.summary(series["controller_time_us"])
         status, steps, wall = result.status, result.completed_steps, result.wall_s
+        series = result.series()
+        loop_state = "interrupted" if result.interrupted else "completed"
+        base = {"status": status if status != "completed" else
+                "incomplete: the run stopped after its loop, before scoring",
+                "scenario": scenario.to_dict(), "wall_s": wall,
+                "stages": {"loop": loop_state, "truth": "pending", "scoring": "pending"}}
+        if out_dir is not None:  # the loop's results first: nothing after the loop loses them
+            with interrupts.deferred():
+                results.write_run(out_dir, base, series)
+        status, series, scores = _after_loop(scenario, result, interrupts, stages, pacer)
     simulated = steps * DT
     out: dict[str, Any] = {"status": status, "scenario": scenario.to_dict(), **scores,
                            "wall_s": wall,
                            "realtime_factor": simulated / wall if wall > 0 else None}
+    out["stages"] = stages
     if out_dir is not None:
-        results.write_run(out_dir, out, series)
+        with interrupts.deferred():
+            results.write_run(out_dir, out, series)
         if plots:
-            from bench import plots as plots_mod
+            try:
+                from bench import plots as plots_mod
 
-            plots_mod.plot_run(out_dir, series, out)
+                plots_mod.plot_run(out_dir, series, out)
+            except KeyboardInterrupt:
+                _record(out, stages, "plots", "skipped (interrupted)", None)
+            except Exception as exc:  # the results are on disk; say what is missing
+                _record(out, stages, "plots", f"failed: {_one_line(exc)}", "plots")
+            if "plots" in stages:  # only a failed or skipped plot stage is recorded
+                with interrupts.deferred():
+                    results.write_metrics(out_dir, out)
     return out
+
+
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+
+
+def _record(out: dict, stages: dict, stage: str, what: str, failed: str | None) -> None:
+    """Note what happened to a stage after the loop; a failure makes a completed run failed."""
+    stages[stage] = what
+    if failed is not None and out["status"] == "completed":
+        out["status"] = f"failed after the loop: {failed} {what}"
+
+
+def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict,
+                pacer) -> tuple[str, dict[str, np.ndarray], dict[str, Any]]:
+    """Truth and scoring of a finished loop. A failure or an interrupt here is recorded in
+    ``stages`` and the status; it never loses the loop's series."""
+    status = result.status
+    stages["loop"] = "interrupted" if result.interrupted else "completed"
+    truth = None
+    if not scenario.run.compare_reference:
+        stages["truth"] = "not asked (run.compare_reference = false)"
+    elif result.interrupted or interrupts.interrupted:
+        stages["truth"] = "skipped (interrupted)"
+    else:
+        try:
+            truth = truth_of(scenario)
+            stages["truth"] = "completed"
+        except KeyboardInterrupt:
+            stages["truth"] = "skipped (interrupted)"
+            if status == "completed":
+                status = "aborted: interrupted by the user during the truth simulation"
+        except Exception as exc:
+            stages["truth"] = f"failed: {_one_line(exc)}"
+            if status == "completed":
+                status = f"failed after the loop: truth simulation {_one_line(exc)}"
+    try:
+        series, scores = score(scenario, result, truth)
+        if pacer is not None:
+            scores["realtime"] = pacer.summary(series["controller_time_us"])
+        stages["scoring"] = "completed"
+    except KeyboardInterrupt:
+        series, scores = result.series(), {}
+        stages["scoring"] = "skipped (interrupted)"
+        if status == "completed":
+            status = "aborted: interrupted by the user during scoring"
+    except Exception as exc:
+        series, scores = result.series(), {}
+        stages["scoring"] = f"failed: {_one_line(exc)}"
+        if status == "completed":
+            status = f"failed after the loop: scoring {_one_line(exc)}"
+    return status, series, scores
 
 
 def default_out_dir(scenario: Scenario) -> Path:

@@ -21,6 +21,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
+from bench import limits
 from bench.config import SECTIONS, Scenario
 from bench.errors import ConfigError, ScenarioNotFound
 
@@ -100,7 +101,7 @@ def _merge(base: dict[str, dict[str, Any]], extra: dict[str, Any], origin: str) 
             raise ConfigError(_printable(section),
                               f"unknown section in {origin}; known: {', '.join(SECTIONS)}")
         if not isinstance(table, dict):
-            raise ConfigError(section, f"must be a table of fields in {origin}, got {table!r}")
+            raise ConfigError(section, f"must be a table of fields in {origin}, got {table!r:.60}")
         names = {f.name for f in dataclasses.fields(SECTIONS[section])}
         for name, value in table.items():
             if name not in names:
@@ -123,16 +124,9 @@ def _builtin_tables(name: str) -> tuple[str, dict[str, dict[str, Any]]]:
 
 
 def _file_tables(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, str, dict[str, dict[str, Any]]]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError("scenario", f"cannot read {path}: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError("scenario", f"{path} is not UTF-8 text (byte {exc.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("scenario", f"{path} is not valid TOML: {exc}") from None
+    # A regular file of bounded size only (never /dev/zero or a FIFO), bench/limits.py.
+    text = limits.read_text_file(path, "scenario" if len(seen) <= 1 else "base")
+    data = loads_toml(text, path, "scenario" if len(seen) <= 1 else "base")
     for key in data:
         if key not in ("base", "name", "description") and key not in SECTIONS:
             raise ConfigError(_printable(key), f"unknown key in {path}; top level takes base, "
@@ -143,17 +137,20 @@ def _file_tables(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, str, dic
     base = data.get("base")
     if base is not None:
         if not isinstance(base, str):
-            raise ConfigError("base", f"must be a scenario name or path in {path}, got {base!r}")
+            raise ConfigError("base", f"must be a scenario name or path in {path}, got {base!r:.60}")
         if base in BUILTIN:
             description, tables = _builtin_tables(base)
         else:
             base_path = (path.parent / base).resolve()
+            if len(seen) > limits.MAX_BASE_DEPTH:
+                raise ConfigError("base", f"the base chain is deeper than "
+                                  f"{limits.MAX_BASE_DEPTH} files (at {path})")
             if base_path in seen:
                 raise ConfigError("base", f"circular base chain through {base_path}")
             _, description, tables = _file_tables(base_path, seen + (base_path,))
     for key in ("name", "description"):
         if key in data and not isinstance(data[key], str):
-            raise ConfigError(key, f"must be a string in {path}, got {data[key]!r}")
+            raise ConfigError(key, f"must be a string in {path}, got {data[key]!r:.60}")
     name = data.get("name")
     if name is not None and not _NAME.fullmatch(name):
         # The name is the default output directory, runs/<name>.
@@ -163,12 +160,25 @@ def _file_tables(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, str, dic
     return data.get("name", path.stem), data.get("description", description), tables
 
 
-def parse_value(text: str) -> Any:
+def loads_toml(text: str, path: Path, key: str) -> dict[str, Any]:
+    """Parsed TOML; ConfigError naming ``key`` for bad syntax or an integer too long to parse."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(key, f"{path} is not valid TOML: {exc}") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(key, f"{path}: {exc}".splitlines()[0]) from None
+
+
+def parse_value(text: str, key: str = "--set") -> Any:
     """A ``--set`` value: TOML syntax, or a bare string."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except ValueError:  # an integer of more than 4300 digits: Python refuses to parse it
+        raise ConfigError(key, f"integer too large: at most {limits.MAX_INT_DIGITS} "
+                               "digits") from None
 
 
 def parse_overrides(items: typing.Iterable[str]) -> dict[str, dict[str, Any]]:
@@ -183,7 +193,7 @@ def parse_overrides(items: typing.Iterable[str]) -> dict[str, dict[str, Any]]:
         section, dot, name = key.partition(".")
         if not dot or not name or "." in name:
             raise ConfigError(_printable(key), "an override key takes the form section.field")
-        out.setdefault(section, {})[name] = parse_value(value.strip())
+        out.setdefault(section, {})[name] = parse_value(value.strip(), _printable(key))
     return out
 
 

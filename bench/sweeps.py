@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from bench import scenarios
+from bench import limits, scenarios
 from bench.config import SECTIONS, Scenario
 from bench.errors import ConfigError
 
@@ -252,21 +252,17 @@ def _draw(key: str, rng: np.random.Generator, low_high: Any) -> Any:
     if (not isinstance(low_high, list) or len(low_high) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in low_high)
             or not low_high[0] <= low_high[1]):
-        raise ConfigError(key, f"a uniform range takes [low, high] with low <= high, got {low_high!r}")
+        raise ConfigError(key, f"a uniform range takes [low, high] with low <= high, got "
+                               f"{low_high!r:.60}")
+    limits.check_uniform_range(key, *low_high)
     value = float(rng.uniform(low_high[0], low_high[1]))
     return int(round(value)) if _field_type(key) is int else value
 
 
-def load_file(path: Path, duration: float | None = None) -> Sweep:
-    """A sweep from a TOML file (see the module docstring)."""
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError("sweep", f"cannot read {path}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError("sweep", f"{path} is not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("sweep", f"{path} is not valid TOML: {exc}") from None
+def load_file(path: Path, duration: float | None = None, allow_large: bool = False) -> Sweep:
+    """A sweep from a TOML file (see the module docstring); more than
+    :data:`bench.limits.MAX_SWEEP_CASES` cases are refused unless ``allow_large``."""
+    data = scenarios.loads_toml(limits.read_text_file(path, "sweep"), path, "sweep")
     for key in data:
         if key != "sweep":
             raise ConfigError(key, f"unknown key in {path}; a sweep file holds one [sweep] table")
@@ -300,6 +296,7 @@ def load_file(path: Path, duration: float | None = None) -> Sweep:
             if not isinstance(values, list) or not values:
                 raise ConfigError(key, f"grid values must be a non-empty list, got {values!r}")
         keys = list(grid)
+        limits.check_case_count(math.prod(len(v) for v in grid.values()), allow_large)
         for i, combo in enumerate(itertools.product(*(grid[k] for k in keys))):
             overrides = dict(zip(keys, combo))
             label = ", ".join(f"{k.split('.')[1]} = {_format_value(v)}" for k, v in overrides.items())
@@ -315,6 +312,7 @@ def load_file(path: Path, duration: float | None = None) -> Sweep:
             if not isinstance(values, list) or not values:
                 raise ConfigError(key, f"choice values must be a non-empty list, got {values!r}")
         samples = _int(spec, "samples", 8, 1)
+        limits.check_case_count(samples, allow_large, "sweep.samples")
         rng = np.random.default_rng(_int(spec, "seed", 0, 0))
         keys = list(uniform) + [k for k in choice if k not in uniform]
         for i in range(samples):
@@ -333,7 +331,7 @@ def load_file(path: Path, duration: float | None = None) -> Sweep:
     return build(name, description, base, cases, keys, duration, fixed)
 
 
-def load(name_or_path: str, duration: float | None = None) -> Sweep:
+def load(name_or_path: str, duration: float | None = None, allow_large: bool = False) -> Sweep:
     """A built-in sweep by name, or a sweep file; every case validated, nothing run."""
     if name_or_path in BUILTIN:
         return BUILTIN[name_or_path][1](duration)
@@ -341,7 +339,7 @@ def load(name_or_path: str, duration: float | None = None) -> Sweep:
     if path.suffix != ".toml" and not path.exists():
         raise ConfigError("sweep", f"unknown sweep {name_or_path!r}; built-in: "
                                    f"{', '.join(BUILTIN)} (or give the path of a .toml file)")
-    return load_file(path, duration)
+    return load_file(path, duration, allow_large)
 
 
 # -- running ---------------------------------------------------------------------------------

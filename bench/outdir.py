@@ -1,0 +1,189 @@
+"""An output folder for one run or sweep: checked up front, locked while written, swapped in whole.
+
+:class:`OutputFolder` does, in order, before anything is simulated:
+
+1. checks the path: its parent can be created and written, the name fits the filesystem
+   (NAME_MAX), an existing target is a directory, and empty unless ``force``;
+2. takes an exclusive lock, ``flock`` on ``<parent>/.rtht-lock-<name digest>`` (the lock file
+   holds the holder's pid and command line); a second writer of the same folder, ``--force``
+   included, is refused with exit 2 naming the holder. The kernel drops the lock when its
+   holder dies, SIGKILL included, so a stale lock file never blocks;
+3. creates a staging folder ``<parent>/.rtht-stage-<random>`` beside the target, and checks
+   that the estimated output fits (file-size limit, free space; bench/limits.py) by writing
+   and removing a probe file in it.
+
+The run writes into :attr:`OutputFolder.stage`; :meth:`OutputFolder.commit` then swaps it
+in: ``renameat2(RENAME_EXCHANGE)`` exchanges the staging folder and an existing target in
+one atomic step (falling back to two renames where the call is missing), and the old run
+is removed. A reader therefore sees the whole old run or the whole new one, and a run that
+fails or is killed before the commit leaves the old one intact (its staging folder is left
+beside it and named on stderr, or removed on a clean failure).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import errno
+import fcntl
+import hashlib
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from bench.errors import ConfigError
+
+LOCK_PREFIX = ".rtht-lock-"
+STAGE_PREFIX = ".rtht-stage-"
+OLD_PREFIX = ".rtht-old-"
+#: Bytes of the probe file written into the staging folder up front (assumed: enough to
+#: find a read-only or full filesystem, small enough to be instant).
+PROBE_BYTES = 64 << 10
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+class OutputLocked(ConfigError):
+    """Another process is writing the same output folder."""
+
+    def __init__(self, path: Path, holder: str) -> None:
+        super().__init__("--out", f"{str(path)!r} is being written by another rtht process "
+                                  f"({holder}); wait for it or choose another --out")
+
+
+def _lock_path(target: Path) -> Path:
+    digest = hashlib.sha1(target.name.encode("utf-8", "surrogateescape")).hexdigest()[:16]
+    return target.parent / f"{LOCK_PREFIX}{digest}"
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically exchange two paths (Linux renameat2); False where it is not available."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                          ctypes.c_uint]
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
+
+
+class OutputFolder:
+    """The output folder ``path`` of one writer; see the module docstring.
+
+    ``need`` is the estimated number of bytes the run writes (checked against the file-size
+    limit and the free space).
+    """
+
+    def __init__(self, path: str | os.PathLike, force: bool = False, need: int = 0) -> None:
+        self.target = Path(path)
+        self.force = force
+        self._lock_fd: int | None = None
+        self.stage: Path | None = None
+        try:
+            self._open(need)
+        except BaseException:
+            self.discard()
+            self.release()
+            raise
+
+    # -- up front ------------------------------------------------------------------------
+    def _open(self, need: int) -> None:
+        from bench import limits
+
+        target = self.target
+        name = os.fsencode(target.name or str(target))
+        if len(name) > 255 - len(STAGE_PREFIX):
+            raise ConfigError("--out", f"the folder name is {len(name)} bytes long; at most "
+                                       f"{255 - len(STAGE_PREFIX)} are supported")
+        if target.exists() and not target.is_dir():
+            raise ConfigError("--out", f"{str(target)!r} exists and is not a directory")
+        parent = target.parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except (FileExistsError, NotADirectoryError):
+            raise ConfigError("--out", f"cannot create {str(parent)!r}: a part of the path is "
+                                       "not a directory") from None
+        except OSError as exc:
+            raise ConfigError("--out", f"cannot create {str(parent)!r}: {exc.strerror}") from None
+        self._lock()
+        if target.is_dir() and not self.force and any(target.iterdir()):
+            from bench.results import OutputExistsError
+
+            raise OutputExistsError(target)
+        try:
+            self.stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=parent))
+            os.chmod(self.stage, 0o755)
+        except OSError as exc:
+            raise ConfigError("--out", f"cannot write in {str(parent)!r}: {exc.strerror}") from None
+        limits.check_output_space(self.stage, need)
+        probe = self.stage / ".probe"
+        try:
+            with open(probe, "wb") as handle:
+                handle.write(b"\0" * min(PROBE_BYTES, max(need, 1)))
+                handle.flush()
+                os.fsync(handle.fileno())
+            probe.unlink()
+        except OSError as exc:
+            raise ConfigError("--out", f"cannot write in {str(parent)!r}: {exc.strerror}") from None
+
+    def _lock(self) -> None:
+        path = _lock_path(self.target)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ConfigError("--out", f"cannot write in {str(self.target.parent)!r}: "
+                                       f"{exc.strerror}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 400, 0).decode("utf-8", "replace").strip() or "unknown pid"
+            os.close(fd)
+            raise OutputLocked(self.target, holder.splitlines()[0]) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}: {' '.join(sys.argv)[:300]}\n".encode(), 0)
+        self._lock_fd = fd
+
+    # -- at the end ----------------------------------------------------------------------
+    def commit(self) -> Path:
+        """Swap the staging folder in as the target; remove the old one. Returns the target."""
+        stage, target = self.stage, self.target
+        if stage is None:
+            raise RuntimeError("nothing staged")
+        if target.is_dir():
+            if _exchange(stage, target):
+                shutil.rmtree(stage, ignore_errors=True)  # now the old run
+            else:
+                old = Path(tempfile.mkdtemp(prefix=OLD_PREFIX, dir=target.parent))
+                os.replace(target, old / "run")
+                os.replace(stage, target)
+                shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(stage, target)
+        self.stage = None
+        return target
+
+    def discard(self) -> None:
+        """Remove the staging folder (the target is left as it was)."""
+        if self.stage is not None:
+            shutil.rmtree(self.stage, ignore_errors=True)
+            self.stage = None
+
+    def release(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def __enter__(self) -> "OutputFolder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.stage is not None and exc[0] is not None:
+            self.discard()
+        self.release()
