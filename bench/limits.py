@@ -190,8 +190,9 @@ def check_scheduler(address: str | None) -> None:
 def check_case_count(count: int, allow_large: bool, key: str = "sweep.grid") -> None:
     """A sweep of more than MAX_SWEEP_CASES cases needs ``--allow-large`` (computed from the
     list lengths, before any case is built)."""
+    check_int(key, count)
     if count > MAX_SWEEP_CASES and not allow_large:
-        raise ConfigError(key, f"{count:.4g} cases (limit {MAX_SWEEP_CASES}); give --allow-large "
+        raise ConfigError(key, f"{float(count):.4g} cases (limit {MAX_SWEEP_CASES}); give --allow-large "
                                "to run it anyway")
 
 

@@ -15,6 +15,7 @@ complete file, never a half-written one; a run that is interrupted can write wha
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -46,6 +47,10 @@ class OutputExistsError(ConfigError):
 
 class ResultsNotFound(BenchError):
     """A directory holds no run results (no metrics.json)."""
+
+
+class ResultsCorrupt(BenchError):
+    """A run directory's files are unreadable, malformed, or from two different runs."""
 
 
 @dataclass(frozen=True)
@@ -124,33 +129,75 @@ def write_series(out_dir: str | os.PathLike, series: Mapping[str, np.ndarray]) -
     return path
 
 
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def write_run(out_dir: str | os.PathLike, metrics: Mapping[str, Any],
               series: Mapping[str, np.ndarray]) -> Path:
     """Write the series, then the metrics, of a run into ``out_dir`` (created if needed).
 
-    The metrics go last so that a metrics.json on disk always has its series beside it.
+    The metrics go last so that a metrics.json on disk always has its series beside it, and
+    they name the series file by its SHA-256 (``"files"``), so that :func:`load` can tell a
+    metrics.json from the series of another run.
     """
     path = Path(out_dir)
     path.mkdir(parents=True, exist_ok=True)
-    write_series(path, series)
-    write_metrics(path, metrics)
+    series_path = write_series(path, series)
+    files = {TIMESERIES_FILE: {"sha256": _sha256(series_path),
+                               "bytes": series_path.stat().st_size}}
+    write_metrics(path, {**metrics, "files": files})
     return path
 
 
 def load(out_dir: str | os.PathLike) -> RunResult:
-    """Reload a run directory written by :func:`write_run`."""
+    """Reload a run directory written by :func:`write_run`.
+
+    Raises :class:`ResultsNotFound` without a metrics.json and :class:`ResultsCorrupt` (one
+    line naming the file) for an unreadable or malformed file, or a timeseries.npz that is
+    not the one the metrics were written with (parts of two runs are never returned).
+    """
     path = Path(out_dir)
     metrics_path = path / METRICS_FILE
     if not metrics_path.is_file():
         raise ResultsNotFound(f"{str(path)!r} holds no run results (no {METRICS_FILE})")
-    metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+    try:
+        metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ResultsCorrupt(f"{metrics_path}: not a readable JSON file "
+                             f"({type(exc).__name__}: {exc})".splitlines()[0]) from None
+    if not isinstance(metrics, dict) or not isinstance(metrics.get("status"), str):
+        raise ResultsCorrupt(f"{metrics_path}: not the metrics of a run (no status)")
+    scenario = metrics.get("scenario") or {}
+    if not isinstance(scenario, dict):
+        raise ResultsCorrupt(f"{metrics_path}: 'scenario' is not a table")
     arrays: dict[str, np.ndarray] = {}
     series_path = path / TIMESERIES_FILE
+    files = metrics.pop("files", None)  # bookkeeping of write_run, not a metric
+    expected = files.get(TIMESERIES_FILE) if isinstance(files, dict) else None
+    if expected is not None and not series_path.is_file():
+        raise ResultsCorrupt(f"{path}: {METRICS_FILE} names a {TIMESERIES_FILE} that is missing")
     if series_path.is_file():
-        with np.load(series_path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    return RunResult(path=path, metrics=metrics, arrays=arrays,
-                     scenario=metrics.get("scenario") or {})
+        if isinstance(expected, dict) and expected.get("sha256") != _sha256(series_path):
+            raise ResultsCorrupt(f"{path}: {TIMESERIES_FILE} is not the one {METRICS_FILE} was "
+                                 "written with (a mixed or damaged run folder)")
+        try:
+            with np.load(series_path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except Exception as exc:  # zipfile, numpy format and OS errors alike
+            raise ResultsCorrupt(f"{series_path}: not a readable series file "
+                                 f"({type(exc).__name__}: {exc})".splitlines()[0]) from None
+        if "t" in arrays:
+            rows = len(arrays["t"])
+            for key in SERIES_KEYS:
+                if key in arrays and (arrays[key].ndim == 0 or len(arrays[key]) != rows):
+                    raise ResultsCorrupt(f"{series_path}: series {key!r} has "
+                                         f"{arrays[key].shape} rows, 't' has {rows}")
+    return RunResult(path=path, metrics=metrics, arrays=arrays, scenario=scenario)
 
 
 def prepare_out_dir(path: str | os.PathLike, force: bool = False) -> Path:

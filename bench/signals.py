@@ -38,8 +38,11 @@ class Interrupts:
         return self
 
     def restore(self) -> None:
+        """Put the previous handlers back; after an interrupt, ignore the signals instead (the
+        command is ending with its results written; a late signal must not kill it and
+        change its exit status)."""
         for sig, old in self._old.items():
-            signal.signal(sig, old)
+            signal.signal(sig, signal.SIG_IGN if self.count else old)
         self._old.clear()
 
     def _handle(self, signum, frame) -> None:

@@ -1,0 +1,345 @@
+"""Hostile input and hostile events, through the real pipeline (no stubbed runner):
+
+- inputs of every kind that once crashed, hung or exhausted memory exit 2 with one line
+  naming the field or file, before any simulation and without creating the output folder;
+- a failure after the loop (truth, scoring, plots) keeps the loop's results, records the
+  failure in ``status`` / ``stages`` and exits 1;
+- an output folder is locked while written and swapped in whole, so a second writer is
+  refused and a failed rewrite leaves the old run intact;
+- ``bench.results.load`` names what is wrong with a corrupt or mixed folder;
+- SIGINT, SIGTERM and SIGHUP stop a run and its results are written (tests at the end).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench import limits, outdir, results, runner, scenarios
+from bench.cli import main
+from bench.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+BIG = "1" + "0" * 400
+SHORT = ["--set", "run.duration=0.05"]
+
+
+def _refused(capsys, argv, key: str, out: Path | None = None) -> str:
+    code = main(argv)
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("rtht: error: "), err
+    assert key in lines[0], lines[0]
+    if out is not None:
+        assert not out.exists()
+    return lines[0]
+
+
+BAD_RUNS = [  # (argv after "run", the key or file named); each crashed or hung before
+    (["--set", f"ns.mass={BIG}"], "ns.mass"),
+    (["--set", f"controller.horizon={BIG}"], "controller.horizon"),
+    (["--set", "run.seed=1" + "0" * 5000], "run.seed"),          # over Python's 4300 digits
+    (["--set", f"interlocks.growth_windows={BIG}"], "interlocks.growth_windows"),
+    (["--set", "transfer.delay_steps=[1, 2, 3, 4, 5, 1" + "0" * 30 + "]"], "transfer.delay_steps[5]"),
+    (["--set", "sensors.filter_ripple=1e300"], "sensors.filter_ripple"),
+    (["--set", "sensors.filter_attenuation=1e300"], "sensors.filter_attenuation"),
+    (["--set", "sensors.filter_attenuation=149"], "sensors.filter_attenuation"),  # order > 16
+    (["--set", "sensors.filter_ripple=5", "--set", "sensors.filter_attenuation=4"],
+     "sensors.filter_attenuation"),                               # attenuation below ripple
+    (["--set", "sensors.filter_pass=1e-300"], "sensors.filter_pass"),
+    (["--set", "hexapod.timestep=1e-300"], "hexapod.timestep"),
+    (["--set", "ns.pulse_center=1e200"], "ns.pulse_center"),
+    (["--set", "ns.pulse_center=5000"], "ns.pulse_center"),
+    (["--set", "ns.pulse_width=1e-300"], "ns.pulse_width"),
+    (["ideal", "--set", "cords.stiffness=1e300"], "cords.stiffness"),
+    (["ideal", "--set", "cords.stiffness=1e9"], "cords.stiffness"),   # omega DT = 1.3
+    (["ideal", "--set", "controller.horizon=200", "--set", "run.duration=1"],
+     "controller.horizon"),                                        # cost estimate
+    (["--set", "run.duration=3600"], "run.duration"),             # log size estimate
+    (["/dev/zero"], "/dev/zero"),
+    (["--out", "/etc/passwd/x"], "--out"),
+    (["--out", "/tmp/" + "a" * 300], "--out"),
+]
+
+
+@pytest.mark.parametrize("argv, key", BAD_RUNS)
+def test_hostile_run_inputs_exit_2_in_one_line_before_anything_runs(capsys, tmp_path, argv, key):
+    out = tmp_path / "out"
+    extra = [] if "--out" in argv else ["--out", str(out)]
+    line = _refused(capsys, ["run", *SHORT, *argv, *extra], key, out)
+    assert len(line) < 400
+    assert [p for p in tmp_path.iterdir()] == []  # nothing staged, locked or created
+
+
+def test_special_files_and_deep_chains_are_refused(capsys, tmp_path):
+    out = tmp_path / "out"
+    (tmp_path / "urandom.toml").write_text('base = "/dev/urandom"\n')
+    _refused(capsys, ["run", str(tmp_path / "urandom.toml"), "--out", str(out)], "/dev/urandom")
+    os.mkfifo(tmp_path / "fifo.toml")
+    _refused(capsys, ["run", str(tmp_path / "fifo.toml"), "--out", str(out)], "fifo.toml")
+    (tmp_path / "big.toml").write_text("#" * (limits.MAX_FILE_BYTES + 1))
+    _refused(capsys, ["run", str(tmp_path / "big.toml"), "--out", str(out)], "big.toml")
+    (tmp_path / "c0.toml").write_text('base = "reference"\n')
+    for i in range(1, 200):
+        (tmp_path / f"c{i}.toml").write_text(f'base = "c{i - 1}.toml"\n')
+    _refused(capsys, ["run", str(tmp_path / "c199.toml"), "--out", str(out)], "base")
+    # A chain at the stated depth resolves.
+    assert scenarios.load(str(tmp_path / f"c{limits.MAX_BASE_DEPTH - 1}.toml")).run.plant == \
+        "reference"
+
+
+def test_hostile_sweeps_are_refused_before_any_case(capsys, tmp_path):
+    out = tmp_path / "out"
+    path = tmp_path / "s.toml"
+    path.write_text('[sweep]\nbase = "ideal"\nkind = "monte_carlo"\nsamples = 2\n'
+                    '[sweep.uniform]\n"ns.mass" = [-1.7e308, 1.7e308]\n')
+    _refused(capsys, ["sweep", str(path), "--out", str(out)], "ns.mass")
+    grid = ", ".join(str(v) for v in range(1000))
+    path.write_text('[sweep]\nbase = "ideal"\n[sweep.grid]\n'
+                    f'"run.seed" = [{grid}]\n"ns.mass" = [{grid}]\n"cords.stiffness" = [{grid}]\n')
+    start = time.perf_counter()
+    line = _refused(capsys, ["sweep", str(path), "--out", str(out)], "sweep.grid")
+    assert "1e+09 cases" in line and time.perf_counter() - start < 5  # never enumerated
+    _refused(capsys, ["sweep", "paper-table3", "--scheduler", "not a url", "--out", str(out)],
+             "--scheduler")
+    path.write_text(f'[sweep]\nbase = "ideal"\nkind = "monte_carlo"\nsamples = {BIG}\n'
+                    '[sweep.uniform]\n"ns.mass" = [500.0, 600.0]\n')
+    _refused(capsys, ["sweep", str(path), "--out", str(out)], "sweep.samples")
+
+
+def test_cost_limits_state_their_estimate_and_yield_to_allow_large():
+    long = scenarios.load("mujoco", ["run.duration=3600"])
+    with pytest.raises(ConfigError, match="4500 MiB"):
+        limits.check_cost(long)
+    limits.check_cost(long, allow_large=True)
+    # The estimate: 80 float64 columns per step (bench/limits.py), 3600 s x 2048 steps/s.
+    assert limits.log_bytes(long.steps) == 3600 * 2048 * 80 * 8
+    assert limits.step_cost_s(5) < 1e-4 < limits.MAX_STEP_COST_S < limits.step_cost_s(200)
+    limits.check_cost(scenarios.load("ideal"))  # the defaults pass
+
+
+def test_chebyshev_order_matches_scipy():
+    """The closed-form order used to refuse a filter agrees with scipy.signal.cheb2ord."""
+    from scipy import signal as sp
+
+    for spec in ((20, 30, 1, 40), (20, 30, 1, 120), (5, 40, 0.5, 60), (100, 110, 3, 80)):
+        order, _ = sp.cheb2ord(spec[0], spec[1], spec[2], spec[3], fs=2048)
+        assert int(np.ceil(limits.chebyshev_order(*spec, 2048) - 1e-9)) == order
+
+
+def test_the_file_size_limit_is_checked_before_the_run(tmp_path):
+    out = tmp_path / "out"
+    code = subprocess.run(
+        ["bash", "-c", f"ulimit -f 500; exec {sys.executable} -m bench.cli run --out {out}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert code.returncode == 2, code.stderr
+    assert "ulimit -f" in code.stderr and len(code.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_full_filesystem_is_found_up_front(tmp_path, monkeypatch):
+    class Full:
+        f_bavail, f_frsize = 10, 4096
+
+    monkeypatch.setattr(limits.os, "statvfs", lambda path: Full())
+    with pytest.raises(ConfigError, match="MiB free"):
+        outdir.OutputFolder(tmp_path / "out", need=1 << 20)
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(
+        outdir.LOCK_PREFIX)) == []
+
+
+def test_an_unwritable_parent_is_refused_up_front(tmp_path, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(outdir.tempfile, "mkdtemp", refuse)
+    with pytest.raises(ConfigError, match="Permission denied"):
+        outdir.OutputFolder(tmp_path / "out")
+
+
+# -- failures after the loop ----------------------------------------------------------------
+
+IDEAL = ["ideal", "--set", "run.duration=0.1", "--quiet"]
+
+
+def test_a_failing_truth_keeps_the_loop_results_and_exits_1(tmp_path, monkeypatch, capsys):
+    def boom(scenario, steps=None):
+        raise OverflowError("math range error")
+
+    monkeypatch.setattr(runner, "truth_of", boom)
+    out = tmp_path / "out"
+    assert main(["run", *IDEAL, "--out", str(out)]) == 1
+    run = results.load(out)
+    assert run.status == "failed after the loop: truth simulation OverflowError: math range error"
+    assert run.metrics["stages"]["truth"].startswith("failed: OverflowError")
+    assert run.metrics["stages"]["scoring"] == "completed"
+    assert run["q_ns"].shape == (205, 6) and "q_ref" not in run.arrays
+    assert run.metrics["reference_error"]["overall"] is None
+    assert run.metrics["J2"]["overall"] is not None
+    assert "failed after the loop" in capsys.readouterr().out
+
+
+def test_failing_scoring_and_plots_keep_the_loop_results(tmp_path, monkeypatch):
+    def boom(*args, **kwargs):
+        raise ValueError("bad scores")
+
+    monkeypatch.setattr(runner, "score", boom)
+    out = tmp_path / "a"
+    assert main(["run", *IDEAL, "--out", str(out)]) == 1
+    run = results.load(out)
+    assert run.status.startswith("failed after the loop: scoring ValueError")
+    assert run["q_ns"].shape == (205, 6)
+    monkeypatch.undo()
+    from bench import plots
+
+    monkeypatch.setattr(plots, "plot_run", boom)
+    out = tmp_path / "b"
+    assert main(["run", *IDEAL, "--out", str(out)]) == 1
+    run = results.load(out)
+    assert run.status.startswith("failed after the loop: plots failed: ValueError")
+    assert run.metrics["J2"]["overall"] is not None
+
+
+# -- locking and atomic rewrites --------------------------------------------------------------
+
+def test_a_second_writer_is_refused_naming_the_holder(tmp_path, capsys):
+    out = tmp_path / "out"
+    with outdir.OutputFolder(out):
+        line = _refused(capsys, ["run", *IDEAL, "--out", str(out), "--force"], "--out")
+        assert f"pid {os.getpid()}" in line
+        _refused(capsys, ["sweep", "paper-table3", "--out", str(out), "--force"], "--out")
+    # Released: the folder can be written again.
+    assert main(["run", *IDEAL, "--out", str(out)]) == 0
+
+
+def test_a_failed_rewrite_leaves_the_old_run_whole(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "out"
+    assert main(["run", *IDEAL, "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real = runner.execute
+
+    def half(scenario, out_dir=None, **kwargs):
+        Path(out_dir, "timeseries.npz").write_bytes(b"partial")
+        raise OSError(27, "File too large")
+
+    monkeypatch.setattr(runner, "execute", half)
+    with pytest.raises(OSError):
+        main(["run", *IDEAL, "--set", "run.seed=7", "--out", str(out), "--force"])
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert results.load(out).scenario["run"]["seed"] == 0
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".rtht-stage")] == []
+    monkeypatch.setattr(runner, "execute", real)
+    assert main(["run", *IDEAL, "--set", "run.seed=7", "--out", str(out), "--force"]) == 0
+    assert results.load(out).scenario["run"]["seed"] == 7
+    assert not (out / "stale.txt").exists()
+
+
+def test_a_rewrite_replaces_the_whole_folder(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "stale.txt").write_text("from an older run")
+    with outdir.OutputFolder(out, force=True) as folder:
+        (folder.stage / "new.txt").write_text("new")
+        assert (out / "stale.txt").exists()  # untouched until the commit
+        folder.commit()
+    assert sorted(p.name for p in out.iterdir()) == ["new.txt"]
+
+
+# -- load() of corrupt and mixed folders -------------------------------------------------------
+
+def _run_dir(path: Path, seed: int) -> Path:
+    t = np.arange(4) / 2048
+    results.write_run(path, {"status": "completed", "scenario": {"run": {"seed": seed}}},
+                      {"t": t, "q_ns": np.full((4, 6), seed, float)})
+    return path
+
+
+@pytest.mark.parametrize("damage, words", [
+    (lambda d: (d / "metrics.json").write_text("{not json"), "not a readable JSON"),
+    (lambda d: (d / "metrics.json").write_text("[1, 2]"), "no status"),
+    (lambda d: (d / "metrics.json").write_bytes(b"\xff\xfe"), "not a readable JSON"),
+    (lambda d: (d / "timeseries.npz").write_bytes((d / "timeseries.npz").read_bytes()[:100]),
+     "is not the one"),
+    (lambda d: (d / "timeseries.npz").unlink(), "missing"),
+])
+def test_load_names_what_is_wrong_in_one_line(tmp_path, damage, words):
+    path = _run_dir(tmp_path / "run", 0)
+    damage(path)
+    with pytest.raises(results.ResultsCorrupt) as info:
+        results.load(path)
+    assert words in str(info.value) and "\n" not in str(info.value)
+
+
+def test_load_never_returns_parts_of_two_runs(tmp_path):
+    a, b = _run_dir(tmp_path / "a", 1), _run_dir(tmp_path / "b", 2)
+    shutil.copy(b / "timeseries.npz", a / "timeseries.npz")
+    with pytest.raises(results.ResultsCorrupt, match="mixed"):
+        results.load(a)
+    # A legacy folder (no file digests) with an unreadable series is named too.
+    metrics = json.loads((b / "metrics.json").read_text())
+    metrics.pop("files")
+    (b / "metrics.json").write_text(json.dumps(metrics))
+    (b / "timeseries.npz").write_bytes(b"PK\x03\x04garbage")
+    with pytest.raises(results.ResultsCorrupt, match="not a readable series file"):
+        results.load(b)
+
+
+# -- signals ------------------------------------------------------------------------------------
+
+def _start(argv: list[str], out: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "bench.cli", *argv, "--out", str(out)],
+                            cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            env=env)
+
+
+def _wait_for_loop(proc: subprocess.Popen) -> None:
+    """Block until the run printed its first progress line (the loop is running)."""
+    for line in proc.stderr:
+        if "real time" in line:
+            return
+    raise AssertionError(f"the run ended before its loop: {proc.wait()}")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_each_signal_stops_a_run_and_its_results_are_written(tmp_path, sig):
+    out = tmp_path / "out"
+    proc = _start(["run", "ideal", "--set", "run.duration=60"], out)
+    _wait_for_loop(proc)
+    start = time.perf_counter()
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    assert time.perf_counter() - start < 30  # no truth of the whole 60 s after the signal
+    run = results.load(out)
+    assert run.status.startswith("aborted: interrupted by the user at t = ")
+    assert run.metrics["stages"]["truth"] == "skipped (interrupted)"
+    assert 2000 <= len(run["t"]) < 60 * 2048  # stopped within the first seconds
+    assert "Traceback" not in stderr
+
+
+def test_a_burst_of_signals_while_writing_does_not_lose_the_results(tmp_path):
+    out = tmp_path / "out"
+    proc = _start(["run", "ideal", "--set", "run.duration=60"], out)
+    _wait_for_loop(proc)
+    proc.send_signal(signal.SIGINT)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP) * 3:
+        time.sleep(0.05)
+        if proc.poll() is None:
+            proc.send_signal(sig)
+    proc.communicate(timeout=120)
+    assert proc.returncode == 1
+    run = results.load(out)  # whole and consistent (digest checked)
+    assert run.status.startswith("aborted: interrupted")
+    assert len(run["t"]) == len(run["q_ns"]) > 0
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".rtht-stage")] == []
