@@ -464,6 +464,10 @@ class InterlocksConfig(Section):
                                "hold the last good command", choices=("neutral", "hold"))
     stop_time: float = param(0.5, unit="s", source="assumed",
                              doc="duration of the raised-cosine safe-stop ramp", gt=0, le=10)
+    max_spurious_energy: float | None = param(None, unit="J", source="assumed",
+                                              doc="trip when the energy the coupling has "
+                                                  "created at the interface exceeds this "
+                                                  "(bench/energy.py); empty = off", gt=0)
 
     def check(self) -> None:
         if self.min_tension >= self.max_tension:

@@ -33,6 +33,7 @@ import numpy as np
 
 from bench.config import DT, Scenario
 from bench.errors import BenchError
+from bench.energy import EnergyMonitor
 from bench.faults import SensorFault, make_fault
 from bench.interlocks import Interlocks, SafeStop, StopLog, Trip, check_scenario
 from bench.ns import NumericalSubstructure
@@ -114,6 +115,8 @@ class LoopResult:
     coordinator_summary: dict = field(default_factory=dict)
     #: The run was stopped by a signal (SIGINT, SIGTERM, SIGHUP: bench/signals.py).
     interrupted: bool = False
+    #: The interface energy monitor (bench/energy.py).
+    energy: EnergyMonitor | None = None
 
     def series(self) -> dict[str, np.ndarray]:
         """Rows 0..completed_steps-1 of the log, plus the safe stop as ``stop_*``."""
@@ -121,6 +124,8 @@ class LoopResult:
         if self.stop is not None:
             out.update(self.stop.series())
         out.update({f"coordinator_{name}": v for name, v in self.coordinator_series.items()})
+        if self.energy is not None:
+            out.update(self.energy.series(self.completed_steps))
         return out
 
 
@@ -149,6 +154,8 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     log = RunLog(steps)
     guard = Interlocks(scenario, plant)
     fault = make_fault(scenario.faults)
+    limits = scenario.interlocks
+    energy = EnergyMonitor(steps, limits.max_spurious_energy if limits.enabled else None)
 
     info = run_info(scenario)
     clock = info.clock
@@ -210,6 +217,9 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             trip = None if code == 0 else guard.trip(code, k)
             if trip is None:
                 trip = guard.solver_check(k, coordinator.solver_failures, coordinator.last_status)
+            if energy.step(k, ns.J, ns.lam, ns.qd, cords.J, lam, qd) and trip is None:
+                trip = Trip("interlock", "max_spurious_energy", "interface", k, energy.value,
+                            energy.limit, "J")
             if trip is not None:
                 break
             # 4. apply the first inputs
@@ -242,4 +252,4 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                       solver_failures=coordinator.solver_failures,
                       trip=trip, stop=stop, fault=fault,
                       max_solver_failure_streak=guard.max_failure_streak,
-                      interrupted=interrupted)
+                      interrupted=interrupted, energy=energy)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from bench import metrics as metrics_mod
-from bench import realtime, reference, results
+from bench import energy, realtime, reference, results
 from bench.config import DOF_NAMES, DT, Scenario
 from bench.errors import BenchError
 from bench.loop import LoopResult, StepHook, run_hybrid
@@ -171,6 +171,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                 from bench import plots as plots_mod
 
                 plots_mod.plot_run(out_dir, series, out)
+                energy.plot(out_dir, series, scenario.interlocks.max_spurious_energy)
             except KeyboardInterrupt:
                 _record(out, stages, "plots", "skipped (interrupted)", None)
             except Exception as exc:  # the results are on disk; say what is missing
@@ -217,6 +218,8 @@ def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict
                 status = f"failed after the loop: truth simulation {_one_line(exc)}"
     try:
         series, scores = score(scenario, result, truth)
+        if result.energy is not None:
+            scores["energy"] = result.energy.summary()
         if pacer is not None:
             scores["realtime"] = pacer.summary(series["controller_time_us"])
         stages["scoring"] = "completed"
