@@ -286,7 +286,8 @@ def cmd_sweep(args) -> int:
             log(f"rtht sweep {sweep.name}: {len(sweep.cases)} cases on {where} -> {out}")
         try:
             rows = sweeps.run_sweep(sweep, folder.stage, workers=args.workers,
-                                    scheduler=args.scheduler, log=log)
+                                    scheduler=args.scheduler, log=log,
+                                    interrupts=args.interrupts)
         except KeyboardInterrupt:
             with args.interrupts.deferred():  # the summary of what finished is written
                 folder.commit()

@@ -372,10 +372,23 @@ def _failed(message: str) -> dict[str, Any]:
     return row
 
 
+def _stopped(started: bool) -> dict[str, Any]:
+    """The row of a case whose worker was stopped on a signal before it reported: it had
+    started (its folder exists) or it was still queued."""
+    if not started:
+        return _failed("not run (the sweep was interrupted)")
+    return {**_failed("its worker was stopped"),
+            "status": "aborted: interrupted, its worker was stopped"}
+
+
 def run_case(scenario: Scenario, out_dir: str | None) -> dict[str, Any]:
     """Run one case (in a worker); never raises. With ``out_dir`` None the run directory is
     returned as {"files": {name: bytes}} for the caller to write (remote Dask workers)."""
     tmp = None
+    from bench.workers import told_to_stop
+
+    if told_to_stop():  # a stopped worker handed a queued case
+        return _failed("not run (the sweep was interrupted)")
     try:
         from bench import realtime, runner
 
@@ -388,6 +401,9 @@ def run_case(scenario: Scenario, out_dir: str | None) -> dict[str, Any]:
         try:
             metrics = runner.execute(scenario, target)
             row = summary_row(metrics)
+        except KeyboardInterrupt:  # told to stop (bench/workers.py) before its loop ran
+            row = {**_failed("interrupted before its loop"),
+                   "status": "aborted: interrupted before its loop"}
         except Exception as exc:  # a failed case is recorded, never raised
             row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
             Path(target, "error.txt").write_text(traceback.format_exc())
@@ -402,13 +418,23 @@ def run_case(scenario: Scenario, out_dir: str | None) -> dict[str, Any]:
 
 
 def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
-              done: Callable[[int, dict], None]) -> None:
+              done: Callable[[int, dict], None], interrupts=None) -> None:
     """Run ``jobs`` (index, scenario, out_dir) in a process pool; a case whose worker dies
-    is retried alone in a fresh pool, and recorded as failed if its worker dies again."""
+    is retried alone in a fresh pool, and recorded as failed if its worker dies again.
+
+    Workers never outlive this process (bench/workers.py). On a signal (KeyboardInterrupt
+    here) nothing more is dispatched: queued cases are cancelled, running ones are told to
+    stop (they end "aborted: interrupted" and are recorded as such), and the interrupt is
+    raised again once every case that ended is recorded.
+    """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
+    from bench import workers as workers_mod
+    from bench.signals import NoInterrupts
+
+    interrupts = interrupts if interrupts is not None else NoInterrupts()
     context = multiprocessing.get_context("spawn")
     pending = list(jobs)
     alone = False
@@ -416,17 +442,35 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
         batch, pending = (pending[:1], pending[1:]) if alone else (pending, [])
         broken: list[tuple[int, Scenario, str]] = []
         with ProcessPoolExecutor(max_workers=1 if alone else min(workers, len(batch)),
-                                 mp_context=context) as pool:
+                                 mp_context=context, initializer=workers_mod.init_worker,
+                                 initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(run_case, scenario, out): (i, scenario, out)
                        for i, scenario, out in batch}
-            for future in as_completed(futures):
+            finished: set = set()
+
+            def collect(future) -> None:
                 job = futures[future]
+                finished.add(future)
                 try:
                     done(job[0], future.result())
-                except BrokenProcessPool:
-                    broken.append(job)
+                except (BrokenProcessPool, KeyboardInterrupt):
+                    if interrupts.interrupted:
+                        done(job[0], _stopped(Path(job[2]).exists()))
+                    else:
+                        broken.append(job)
                 except Exception as exc:
                     done(job[0], _failed(f"{type(exc).__name__}: {exc}"))
+
+            try:
+                for future in as_completed(futures):
+                    collect(future)
+            except KeyboardInterrupt:
+                with interrupts.deferred():
+                    rest = {f: job for f, job in futures.items() if f not in finished}
+                    for future in workers_mod.stop_pool(pool, rest, collect):
+                        i, _, out = futures[future]
+                        done(i, _stopped(Path(out).exists()))
+                raise
         if alone:
             for job in broken:
                 done(job[0], _failed("the worker process died"))
@@ -465,26 +509,36 @@ def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: in
             future = client.submit(run_case, scenario, out if local else None, pure=False,
                                    key=f"rtht-case-{os.getpid()}-{i}-{Path(out).name}")
             futures[future] = (i, out)
-        for future in as_completed(list(futures)):
-            i, out = futures[future]
-            try:
-                row = future.result()
-            except Exception as exc:  # e.g. KilledWorker
-                row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
-            files = row.pop("files", None)
-            if files:
-                Path(out).mkdir(parents=True, exist_ok=True)
-                for name, blob in files.items():
-                    Path(out, name).write_bytes(blob)
-            done(i, row)
+        try:
+            for future in as_completed(list(futures)):
+                _record_dask(future, futures[future], done)
+        except KeyboardInterrupt:
+            client.cancel(list(futures))  # queued and running cases alike
+            raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
+def _record_dask(future, job: tuple[int, str], done: Callable[[int, dict], None]) -> None:
+    """Record a finished Dask case, writing a remote worker's files here."""
+    i, out = job
+    try:
+        row = future.result()
+    except Exception as exc:  # e.g. KilledWorker
+        row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
+    files = row.pop("files", None)
+    if files:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        for name, blob in files.items():
+            Path(out, name).write_bytes(blob)
+    done(i, row)
+
+
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
-              scheduler: str | None = None, log: Log | None = None) -> list[dict[str, Any]]:
+              scheduler: str | None = None, log: Log | None = None,
+              interrupts=None) -> list[dict[str, Any]]:
     """Run every case of ``sweep`` into ``out_dir/cases/<id>/``; write the summary files.
 
     Returns the summary rows in case order (see :func:`summary_row`, plus "id", "label" and
@@ -516,13 +570,17 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
         write_summary(sweep, final, out)
         return final
 
+    from bench.signals import NoInterrupts
+
+    interrupts = interrupts if interrupts is not None else NoInterrupts()
     try:
         if scheduler:
             _run_dask(jobs, scheduler, workers, done)
         else:
-            _run_pool(jobs, workers, done)
+            _run_pool(jobs, workers, done, interrupts)
     except KeyboardInterrupt:
-        summarize("not run (the sweep was interrupted)")  # what finished stays summarized
+        with interrupts.deferred():  # each case as it ended; the queued ones never ran
+            summarize("not run (the sweep was interrupted)")
         raise
     return summarize("not run")
 

@@ -343,3 +343,73 @@ def test_a_burst_of_signals_while_writing_does_not_lose_the_results(tmp_path):
     assert run.status.startswith("aborted: interrupted")
     assert len(run["t"]) == len(run["q_ns"]) > 0
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".rtht-stage")] == []
+
+
+# -- sweeps: signals and orphans ------------------------------------------------------------------
+
+def _children(pid: int) -> list[int]:
+    found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(p) for p in found.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def _long_sweep(tmp_path: Path) -> subprocess.Popen:
+    path = tmp_path / "long.toml"
+    path.write_text('[sweep]\nbase = "ideal"\n[sweep.set]\n"run.duration" = 60.0\n'
+                    '[sweep.grid]\n"run.seed" = [1, 2, 3, 4, 5]\n')
+    proc = _start(["sweep", str(path), "--workers", "2"], tmp_path / "out")
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline:  # both workers have started a case
+        cases = list(tmp_path.glob(".rtht-stage-*/cases/*"))
+        if len(cases) >= 2:
+            break
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    time.sleep(3.0)  # into the loops (a case stopped before its loop is recorded as such)
+    return proc
+
+
+def test_a_signal_stops_a_sweep_and_records_each_case_as_it_ended(tmp_path):
+    proc = _long_sweep(tmp_path)
+    workers = [p for p in _children(proc.pid)]
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    import csv
+
+    with open(tmp_path / "out" / "summary.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [row["id"] for row in rows] == ["000", "001", "002", "003", "004"]
+    ended = [row for row in rows if row["status"].startswith("aborted: interrupted")]
+    assert len(ended) >= 2, rows  # the two running when the signal came
+    for row in rows:  # each case as it truly ended
+        folder = tmp_path / "out" / "cases" / row["id"]
+        if (folder / "metrics.json").exists():
+            assert results.load(folder).status == row["status"]
+            assert row["status"].startswith("aborted: interrupted")
+        else:
+            assert row["status"] in ("failed: not run (the sweep was interrupted)",
+                                     "aborted: interrupted, its worker was stopped"), row
+    time.sleep(1.0)
+    assert [p for p in workers if _alive(p)] == []
+
+
+def test_no_worker_survives_a_sigkilled_sweep(tmp_path):
+    proc = _long_sweep(tmp_path)
+    children = _children(proc.pid)
+    assert len(children) >= 2  # two workers (and the resource tracker)
+    proc.kill()
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(_alive(p) for p in children):
+        time.sleep(0.2)
+    assert [p for p in children if _alive(p)] == []
+    proc.stdout.close()
+    proc.stderr.close()
