@@ -27,7 +27,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bench import runner, scenarios, sweeps
+from bench import results, runner, scenarios, sweeps
 from bench.cli import main
 from bench.config import SECTIONS
 from bench.scenarios import parse_value
@@ -401,6 +401,8 @@ from pathlib import Path
 from bench import results
 out = Path(sys.argv[1])
 big = {"status": "completed", "rows": [[float(i) + 0.5] * 50 for i in range(4000)]}
+big["i"] = -1
+results.write_metrics(out, big)  # one whole write before the kills begin
 print("ready", flush=True)
 i = 0
 while True:
@@ -416,6 +418,7 @@ def test_a_process_killed_while_writing_never_leaves_a_half_metrics_json(tmp_pat
     import random
 
     rng = random.Random(7)
+    written: list[int] = []
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     for trial in range(10):
         proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(tmp_path)], env=env,
@@ -428,6 +431,14 @@ def test_a_process_killed_while_writing_never_leaves_a_half_metrics_json(tmp_pat
         if path.exists():
             data = json.loads(path.read_text())
             assert data["status"] == "completed" and len(data["rows"]) == 4000
+            written.append(data["i"])
+        # A kill leaves at most the one temporary file it interrupted, hidden beside the
+        # results (never a metrics.json.* a reader would take), and load() still reads them.
+        leftovers = [p.name for p in tmp_path.iterdir() if p.name != "metrics.json"]
+        assert len(leftovers) <= trial + 1
+        assert all(n.startswith(".metrics.json.") and n.endswith(".tmp") for n in leftovers)
+    assert written, "no write finished before any kill: the test saw nothing"
+    assert results.load(tmp_path).status == "completed"
 
 
 def test_an_aborted_run_whose_metrics_write_crashes_leaves_no_metrics_json(tmp_path, monkeypatch):
