@@ -298,9 +298,10 @@ def test_load_never_returns_parts_of_two_runs(tmp_path):
 
 def _start(argv: list[str], out: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # A session of its own: a signal to its process group (a Ctrl-C) does not reach pytest.
     return subprocess.Popen([sys.executable, "-m", "bench.cli", *argv, "--out", str(out)],
                             cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                            env=env)
+                            env=env, start_new_session=True)
 
 
 def _wait_for_loop(proc: subprocess.Popen) -> None:
@@ -376,10 +377,16 @@ def _long_sweep(tmp_path: Path) -> subprocess.Popen:
     return proc
 
 
-def test_a_signal_stops_a_sweep_and_records_each_case_as_it_ended(tmp_path):
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, group", [(signal.SIGTERM, False), (signal.SIGINT, True)],
+                         ids=["SIGTERM to the parent", "Ctrl-C to the process group"])
+def test_a_signal_stops_a_sweep_and_records_each_case_as_it_ended(tmp_path, sig, group):
     proc = _long_sweep(tmp_path)
     workers = [p for p in _children(proc.pid)]
-    proc.send_signal(signal.SIGTERM)
+    if group:
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stderr
     import csv
