@@ -373,6 +373,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("rtht: interrupted", file=sys.stderr)
         return EXIT_ABORTED
+    except OSError as exc:  # e.g. the disk filled up while writing (the old results are kept)
+        print(f"rtht: error: {exc.filename or 'output'}: {exc.strerror or exc}".splitlines()[0],
+              file=sys.stderr)
+        return EXIT_ABORTED
 
 
 if __name__ == "__main__":

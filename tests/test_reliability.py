@@ -233,8 +233,8 @@ def test_a_failed_rewrite_leaves_the_old_run_whole(tmp_path, monkeypatch, capsys
         raise OSError(27, "File too large")
 
     monkeypatch.setattr(runner, "execute", half)
-    with pytest.raises(OSError):
-        main(["run", *IDEAL, "--set", "run.seed=7", "--out", str(out), "--force"])
+    assert main(["run", *IDEAL, "--set", "run.seed=7", "--out", str(out), "--force"]) == 1
+    assert capsys.readouterr().err.strip() == "rtht: error: output: File too large"
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert results.load(out).scenario["run"]["seed"] == 0
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".rtht-stage")] == []
