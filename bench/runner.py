@@ -145,8 +145,8 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     else:
         if pacer is not None:
             pacer.reset()
-        result = run_hybrid(scenario, progress=progress, on_step=realtime.chain(on_step, pacer),
-                            coordinator=coordinator)
+        result = run_hybrid(scenario, progress=_watching(progress, interrupts),
+                            on_step=realtime.chain(on_step, pacer), coordinator=coordinator)
         status, steps, wall = result.status, result.completed_steps, result.wall_s
         series = result.series()
         loop_state = "interrupted" if result.interrupted else "completed"
@@ -180,6 +180,19 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                 with interrupts.deferred():
                     results.write_metrics(out_dir, out)
     return out
+
+
+def _watching(progress: Progress | None, interrupts: Interrupts) -> Progress:
+    """``progress`` that also raises KeyboardInterrupt once a signal has been counted: a
+    backstop (every 2048 steps) for a KeyboardInterrupt that native code swallowed."""
+
+    def call(k: int, steps: int, wall: float) -> None:
+        if interrupts.interrupted:
+            raise KeyboardInterrupt
+        if progress is not None:
+            progress(k, steps, wall)
+
+    return call
 
 
 def _one_line(exc: BaseException) -> str:
