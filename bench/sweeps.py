@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from bench import scenarios
+from bench import limits, scenarios
 from bench.config import SECTIONS, Scenario
 from bench.paper import TABLE_3
 from bench.errors import ConfigError
@@ -345,21 +345,17 @@ def _draw(key: str, rng: np.random.Generator, low_high: Any) -> Any:
     if (not isinstance(low_high, list) or len(low_high) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in low_high)
             or not low_high[0] <= low_high[1]):
-        raise ConfigError(key, f"a uniform range takes [low, high] with low <= high, got {low_high!r}")
+        raise ConfigError(key, f"a uniform range takes [low, high] with low <= high, got "
+                               f"{low_high!r:.60}")
+    limits.check_uniform_range(key, *low_high)
     value = float(rng.uniform(low_high[0], low_high[1]))
     return int(round(value)) if _field_type(key) is int else value
 
 
-def load_file(path: Path, duration: float | None = None) -> Sweep:
-    """A sweep from a TOML file (see the module docstring)."""
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError("sweep", f"cannot read {path}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError("sweep", f"{path} is not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("sweep", f"{path} is not valid TOML: {exc}") from None
+def load_file(path: Path, duration: float | None = None, allow_large: bool = False) -> Sweep:
+    """A sweep from a TOML file (see the module docstring); more than
+    :data:`bench.limits.MAX_SWEEP_CASES` cases are refused unless ``allow_large``."""
+    data = scenarios.loads_toml(limits.read_text_file(path, "sweep"), path, "sweep")
     for key in data:
         if key != "sweep":
             raise ConfigError(key, f"unknown key in {path}; a sweep file holds one [sweep] table")
@@ -393,6 +389,7 @@ def load_file(path: Path, duration: float | None = None) -> Sweep:
             if not isinstance(values, list) or not values:
                 raise ConfigError(key, f"grid values must be a non-empty list, got {values!r}")
         keys = list(grid)
+        limits.check_case_count(math.prod(len(v) for v in grid.values()), allow_large)
         for i, combo in enumerate(itertools.product(*(grid[k] for k in keys))):
             overrides = dict(zip(keys, combo))
             label = ", ".join(f"{k.split('.')[1]} = {_format_value(v)}" for k, v in overrides.items())
@@ -408,6 +405,7 @@ def load_file(path: Path, duration: float | None = None) -> Sweep:
             if not isinstance(values, list) or not values:
                 raise ConfigError(key, f"choice values must be a non-empty list, got {values!r}")
         samples = _int(spec, "samples", 8, 1)
+        limits.check_case_count(samples, allow_large, "sweep.samples")
         rng = np.random.default_rng(_int(spec, "seed", 0, 0))
         keys = list(uniform) + [k for k in choice if k not in uniform]
         for i in range(samples):
@@ -426,7 +424,7 @@ def load_file(path: Path, duration: float | None = None) -> Sweep:
     return build(name, description, base, cases, keys, duration, fixed)
 
 
-def load(name_or_path: str, duration: float | None = None) -> Sweep:
+def load(name_or_path: str, duration: float | None = None, allow_large: bool = False) -> Sweep:
     """A built-in sweep by name, or a sweep file; every case validated, nothing run."""
     if name_or_path in BUILTIN:
         return BUILTIN[name_or_path][1](duration)
@@ -434,7 +432,7 @@ def load(name_or_path: str, duration: float | None = None) -> Sweep:
     if path.suffix != ".toml" and not path.exists():
         raise ConfigError("sweep", f"unknown sweep {name_or_path!r}; built-in: "
                                    f"{', '.join(BUILTIN)} (or give the path of a .toml file)")
-    return load_file(path, duration)
+    return load_file(path, duration, allow_large)
 
 
 # -- running ---------------------------------------------------------------------------------
@@ -469,6 +467,15 @@ def _failed(message: str) -> dict[str, Any]:
     return row
 
 
+def _stopped(started: bool) -> dict[str, Any]:
+    """The row of a case whose worker was stopped on a signal before it reported: it had
+    started (its folder exists) or it was still queued."""
+    if not started:
+        return _failed("not run (the sweep was interrupted)")
+    return {**_failed("its worker was stopped"),
+            "status": "aborted: interrupted, its worker was stopped"}
+
+
 def run_case(scenario: Scenario, out_dir: str | None,
              truth_dir: str | None = None) -> dict[str, Any]:
     """Run one case (in a worker); never raises. With ``out_dir`` None the run directory is
@@ -476,6 +483,10 @@ def run_case(scenario: Scenario, out_dir: str | None,
     ``truth_dir``: a folder shared by the cases to compute the truth once per distinct plant
     (:func:`bench.runner.cached_truth`)."""
     tmp = None
+    from bench.workers import told_to_stop
+
+    if told_to_stop():  # a stopped worker handed a queued case
+        return _failed("not run (the sweep was interrupted)")
     try:
         from bench import realtime, runner
 
@@ -488,6 +499,9 @@ def run_case(scenario: Scenario, out_dir: str | None,
         try:
             metrics = runner.execute(scenario, target, truth_cache=truth_dir)
             row = summary_row(metrics)
+        except KeyboardInterrupt:  # told to stop (bench/workers.py) before its loop ran
+            row = {**_failed("interrupted before its loop"),
+                   "status": "aborted: interrupted before its loop"}
         except Exception as exc:  # a failed case is recorded, never raised
             row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
             Path(target, "error.txt").write_text(traceback.format_exc())
@@ -502,13 +516,24 @@ def run_case(scenario: Scenario, out_dir: str | None,
 
 
 def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
-              done: Callable[[int, dict], None], truth_dir: str | None = None) -> None:
+              done: Callable[[int, dict], None], truth_dir: str | None = None,
+              interrupts=None) -> None:
     """Run ``jobs`` (index, scenario, out_dir) in a process pool; a case whose worker dies
-    is retried alone in a fresh pool, and recorded as failed if its worker dies again."""
+    is retried alone in a fresh pool, and recorded as failed if its worker dies again.
+
+    Workers never outlive this process (bench/workers.py). On a signal (KeyboardInterrupt
+    here) nothing more is dispatched: queued cases are cancelled, running ones are told to
+    stop (they end "aborted: interrupted" and are recorded as such), and the interrupt is
+    raised again once every case that ended is recorded.
+    """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
+    from bench import workers as workers_mod
+    from bench.signals import NoInterrupts
+
+    interrupts = interrupts if interrupts is not None else NoInterrupts()
     context = multiprocessing.get_context("spawn")
     pending = list(jobs)
     alone = False
@@ -516,17 +541,35 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
         batch, pending = (pending[:1], pending[1:]) if alone else (pending, [])
         broken: list[tuple[int, Scenario, str]] = []
         with ProcessPoolExecutor(max_workers=1 if alone else min(workers, len(batch)),
-                                 mp_context=context) as pool:
+                                 mp_context=context, initializer=workers_mod.init_worker,
+                                 initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(run_case, scenario, out, truth_dir): (i, scenario, out)
                        for i, scenario, out in batch}
-            for future in as_completed(futures):
+            finished: set = set()
+
+            def collect(future) -> None:
                 job = futures[future]
+                finished.add(future)
                 try:
                     done(job[0], future.result())
-                except BrokenProcessPool:
-                    broken.append(job)
+                except (BrokenProcessPool, KeyboardInterrupt):
+                    if interrupts.interrupted:
+                        done(job[0], _stopped(Path(job[2]).exists()))
+                    else:
+                        broken.append(job)
                 except Exception as exc:
                     done(job[0], _failed(f"{type(exc).__name__}: {exc}"))
+
+            try:
+                for future in as_completed(futures):
+                    collect(future)
+            except KeyboardInterrupt:
+                with interrupts.deferred():
+                    rest = {f: job for f, job in futures.items() if f not in finished}
+                    for future in workers_mod.stop_pool(pool, rest, collect):
+                        i, _, out = futures[future]
+                        done(i, _stopped(Path(out).exists()))
+                raise
         if alone:
             for job in broken:
                 done(job[0], _failed("the worker process died"))
@@ -566,26 +609,36 @@ def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: in
                                    truth_dir if local else None, pure=False,
                                    key=f"rtht-case-{os.getpid()}-{i}-{Path(out).name}")
             futures[future] = (i, out)
-        for future in as_completed(list(futures)):
-            i, out = futures[future]
-            try:
-                row = future.result()
-            except Exception as exc:  # e.g. KilledWorker
-                row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
-            files = row.pop("files", None)
-            if files:
-                Path(out).mkdir(parents=True, exist_ok=True)
-                for name, blob in files.items():
-                    Path(out, name).write_bytes(blob)
-            done(i, row)
+        try:
+            for future in as_completed(list(futures)):
+                _record_dask(future, futures[future], done)
+        except KeyboardInterrupt:
+            client.cancel(list(futures))  # queued and running cases alike
+            raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
+def _record_dask(future, job: tuple[int, str], done: Callable[[int, dict], None]) -> None:
+    """Record a finished Dask case, writing a remote worker's files here."""
+    i, out = job
+    try:
+        row = future.result()
+    except Exception as exc:  # e.g. KilledWorker
+        row = _failed(f"{type(exc).__name__}: {exc}".splitlines()[0])
+    files = row.pop("files", None)
+    if files:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        for name, blob in files.items():
+            Path(out, name).write_bytes(blob)
+    done(i, row)
+
+
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
-              scheduler: str | None = None, log: Log | None = None) -> list[dict[str, Any]]:
+              scheduler: str | None = None, log: Log | None = None,
+              interrupts=None) -> list[dict[str, Any]]:
     """Run every case of ``sweep`` into ``out_dir/cases/<id>/``; write the summary files.
 
     Returns the summary rows in case order (see :func:`summary_row`, plus "id", "label" and
@@ -620,13 +673,17 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
     # The monolithic truth once per distinct plant, shared by the cases through this folder
     # (fresh for every sweep run, so never stale; removed at the end).
     truth_dir = tempfile.mkdtemp(dir=out, prefix=".truth-")
+    from bench.signals import NoInterrupts
+
+    interrupts = interrupts if interrupts is not None else NoInterrupts()
     try:
         if scheduler:
             _run_dask(jobs, scheduler, workers, done, truth_dir)
         else:
-            _run_pool(jobs, workers, done, truth_dir)
+            _run_pool(jobs, workers, done, truth_dir, interrupts)
     except KeyboardInterrupt:
-        summarize("not run (the sweep was interrupted)")  # what finished stays summarized
+        with interrupts.deferred():  # each case as it ended; the queued ones never ran
+            summarize("not run (the sweep was interrupted)")
         raise
     finally:
         shutil.rmtree(truth_dir, ignore_errors=True)

@@ -5,16 +5,34 @@ Each fixture returns a factory taking a seed, so a test draws as many samples as
 550 kg box; ``coordinator_inputs(seed)`` -> (states, NSTerms, G), the eight arguments of a
 coordinator step; ``assembled_qp(params, seed)`` -> (par, ws, H, g), the regulation QP of
 eq. (42) assembled at those inputs.
+
+Hypothesis profiles of the property tests (tests/test_properties.py):
+
+``HYPOTHESIS_PROFILE`` picks one; the default is "ci". Every profile draws new examples on
+each run (``derandomize=False``, where Hypothesis would otherwise replay the same
+derandomized examples on a CI machine), so successive CI runs cover different inputs; a
+failure prints the seed (``--hypothesis-seed``) to replay it.
 """
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 
 from controllers.base import NSTerms
 from controllers.condensing import NU
 from controllers.regulation import assemble, parameters, workspace
+
+_COMMON = dict(deadline=None, derandomize=False, print_blob=True,
+               suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+#: Examples of the cheap parse-and-validate properties per run: at least 1000 in CI.
+settings.register_profile("ci", max_examples=1000, **_COMMON)
+settings.register_profile("thorough", max_examples=10000, **_COMMON)
+settings.register_profile("quick", max_examples=100, **_COMMON)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 def random_ns(seed: int):

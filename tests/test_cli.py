@@ -144,7 +144,7 @@ def test_readme_scenario_and_sweep_examples_are_valid(tmp_path, monkeypatch):
     for i, block in enumerate(blocks):
         path = tmp_path / f"example{i}.toml"
         path.write_text(block)
-        if block.lstrip().startswith("[sweep]"):
+        if "\n[sweep]" in f"\n{block}":
             assert len(sweeps.load_file(path).cases) >= 8
         else:
             assert scenarios.load(str(path)).cords.stiffness == 8000.0
