@@ -42,10 +42,13 @@ def main(argv: list[str] | None = None) -> int:
         reference = {"delay_steps": [d + tau / DT for d, tau in zip(model.delay_steps,
                                                                     model.lag)]}
     fig = plots._figure(9, 7)
+    def pct(value) -> str:   # None: not defined for this run (e.g. it ended before the load)
+        return "-" if value is None else f"{value:.3g} %"
+
     j2 = metrics["J2"]["overall"]
     ref = metrics["reference_error"]["overall"]
     plots.draw_adaptation(fig, series, reference,
-                          title=f"mujoco-adaptive: J2 {j2:.2f} %, reference error {ref:.2f} % "
+                          title=f"mujoco-adaptive: J2 {pct(j2)}, reference error {pct(ref)} "
                                 "(dashed: open-loop identification, delay + lag)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=plots.DPI)

@@ -99,7 +99,23 @@ def test_the_readme_has_the_two_command_quickstart():
     assert lines[1] == '.venv/bin/python -m pytest -m "not slow"'
 
 
+def runs_a_sweep(words: list[str]) -> bool:
+    """A sweep (``rtht sweep``, or a script that runs one): minutes even when shortened."""
+    return words[:2] == ["rtht", "sweep"] or any(w.endswith("league_table.py") for w in words)
+
+
+@pytest.mark.slow  # the README's sweeps run dozens of cases: about 6 minutes in all
 def test_every_readme_command_runs_in_order(tmp_path):
+    _run_readme_commands(tmp_path, sweeps=True)
+
+
+def test_every_readme_command_but_the_sweeps_runs_in_order(tmp_path):
+    """The default suite's share: every command but the sweeps (tests/test_sweeps.py and
+    tests/test_compare.py run each built-in sweep's machinery on short cases)."""
+    _run_readme_commands(tmp_path, sweeps=False)
+
+
+def _run_readme_commands(tmp_path, sweeps: bool) -> None:
     text = README.read_text(encoding="utf-8")
     for name, body in toml_files(text).items():
         (tmp_path / name).write_text(body, encoding="utf-8")
@@ -110,8 +126,8 @@ def test_every_readme_command_runs_in_order(tmp_path):
     for line in command_lines(text):
         extra, commands = split(line)
         for words in commands:
-            if "pytest" in words:
-                continue                   # the suite itself
+            if "pytest" in words or (not sweeps and runs_a_sweep(words)):
+                continue                   # the suite itself; the sweeps in the slow test
             expected += 1
             proc = subprocess.run(shortened(words), cwd=tmp_path, env={**env, **extra},
                                   capture_output=True, text=True, timeout=900)
