@@ -127,8 +127,8 @@ ProgressCallback = Callable[[int, int, float], None]
 StepHook = Callable[[int, Plant, NumericalSubstructure], None]
 
 
-def _warm_up_kernels(bufs, fused: bool, plant: Plant, ns: NumericalSubstructure,
-                     guard: Interlocks) -> None:
+def _warm_up_kernels(calls: loop_kernels.Calls, bufs, fused: bool, plant: Plant,
+                     ns: NumericalSubstructure, guard: Interlocks) -> None:
     """Call every compiled step of the loop once at k = 0, then undo what they changed.
 
     The first call of a numba kernel loads (or compiles) it; done here, that cost never lands
@@ -136,13 +136,13 @@ def _warm_up_kernels(bufs, fused: bool, plant: Plant, ns: NumericalSubstructure,
     logs is rewritten by step 0; the NS state and the interlocks' memory are reset.
     """
     q, qd, lam = plant.q, plant.qd, plant.lam
-    loop_kernels.log_inputs(bufs, 0, q, qd, lam)
+    calls.log_inputs(bufs, 0, q, qd, lam)
     if fused:
-        loop_kernels.models_closed_form(bufs, 0, q, qd, lam)
+        calls.models_closed_form(bufs, 0, q, qd, lam)
     else:
-        loop_kernels.models(bufs, 0, q)
-    loop_kernels.log_and_check(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
-    loop_kernels.ns_step(bufs, 0, ns.lam.copy())
+        calls.models(bufs, 0, q)
+    calls.log_and_check(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
+    calls.ns_step(bufs, 0, ns.lam.copy())
     ns.reset()
     guard.reset()
 
@@ -192,12 +192,14 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     kernel_state = coordinator.kernel_state
     bufs = loop_kernels.make(log, plant, ns, cords, DT, guard, kernel_state)
     fused = kernel_state is not None
-    log_inputs, models, log_and_check, ns_step = (loop_kernels.log_inputs, loop_kernels.models,
-                                                  loop_kernels.log_and_check, loop_kernels.ns_step)
-    models_closed_form = loop_kernels.models_closed_form
+    calls = loop_kernels.entry_points(
+        bufs, ns.integrator == "rk4", fused,
+        None if fault is not None else (plant.q, plant.qd, plant.lam),
+        kernel_state[4:6] if fused else None)
+    log_inputs, models, models_closed_form, log_and_check, ns_step = calls
     G = cords.G
     if trip is None:
-        _warm_up_kernels(bufs, fused, plant, ns, guard)
+        _warm_up_kernels(calls, bufs, fused, plant, ns, guard)
         coordinator.reset()
     now_ns = time.perf_counter_ns
     start = time.perf_counter()

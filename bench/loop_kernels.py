@@ -9,6 +9,8 @@ object instead of tens of arrays (about 0.16 us each). The kernels write exactly
 
 from __future__ import annotations
 
+from typing import Any, Callable, NamedTuple
+
 import numba
 import numpy as np
 from numba.core import types
@@ -101,13 +103,80 @@ def log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
 
 
 @numba.njit(cache=True, nogil=True)
-def ns_step(b, k, u_ns):
-    """Step 4 of the NS: integrate from t_k with its force moving to u_ns; lam_ns = u_ns."""
-    if b.rk4:
-        step_rk4(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
-                 b.xt, b.chol, b.lm)
-    else:
-        step_rk2(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
-                 b.xt, b.chol)
+def ns_step_rk2(b, k, u_ns):
+    """Step 4 of the NS with RK2: integrate from t_k with its force moving to u_ns;
+    lam_ns = u_ns."""
+    step_rk2(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
+             b.xt, b.chol)
     for i in range(4):
         b.lam_ns[i] = u_ns[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def ns_step_rk4(b, k, u_ns):
+    """Step 4 of the NS with RK4 (reference runs); as :func:`ns_step_rk2`."""
+    step_rk4(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
+             b.xt, b.chol, b.lm)
+    for i in range(4):
+        b.lam_ns[i] = u_ns[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def ns_step(b, k, u_ns):
+    """Step 4 of the NS with the integrator of ``b.rk4`` (compiles both; the loop calls the
+    one it needs, :func:`entry_points`)."""
+    if b.rk4:
+        ns_step_rk4(b, k, u_ns)
+    else:
+        ns_step_rk2(b, k, u_ns)
+
+
+class Calls(NamedTuple):
+    """The loop's kernels, called as ``log_inputs(b, k, q, qd, lam)``, ``models(b, k, q)``,
+    ``models_closed_form(b, k, q, qd, lam)``, ``log_and_check(b, k, q, qd, lam, u_ps, u_ns,
+    ctime_us)`` and ``ns_step(b, k, u_ns)`` (the run's integrator)."""
+
+    log_inputs: Callable[..., Any]
+    models: Callable[..., Any]
+    models_closed_form: Callable[..., Any]
+    log_and_check: Callable[..., Any]
+    ns_step: Callable[..., Any]
+
+
+def _exact(arrays) -> bool:
+    return arrays is not None and all(
+        isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 1
+        and a.flags.c_contiguous for a in arrays)
+
+
+def entry_points(b: LoopBuffers, rk4: bool, fused: bool, measurement=None,
+                 commands=None) -> Calls:
+    """The kernels for one run on the buffers ``b``: those it calls loaded (or compiled) now,
+    ``models_closed_form`` if ``fused`` (a closed-form coordinator's state is in ``b``), else
+    ``models``; the other one is left uncompiled.
+
+    ``measurement`` (q, qd, lam) are the arrays every step passes (a plant's own buffers,
+    never reallocated, bench.plants.base), ``commands`` (u_ps, u_ns) likewise (a fused
+    coordinator's output buffers); either may be None when the step's arrays are not known
+    in advance (a sensor fault's copies, a coordinator's return values). A kernel whose
+    arguments are all known is returned as the compiled entry point for exactly their types
+    (it must be called with those arrays, or arrays of the same type); any other kernel as
+    its dispatcher, which types its arguments at every call.
+    """
+    meas = tuple(measurement) if _exact(measurement) else None
+    cmds = tuple(commands) if _exact(commands) else None
+    step = ns_step_rk4 if rk4 else ns_step_rk2
+
+    def bind(kernel, *args, used=True):
+        if not used or any(a is None for a in args):
+            return kernel
+        return kernel.compile(tuple(numba.typeof(a) for a in args))
+
+    q = meas[0] if meas else None
+    return Calls(log_inputs=bind(log_inputs, b, 0, *(meas or (None,))),
+                 models=bind(models, b, 0, q, used=not fused),
+                 models_closed_form=bind(models_closed_form, b, 0, *(meas or (None,)),
+                                         used=fused),
+                 log_and_check=bind(log_and_check, b, 0, *(meas or (None,)),
+                                    *(cmds or (None,)), 0.0),
+                 ns_step=bind(step, b, 0, cmds[1] if cmds else None))

@@ -343,6 +343,12 @@ def _post(b, k, pose_row, force_row):
         b.lam[i] = b.force_out[i]
 
 
+def _is_command(u) -> bool:
+    """Whether ``u`` has the type the step kernels are compiled for: float64 (6,), C order."""
+    return (isinstance(u, np.ndarray) and u.dtype == np.float64 and u.shape == (6,)
+            and u.flags.c_contiguous)
+
+
 class MujocoPlant:
     """PS + TS stand-in on the MuJoCo hexapod; implements :class:`bench.plants.base.Plant`.
 
@@ -446,11 +452,16 @@ class MujocoPlant:
         self.load_cells = LoadCells(scenario.sensors, scenario.run.seed)
         self.pose_sensor = PoseSensor(scenario.sensors, scenario.run.seed)
         self._bufs = self._step_buffers()
-        # load the compiled step kernels now, not in the first step
-        for kernel, args in ((_pre, (self._bufs, 0, self.u_applied)),
-                             (_pre_general, (self._bufs, 0, self.u_applied)),
-                             (_legs, (self._bufs,)), (_post, (self._bufs, 0, 0, 0))):
-            kernel.compile(tuple(numba.typeof(a) for a in args))
+        # Load the step kernels this plant uses now, not in the first step, as compiled entry
+        # points for the types of their arguments (a call skips the dispatcher's typing of
+        # the structref, ~0.5 us); a command of another type goes through the dispatcher.
+        pre = _pre_general if self.general_step else _pre
+        self._pre_entry = pre.compile(tuple(numba.typeof(a) for a in (self._bufs, 0,
+                                                                      self.u_applied)))
+        self._post_entry = _post.compile(tuple(numba.typeof(a) for a in (self._bufs, 0, 0, 0)))
+        self._legs_entry = (_legs.compile((numba.typeof(self._bufs),)) if self.hydraulic
+                            else None)
+        self._command_seen = None
         self._rest_state = self._settle()
         self.reset(scenario.run.seed)
 
@@ -582,20 +593,22 @@ class MujocoPlant:
     def step(self, u_ps: np.ndarray) -> None:
         """Advance one control period DT holding the command ``u_ps`` (6,)."""
         b = self._bufs
-        if not self.general_step:
-            self.stroke_clamped += _pre(b, self.k, u_ps)
-            mujoco.mj_step(self.model, self.data, self.substeps)
+        if u_ps is not self._command_seen:
+            # a new command array: the entry point takes it only if it has the compiled type
+            self._command_seen = u_ps if _is_command(u_ps) else None
+        if u_ps is self._command_seen:
+            self.stroke_clamped += self._pre_entry(b, self.k, u_ps)
         else:
-            self.stroke_clamped += _pre_general(b, self.k, u_ps)
-            if self.hydraulic:
-                m, d = self.model, self.data
-                for _ in range(self.substeps):
-                    _legs(b)
-                    mujoco.mj_step(m, d)
-            else:
-                mujoco.mj_step(self.model, self.data, self.substeps)
+            self.stroke_clamped += (_pre_general if self.general_step else _pre)(b, self.k, u_ps)
+        if self.hydraulic:
+            m, d, legs = self.model, self.data, self._legs_entry
+            for _ in range(self.substeps):
+                legs(b)
+                mujoco.mj_step(m, d)
+        else:
+            mujoco.mj_step(self.model, self.data, self.substeps)
         k = self.k = self.k + 1
-        _post(b, k, self.pose_sensor.noise_row(k), self.load_cells.noise_row(k))
+        self._post_entry(b, k, self.pose_sensor.noise_row(k), self.load_cells.noise_row(k))
 
     # -- truth ---------------------------------------------------------------------------
     def _measure_pose(self) -> None:
