@@ -15,7 +15,8 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   (servo-hydraulic legs, bench/plants/hydraulics.py: the legs' kernel and ``mj_step`` per
   physics step);
 - ``controller.closed_form``: ns.linearize + the predictive-cord gain + the coordinator step
-  of the mujoco scenario's controller (N = 1, n = 92, delay model): "linearization included";
+  of the mujoco scenario's controller (N = 1, n = 92, delay model): "linearization included",
+  the three fused into one compiled call as the loop makes it;
 - ``controller.mpc.N<N>.<backend>``: the same with the box-constrained MPC of the ideal
   scenario (lag model, n = 1) at horizon N, for each QP backend;
 - ``controller.mpc.N10.<backend>.bounds_active``: N = 10 with box bounds (ACTIVE_BOUNDS)
@@ -263,7 +264,13 @@ def mj_step_row(plant, mujoco, settings: Settings) -> dict[str, Any]:
 
 def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
     """(fn, prepare, coordinator, active count) timing ns.linearize + cords.update +
-    coordinator.step on the recorded inputs, replayed in order from step ``start``."""
+    coordinator.step on the recorded inputs, replayed in order from step ``start``.
+
+    A coordinator with a compiled step (``kernel_state``, the closed form) is timed as the
+    loop runs it: the three fused into one compiled call
+    (:func:`bench.loop_kernels.models_closed_form`, called as an entry point), then
+    ``record`` of its status."""
+    from bench import loop_kernels
     from bench.coordinators import make_coordinator
     from bench.ns import NumericalSubstructure
     from bench.ps_model import PredictiveCords
@@ -287,11 +294,22 @@ def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
         ns.qd[:] = rec.qd_ns[j]
         ns.lam[:] = rec.lam_ns[j]
 
-    def fn(i: int) -> None:
-        j = (start + i) % n
-        ns.linearize(j)
-        G = cords.update(q_ps[j])
-        coordinator.step(q_ps[j], qd_ps[j], lam_ps[j], ns.q, ns.qd, ns.lam, terms, G)
+    kernel_state = coordinator.kernel_state
+    if kernel_state is None:
+        def fn(i: int) -> None:
+            j = (start + i) % n
+            ns.linearize(j)
+            G = cords.update(q_ps[j])
+            coordinator.step(q_ps[j], qd_ps[j], lam_ps[j], ns.q, ns.qd, ns.lam, terms, G)
+    else:
+        bufs = loop_kernels.make_models(ns, cords, DT, kernel_state)
+        fused = loop_kernels.entry_points(bufs, False, True,
+                                          (q_ps[0], qd_ps[0], lam_ps[0])).models_closed_form
+        record = coordinator.record
+
+        def fn(i: int) -> None:
+            j = (start + i) % n
+            record(fused(bufs, j, q_ps[j], qd_ps[j], lam_ps[j]))
 
     return fn, prepare, coordinator, active
 

@@ -9,6 +9,7 @@ object instead of tens of arrays (about 0.16 us each). The kernels write exactly
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any, Callable, NamedTuple
 
 import numba
@@ -58,6 +59,20 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None) -> LoopBuff
                 ns.C, ns.a, ns._chol, ns._k1, ns._k2, ns._xt, ns._lam_mid, ns.integrator == "rk4",
                 float(dt), cords.pc, cords.J, cords.tension, cords.G, guard._qpos,
                 guard.work, par, ws, h, v, u_ps, u_ns)
+
+
+def make_models(ns, cords, dt: float, kernel_state) -> LoopBuffers:
+    """Buffers for :func:`models_closed_form` outside a run (``rtht bench`` times the
+    controller step on recorded inputs): the NS, the predictive cords and the closed-form
+    coordinator's ``kernel_state`` are shared; the log, plant and interlock fields, which
+    that kernel does not touch, are one-row placeholders of the loop's types."""
+    log = SimpleNamespace(**{name: np.zeros((1, width)) for name, width in (
+        ("q_ps", 6), ("qd_ps", 6), ("lam_ps", 4), ("q_ps_true", 6), ("lam_ps_true", 4),
+        ("q_ns", 6), ("qd_ns", 6), ("lam_ns", 4), ("u_ps", 6), ("u_ns", 4))},
+        controller_time_us=np.zeros(1))
+    plant = SimpleNamespace(q_true=np.zeros(6), lam_true=np.zeros(4))
+    guard = SimpleNamespace(_qpos=np.zeros(1), work=np.zeros(1))
+    return make(log, plant, ns, cords, dt, guard, kernel_state)
 
 
 @numba.njit(cache=True, nogil=True)
