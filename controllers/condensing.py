@@ -138,21 +138,26 @@ def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_p
     zp = tmp[0]
     zn = tmp[1]
     zq = tmp[3]
-    zp[:] = z_ps
-    zn[:] = z_ns
+    # (element loops rather than slice copies: a slice copy compiles numba's shape-mismatch
+    # error formatting, seconds of a cold start)
+    for r in range(NZ):
+        zp[r] = z_ps[r]
+        zn[r] = z_ns[r]
     for j in range(n_h):
         for r in range(NZ):
             v = c_ps[r]
             for k in range(NZ):
                 v += a_ps[r, k] * zp[k]
             zq[r] = v
-        zp[:] = zq
+        for r in range(NZ):
+            zp[r] = zq[r]
         for r in range(NZ):
             v = c_ns[r]
             for k in range(NZ):
                 v += a_ns[r, k] * zn[k]
             zq[r] = v
-        zn[:] = zq
+        for r in range(NZ):
+            zn[r] = zq[r]
         for r in range(NZ):
             r0[j, r] = zp[r] + sgn[r] * zn[r]
     # weight with Q^1/2 so that every product below is a plain dot product
