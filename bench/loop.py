@@ -136,12 +136,11 @@ def _warm_up_kernels(calls: loop_kernels.Calls, bufs, fused: bool, plant: Plant,
     logs is rewritten by step 0; the NS state and the interlocks' memory are reset.
     """
     q, qd, lam = plant.q, plant.qd, plant.lam
-    calls.log_inputs(bufs, 0, q, qd, lam)
     if fused:
         calls.models_closed_form(bufs, 0, q, qd, lam)
     else:
         calls.models(bufs, 0, q)
-    calls.log_and_check(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
+    calls.log_step(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
     calls.ns_step(bufs, 0, ns.lam.copy())
     ns.reset()
     guard.reset()
@@ -196,7 +195,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
         bufs, ns.integrator == "rk4", fused,
         None if fault is not None else (plant.q, plant.qd, plant.lam),
         kernel_state[4:6] if fused else None)
-    log_inputs, models, models_closed_form, log_and_check, ns_step = calls
+    models, models_closed_form, log_step, ns_step = calls
     G = cords.G
     if trip is None:
         _warm_up_kernels(calls, bufs, fused, plant, ns, guard)
@@ -211,7 +210,6 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             q, qd, lam = plant.q, plant.qd, plant.lam
             if fault is not None:
                 q, qd, lam = fault.apply(k, q, qd, lam)
-            log_inputs(bufs, k, q, qd, lam)
             # 2.-3. update the predictive models and optimize (timed: the controller's work)
             clock.k, clock.t = k, k * DT
             tick = now_ns()
@@ -227,8 +225,9 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                 trip = (guard.check(k, q, qd, lam, ns.x, np.zeros(6), np.zeros(4))
                         or guard.controller_error(k, exc))
                 break
-            # Log rows, then interlocks and divergence, before anything is applied.
-            code = log_and_check(bufs, k, q, qd, lam, u_ps, u_ns, (now_ns() - tick) * 1e-3)
+            # Log rows (the inputs too), then interlocks and divergence, before anything is
+            # applied.
+            code = log_step(bufs, k, q, qd, lam, u_ps, u_ns, (now_ns() - tick) * 1e-3)
             trip = None if code == 0 else guard.trip(code, k)
             if trip is None:
                 trip = guard.solver_check(k, coordinator.solver_failures, coordinator.last_status)

@@ -118,6 +118,15 @@ def log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
 
 
 @numba.njit(cache=True, nogil=True)
+def log_step(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
+    """Every log row of step k, after the controller (which changes none of its inputs): the
+    rows of :func:`log_inputs`, then those of :func:`log_and_check` and every interlock;
+    returns the trip code."""
+    log_inputs(b, k, q, qd, lam)
+    return log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us)
+
+
+@numba.njit(cache=True, nogil=True)
 def ns_step_rk2(b, k, u_ns):
     """Step 4 of the NS with RK2: integrate from t_k with its force moving to u_ns;
     lam_ns = u_ns."""
@@ -147,14 +156,13 @@ def ns_step(b, k, u_ns):
 
 
 class Calls(NamedTuple):
-    """The loop's kernels, called as ``log_inputs(b, k, q, qd, lam)``, ``models(b, k, q)``,
-    ``models_closed_form(b, k, q, qd, lam)``, ``log_and_check(b, k, q, qd, lam, u_ps, u_ns,
-    ctime_us)`` and ``ns_step(b, k, u_ns)`` (the run's integrator)."""
+    """The loop's kernels, called as ``models(b, k, q)``, ``models_closed_form(b, k, q, qd,
+    lam)``, ``log_step(b, k, q, qd, lam, u_ps, u_ns, ctime_us)`` and ``ns_step(b, k, u_ns)``
+    (the run's integrator)."""
 
-    log_inputs: Callable[..., Any]
     models: Callable[..., Any]
     models_closed_form: Callable[..., Any]
-    log_and_check: Callable[..., Any]
+    log_step: Callable[..., Any]
     ns_step: Callable[..., Any]
 
 
@@ -188,10 +196,8 @@ def entry_points(b: LoopBuffers, rk4: bool, fused: bool, measurement=None,
         return kernel.compile(tuple(numba.typeof(a) for a in args))
 
     q = meas[0] if meas else None
-    return Calls(log_inputs=bind(log_inputs, b, 0, *(meas or (None,))),
-                 models=bind(models, b, 0, q, used=not fused),
+    return Calls(models=bind(models, b, 0, q, used=not fused),
                  models_closed_form=bind(models_closed_form, b, 0, *(meas or (None,)),
                                          used=fused),
-                 log_and_check=bind(log_and_check, b, 0, *(meas or (None,)),
-                                    *(cmds or (None,)), 0.0),
+                 log_step=bind(log_step, b, 0, *(meas or (None,)), *(cmds or (None,)), 0.0),
                  ns_step=bind(step, b, 0, cmds[1] if cmds else None))
