@@ -52,7 +52,8 @@ from bench.cordlaw import CordLaw, cord_step
 from bench.plants import hydraulics, nonlinearities
 from bench.plants.hydraulics import step_legs
 from bench.plants.nonlinearities import current_delays, leg_setpoints
-from bench.sensors import LoadCells, PoseSensor, read_forces_into, read_pose_into
+from bench.sensors import (NOISE_BLOCK_STEPS, LoadCells, PoseSensor, read_forces_into,
+                           read_pose_into)
 from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz,
                             hexapod_geometry)
 
@@ -462,6 +463,10 @@ class MujocoPlant:
         self._legs_entry = (_legs.compile((numba.typeof(self._bufs),)) if self.hydraulic
                             else None)
         self._command_seen = None
+        #: Both sensor chains draw their noise in blocks of NOISE_BLOCK_STEPS (bench/sensors.py):
+        #: the first step at or past ``_noise_next`` has them draw the next one.
+        self._noisy = bool(scenario.sensors.enabled)
+        self._noise_next = 0
         self._rest_state = self._settle()
         self.reset(scenario.run.seed)
 
@@ -581,6 +586,7 @@ class MujocoPlant:
         self.leg_setpoint[:] = 0.0
         self.stroke_clamped = 0
         self.k = 0
+        self._noise_next = 0
         self._update_truth()
         self.load_cells.reset(seed, self.lam_true)
         self.q_legs[:] = self.q_true
@@ -608,7 +614,13 @@ class MujocoPlant:
         else:
             mujoco.mj_step(self.model, self.data, self.substeps)
         k = self.k = self.k + 1
-        self._post_entry(b, k, self.pose_sensor.noise_row(k), self.load_cells.noise_row(k))
+        if k >= self._noise_next:
+            # a new noise block; inside one, step k's row is k mod NOISE_BLOCK_STEPS
+            self.pose_sensor.noise_row(k)
+            self.load_cells.noise_row(k)
+            self._noise_next = (k // NOISE_BLOCK_STEPS + 1) * NOISE_BLOCK_STEPS
+        row = k % NOISE_BLOCK_STEPS if self._noisy else 0
+        self._post_entry(b, k, row, row)
 
     # -- truth ---------------------------------------------------------------------------
     def _measure_pose(self) -> None:
