@@ -134,8 +134,8 @@ ProgressCallback = Callable[[int, int, float], None]
 StepHook = Callable[[int, Plant, NumericalSubstructure], None]
 
 
-def _warm_up_kernels(bufs, fused: bool, plant: Plant, ns: NumericalSubstructure,
-                     guard: Interlocks) -> None:
+def _warm_up_kernels(calls: loop_kernels.Calls, bufs, fused: bool, plant: Plant,
+                     ns: NumericalSubstructure, guard: Interlocks) -> None:
     """Call every compiled step of the loop once at k = 0, then undo what they changed.
 
     The first call of a numba kernel loads (or compiles) it; done here, that cost never lands
@@ -143,13 +143,12 @@ def _warm_up_kernels(bufs, fused: bool, plant: Plant, ns: NumericalSubstructure,
     logs is rewritten by step 0; the NS state and the interlocks' memory are reset.
     """
     q, qd, lam = plant.q, plant.qd, plant.lam
-    loop_kernels.log_inputs(bufs, 0, q, qd, lam)
     if fused:
-        loop_kernels.models_closed_form(bufs, 0, q, qd, lam)
+        calls.models_closed_form(bufs, 0, q, qd, lam)
     else:
-        loop_kernels.models(bufs, 0, q)
-    loop_kernels.log_and_check(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
-    loop_kernels.ns_step(bufs, 0, ns.lam.copy())
+        calls.models(bufs, 0, q)
+    calls.log_step(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
+    calls.ns_step(bufs, 0, ns.lam.copy())
     ns.reset()
     guard.reset()
 
@@ -201,12 +200,14 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     kernel_state = coordinator.kernel_state
     bufs = loop_kernels.make(log, plant, ns, cords, DT, guard, kernel_state)
     fused = kernel_state is not None
-    log_inputs, models, log_and_check, ns_step = (loop_kernels.log_inputs, loop_kernels.models,
-                                                  loop_kernels.log_and_check, loop_kernels.ns_step)
-    models_closed_form = loop_kernels.models_closed_form
+    calls = loop_kernels.entry_points(
+        bufs, ns.integrator == "rk4", fused,
+        None if fault is not None else (plant.q, plant.qd, plant.lam),
+        kernel_state[4:6] if fused else None)
+    models, models_closed_form, log_step, ns_step = calls
     G = cords.G
     if trip is None:
-        _warm_up_kernels(bufs, fused, plant, ns, guard)
+        _warm_up_kernels(calls, bufs, fused, plant, ns, guard)
         coordinator.reset()
     now_ns = time.perf_counter_ns
     start = time.perf_counter()
@@ -219,7 +220,6 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             q, qd, lam = plant.q, plant.qd, plant.lam
             if fault is not None:
                 q, qd, lam = fault.apply(k, q, qd, lam)
-            log_inputs(bufs, k, q, qd, lam)
             # 2.-3. update the predictive models and optimize (timed: the controller's work)
             clock.k, clock.t = k, k * DT
             tick = now_ns()
@@ -235,8 +235,9 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                 trip = (guard.check(k, q, qd, lam, ns.x, np.zeros(6), np.zeros(4))
                         or guard.controller_error(k, exc))
                 break
-            # Log rows, then interlocks and divergence, before anything is applied.
-            code = log_and_check(bufs, k, q, qd, lam, u_ps, u_ns, (now_ns() - tick) * 1e-3)
+            # Log rows (the inputs too), then interlocks and divergence, before anything is
+            # applied.
+            code = log_step(bufs, k, q, qd, lam, u_ps, u_ns, (now_ns() - tick) * 1e-3)
             trip = None if code == 0 else guard.trip(code, k)
             if trip is None:
                 trip = guard.solver_check(k, coordinator.solver_failures, coordinator.last_status)
