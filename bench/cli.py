@@ -164,6 +164,31 @@ def _out_folder(args, scenario, suffix: str = ""):
     return outdir.OutputFolder(out, force=args.force, need=limits.output_bytes(scenario))
 
 
+def _phase_printer(quiet: bool):
+    """Phase lines (``runner.execute``'s ``log``) on stderr, with the command's elapsed time."""
+    if quiet:
+        return None
+    import time
+
+    start = time.perf_counter()
+
+    def phase(line: str) -> None:
+        print(f"  [{time.perf_counter() - start:5.1f} s] {line}", file=sys.stderr, flush=True)
+
+    return phase
+
+
+def _timing_line(metrics: dict, started: float) -> str:
+    """The whole command's wall time and the loop's real-time factor, each labelled."""
+    import time
+
+    whole = time.perf_counter() - started
+    factor = metrics.get("realtime_factor")
+    loop = (f"; loop {metrics['wall_s']:.2f} s, {factor:.1f}x real time"
+            if factor and metrics.get("wall_s") else "")
+    return f"whole command {whole:.1f} s{loop}"
+
+
 def _progress_printer(quiet: bool):
     if quiet:
         return None
@@ -223,10 +248,11 @@ def _realtime_line(rt: dict) -> str:
 
 
 def cmd_run(args) -> int:
-    from bench import realtime, results, runner
+    import time
 
-    from bench import limits
+    from bench import limits, realtime, results, runner
 
+    started = time.perf_counter()
     scenario = _load(args)
     limits.check_cost(scenario, args.allow_large)
     realtime.limit_blas_threads(1)  # the loop's matrices are tiny: a BLAS pool only adds latency
@@ -251,12 +277,13 @@ def cmd_run(args) -> int:
                   f"{scenario.run.duration:g} s, controller {_controller_name(scenario)} -> {out}",
                   file=sys.stderr)
         metrics = runner.execute(scenario, folder.stage, progress=_progress_printer(args.quiet),
-                                 on_step=recorder, pacer=pacer, interrupts=interrupts)
+                                 on_step=recorder, pacer=pacer, interrupts=interrupts,
+                                 log=_phase_printer(args.quiet))
         if recorder is not None and not interrupts.interrupted:
             try:
                 info = render.render_recording(scenario, recorder, folder.stage, args.camera,
                                                args.width, args.height, args.panel,
-                                               args.exaggerate)
+                                               args.exaggerate, _phase_printer(args.quiet))
                 if not args.quiet:
                     print(_video_line(info))
             except (Exception, KeyboardInterrupt) as exc:
@@ -270,7 +297,7 @@ def cmd_run(args) -> int:
         print(results.format_metrics_table(metrics))
         if pacer is not None and "realtime" in metrics:
             print(_realtime_line(metrics["realtime"]))
-    print(f"{metrics['status']}: results in {out}")
+    print(f"{metrics['status']}: results in {out} ({_timing_line(metrics, started)})")
     return EXIT_OK if metrics["status"] == "completed" else EXIT_ABORTED
 
 
@@ -292,7 +319,7 @@ def cmd_render(args) -> int:
                   f"{args.width}x{args.height} -> {out}", file=sys.stderr)
         info = render.render_run(scenario, folder.stage, args.camera, args.width, args.height,
                                  args.fps, args.panel, progress=_progress_printer(args.quiet),
-                                 exaggerate=args.exaggerate)
+                                 exaggerate=args.exaggerate, log=_phase_printer(args.quiet))
         with args.interrupts.deferred():
             folder.commit()
         info["path"] = out / Path(info["path"]).name

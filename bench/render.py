@@ -477,11 +477,14 @@ def write_video(path: str | os.PathLike, renderer: VideoRenderer, fps: float,
 def render_recording(scenario: Scenario, recorder: FrameRecorder, out_dir: str | os.PathLike,
                      camera: str = DEFAULT_CAMERA, width: int = DEFAULT_WIDTH,
                      height: int = DEFAULT_HEIGHT, panel: bool = True,
-                     exaggerate: float = 1.0) -> dict[str, float]:
+                     exaggerate: float = 1.0, log=None) -> dict[str, float]:
     """Write ``out_dir/video.mp4`` from the frames ``recorder`` collected during a run."""
     frames = recorder.frames
     if frames is None or frames.count == 0:
         raise ConfigError("--video", "the run ended before its first frame; nothing to render")
+    if log is not None:
+        log(f"rendering and encoding {frames.count} frames of {width} x {height} into "
+            f"{VIDEO_FILE} (about 30 frames/s on the CPU)")
     with VideoRenderer(scenario, frames, camera, width, height, panel, exaggerate) as renderer:
         info = write_video(Path(out_dir) / VIDEO_FILE, renderer, recorder.fps)
     return {**info, "path": str(Path(out_dir) / VIDEO_FILE)}
@@ -489,7 +492,8 @@ def render_recording(scenario: Scenario, recorder: FrameRecorder, out_dir: str |
 
 def render_run(scenario: Scenario, out_dir: str | os.PathLike, camera: str = DEFAULT_CAMERA,
                width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT, fps: float = DEFAULT_FPS,
-               panel: bool = True, progress=None, exaggerate: float = 1.0) -> dict[str, float]:
+               panel: bool = True, progress=None, exaggerate: float = 1.0,
+               log=None) -> dict[str, float]:
     """Run ``scenario``'s hybrid test (no scoring, no reference) and write ``out_dir/video.mp4``.
 
     Returns the rendering info of :func:`write_video` plus "status" of the run and "path".
@@ -502,5 +506,6 @@ def render_run(scenario: Scenario, out_dir: str | os.PathLike, camera: str = DEF
     recorder = FrameRecorder(scenario, fps)
     result = run_hybrid(scenario, progress=progress, on_step=recorder)
     Path(out_dir).mkdir(parents=True, exist_ok=True)
-    info = render_recording(scenario, recorder, out_dir, camera, width, height, panel, exaggerate)
+    info = render_recording(scenario, recorder, out_dir, camera, width, height, panel, exaggerate,
+                            log)
     return {**info, "status": result.status}

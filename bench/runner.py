@@ -150,7 +150,8 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             on_step: StepHook | None = None,
             pacer: realtime.Pacer | None = None, coordinator: Any = None,
             interrupts: Interrupts | None = None,
-            truth_cache: str | os.PathLike | None = None) -> dict[str, Any]:
+            truth_cache: str | os.PathLike | None = None,
+            log: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     This is the one public call for a whole run, with the same metrics as ``rtht run``:
@@ -175,8 +176,13 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     ``truth_cache``: a folder where the monolithic truth is shared between runs of the same
     plant (:func:`cached_truth`; a sweep passes one).
 
+    ``log(line)`` hears of every phase that can take more than a moment (building the plant
+    and loading the compiled kernels, the truth, scoring, writing, plots), so that no phase
+    of a long run is silent.
+
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
+    say = log if log is not None else (lambda line: None)
     interrupts = interrupts if interrupts is not None else NoInterrupts()
     stages: dict[str, str] = {}
     if scenario.run.plant in MONOLITHIC:
@@ -190,6 +196,8 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     else:
         if pacer is not None:
             pacer.reset()
+        say("building the plant and the coordinator, loading the compiled kernels (the first "
+            "run compiles them: about half a minute)")
         result = run_hybrid(scenario, progress=_watching(progress, interrupts),
                             on_step=realtime.chain(on_step, pacer), coordinator=coordinator)
         status, steps, wall = result.status, result.completed_steps, result.wall_s
@@ -203,16 +211,18 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             with interrupts.deferred():
                 results.write_run(out_dir, base, series)
         status, series, scores = _after_loop(scenario, result, interrupts, stages, pacer,
-                                             truth_cache)
+                                             truth_cache, say)
     simulated = steps * DT
     out: dict[str, Any] = {"status": status, "scenario": scenario.to_dict(), **scores,
                            "wall_s": wall,
                            "realtime_factor": simulated / wall if wall > 0 else None}
     out["stages"] = stages
     if out_dir is not None:
+        say("writing metrics.json and timeseries.npz")
         with interrupts.deferred():
             results.write_run(out_dir, out, series)
         if plots:
+            say("drawing the plots")
             try:
                 from bench import plots as plots_mod
 
@@ -253,7 +263,8 @@ def _record(out: dict, stages: dict, stage: str, what: str, failed: str | None) 
 
 
 def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict,
-                pacer, truth_cache=None) -> tuple[str, dict[str, np.ndarray], dict[str, Any]]:
+                pacer, truth_cache=None, say=lambda line: None
+                ) -> tuple[str, dict[str, np.ndarray], dict[str, Any]]:
     """Truth and scoring of a finished loop. A failure or an interrupt here is recorded in
     ``stages`` and the status; it never loses the loop's series."""
     status = result.status
@@ -265,6 +276,8 @@ def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict
         stages["truth"] = "skipped (interrupted)"
     else:
         try:
+            truth_name = "twin" if scenario.run.plant == "mujoco" else "reference"
+            say(f"simulating the monolithic truth ({truth_name}) for the reference error")
             truth = cached_truth(scenario, truth_cache)
             stages["truth"] = "completed"
         except KeyboardInterrupt:
@@ -276,6 +289,7 @@ def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict
             if status == "completed":
                 status = f"failed after the loop: truth simulation {_one_line(exc)}"
     try:
+        say("scoring")
         series, scores = score(scenario, result, truth)
         if result.energy is not None:
             scores["energy"] = result.energy.summary()

@@ -4,6 +4,7 @@ without a display, the list of scenarios and sweeps. Through the CLI in subproce
 from __future__ import annotations
 
 import os
+import re
 import select
 import signal
 import subprocess
@@ -192,3 +193,17 @@ def test_a_dask_sweep_without_dask_exits_2_before_writing(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "--scheduler" in lines[0] and "[dask]" in lines[0], lines
     assert not out.exists()
+
+
+def test_no_phase_of_a_run_is_silent(tmp_path):
+    """Every phase after the loop says what it is doing; the last line gives the whole
+    command's wall time beside the loop's, each labelled."""
+    proc = rtht("run", "ideal", "--set", "run.duration=0.3", "--set", "ns.pulse_center=0.1",
+                "--set", "ns.pulse_width=0.03", "--out", str(tmp_path / "run"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    for phase in ("loading the compiled kernels", "simulating the monolithic truth (reference)",
+                  "scoring", "writing metrics.json", "drawing the plots"):
+        assert phase in proc.stderr, phase
+    last = proc.stdout.strip().splitlines()[-1]
+    assert re.search(r"\(whole command \d+\.\d s; loop \d+\.\d\d s, \d+\.\dx real time\)$",
+                     last), last
