@@ -37,6 +37,16 @@ def _rows(label: str, names: tuple[str, ...], paper, bench: dict) -> list[str]:
             f"| {label} (bench) | " + " | ".join(_fmt(bench.get(n)) for n in names) + " |"]
 
 
+def _j3_rows(paper, metrics: dict) -> list[str]:
+    """The paper's J3 beside the bench's J3 dynamic (on lam - lam(0); bench/paper.py says why),
+    then the bench's J3 on the total force."""
+    return ["| J3 % (paper) | " + " | ".join(_fmt(v) for v in paper) + " |",
+            "| J3 dynamic % (bench, on lam - lam(0)) | "
+            + " | ".join(_fmt(metrics["J3_dynamic"].get(n)) for n in CELLS) + " |",
+            "| J3 % (bench, on the total force) | "
+            + " | ".join(_fmt(metrics["J3"].get(n)) for n in CELLS) + " |"]
+
+
 def _header(names: tuple[str, ...]) -> list[str]:
     return ["| | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
 
@@ -60,12 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     ideal = runner.execute(scenarios.load("ideal", duration), args.out / "ideal")
     lines += ["## Tables 1-2: vRTHT (`rtht run ideal`)", "", *_header(DOFS)]
     lines += _rows("J1", DOFS, TABLE_1_J1, ideal["J1"]) + _rows("J2 %", DOFS, TABLE_1_J2, ideal["J2"])
-    lines += ["", *_header(CELLS),
-              "| J3 % (paper) | " + " | ".join(_fmt(v) for v in TABLE_2_J3) + " |",
-              "| J3 dynamic % (bench, on lam - lam(0)) | "
-              + " | ".join(_fmt(ideal["J3_dynamic"].get(n)) for n in CELLS) + " |",
-              "| J3 % (bench, on the total force) | "
-              + " | ".join(_fmt(ideal["J3"].get(n)) for n in CELLS) + " |", ""]
+    lines += ["", *_header(CELLS), *_j3_rows(TABLE_2_J3, ideal), ""]
 
     say("Table 3: rtht sweep paper-table3 ...")
     table3 = sweeps.run_sweep(sweeps.load("paper-table3", 1.5 if args.smoke else None),
@@ -93,12 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     lab = runner.execute(mujoco_scenario, args.out / "mujoco")
     lines += ["## Tables 5-6: RTHT on the MuJoCo plant (`rtht run`)", "", *_header(DOFS)]
     lines += _rows("J1", DOFS, TABLE_5_J1, lab["J1"]) + _rows("J2 %", DOFS, TABLE_5_J2, lab["J2"])
-    lines += ["", *_header(CELLS),
-              "| J3 % (paper) | " + " | ".join(_fmt(v) for v in TABLE_6_J3) + " |",
-              "| J3 dynamic % (bench, on lam - lam(0)) | "
-              + " | ".join(_fmt(lab["J3_dynamic"].get(n)) for n in CELLS) + " |",
-              "| J3 % (bench, on the total force) | "
-              + " | ".join(_fmt(lab["J3"].get(n)) for n in CELLS) + " |", ""]
+    lines += ["", *_header(CELLS), *_j3_rows(TABLE_6_J3, lab), ""]
 
     report = args.out / "paper_comparison.md"
     report.write_text("\n".join(lines) + "\n")
