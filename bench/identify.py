@@ -121,26 +121,32 @@ def plot_identification(result: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(3, 2, figsize=(11, 9), constrained_layout=True)
+    # One row per DOF: the whole record on the left, the zoomed window beside it (not as an
+    # inset, which would cover the curves); the shaded band marks the window.
+    fig, axes = plt.subplots(6, 2, figsize=(12, 15), constrained_layout=True,
+                             gridspec_kw={"width_ratios": (3, 1)})
     titles = ("a) longitudinal x", "b) lateral y", "c) vertical z", "d) roll", "e) pitch", "f) yaw")
-    for i, (name, ax) in enumerate(zip(DOF_NAMES, axes.T.ravel())):
+    styles = (("commanded", "k-"), ("measured", "C0-"), ("filtered", "C3--"))
+    for i, name in enumerate(DOF_NAMES):
+        ax, zoom = axes[i]
         sig = result["signals"][name]
         scale, unit = (1e3, "mm") if i < 3 else (np.degrees(1.0), "deg")
-        for key, style in (("commanded", "k-"), ("measured", "C0-"), ("filtered", "C3--")):
-            ax.plot(sig["t"], scale * sig[key], style, lw=0.9, label=key)
-        ax.set_title(f"{titles[i]}: lag {result['lag_steps'][name]} steps "
-                     f"({result['tau_ms'][name]:.2f} ms)", fontsize=10)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(f"{name} [{unit}]")
-        zoom = ax.inset_axes([0.62, 0.62, 0.36, 0.34])
         t = sig["t"]
         mid = len(t) // 2
         sel = slice(mid, mid + round(0.4 / DT))
-        for key, style in (("commanded", "k-"), ("measured", "C0-"), ("filtered", "C3--")):
+        for key, style in styles:
+            ax.plot(t, scale * sig[key], style, lw=0.9, label=key)
             zoom.plot(t[sel], scale * sig[key][sel], style, lw=0.9)
-        zoom.tick_params(labelsize=7)
-        ax.indicate_inset_zoom(zoom, edgecolor="0.5")
-    axes[0, 0].legend(loc="lower left", fontsize=8)
+        ax.axvspan(t[sel][0], t[sel][-1], color="0.85", zorder=0)
+        ax.set_title(f"{titles[i]}: lag {result['lag_steps'][name]} steps "
+                     f"({result['tau_ms'][name]:.2f} ms)", fontsize=10, loc="left")
+        ax.set_ylabel(f"{name} [{unit}]")
+        zoom.set_title("zoom (shaded window)", fontsize=9)
+        for a in (ax, zoom):
+            a.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=3)
     fig.suptitle(f"Open-loop transfer-system identification, average lag "
                  f"{result['lag_steps']['average']:.1f} steps ({result['tau_ms']['average']:.2f} ms)")
     fig.savefig(path, dpi=110)

@@ -223,6 +223,9 @@ def _cell(value: Any, digits: int) -> str:
     value = float(value)
     if abs(value) >= 1e5:  # keep the 9-character columns apart (e.g. J2 of a run before the pulse)
         return f"{value:.2e}"
+    if value != 0 and abs(value) < 10.0 ** (1 - digits):
+        # Significant digits, not zeros: J2 of the ideal run is 1.63e-04 %, not 0.000.
+        return f"{value:.{max(digits - 1, 1)}e}"
     return f"{value:.{digits}f}"
 
 
@@ -283,6 +286,6 @@ def format_metrics_table(metrics: Mapping[str, Any]) -> str:
                      + (f"; deadline misses {misses}" if misses is not None else ""))
     if metrics.get("wall_s") is not None:
         factor = metrics.get("realtime_factor")
-        lines.append(f"wall time {float(metrics['wall_s']):.1f} s"
+        lines.append(f"loop wall time {float(metrics['wall_s']):.1f} s"
                      + (f", {float(factor):.1f}x real time" if factor is not None else ""))
     return "\n".join(lines)

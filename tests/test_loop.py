@@ -97,3 +97,34 @@ def test_a_coordinator_of_ones_own_runs_and_the_mpc_beats_it():
                                        series["lam_ns"], series["lam_ps"])["J2"]["overall"]
     j2_mpc = _run("ideal", "run.duration=4")[2]["J2"]["overall"]
     assert j2_naive > 100 * j2_mpc
+
+
+def test_compiled_steps_are_called_before_the_timed_loop_and_change_no_result(monkeypatch):
+    """The first call of a compiled kernel loads or compiles it: the loop makes that call
+    before its timed steps (so no controller time, wall time or real-time factor includes
+    it), and the warm-up leaves no trace in the results (same logs without it)."""
+    from bench import loop as loop_mod
+    from bench import scenarios
+
+    scenario = scenarios.load("ideal", ["run.duration=0.3", "ns.pulse_center=0.1",
+                                        "ns.pulse_width=0.03"])
+    events = []
+    real = loop_mod._warm_up_kernels
+
+    def spy(*args):
+        events.append("warm-up")
+        real(*args)
+
+    def hook(k, plant, ns):
+        if k == 0:
+            events.append("step 0")
+
+    monkeypatch.setattr(loop_mod, "_warm_up_kernels", spy)
+    warm = loop_mod.run_hybrid(scenario, on_step=hook)
+    assert events == ["warm-up", "step 0"]
+    monkeypatch.setattr(loop_mod, "_warm_up_kernels", lambda *args: None)
+    cold = loop_mod.run_hybrid(scenario)
+    a, b = warm.series(), cold.series()
+    for key in a:
+        if key != "controller_time_us":
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)

@@ -149,3 +149,12 @@ def test_metrics_table():
     j2_line = next(line for line in text.splitlines() if line.startswith("J2"))
     assert j2_line.split()[-2] == "-"  # yaw missing
     assert format_metrics_table({})  # tolerates an empty dict
+
+
+def test_small_indices_print_significant_digits_not_zeros():
+    """`rtht run ideal` has J2 = 1.6e-4 % and J3 = 3.9e-7 %: the table shows them, not 0.000."""
+    from bench.results import _cell
+
+    assert _cell(1.63e-4, 3) == "1.63e-04" and _cell(3.87e-7, 3) == "3.87e-07"
+    assert _cell(0.0742, 3) == "0.074" and _cell(0.832, 3) == "0.832" and _cell(0.0, 3) == "0.000"
+    assert _cell(2.0e5, 3) == "2.00e+05" and _cell(None, 3) == "-" and _cell(7, 3) == "7"
