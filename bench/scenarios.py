@@ -206,8 +206,21 @@ def parse_value(text: str, key: str = "--set") -> Any:
     except tomllib.TOMLDecodeError:
         return text
     except ValueError:  # an integer of more than 4300 digits: Python refuses to parse it
-        raise ConfigError(key, f"integer too large: at most {limits.MAX_INT_DIGITS} "
-                               "digits") from None
+        raise ConfigError(_failing_item(text, key), f"integer too large: at most "
+                                                    f"{limits.MAX_INT_DIGITS} digits") from None
+
+
+def _failing_item(text: str, key: str) -> str:
+    """``key[i]`` for the item of a list value that cannot be parsed, else ``key``."""
+    body = text.strip()
+    if not (body.startswith("[") and body.endswith("]")):
+        return key
+    for i, item in enumerate(body[1:-1].split(",")):
+        try:
+            tomllib.loads(f"v = {item.strip() or 0}")
+        except ValueError:
+            return f"{key}[{i}]"
+    return key
 
 
 def parse_overrides(items: typing.Iterable[str]) -> dict[str, dict[str, Any]]:

@@ -483,3 +483,13 @@ def test_sweep_key_with_a_line_break_is_named_on_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "run.dur\\nation" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_an_integer_too_long_to_parse_in_a_list_names_its_item(capsys):
+    """Python refuses integers of more than 4300 digits before any field sees them; the
+    message still names the list item (found by tests/test_properties.py)."""
+    huge = "1" + "0" * 5000
+    code = main(["run", "reference", "--set", f"ns.load_band=[{huge}, 1]"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith("rtht: error: ns.load_band[0]: integer too large"), err[0][:200]
