@@ -41,7 +41,10 @@ class CordLaw:
     advances the law by one sample of elongation (m) and elongation rate (m/s), arrays (n,),
     updates :attr:`tension` (n,) and :attr:`offset` (n,) in place (N) and returns
     :attr:`tension`. :attr:`stiffness` and :attr:`damping` are the parts MuJoCo's actuator
-    carries natively; :attr:`clamped` says whether the law is tension-only.
+    carries natively; :attr:`clamped` says whether the law is tension-only. The Bouc-Wen
+    parameters :attr:`share` (of the stiffness on the hysteretic branch), :attr:`beta`,
+    :attr:`gamma` (1/m) and :attr:`z_max` (m) are public: the plant's compiled step runs the
+    same law on them (bench/plants/mujoco_plant.py).
     """
 
     def __init__(self, scenario: Scenario, n: int = 4) -> None:
@@ -52,10 +55,10 @@ class CordLaw:
         self.pretension = scenario.pretension
         self.rest_length = scenario.cord_rest_length
         self.clamped = cords.law != "linear"
-        self._share = cords.hysteresis if cords.law == "hysteretic" else 0.0
-        self._yield = cords.yield_elongation
-        self._beta = 0.5 / cords.yield_elongation
-        self._gamma = 0.5 / cords.yield_elongation
+        self.share = cords.hysteresis if cords.law == "hysteretic" else 0.0
+        self.z_max = cords.yield_elongation
+        self.beta = 0.5 / cords.yield_elongation
+        self.gamma = 0.5 / cords.yield_elongation
         self.z = np.zeros(n)
         self.tension = np.zeros(n)
         self.offset = np.zeros(n)
@@ -72,8 +75,8 @@ class CordLaw:
     def step(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
         """Advance one sample; return the tension (n,), N (an internal buffer)."""
         cord_step(delta, delta_dot, self.z, self._last, self.offset, self.tension, self.stiffness,
-                  self.damping, self.pretension, self._share, self._beta, self._gamma,
-                  self._yield, self.clamped)
+                  self.damping, self.pretension, self.share, self.beta, self.gamma,
+                  self.z_max, self.clamped)
         return self.tension
 
 

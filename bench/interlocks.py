@@ -305,7 +305,7 @@ class Interlocks:
     def __init__(self, scenario: Scenario, plant) -> None:
         cfg = scenario.interlocks
         self.cfg = cfg
-        self._qpos, leg_idx = _leg_addresses(plant)
+        self.qpos, leg_idx = _leg_addresses(plant)
         # The NS cord force is bounded like the coordinator's u_NS (controller.bound_force).
         self.work = _work_vector(cfg, scenario.controller.bound_force, leg_idx)
         #: Control steps per window of the residual-growth detector.
@@ -329,7 +329,7 @@ class Interlocks:
 
     def check(self, k: int, q, qd, lam, x_ns, u_ps, u_ns) -> Trip | None:
         """The checks of step k on the measurement, the NS state x_ns (12,) and the commands."""
-        code = check_step(k, q, qd, lam, x_ns, u_ps, u_ns, self._qpos, self.work)
+        code = check_step(k, q, qd, lam, x_ns, u_ps, u_ns, self.qpos, self.work)
         if code == OK:
             return None
         return self.trip(code, k)

@@ -56,8 +56,8 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None) -> LoopBuff
     return _new(log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
                 log.qd_ns, log.lam_ns, log.u_ps, log.u_ns, log.controller_time_us,
                 plant.q_true, plant.lam_true, ns.p, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K,
-                ns.C, ns.a, ns._chol, ns._k1, ns._k2, ns._xt, ns._lam_mid, ns.integrator == "rk4",
-                float(dt), cords.pc, cords.J, cords.tension, cords.G, guard._qpos,
+                ns.C, ns.a, ns.chol, ns.k1, ns.k2, ns.xt, ns.lam_mid, ns.integrator == "rk4",
+                float(dt), cords.pc, cords.J, cords.tension, cords.G, guard.qpos,
                 guard.work, par, ws, h, v, u_ps, u_ns)
 
 
@@ -71,7 +71,7 @@ def make_models(ns, cords, dt: float, kernel_state) -> LoopBuffers:
         ("q_ns", 6), ("qd_ns", 6), ("lam_ns", 4), ("u_ps", 6), ("u_ns", 4))},
         controller_time_us=np.zeros(1))
     plant = SimpleNamespace(q_true=np.zeros(6), lam_true=np.zeros(4))
-    guard = SimpleNamespace(_qpos=np.zeros(1), work=np.zeros(1))
+    guard = SimpleNamespace(qpos=np.zeros(1), work=np.zeros(1))
     return make(log, plant, ns, cords, dt, guard, kernel_state)
 
 

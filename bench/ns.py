@@ -148,7 +148,9 @@ class NumericalSubstructure:
 
     Attributes updated in place: ``x`` (12,) = [q, qd], views ``q`` and ``qd``, ``lam`` (4,)
     the current interface force (paper sign), and the prediction terms ``M``, ``f``, ``J``,
-    ``K``, ``C``, ``a`` after :meth:`linearize`.
+    ``K``, ``C``, ``a`` after :meth:`linearize`. Scratch of the integrators, public because
+    the loop's compiled step works on the same arrays (bench/loop_kernels.py): ``k1``, ``k2``,
+    ``xt`` (12,), ``lam_mid`` (4,), ``chol`` (6, 6).
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -165,11 +167,11 @@ class NumericalSubstructure:
         self.K = np.zeros((6, 6))
         self.C = np.zeros((6, 6))
         self.a = np.zeros(6)
-        self._k1 = np.zeros(12)
-        self._k2 = np.zeros(12)
-        self._xt = np.zeros(12)
-        self._lam_mid = np.zeros(4)
-        self._chol = np.zeros((6, 6))
+        self.k1 = np.zeros(12)
+        self.k2 = np.zeros(12)
+        self.xt = np.zeros(12)
+        self.lam_mid = np.zeros(4)
+        self.chol = np.zeros((6, 6))
         self._initial_lam = -np.full(4, scenario.pretension)
 
     def reset(self) -> None:
@@ -181,13 +183,13 @@ class NumericalSubstructure:
         """Advance from t_k to t_{k+1}, interface force from ``lam`` to ``u_ns`` (4,)."""
         if self.integrator == "rk4":
             step_rk4(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT, self.M, self.f,
-                     self.J, self._k1, self._k2, self._xt, self._chol, self._lam_mid)
+                     self.J, self.k1, self.k2, self.xt, self.chol, self.lam_mid)
         else:
             step_rk2(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT, self.M, self.f,
-                     self.J, self._k1, self._k2, self._xt, self._chol)
+                     self.J, self.k1, self.k2, self.xt, self.chol)
         self.lam[:] = u_ns
 
     def linearize(self, k: int) -> None:
         """Fill M, f, J, a, K, C at the current state and time t_k (eqs (33)-(35))."""
         prediction_terms(self.p, self.lp, self.q, self.qd, self.lam, k * DT,
-                         self.M, self.f, self.J, self.K, self.C, self.a, self._chol)
+                         self.M, self.f, self.J, self.K, self.C, self.a, self.chol)

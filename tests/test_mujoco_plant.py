@@ -266,7 +266,7 @@ def _step_kernel_by_kernel(plant: MujocoPlant, u_ps: np.ndarray) -> None:
         plant._ctrl, plant._leg_slice.start, plant._cord_slice.start, plant._ten_length,
         plant._ten_velocity, plant._ten_slice.start, plant.rest_length, plant._delta, law.z,
         law._last, law.offset, law.tension, law.stiffness, law.damping, law.pretension,
-        law._share, law._beta, law._gamma, law._yield, law.clamped)
+        law.share, law.beta, law.gamma, law.z_max, law.clamped)
     mujoco.mj_step(plant.model, plant.data, plant.substeps)
     plant.k = k + 1
     plant._update_truth()
