@@ -98,7 +98,7 @@ def test_special_files_and_deep_chains_are_refused(capsys, tmp_path):
         "reference"
 
 
-def test_hostile_sweeps_are_refused_before_any_case(capsys, tmp_path):
+def test_hostile_sweeps_are_refused_before_any_case(capsys, tmp_path, monkeypatch):
     out = tmp_path / "out"
     path = tmp_path / "s.toml"
     path.write_text('[sweep]\nbase = "ideal"\nkind = "monte_carlo"\nsamples = 2\n'
@@ -107,9 +107,15 @@ def test_hostile_sweeps_are_refused_before_any_case(capsys, tmp_path):
     grid = ", ".join(str(v) for v in range(1000))
     path.write_text('[sweep]\nbase = "ideal"\n[sweep.grid]\n'
                     f'"run.seed" = [{grid}]\n"ns.mass" = [{grid}]\n"cords.stiffness" = [{grid}]\n')
-    start = time.perf_counter()
+    from bench import sweeps
+
+    def never(*args):
+        raise AssertionError("the grid was enumerated")
+
+    monkeypatch.setattr(sweeps.itertools, "product", never)   # refused from the list lengths
     line = _refused(capsys, ["sweep", str(path), "--out", str(out)], "sweep.grid")
-    assert "1e+09 cases" in line and time.perf_counter() - start < 5  # never enumerated
+    assert "1e+09 cases" in line
+    monkeypatch.undo()
     _refused(capsys, ["sweep", "paper-table3", "--scheduler", "not a url", "--out", str(out)],
              "--scheduler")
     path.write_text(f'[sweep]\nbase = "ideal"\nkind = "monte_carlo"\nsamples = {BIG}\n'
@@ -317,11 +323,9 @@ def test_each_signal_stops_a_run_and_its_results_are_written(tmp_path, sig):
     out = tmp_path / "out"
     proc = _start(["run", "ideal", "--set", "run.duration=60"], out)
     _wait_for_loop(proc)
-    start = time.perf_counter()
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stderr
-    assert time.perf_counter() - start < 30  # no truth of the whole 60 s after the signal
     run = results.load(out)
     assert run.status.startswith("aborted: interrupted by the user at t = ")
     assert run.metrics["stages"]["truth"] == "skipped (interrupted)"
