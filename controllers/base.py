@@ -131,5 +131,13 @@ class CoordinatorBase:
     def reset(self) -> None:
         raise NotImplementedError
 
+    def reset_outputs(self) -> None:
+        """Zero the command buffers ``u_ps`` (6,) and ``u_ns`` (4,) and the failure count:
+        the part of ``reset()`` every built-in shares."""
+        self.u_ps[:] = 0.0
+        self.u_ns[:] = 0.0
+        self.solver_failures = 0
+        self.last_status = "solved"
+
     def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
         raise NotImplementedError

@@ -99,10 +99,7 @@ class HoriuchiCoordinator(CoordinatorBase):
     def reset(self) -> None:
         self.history[:] = 0.0
         self._head = -1
-        self.u_ps[:] = 0.0
-        self.u_ns[:] = 0.0
-        self.solver_failures = 0
-        self.last_status = "solved"
+        self.reset_outputs()
 
     def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
         if self._head < 0:

@@ -203,10 +203,7 @@ class ModelBasedCoordinator(CoordinatorBase):
         self._clock = info.clock
 
     def reset(self) -> None:
-        self.u_ps[:] = 0.0
-        self.u_ns[:] = 0.0
-        self.solver_failures = 0
-        self.last_status = "solved"
+        self.reset_outputs()
 
     def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
         np.negative(lam_ps, out=self.u_ns)

@@ -136,11 +136,8 @@ class TrackingMPC(CoordinatorBase):
         self._clock = info.clock
 
     def reset(self) -> None:
-        self.u_ps[:] = 0.0
-        self.u_ns[:] = 0.0
+        self.reset_outputs()
         self.solution[:] = 0.0
-        self.solver_failures = 0
-        self.last_status = "solved"
         self._set_up = False
 
     def gradient(self, q_ps, qd_ps, lam_ps, reference: np.ndarray, u_prev: np.ndarray
