@@ -588,6 +588,10 @@ class ControllerConfig(Section):
     adapt_gain_rate: float = param(0.05, unit="1/s", source="assumed",
                                    doc="regulation_adaptive: largest rate of change of a "
                                        "DOF's transfer-system gain estimate", ge=0)
+    adaptive_horizon: int = param(1, unit="control steps", source="paper eq. (27) (horizon N)",
+                                  doc="regulation_adaptive: horizon N of the multi-rate "
+                                      "regulation QP (1 = separable, clipped closed form; "
+                                      "N > 1 solved by controller.backend)", ge=1, le=50)
 
     def check(self) -> None:
         kind = self.kind

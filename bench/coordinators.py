@@ -110,7 +110,10 @@ def adaptive_params(cfg: ControllerConfig, dt: float = DT):
                           delay_range=cfg.adapt_delay_range, delay_rate=cfg.adapt_delay_rate,
                           stiffness_rate=cfg.adapt_stiffness_rate, gain_rate=cfg.adapt_gain_rate,
                           bound_displacement=cfg.bound_displacement,
-                          bound_rotation=cfg.bound_rotation, bound_force=cfg.bound_force)
+                          bound_rotation=cfg.bound_rotation, bound_force=cfg.bound_force,
+                          horizon=cfg.adaptive_horizon, backend=cfg.backend,
+                          weight_state=cfg.weight_state, weight_force=cfg.weight_force,
+                          weight_increment=cfg.weight_increment)
 
 
 def _regulation_adaptive(scenario: Scenario):

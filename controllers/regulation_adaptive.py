@@ -42,10 +42,40 @@ but evaluates each channel at the instant its input takes effect (a multi-rate p
   (omega h)^7 / 7! < 2e-5 for the 2.2 Hz modes at h = 50 ms). The known external load
   is held at its current value over the prediction (as in eq. (35)).
 
-Cost and bounds: with W = 0 and Q diagonal (positions and forces weighted, velocities
-through (A3)) the N = 1 problem is separable, its Hessian diagonal, so the box-constrained
-minimiser of eq. (27) is the unconstrained one clipped to the bounds, which is what any QP
-backend returns; none is called. Only N = 1 is implemented.
+Cost and bounds, N = 1 (``horizon`` 1, the default): with W = 0 and Q diagonal (positions
+and forces weighted, velocities through (A3)) the problem is separable, its Hessian
+diagonal, so the box-constrained minimiser of eq. (27) is the unconstrained one clipped to
+the bounds, which is what any QP backend returns; none is called.
+
+General horizon N > 1: the inputs z = [u_PS(k+j); u_NS(k+j)], j = 0..N-1, are stacked and
+each residual is predicted with the same multi-rate models, shifted by j control steps:
+
+* table, DOF i, at t + (D_i + j) DT (where u_i(k+j) first acts), in command space as in
+  (A3): r_i(j) = a_i u_i(k+j) - p_i(j),
+
+      p_i(j) = q_NS,i(t + (D_i + j) DT) + tau_i qdot_NS,i(t + (D_i + j) DT),           (A4)
+
+  from the same coupled NS series (h = (D_i + j) DT);
+* force at t_{k+1+j}: r(j) = u_NS(k+j) + lam_PS(k+1+j),
+
+      lam_PS(k+1+j) = lam_PS(k) - s G a (w(k+1+j-D) - w(k-D)),                         (A5)
+
+  w of commands already sent (for j <= D - 2, i.e. always for these delays; a later index
+  is held at the last sent command's output w(k-1)).
+
+The cost is eq. (27)'s with the eq. (19) weights and the increments of the inputs,
+
+    J = sum_j [ Q |r_PS(j)|^2 + Q w_f |r_NS(j)|^2 + W |z(j) - z(j-1)|^2 ],            (A6)
+
+z(-1) the inputs applied at k-1 (no increment term at the first step), subject to the same
+box bounds as the regulation MPC (|u| <= bound_displacement, bound_rotation, bound_force).
+It is a dense condensed QP in the 10 N inputs (:func:`stacked_problem` gives it as least
+squares |R z - b|^2, H = R^T R, g = -R^T b), scaled to |v| <= 1 on the box and max diag H =
+1 as controllers/qp.py expects, solved by ``backend`` (daqp, osqp; closed_form = the
+unconstrained solve clipped to the box). Only the first input is applied; a failed solve
+keeps the clipped N = 1 inputs and counts in ``solver_failures``. With W = 0 the problem is
+separable again and its first input is the N = 1 one; W > 0 couples the steps. The online
+estimation is the same for every N.
 
 Online adaptation (``adapt``), each estimate moving toward its target at a bounded rate:
 
@@ -70,7 +100,8 @@ the paper: (i) two prediction instants (DT for the force, D_i DT per DOF for the
 instead of one dtp; (ii) a per-DOF delay-plus-lag TS model in measured time instead of one
 pure delay n = 92;
 (iii) the NS predicted coupled to its cords, by the exact (series) solution instead of one
-Heun step; (iv) online estimates of D_i, a_i and k; (v) N = 1 only, no QP solver call.
+Heun step; (iv) online estimates of D_i, a_i and k; (v) the horizon's residuals at
+the multi-rate instants (A4)-(A5), not at multiples of dtp.
 """
 
 from __future__ import annotations
@@ -84,7 +115,7 @@ from numba import njit
 from controllers.base import CoordinatorBase, RunInfo
 from controllers.prediction import NLAM, NQ, NX, fill_ns_continuous
 
-__all__ = ["AdaptiveParams", "RegulationAdaptive"]
+__all__ = ["AdaptiveParams", "RegulationAdaptive", "stacked_problem"]
 
 #: Span of the stiffness estimate's increments, control steps (assumed: 8 ms, long against
 #: the sensor noise, short against the 0.4-2.2 Hz motion).
@@ -115,7 +146,10 @@ class AdaptiveParams:
     ``delay_steps`` (6,) D_i, control steps (the initial model); ``lag`` (6,) tau_i, s;
     ``adapt`` estimate online; ``adapt_start`` s; ``memory`` T, s; ``delay_range`` steps
     searched either side of the initial delay; ``delay_rate`` steps/s; ``stiffness_rate``
-    and ``gain_rate`` 1/s; bounds as in :class:`controllers.params.RegulationParams`.
+    and ``gain_rate`` 1/s; bounds as in :class:`controllers.params.RegulationParams`;
+    ``horizon`` N, ``backend`` closed_form | osqp | daqp | quadprog and the weights of the
+    N > 1 problem (A6): Q = ``weight_state`` on the table residuals, ``weight_state *
+    weight_force`` on the force residuals, W = ``weight_increment`` on input increments.
     """
 
     dt: float
@@ -131,6 +165,11 @@ class AdaptiveParams:
     bound_displacement: float = 0.2
     bound_rotation: float = 0.35
     bound_force: float = 2.0e4
+    horizon: int = 1
+    backend: str = "closed_form"
+    weight_state: float = 1.0e6
+    weight_force: float = 1.0
+    weight_increment: float = 0.0
 
 
 #: Layout of the scalar state vector.
@@ -150,10 +189,19 @@ def _interp(hist: np.ndarray, col: int, pos: float, size: int) -> float:
 
 
 @njit(cache=True)
+def record_command(u_ps, lag_e, hist_w, row) -> None:
+    """The TS model output (A2) of the command ``u_ps`` into row ``row`` of ``hist_w``."""
+    size = hist_w.shape[0]
+    for i in range(NQ):
+        prev = hist_w[(row - 1) % size, i]
+        hist_w[row, i] = prev + (1.0 - lag_e[i]) * (u_ps[i] - prev)
+
+
+@njit(cache=True)
 def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, delay0,
                   lag_e, lag, cfg, state, delay, gain, hist_w, hist_y, hist_lam, corr, power,
                   at, bt, ct, ac, cc, series, nsw, u_ps, u_ns, log_delay, log_gain,
-                  log_stiff) -> bool:
+                  log_stiff, target_ps, target_ns, record) -> bool:
     """One control step (equations in the module docstring); False if M is not SPD.
 
     ``cfg`` = [dt, adapt, adapt_start, memory, delay_range, delay_rate, stiffness_rate,
@@ -161,7 +209,10 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
     ``delay``, ``gain`` (6,) the current D_i, a_i; ring buffers ``hist_*`` (H, 6|4);
     ``corr``, ``power`` (6, 2 range + 1); work ``at`` (12, 12), ``bt`` (12, 4), ``ct``, ``cc``
     (12,), ``ac`` (12, 12), ``series`` (SERIES_ORDER + 1, 12), ``nsw`` (6, 23); outputs
-    ``u_ps``, ``u_ns`` and row k of ``log_delay``, ``log_gain`` (steps, 6), ``log_stiff``.
+    ``u_ps``, ``u_ns`` and row k of ``log_delay``, ``log_gain`` (steps, 6), ``log_stiff``;
+    the stacked predictions ``target_ps`` (N, 6) p_i(j) of (A4) and ``target_ns`` (N, 4)
+    lam_PS(k+1+j) of (A5), j = 0..N-1. ``record`` False leaves the TS model output of this
+    command, (A2), to :func:`record_command` (N > 1: the command is the QP's).
     """
     dt = cfg[0]
     k = int(state[S_K])
@@ -300,32 +351,40 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
             cur[r] = v
     lim_d = cfg[7]
     lim_r = cfg[8]
+    n_h = target_ps.shape[0]
     for i in range(NQ):
-        h = delay[i] * dt
-        q = 0.0
-        qd = 0.0
-        fac = 1.0
-        for n in range(SERIES_ORDER + 1):
-            if n > 0:
-                fac *= h / n
-            q += fac * series[n, i]
-            qd += fac * series[n, NQ + i]
-        u = (q + lag[i] * qd) / gain[i]              # (A3)
-        lim = lim_d if i < 3 else lim_r
-        u_ps[i] = min(lim, max(-lim, u))
-    # -- NS interface force at t_{k+1}, (A1) ---------------------------------------------
+        for jj in range(n_h):
+            h = (delay[i] + jj) * dt
+            q = 0.0
+            qd = 0.0
+            fac = 1.0
+            for n in range(SERIES_ORDER + 1):
+                if n > 0:
+                    fac *= h / n
+                q += fac * series[n, i]
+                qd += fac * series[n, NQ + i]
+            p = q + lag[i] * qd                      # (A4)
+            target_ps[jj, i] = p
+            if jj == 0:
+                u = p / gain[i]                      # (A3)
+                lim = lim_d if i < 3 else lim_r
+                u_ps[i] = min(lim, max(-lim, u))
+    # -- NS interface force at t_{k+1+j}, (A1) and (A5) ----------------------------------
     for r in range(NLAM):
-        v = lam_ps[r]
-        for c in range(NQ):
-            pos = k + 1.0 - max(MIN_DELAY, delay[c])
-            inc = (_interp(hist_w, c, pos + size, size)
-                   - _interp(hist_w, c, pos - 1.0 + size, size))
-            v -= s * g_ps[r, c] * gain[c] * inc
-        u_ns[r] = min(cfg[9], max(-cfg[9], -v))
+        for jj in range(n_h):
+            v = lam_ps[r]
+            for c in range(NQ):
+                pos0 = k + 1.0 - max(MIN_DELAY, delay[c])
+                pos = min(pos0 + jj, k - 1.0)        # not yet sent: held at the last sent
+                inc = (_interp(hist_w, c, pos + size, size)
+                       - _interp(hist_w, c, pos0 - 1.0 + size, size))
+                v -= s * g_ps[r, c] * gain[c] * inc
+            target_ns[jj, r] = v
+            if jj == 0:
+                u_ns[r] = min(cfg[9], max(-cfg[9], -v))
     # -- the TS model's output of this command, (A2), and the logs -----------------------
-    for i in range(NQ):
-        prev = hist_w[(row - 1) % size, i]
-        hist_w[row, i] = prev + (1.0 - lag_e[i]) * (u_ps[i] - prev)
+    if record:
+        record_command(u_ps, lag_e, hist_w, row)
     if k < log_stiff.shape[0]:
         for i in range(NQ):
             log_delay[k, i] = delay[i]
@@ -333,6 +392,43 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
         log_stiff[k] = s
     state[S_K] = k + 1
     return True
+
+
+def stacked_problem(target_ps: np.ndarray, target_ns: np.ndarray, gain: np.ndarray,
+                    u_prev: np.ndarray | None, params: AdaptiveParams
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The N-step problem (A6) as weighted least squares, minimize |R z - b|^2, z the stacked
+    inputs [u_PS(k+j) (6), u_NS(k+j) (4)] for j = 0..N-1 (SI units).
+
+    ``target_ps`` (N, 6) p_i(j) of (A4), ``target_ns`` (N, 4) lam_PS(k+1+j) of (A5),
+    ``gain`` (6,) a_i, ``u_prev`` (10,) the inputs applied at k-1 (None: no increment
+    penalty on j = 0). Returns R (rows, 10 N), b (rows,).
+    """
+    n_h = target_ps.shape[0]
+    nu = NQ + NLAM
+    wq = math.sqrt(params.weight_state)
+    wf = math.sqrt(params.weight_state * params.weight_force)
+    ww = math.sqrt(params.weight_increment)
+    rows_r, rows_b = [], []
+    for jj in range(n_h):
+        block = np.zeros((nu, nu * n_h))
+        block[:NQ, jj * nu:jj * nu + NQ] = np.diag(wq * gain)
+        block[NQ:, jj * nu + NQ:(jj + 1) * nu] = wf * np.eye(NLAM)
+        rows_r.append(block)
+        rows_b.append(np.concatenate([wq * target_ps[jj], -wf * target_ns[jj]]))
+    if ww > 0.0:
+        for jj in range(n_h):
+            if jj == 0 and u_prev is None:
+                continue
+            block = np.zeros((nu, nu * n_h))
+            block[:, jj * nu:(jj + 1) * nu] = ww * np.eye(nu)
+            if jj > 0:
+                block[:, (jj - 1) * nu:jj * nu] = -ww * np.eye(nu)
+                rows_b.append(np.zeros(nu))
+            else:
+                rows_b.append(ww * u_prev)
+            rows_r.append(block)
+    return np.vstack(rows_r), np.concatenate(rows_b)
 
 
 def _history_size(params: AdaptiveParams) -> int:
@@ -387,6 +483,20 @@ class RegulationAdaptive(CoordinatorBase):
         self._log_delay = np.zeros((0, NQ))
         self._log_gain = np.zeros((0, NQ))
         self._log_stiff = np.zeros(0)
+        if p.horizon < 1:
+            raise ValueError("horizon must be at least 1")
+        self._target_ps = np.zeros((p.horizon, NQ))
+        self._target_ns = np.zeros((p.horizon, NLAM))
+        self._u_prev = np.zeros(NQ + NLAM)
+        self._has_prev = False
+        # N > 1: the QP in scaled inputs v = z / bound (|v| <= 1 on the box, as qp.py expects)
+        self._scale_h = np.tile(self._scale, p.horizon)
+        self._ones = np.ones(self._scale_h.shape[0])
+        self._qp = None
+        if p.horizon > 1 and p.backend != "closed_form":
+            from controllers.qp import make_backend
+
+            self._qp = make_backend(p.backend)
         self.reset()
 
     def bind(self, info: RunInfo) -> None:
@@ -409,27 +519,65 @@ class RegulationAdaptive(CoordinatorBase):
                     self._log_delay, self._log_gain, self._log_stiff, self.u_ps, self.u_ns,
                     self.solution):
             arr[...] = 0.0
+        self._has_prev = False
         self.solver_failures = 0
         self.last_status = "solved"
 
     def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
         """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
         m, f, j, k_ns, c_ns = ns_terms
+        row = int(self._state[S_K]) % self._hist_w.shape[0]
         ok = adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, G,
                            self._delay0, self._lag_e, self._lag, self._cfg, self._state,
                            self.delay, self.gain, self._hist_w, self._hist_y, self._hist_lam,
                            self._corr, self._power, self._at, self._bt, self._ct, self._ac,
                            self._cc, self._series, self._nsw, self.u_ps, self.u_ns, self._log_delay,
-                           self._log_gain, self._log_stiff)
+                           self._log_gain, self._log_stiff, self._target_ps,
+                           self._target_ns, self.params.horizon == 1)
         if not ok:
             self.solver_failures += 1
             self.last_status = "NS mass matrix not positive definite"
             return self.u_ps, self.u_ns
         self.last_status = "solved"
+        if self.params.horizon > 1:
+            self._solve_horizon()
+            record_command(self.u_ps, self._lag_e, self._hist_w, row)
+            self._u_prev[:NQ] = self.u_ps
+            self._u_prev[NQ:] = self.u_ns
+            self._has_prev = True
         self.solution[:NQ] = self.u_ps
         self.solution[NQ:] = self.u_ns
         self.solution /= self._scale
         return self.u_ps, self.u_ns
+
+    def _solve_horizon(self) -> None:
+        """(A6) over N steps; the first input into u_ps, u_ns. On a failed solve the clipped
+        N = 1 inputs the kernel left there stay (counted in ``solver_failures``)."""
+        r, b = stacked_problem(self._target_ps, self._target_ns, self.gain,
+                               self._u_prev if self._has_prev else None, self.params)
+        rs = r * self._scale_h                         # z = scale v
+        h = rs.T @ rs
+        g = -(rs.T @ b)
+        norm = float(np.max(np.diag(h)))
+        h /= norm
+        g /= norm
+        if self._qp is None:                           # closed form: unconstrained, clipped
+            try:
+                v = np.clip(np.linalg.solve(h, -g), -1.0, 1.0)
+            except np.linalg.LinAlgError:
+                self.solver_failures += 1
+                self.last_status = "singular Hessian"
+                return
+        else:
+            v, status = self._qp.solve(h, g, -self._ones, self._ones)
+            if status != 0 or not np.all(np.isfinite(v)):
+                self.solver_failures += 1
+                self.last_status = f"QP {getattr(status, 'name', status)}"
+                return
+            v = np.clip(v, -1.0, 1.0)                  # solver tolerance on the box
+        nu = NQ + NLAM
+        self.u_ps[:] = v[:NQ] * self._scale[:NQ]
+        self.u_ns[:] = v[NQ:nu] * self._scale[NQ:]
 
     def diagnostics(self, steps: int) -> tuple[dict[str, np.ndarray], dict]:
         """Series ``delay_steps`` (steps, 6) and ``stiffness_factor`` (steps,); a summary with

@@ -203,3 +203,160 @@ def test_identify_writes_a_loadable_ts_model(tmp_path):
 def test_a_delay_below_two_steps_is_refused_naming_the_key():
     with pytest.raises(ConfigError, match="controller.delay_steps"):
         coordinators.adaptive_params(ControllerConfig(delay_steps=(1, 97, 92, 84, 89, 90)))
+
+
+# -- general horizon N > 1, (A4)-(A6) ----------------------------------------------------------
+
+def _horizon_run(params, steps=40, seed=5):
+    """Drive a coordinator with random NS states on a free box; returns the (u_ps, u_ns)."""
+    from controllers.regulation_adaptive import RegulationAdaptive as Coord
+
+    coord = Coord(params)
+    terms = _free_terms()
+    rng = np.random.default_rng(seed)
+    g_ps = rng.normal(size=(4, 6)) * 3e3
+    out = []
+    for _ in range(steps):
+        q_ns = rng.normal(size=6) * 1e-3
+        qd_ns = rng.normal(size=6) * 1e-2
+        lam_ps = 1742.0 + rng.normal(size=4)
+        u_ps, u_ns = coord.step(q_ns, qd_ns, lam_ps, q_ns, qd_ns, -lam_ps, terms, g_ps)
+        out.append(np.concatenate([u_ps, u_ns]))
+    return coord, np.array(out)
+
+
+SHORT = (5.0, 6.0, 7.0, 8.0, 9.0, 10.0)
+
+
+def test_default_horizon_is_one_and_the_n1_path_is_the_kernel():
+    """adaptive_horizon defaults to 1, and N = 1 builds no QP backend (the clipped closed form
+    of the kernel is the whole step, so the default and mujoco-adaptive are unchanged)."""
+    params = coordinators.adaptive_params(scenarios.load("mujoco-adaptive").controller)
+    assert params.horizon == 1
+    assert RegulationAdaptive(params)._qp is None
+
+
+@pytest.mark.parametrize("backend", ["closed_form", "daqp", "osqp"])
+def test_horizon_with_zero_increment_weight_reproduces_n1(backend):
+    """W = 0: (A6) is separable, so its first input is the N = 1 step's, every step
+    (the table's later targets (A4) and the held forces (A5) change nothing)."""
+    base = dict(dt=DT, delay_steps=SHORT, lag=(0.0, 0.004, 0.0, 0.01, 0.0, 0.002),
+                adapt=False, delay_range=1)
+    _, one = _horizon_run(AdaptiveParams(**base))
+    coord, three = _horizon_run(AdaptiveParams(**base, horizon=3, backend=backend))
+    assert coord.solver_failures == 0
+    # measured: max relative difference 3e-16 (closed form), ~1e-9 (daqp, osqp)
+    np.testing.assert_allclose(three, one, rtol=1e-7, atol=1e-12)
+
+
+def _stacked_case(seed, n_h=4):
+    from controllers.regulation_adaptive import stacked_problem
+
+    rng = np.random.default_rng(seed)
+    target_ps = rng.normal(size=(n_h, 6)) * 1e-3
+    target_ns = 1742.0 + rng.normal(size=(n_h, 4)) * 30
+    gain = 1.0 + 0.1 * rng.normal(size=6)
+    u_prev = np.concatenate([rng.normal(size=6) * 1e-3, -1742.0 + rng.normal(size=4) * 30])
+    return stacked_problem, target_ps, target_ns, gain, u_prev
+
+
+@pytest.mark.parametrize("backend", ["closed_form", "daqp", "osqp"])
+def test_horizon_qp_matches_the_least_squares_oracle(backend):
+    """W > 0, inactive bounds: the first input of the backend's QP equals numpy.linalg.lstsq
+    of the stacked residuals (A6), and the later inputs really differ from N = 1."""
+    stacked_problem, target_ps, target_ns, gain, u_prev = _stacked_case(0)
+    params = AdaptiveParams(dt=DT, delay_steps=SHORT, horizon=4, backend=backend,
+                            weight_increment=1e5)
+    coord = RegulationAdaptive(params)
+    coord._target_ps[:] = target_ps
+    coord._target_ns[:] = target_ns
+    coord.gain[:] = gain
+    coord._u_prev[:] = u_prev
+    coord._has_prev = True
+    coord._solve_horizon()
+    r, b = stacked_problem(target_ps, target_ns, gain, u_prev, params)
+    z = np.linalg.lstsq(r, b, rcond=None)[0]
+    assert coord.solver_failures == 0
+    # measured: |error| < 1e-10 of the scale (closed form, daqp), < 1e-8 (osqp)
+    np.testing.assert_allclose(coord.u_ps, z[:6], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(coord.u_ns, z[6:10], rtol=1e-6, atol=1e-6)
+    # coupling: not the separable answer
+    assert np.max(np.abs(coord.u_ps - target_ps[0] / gain)) > 1e-5
+
+
+@pytest.mark.parametrize("backend", ["daqp", "osqp"])
+def test_horizon_qp_respects_an_active_bound(backend):
+    """A table target beyond bound_displacement: the QP keeps |u| <= bound, and its first
+    input is quadprog's (a second solver) on the same scaled QP."""
+    from controllers.qp import make_backend
+
+    stacked_problem, target_ps, target_ns, gain, u_prev = _stacked_case(1, n_h=3)
+    target_ps[:, 0] = 0.3                       # beyond bound_displacement = 0.2 m
+    target_ps[:, 4] = -0.5                      # beyond bound_rotation = 0.35 rad
+    params = AdaptiveParams(dt=DT, delay_steps=SHORT, horizon=3, backend=backend,
+                            weight_increment=1e5)
+    coord = RegulationAdaptive(params)
+    coord._target_ps[:] = target_ps
+    coord._target_ns[:] = target_ns
+    coord.gain[:] = gain
+    coord._u_prev[:] = u_prev
+    coord._has_prev = True
+    coord._solve_horizon()
+    assert coord.solver_failures == 0
+    assert abs(coord.u_ps[0]) <= 0.2 * (1 + 1e-9) and abs(coord.u_ps[4]) <= 0.35 * (1 + 1e-9)
+    assert abs(coord.u_ps[0]) > 0.19            # the bound is active, not a wide miss
+    r, b = stacked_problem(target_ps, target_ns, gain, u_prev, params)
+    rs = r * coord._scale_h
+    h = rs.T @ rs
+    g = -(rs.T @ b)
+    norm = np.max(np.diag(h))
+    n = h.shape[0]
+    v, status = make_backend("quadprog").solve(h / norm, g / norm, -np.ones(n), np.ones(n))
+    assert status == 0
+    z = v * coord._scale_h
+    # measured: |difference| < 1e-9 of the bound
+    np.testing.assert_allclose(coord.u_ps, z[:6], atol=1e-6 * 0.2)
+    np.testing.assert_allclose(coord.u_ns, z[6:10], atol=1e-6 * 2e4)
+
+
+def test_a_failed_horizon_solve_keeps_the_clipped_n1_inputs():
+    class Failing:
+        name = "failing"
+
+        def solve(self, h, g, lb, ub):
+            return np.zeros(g.shape[0]), 5
+
+    base = dict(dt=DT, delay_steps=SHORT, adapt=False, delay_range=1)
+    _, one = _horizon_run(AdaptiveParams(**base), steps=5)
+    coord = RegulationAdaptive(AdaptiveParams(**base, horizon=3, backend="daqp"))
+    coord._qp = Failing()
+    terms = _free_terms()
+    rng = np.random.default_rng(5)
+    g_ps = rng.normal(size=(4, 6)) * 3e3
+    for step in range(5):
+        q_ns = rng.normal(size=6) * 1e-3
+        qd_ns = rng.normal(size=6) * 1e-2
+        lam_ps = 1742.0 + rng.normal(size=4)
+        u_ps, u_ns = coord.step(q_ns, qd_ns, lam_ps, q_ns, qd_ns, -lam_ps, terms, g_ps)
+        np.testing.assert_allclose(np.concatenate([u_ps, u_ns]), one[step], rtol=1e-12)
+    assert coord.solver_failures == 5
+
+
+def test_horizon_config_errors():
+    with pytest.raises(ConfigError, match="controller.adaptive_horizon"):
+        scenarios.load("mujoco-adaptive", ["controller.adaptive_horizon=0"])
+
+
+def test_mujoco_run_with_a_horizon_of_three(tmp_path):
+    """End to end: 3 s of mujoco-adaptive with N = 3 solved by DAQP completes."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "bench.cli", "run", "mujoco-adaptive",
+                           "--set", "run.duration=3", "--set", "controller.adaptive_horizon=3",
+                           "--set", "controller.backend=daqp", "--out", str(out), "--quiet",
+                           "--force"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["J2"] < 0.05                     # measured in the report; a sane coupling
