@@ -245,8 +245,8 @@ def test_horizon_with_zero_increment_weight_reproduces_n1(backend):
     _, one = _horizon_run(AdaptiveParams(**base))
     coord, three = _horizon_run(AdaptiveParams(**base, horizon=3, backend=backend))
     assert coord.solver_failures == 0
-    # measured: max relative difference 3e-16 (closed form), ~1e-9 (daqp, osqp)
-    np.testing.assert_allclose(three, one, rtol=1e-7, atol=1e-12)
+    # measured: max relative difference 4.3e-16 (every backend: the bounds are inactive)
+    np.testing.assert_allclose(three, one, rtol=1e-12, atol=1e-15)
 
 
 def _stacked_case(seed, n_h=4):
@@ -277,10 +277,10 @@ def test_horizon_qp_matches_the_least_squares_oracle(backend):
     r, b = stacked_problem(target_ps, target_ns, gain, u_prev, params)
     z = np.linalg.lstsq(r, b, rcond=None)[0]
     assert coord.solver_failures == 0
-    # measured: |error| < 1e-10 of the scale (closed form, daqp), < 1e-8 (osqp)
-    np.testing.assert_allclose(coord.u_ps, z[:6], rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(coord.u_ns, z[6:10], rtol=1e-6, atol=1e-6)
-    # coupling: not the separable answer
+    # measured: |error| 2.5e-13 m (table), 2.0e-12 N (force), every backend
+    np.testing.assert_allclose(coord.u_ps, z[:6], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(coord.u_ns, z[6:10], rtol=0, atol=1e-8)
+    # coupling: not the separable answer (measured: 2.3e-4 m away from it)
     assert np.max(np.abs(coord.u_ps - target_ps[0] / gain)) > 1e-5
 
 
@@ -314,7 +314,7 @@ def test_horizon_qp_respects_an_active_bound(backend):
     v, status = make_backend("quadprog").solve(h / norm, g / norm, -np.ones(n), np.ones(n))
     assert status == 0
     z = v * coord._scale_h
-    # measured: |difference| < 1e-9 of the bound
+    # measured: |difference| 0 (daqp, osqp: the bound rows are exact, the rest unconstrained)
     np.testing.assert_allclose(coord.u_ps, z[:6], atol=1e-6 * 0.2)
     np.testing.assert_allclose(coord.u_ns, z[6:10], atol=1e-6 * 2e4)
 
@@ -359,4 +359,5 @@ def test_mujoco_run_with_a_horizon_of_three(tmp_path):
                            "--force"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["J2"] < 0.05                     # measured in the report; a sane coupling
+    assert metrics["status"] == "completed" and metrics["solver_failures"] == 0
+    assert metrics["J2"]["overall"] < 1.0          # %, a coupled run (measured: see README)
