@@ -99,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--duration", type=float, default=None, metavar="S",
                        help="override run.duration of every case")
     sweep.add_argument("--quiet", action="store_true", help="print only the final line")
+    sweep.add_argument("--plots", action="store_true",
+                       help="also draw every case's figures (off by default; summary.png is "
+                            "always drawn)")
     view = sub.add_parser("view", help="MuJoCo's interactive viewer on a running test")
     _scenario_args(view, out=False)
     view.add_argument("--speed", type=float, default=1.0,
@@ -363,7 +366,7 @@ def cmd_sweep(args) -> int:
         try:
             rows = sweeps.run_sweep(sweep, folder.stage, workers=args.workers,
                                     scheduler=args.scheduler, log=log,
-                                    interrupts=args.interrupts)
+                                    interrupts=args.interrupts, plots=args.plots)
         except KeyboardInterrupt:
             with args.interrupts.deferred():  # the summary of what finished is written
                 folder.commit()

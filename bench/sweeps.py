@@ -477,11 +477,12 @@ def _stopped(started: bool) -> dict[str, Any]:
 
 
 def run_case(scenario: Scenario, out_dir: str | None,
-             truth_dir: str | None = None) -> dict[str, Any]:
+             truth_dir: str | None = None, plots: bool = False) -> dict[str, Any]:
     """Run one case (in a worker); never raises. With ``out_dir`` None the run directory is
     returned as {"files": {name: bytes}} for the caller to write (remote Dask workers).
     ``truth_dir``: a folder shared by the cases to compute the truth once per distinct plant
-    (:func:`bench.runner.cached_truth`)."""
+    (:func:`bench.runner.cached_truth`). ``plots``: draw the case's figures too (off by
+    default: a sweep is read from its summary, and the figures cost wall time per case)."""
     tmp = None
     from bench.workers import told_to_stop
 
@@ -497,7 +498,7 @@ def run_case(scenario: Scenario, out_dir: str | None,
             target = tmp
         Path(target).mkdir(parents=True, exist_ok=True)
         try:
-            metrics = runner.execute(scenario, target, truth_cache=truth_dir)
+            metrics = runner.execute(scenario, target, plots=plots, truth_cache=truth_dir)
             row = summary_row(metrics)
         except KeyboardInterrupt:  # told to stop (bench/workers.py) before its loop ran
             row = {**_failed("interrupted before its loop"),
@@ -517,7 +518,7 @@ def run_case(scenario: Scenario, out_dir: str | None,
 
 def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
               done: Callable[[int, dict], None], truth_dir: str | None = None,
-              interrupts=None) -> None:
+              interrupts=None, plots: bool = False) -> None:
     """Run ``jobs`` (index, scenario, out_dir) in a process pool; a case whose worker dies
     is retried alone in a fresh pool, and recorded as failed if its worker dies again.
 
@@ -543,7 +544,7 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
         with ProcessPoolExecutor(max_workers=1 if alone else min(workers, len(batch)),
                                  mp_context=context, initializer=workers_mod.init_worker,
                                  initargs=(os.getpid(),)) as pool:
-            futures = {pool.submit(run_case, scenario, out, truth_dir): (i, scenario, out)
+            futures = {pool.submit(run_case, scenario, out, truth_dir, plots): (i, scenario, out)
                        for i, scenario, out in batch}
             finished: set = set()
 
@@ -595,7 +596,8 @@ def _dask_client(scheduler: str, workers: int):
 
 
 def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: int,
-              done: Callable[[int, dict], None], truth_dir: str | None = None) -> None:
+              done: Callable[[int, dict], None], truth_dir: str | None = None,
+              plots: bool = False) -> None:
     """Run ``jobs`` on Dask. A LocalCluster shares this filesystem, so its workers write their
     run directories; remote workers send them back and they are written here."""
     from distributed import as_completed
@@ -606,7 +608,7 @@ def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: in
         futures = {}
         for i, scenario, out in jobs:
             future = client.submit(run_case, scenario, out if local else None,
-                                   truth_dir if local else None, pure=False,
+                                   truth_dir if local else None, plots, pure=False,
                                    key=f"rtht-case-{os.getpid()}-{i}-{Path(out).name}")
             futures[future] = (i, out)
         try:
@@ -638,8 +640,11 @@ def _record_dask(future, job: tuple[int, str], done: Callable[[int, dict], None]
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
               scheduler: str | None = None, log: Log | None = None,
-              interrupts=None) -> list[dict[str, Any]]:
+              interrupts=None, plots: bool = False) -> list[dict[str, Any]]:
     """Run every case of ``sweep`` into ``out_dir/cases/<id>/``; write the summary files.
+
+    ``plots``: also draw every case's figures (:func:`bench.plots.plot_run`); summary.png is
+    always drawn.
 
     Returns the summary rows in case order (see :func:`summary_row`, plus "id", "label" and
     the swept values).
@@ -678,9 +683,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
     interrupts = interrupts if interrupts is not None else NoInterrupts()
     try:
         if scheduler:
-            _run_dask(jobs, scheduler, workers, done, truth_dir)
+            _run_dask(jobs, scheduler, workers, done, truth_dir, plots)
         else:
-            _run_pool(jobs, workers, done, truth_dir, interrupts)
+            _run_pool(jobs, workers, done, truth_dir, interrupts, plots)
     except KeyboardInterrupt:
         with interrupts.deferred():  # each case as it ended; the queued ones never ran
             summarize("not run (the sweep was interrupted)")

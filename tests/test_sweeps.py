@@ -196,3 +196,20 @@ def test_summary_marks_aborted_and_non_finite_cases(tmp_path):
     assert table.count("**no**") == 3 and "aborted: interlock x" in table
     assert [r["status"] for r in read_csv(tmp_path / sweeps.SUMMARY_CSV)][3] == "failed: worker died"
     assert (tmp_path / sweeps.SUMMARY_PNG).stat().st_size > 0
+
+
+@pytest.mark.parametrize("flag", [[], ["--plots"]])
+def test_case_plots_only_with_the_flag(tmp_path, flag):
+    path = tmp_path / "two.toml"
+    path.write_text('[sweep]\nbase = "ideal"\nkind = "grid"\n'
+                    '[sweep.set]\n"run.compare_reference" = false\n'
+                    '[sweep.grid]\n"controller.stiffness_scale" = [0.5, 2.0]\n')
+    out = tmp_path / "out"
+    proc = rtht("sweep", str(path), "--duration", "0.5", "--workers", "2", "--out", str(out),
+                "--quiet", *flag, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (out / sweeps.SUMMARY_PNG).stat().st_size > 0  # always drawn
+    for case in ("000", "001"):
+        pngs = sorted(p.name for p in (out / sweeps.CASES_DIR / case).glob("*.png"))
+        assert ("coordinates.png" in pngs) == bool(flag), pngs
+        assert bool(pngs) == bool(flag), pngs
