@@ -61,6 +61,11 @@ def _video_args(parser: argparse.ArgumentParser) -> None:
                              "mm-scale residuals show (default: 1, the true picture)")
 
 
+def _plot_format_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--plot-format", choices=("png", "svg", "pdf"), default="png",
+                        help="file format of the figures (default: png)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="rtht", description="Virtual real-time hybrid testing bench.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -72,6 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="pace the loop to the wall clock (soft real time); jitter and missed "
                           "deadlines go to metrics.json 'realtime'")
     _video_args(run)
+    _plot_format_arg(run)
     identify = sub.add_parser("identify", help="open-loop delay identification (paper Sec. 5.1) "
                               "and the measured frequency response")
     _scenario_args(identify)
@@ -102,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--plots", action="store_true",
                        help="also draw every case's figures (off by default; summary.png is "
                             "always drawn)")
+    _plot_format_arg(sweep)
     view = sub.add_parser("view", help="MuJoCo's interactive viewer on a running test")
     _scenario_args(view, out=False)
     view.add_argument("--speed", type=float, default=1.0,
@@ -281,7 +288,8 @@ def cmd_run(args) -> int:
                   file=sys.stderr)
         metrics = runner.execute(scenario, folder.stage, progress=_progress_printer(args.quiet),
                                  on_step=recorder, pacer=pacer, interrupts=interrupts,
-                                 log=_phase_printer(args.quiet))
+                                 log=_phase_printer(args.quiet),
+                                 plot_format=args.plot_format)
         if recorder is not None and not interrupts.interrupted:
             try:
                 info = render.render_recording(scenario, recorder, folder.stage, args.camera,
@@ -366,7 +374,8 @@ def cmd_sweep(args) -> int:
         try:
             rows = sweeps.run_sweep(sweep, folder.stage, workers=args.workers,
                                     scheduler=args.scheduler, log=log,
-                                    interrupts=args.interrupts, plots=args.plots)
+                                    interrupts=args.interrupts, plots=args.plots,
+                                    plot_format=args.plot_format)
         except KeyboardInterrupt:
             with args.interrupts.deferred():  # the summary of what finished is written
                 folder.commit()

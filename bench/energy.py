@@ -122,8 +122,9 @@ def spurious_energy(J_ns, lam_ns, qd_ns, J_ps, lam_ps, qd_ps) -> np.ndarray:
     return monitor.spurious.copy()
 
 
-def plot(out_dir, series: dict, limit: float | None = None) -> Path | None:
-    """``energy.png``: the interface powers (top) and the spurious energy (bottom)."""
+def plot(out_dir, series: dict, limit: float | None = None, fmt: str = "png") -> Path | None:
+    """``energy.<fmt>`` (png, svg or pdf): the interface powers (top) and the spurious
+    energy (bottom)."""
     if "energy_spurious" not in series or not len(series["energy_spurious"]):
         return None
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -145,6 +146,6 @@ def plot(out_dir, series: dict, limit: float | None = None) -> Path | None:
     bottom.set_xlabel("t [s]")
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
-    path = Path(out_dir) / "energy.png"
-    fig.savefig(path, dpi=110)
-    return path
+    from bench.plots import figure_path, save_figure
+
+    return save_figure(fig, figure_path(out_dir, "energy.png", fmt))

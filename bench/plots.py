@@ -1,4 +1,4 @@
-"""Headless PNG figures of a run, after the paper's Figs 7-9 and 13-16.
+"""Headless figures of a run (PNG, or SVG / PDF: :data:`FORMATS`), after the paper's Figs 7-9 and 13-16.
 
 Figures are built on :class:`matplotlib.figure.Figure` objects rendered by the Agg canvas
 (no pyplot, no change to matplotlib's global backend), so they work without a display and
@@ -27,6 +27,8 @@ from bench.metrics import DEADLINE_US
 #: Most points drawn per line; longer records are thinned by a constant stride.
 MAX_POINTS = 6000
 DPI = 110
+#: File formats of the figures (``--plot-format``); the first is the default.
+FORMATS = ("png", "svg", "pdf")
 
 _DOF_TITLES = ("a) longitudinal x", "b) lateral y", "c) vertical z", "d) roll", "e) pitch",
                "f) yaw")
@@ -44,10 +46,23 @@ def _figure(width: float, height: float):
     return fig
 
 
-def _save(fig, out_dir: str | os.PathLike, name: str) -> Path:
+def figure_path(out_dir: str | os.PathLike, name: str, fmt: str | None = None) -> Path:
+    """``out_dir/name``, its suffix replaced by ``.fmt`` when a format is given."""
     path = Path(out_dir) / name
-    fig.savefig(path, dpi=DPI)
+    return path if fmt is None else path.with_suffix(f".{fmt}")
+
+
+def save_figure(fig, path: Path, dpi: int = DPI) -> Path:
+    """Write ``fig`` in the format its suffix names (png, svg or pdf)."""
+    fmt = path.suffix.lstrip(".")
+    if fmt not in FORMATS:
+        raise ValueError(f"figure format {fmt!r}; known: {', '.join(FORMATS)}")
+    fig.savefig(path, dpi=dpi, format=fmt)
     return path
+
+
+def _save(fig, out_dir: str | os.PathLike, name: str) -> Path:
+    return save_figure(fig, Path(out_dir) / name)
 
 
 def _get(series: Mapping[str, Any], key: str, width: int | None = None) -> np.ndarray | None:
@@ -283,17 +298,22 @@ def plot_adaptation(out_dir: str | os.PathLike, series: Mapping[str, Any],
 
 
 def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
-             metrics: Mapping[str, Any] | None = None) -> list[Path]:
+             metrics: Mapping[str, Any] | None = None, fmt: str = "png") -> list[Path]:
     """Every figure the series allow, written into ``out_dir``; the paths written.
 
     ``metrics`` (the docs/design.md §3 dict, optional) titles the coordinate and force figures
-    with the run's status and overall J1, J2 and J3.
+    with the run's status and overall J1, J2 and J3. ``fmt``: one of :data:`FORMATS`
+    (coordinates.png, or coordinates.svg, ...).
     """
+    if fmt not in FORMATS:
+        raise ValueError(f"figure format {fmt!r}; known: {', '.join(FORMATS)}")
     title = summary_title(metrics) if metrics else None
-    written = [plot_coordinates(out_dir, series, title=title),
-               plot_forces(out_dir, series, title=title),
-               plot_residuals(out_dir, series), plot_hysteresis(out_dir, series),
-               plot_timing(out_dir, series), plot_adaptation(out_dir, series)]
+    written = [plot_coordinates(out_dir, series, f"coordinates.{fmt}", title=title),
+               plot_forces(out_dir, series, f"forces.{fmt}", title=title),
+               plot_residuals(out_dir, series, f"residuals.{fmt}"),
+               plot_hysteresis(out_dir, series, f"hysteresis.{fmt}"),
+               plot_timing(out_dir, series, f"timing.{fmt}"),
+               plot_adaptation(out_dir, series, f"adaptation.{fmt}")]
     return [path for path in written if path is not None]
 
 

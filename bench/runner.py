@@ -151,7 +151,8 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             pacer: realtime.Pacer | None = None, coordinator: Any = None,
             interrupts: Interrupts | None = None,
             truth_cache: str | os.PathLike | None = None,
-            log: Callable[[str], None] | None = None) -> dict[str, Any]:
+            log: Callable[[str], None] | None = None,
+            plot_format: str = "png") -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     This is the one public call for a whole run, with the same metrics as ``rtht run``:
@@ -179,6 +180,8 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     ``log(line)`` hears of every phase that can take more than a moment (building the plant
     and loading the compiled kernels, the truth, scoring, writing, plots), so that no phase
     of a long run is silent.
+
+    ``plot_format``: the figures' file format, png, svg or pdf (:data:`bench.plots.FORMATS`).
 
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
@@ -226,8 +229,9 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             try:
                 from bench import plots as plots_mod
 
-                plots_mod.plot_run(out_dir, series, out)
-                energy.plot(out_dir, series, scenario.interlocks.max_spurious_energy)
+                plots_mod.plot_run(out_dir, series, out, plot_format)
+                energy.plot(out_dir, series, scenario.interlocks.max_spurious_energy,
+                            plot_format)
             except KeyboardInterrupt:
                 _record(out, stages, "plots", "skipped (interrupted)", None)
             except Exception as exc:  # the results are on disk; say what is missing

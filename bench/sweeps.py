@@ -477,12 +477,14 @@ def _stopped(started: bool) -> dict[str, Any]:
 
 
 def run_case(scenario: Scenario, out_dir: str | None,
-             truth_dir: str | None = None, plots: bool = False) -> dict[str, Any]:
+             truth_dir: str | None = None, plots: bool = False,
+             plot_format: str = "png") -> dict[str, Any]:
     """Run one case (in a worker); never raises. With ``out_dir`` None the run directory is
     returned as {"files": {name: bytes}} for the caller to write (remote Dask workers).
     ``truth_dir``: a folder shared by the cases to compute the truth once per distinct plant
     (:func:`bench.runner.cached_truth`). ``plots``: draw the case's figures too (off by
-    default: a sweep is read from its summary, and the figures cost wall time per case)."""
+    default: a sweep is read from its summary, and the figures cost wall time per case), in
+    ``plot_format`` (png, svg or pdf)."""
     tmp = None
     from bench.workers import told_to_stop
 
@@ -498,7 +500,8 @@ def run_case(scenario: Scenario, out_dir: str | None,
             target = tmp
         Path(target).mkdir(parents=True, exist_ok=True)
         try:
-            metrics = runner.execute(scenario, target, plots=plots, truth_cache=truth_dir)
+            metrics = runner.execute(scenario, target, plots=plots, truth_cache=truth_dir,
+                                     plot_format=plot_format)
             row = summary_row(metrics)
         except KeyboardInterrupt:  # told to stop (bench/workers.py) before its loop ran
             row = {**_failed("interrupted before its loop"),
@@ -518,7 +521,7 @@ def run_case(scenario: Scenario, out_dir: str | None,
 
 def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
               done: Callable[[int, dict], None], truth_dir: str | None = None,
-              interrupts=None, plots: bool = False) -> None:
+              interrupts=None, plots: bool = False, plot_format: str = "png") -> None:
     """Run ``jobs`` (index, scenario, out_dir) in a process pool; a case whose worker dies
     is retried alone in a fresh pool, and recorded as failed if its worker dies again.
 
@@ -544,7 +547,8 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
         with ProcessPoolExecutor(max_workers=1 if alone else min(workers, len(batch)),
                                  mp_context=context, initializer=workers_mod.init_worker,
                                  initargs=(os.getpid(),)) as pool:
-            futures = {pool.submit(run_case, scenario, out, truth_dir, plots): (i, scenario, out)
+            futures = {pool.submit(run_case, scenario, out, truth_dir, plots, plot_format):
+                       (i, scenario, out)
                        for i, scenario, out in batch}
             finished: set = set()
 
@@ -597,7 +601,7 @@ def _dask_client(scheduler: str, workers: int):
 
 def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: int,
               done: Callable[[int, dict], None], truth_dir: str | None = None,
-              plots: bool = False) -> None:
+              plots: bool = False, plot_format: str = "png") -> None:
     """Run ``jobs`` on Dask. A LocalCluster shares this filesystem, so its workers write their
     run directories; remote workers send them back and they are written here."""
     from distributed import as_completed
@@ -608,7 +612,8 @@ def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: in
         futures = {}
         for i, scenario, out in jobs:
             future = client.submit(run_case, scenario, out if local else None,
-                                   truth_dir if local else None, plots, pure=False,
+                                   truth_dir if local else None, plots, plot_format,
+                                   pure=False,
                                    key=f"rtht-case-{os.getpid()}-{i}-{Path(out).name}")
             futures[future] = (i, out)
         try:
@@ -640,11 +645,12 @@ def _record_dask(future, job: tuple[int, str], done: Callable[[int, dict], None]
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
               scheduler: str | None = None, log: Log | None = None,
-              interrupts=None, plots: bool = False) -> list[dict[str, Any]]:
+              interrupts=None, plots: bool = False,
+              plot_format: str = "png") -> list[dict[str, Any]]:
     """Run every case of ``sweep`` into ``out_dir/cases/<id>/``; write the summary files.
 
     ``plots``: also draw every case's figures (:func:`bench.plots.plot_run`); summary.png is
-    always drawn.
+    always drawn. ``plot_format``: png, svg or pdf, of the cases' figures and the summary's.
 
     Returns the summary rows in case order (see :func:`summary_row`, plus "id", "label" and
     the swept values).
@@ -672,7 +678,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
                                               **{k: value_of(s, k) for k in row_keys(sweep)},
                                               **_failed(missing)}
                  for row, c, s in zip(rows, sweep.cases, sweep.scenarios)]
-        write_summary(sweep, final, out)
+        write_summary(sweep, final, out, plot_format)
         return final
 
     # The monolithic truth once per distinct plant, shared by the cases through this folder
@@ -683,9 +689,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
     interrupts = interrupts if interrupts is not None else NoInterrupts()
     try:
         if scheduler:
-            _run_dask(jobs, scheduler, workers, done, truth_dir, plots)
+            _run_dask(jobs, scheduler, workers, done, truth_dir, plots, plot_format)
         else:
-            _run_pool(jobs, workers, done, truth_dir, interrupts, plots)
+            _run_pool(jobs, workers, done, truth_dir, interrupts, plots, plot_format)
     except KeyboardInterrupt:
         with interrupts.deferred():  # each case as it ended; the queued ones never ran
             summarize("not run (the sweep was interrupted)")
@@ -774,8 +780,12 @@ def _rank(row: dict[str, Any], rows: list[dict[str, Any]]) -> int:
                    for r in rows)
 
 
-def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike) -> None:
-    """summary.csv (SI units, named in the columns), summary.md and summary.png of ``rows``."""
+def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike,
+                  plot_format: str = "png") -> None:
+    """summary.csv (SI units, named in the columns), summary.md and summary.png of ``rows``
+    (summary.svg or summary.pdf with that ``plot_format``)."""
+    from bench.plots import figure_path
+
     out = Path(out_dir)
     keys = row_keys(sweep)
     columns = ["id", "label", *(["variant"] if sweep.league else []), *keys, "status", "stable",
@@ -792,9 +802,9 @@ def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.Pa
                              for c in columns])
     (out / SUMMARY_MD).write_text(format_markdown(sweep, rows) + "\n")
     if sweep.league:
-        plot_league(sweep, rows, out / SUMMARY_PNG)
+        plot_league(sweep, rows, figure_path(out, SUMMARY_PNG, plot_format))
     else:
-        plot_summary(sweep, rows, out / SUMMARY_PNG)
+        plot_summary(sweep, rows, figure_path(out, SUMMARY_PNG, plot_format))
 
 
 def _metric_cells(row: dict[str, Any]) -> list[str]:
@@ -967,8 +977,9 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
         grid[0][0].plot([], [], "o", color=colour, label=f"{label.split(' overall')[0]}, stable")
     grid[0][0].plot([], [], "x", color="tab:red", mew=2, label="unstable / failed")
     grid[0][0].legend(fontsize=7, loc="best")
-    fig.savefig(path, dpi=110)
-    return Path(path)
+    from bench.plots import save_figure
+
+    return save_figure(fig, Path(path), dpi=110)
 
 
 def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
@@ -1020,8 +1031,9 @@ def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLik
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center",
                ncols=min(6, len(names) + 1), fontsize=8, title="coordinator (controller.kind)",
                title_fontsize=8)
-    fig.savefig(path, dpi=110)
-    return Path(path)
+    from bench.plots import save_figure
+
+    return save_figure(fig, Path(path), dpi=110)
 
 
 def _unchanged(case: Case, base: Scenario | None, key: str) -> set[str]:

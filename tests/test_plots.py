@@ -59,3 +59,41 @@ def test_titles_keep_significant_digits():
     title = summary_title(metrics)
     assert "J2 = 0.000163 %" in title and "J3 = 3.9e-07 %" in title
     assert "J3 dyn = 19.2 %" in title
+
+
+def test_plot_run_vector_formats(tmp_path):
+    from bench.plots import FORMATS
+
+    assert FORMATS == ("png", "svg", "pdf")  # bench/cli.py --plot-format lists the same
+    svg = plot_run(tmp_path, _series(), fmt="svg")
+    assert svg and all(p.suffix == ".svg" for p in svg)
+    assert svg[0].read_text()[:200].lstrip().startswith(("<?xml", "<svg"))
+    pdf = plot_run(tmp_path, _series(), fmt="pdf")
+    assert pdf[0].read_bytes().startswith(b"%PDF")
+    assert not list(tmp_path.glob("*.png"))
+
+
+def test_run_with_plot_format_svg_and_a_bad_format(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+
+    def rtht(*args):
+        return subprocess.run([sys.executable, "-m", "bench.cli", "run", "ideal", "--set",
+                               "run.duration=0.2", "--quiet", *args], cwd=root,
+                              capture_output=True, text=True, timeout=300)
+
+    out = tmp_path / "svg"
+    proc = rtht("--out", str(out), "--plot-format", "svg")
+    assert proc.returncode == 0, proc.stderr
+    text = (out / "coordinates.svg").read_text()
+    assert text.lstrip().startswith(("<?xml", "<svg"))
+    assert (out / "energy.svg").is_file()
+    assert not list(out.glob("*.png"))
+    bad = rtht("--out", str(tmp_path / "bad"), "--plot-format", "gif")
+    assert bad.returncode == 2
+    lines = bad.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--plot-format" in lines[0], bad.stderr
+    assert not (tmp_path / "bad").exists()

@@ -213,3 +213,17 @@ def test_case_plots_only_with_the_flag(tmp_path, flag):
         pngs = sorted(p.name for p in (out / sweeps.CASES_DIR / case).glob("*.png"))
         assert ("coordinates.png" in pngs) == bool(flag), pngs
         assert bool(pngs) == bool(flag), pngs
+
+
+def test_sweep_summary_in_svg(tmp_path):
+    path = tmp_path / "one.toml"
+    path.write_text('[sweep]\nbase = "ideal"\nkind = "grid"\n'
+                    '[sweep.set]\n"run.compare_reference" = false\n'
+                    '[sweep.grid]\n"controller.stiffness_scale" = [0.5]\n')
+    out = tmp_path / "out"
+    proc = rtht("sweep", str(path), "--duration", "0.3", "--workers", "1", "--out", str(out),
+                "--quiet", "--plots", "--plot-format", "svg", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "summary.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
+    assert not (out / sweeps.SUMMARY_PNG).exists()
+    assert (out / sweeps.CASES_DIR / "000" / "coordinates.svg").is_file()
