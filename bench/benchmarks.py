@@ -98,6 +98,8 @@ class Settings:
     end_to_end: tuple[str, ...] = ("mujoco",)
     cold_start: tuple[str, ...] = ("mujoco",)
     commands: int = 3   #: warm whole-command runs of ``run.end_to_end``
+    #: ``rtht bench --sweep``: simulated seconds of each case of the timed sweep, s.
+    sweep_duration: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("calls", "warmup", "repeat"):
@@ -110,7 +112,7 @@ class Settings:
 FULL = Settings(calls=3000, warmup=300, loop_duration=3.0)
 SMOKE = Settings(calls=40, warmup=5, loop_duration=0.1,
                  end_to_end=("ideal", "run.duration=0.2"),
-                 cold_start=("reference", "run.duration=0.1"), commands=1)
+                 cold_start=("reference", "run.duration=0.1"), commands=1, sweep_duration=0.2)
 
 
 # -- timing primitives ---------------------------------------------------------------------
@@ -543,6 +545,71 @@ def run(settings: Settings = FULL, log: Callable[[str], None] | None = None
     return [best[name] for name in order]
 
 
+#: ``rtht bench --sweep``: the stiffness scales of the 4 ideal cases of the timed sweep.
+SWEEP_SCALES = (0.5, 0.8, 1.25, 2.0)
+
+
+def bench_sweep(duration: float):
+    """The timed sweep: 4 cases of the ideal scenario, k_model / k in :data:`SWEEP_SCALES`
+    (one plant, so the truth is computed once and shared, as in any sweep)."""
+    from bench import sweeps
+
+    cases = [sweeps.Case(f"k{scale:g}", f"k_model = {scale:g} k",
+                         {"controller.stiffness_scale": scale}) for scale in SWEEP_SCALES]
+    return sweeps.build("bench", "rtht bench --sweep", "ideal", cases,
+                        ("controller.stiffness_scale",), duration)
+
+
+def _timed_sweep(sweep, out_dir: str, workers: int, scheduler: str | None = None) -> float:
+    """Wall time (s) of :func:`bench.sweeps.run_sweep`; RuntimeError if a case failed."""
+    from bench import sweeps
+
+    start = time.perf_counter()
+    rows = sweeps.run_sweep(sweep, out_dir, workers=workers, scheduler=scheduler)
+    wall = time.perf_counter() - start
+    failed = [r["id"] for r in rows if r["status"] != "completed"]
+    if failed:
+        raise RuntimeError(f"sweep cases {failed} did not complete: "
+                           f"{rows[0]['status'] if rows else ''}")
+    return wall
+
+
+def sweep_rows(settings: Settings, log: Callable[[str], None] | None = None
+               ) -> list[dict[str, Any]]:
+    """``sweep.workers1`` / ``sweep.workers2``: the whole :func:`bench_sweep` (worker start-up,
+    cases, summary; no per-case figures, as ``rtht sweep``) on a process pool of 1 and 2
+    workers; ``cases_per_minute``, and ``speedup`` (2 workers over 1) on the second.
+    ``sweep.dask_local``: the same sweep on a Dask LocalCluster of 2 workers on 127.0.0.1;
+    ``overhead_per_case_s`` is its wall time less the 2-worker pool's, per case (cluster
+    start-up included). The median of a row is its wall time per case. Not pinned to a core:
+    the workers need them all; a first untimed one-case sweep warms the numba cache."""
+    import tempfile
+
+    say = log or (lambda line: None)
+    sweep = bench_sweep(settings.sweep_duration)
+    cases = len(sweep.cases)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="rtht-bench-sweep-") as tmp:
+        say("sweep: warming the compiled kernels")
+        _timed_sweep(bench_sweep(settings.sweep_duration), f"{tmp}/warm", 1)
+        walls = {}
+        for workers in (1, 2):
+            say(f"sweep: {cases} cases on {workers} worker process(es)")
+            walls[workers] = min(_timed_sweep(sweep, f"{tmp}/w{workers}-{rep}", workers)
+                                 for rep in range(settings.repeat))
+            extra = {"speedup": walls[1] / walls[2]} if workers == 2 else {}
+            rows.append(row(f"sweep.workers{workers}", np.array([walls[workers] / cases * 1e6]),
+                            wall_s=walls[workers], cases=cases, workers=workers,
+                            cases_per_minute=60.0 * cases / walls[workers], **extra))
+        say(f"sweep: {cases} cases on a Dask LocalCluster of 2 workers (127.0.0.1)")
+        dask = min(_timed_sweep(sweep, f"{tmp}/dask-{rep}", 2, scheduler="local")
+                   for rep in range(settings.repeat))
+        rows.append(row("sweep.dask_local", np.array([dask / cases * 1e6]), wall_s=dask,
+                        cases=cases, workers=2, cases_per_minute=60.0 * cases / dask,
+                        overhead_per_case_s=(dask - walls[2]) / cases))
+    return rows
+
+
 def scaling_rows(settings: Settings, rec: Recording | None = None,
                  horizons: Sequence[int] = SCALING_HORIZONS,
                  backends: Sequence[str] = SCALING_BACKENDS,
@@ -621,6 +688,13 @@ def _extra(r: dict[str, Any]) -> str:
     if "ratio_to_loop" in r:
         parts.append(f"{r['wall_s']:.2f} s whole command, {r['ratio_to_loop']:.2f}x its loop "
                      f"({r['loop_wall_s']:.2f} s)")
+    elif "cases_per_minute" in r:
+        parts.append(f"{r['cases_per_minute']:.1f} cases/min ({r['cases']} cases, "
+                     f"{r['wall_s']:.1f} s)")
+        if "speedup" in r:
+            parts.append(f"speedup {r['speedup']:.2f}x over 1 worker")
+        if "overhead_per_case_s" in r:
+            parts.append(f"{r['overhead_per_case_s']:+.2f} s per case against the process pool")
     elif r["name"] == "startup.cold":
         parts.append(f"{r['wall_s']:.1f} s, empty numba cache")
     if "ratio_to_mj_step_bare" in r:

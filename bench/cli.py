@@ -122,6 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="repeat the whole set N times; each row keeps its lowest median")
     bench.add_argument("--scaling", action="store_true",
                        help="instead: cost against the horizon N and the number of cords")
+    bench.add_argument("--sweep", action="store_true",
+                       help="instead: cases per minute of a small sweep on 1 and 2 worker "
+                            "processes, and the overhead of a local Dask cluster")
     bench.add_argument("--quiet", action="store_true", help="print only the table")
     return parser
 
@@ -431,6 +434,8 @@ def cmd_bench(args) -> int:
     log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     if args.scaling:
         rows = benchmarks.scaling_rows(settings)
+    elif args.sweep:
+        rows = benchmarks.sweep_rows(settings, log=log)
     else:
         rows = benchmarks.run(settings, log=log)
     print(benchmarks.format_table(rows))

@@ -103,3 +103,24 @@ def test_whole_command_rows_carry_their_wall_times(smoke_rows):
     assert end["ratio_to_loop"] == pytest.approx(end["wall_s"] / end["loop_wall_s"])
     assert end["ratio_to_loop"] > 1.0        # the command includes its loop
     assert _positive(by_name["startup.cold"]["wall_s"])
+
+
+def test_sweep_smoke_rows(tmp_path):
+    out = tmp_path / "sweep.json"
+    proc = subprocess.run([sys.executable, "-m", "bench.cli", "bench", "--sweep", "--smoke",
+                           "--quiet", "--json", str(out)], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(out.read_text())
+    assert [r["name"] for r in rows] == ["sweep.workers1", "sweep.workers2", "sweep.dask_local"]
+    benchmarks.check_rows(rows)
+    for r in rows:
+        assert r["cases"] == len(benchmarks.SWEEP_SCALES)
+        assert _positive(r["wall_s"]) and _positive(r["cases_per_minute"]), r
+        assert r["cases_per_minute"] == pytest.approx(60.0 * r["cases"] / r["wall_s"])
+    one, two, dask = rows
+    assert two["speedup"] == pytest.approx(one["wall_s"] / two["wall_s"])
+    assert _positive(two["speedup"])
+    assert dask["overhead_per_case_s"] == pytest.approx((dask["wall_s"] - two["wall_s"]) / 4)
+    for name in ("sweep.workers1", "sweep.workers2", "sweep.dask_local"):
+        assert any(line.startswith(name + " ") for line in proc.stdout.splitlines()), name
