@@ -322,3 +322,42 @@ def test_the_truth_is_computed_once_per_distinct_plant(tmp_path, monkeypatch):
     assert cached[0]["reference_error"] == plain["reference_error"]
     assert cached[1]["reference_error"] != plain["reference_error"]  # another coordinator
     assert len(list(tmp_path.glob("*.npz"))) == 2
+
+
+def _perturbed(section: str, name: str, value):
+    """A valid different value of a field, or None when the test cannot make one."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return value * 1.1 + 1 if isinstance(value, float) else value + 1
+    return None
+
+
+def test_the_truth_key_follows_exactly_what_the_truth_depends_on():
+    """Every field of the NS (with its load) and the cords, the duration, the seed and the
+    plant change the key; no field of the coordinator, transfer system, sensors, hexapod,
+    interlocks or faults does (the truth is the box hanging from the cords)."""
+    import dataclasses
+
+    from bench.errors import ConfigError
+
+    base = scenarios.load("mujoco")
+    key = runner.truth_key(base)
+    checked = {"in": 0, "out": 0}
+    for section in ("ns", "cords", "controller", "transfer", "sensors", "hexapod",
+                    "interlocks", "faults"):
+        for f in dataclasses.fields(getattr(base, section)):
+            value = _perturbed(section, f.name, getattr(getattr(base, section), f.name))
+            if value is None:
+                continue
+            try:
+                other = scenarios.replace(base, {section: {f.name: value}})
+            except ConfigError:
+                continue                    # out of range or inconsistent: not a scenario
+            changed = runner.truth_key(other) != key
+            depends = section in ("ns", "cords")
+            assert changed == depends, f"{section}.{f.name}"
+            checked["in" if depends else "out"] += 1
+    for table in ({"run": {"duration": 5.0}}, {"run": {"seed": 3}}, {"run": {"plant": "ideal"}}):
+        assert runner.truth_key(scenarios.replace(base, table)) != key, table
+    assert checked["in"] >= 15 and checked["out"] >= 40, checked
