@@ -25,26 +25,27 @@ from bench import limits
 from bench.config import SECTIONS, Scenario
 from bench.errors import ConfigError, ScenarioNotFound
 
+#: The plant of the ``mujoco`` scenarios. Bouc-Wen branch of half the stiffness yielding at
+#: 1 mm (assumed): at the +-3 mm cord motions of a run it opens a visible loop like paper
+#: Fig. 15. The twin hangs the box from the same cords.
+_HYSTERETIC_CORDS = {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
+                     "yield_elongation": 0.001}
+#: Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps, commanded -> filtered) minus the lag of
+#: the servo plant without transport delay (servo + filter + one sample: 80, 80, 77, 77, 77,
+#: 77 steps, measured by bench.identify; models/README.md).
+_SERVO_DELAYS = (23, 17, 15, 7, 12, 13)
+#: Paper Sec. 5.2: N = 1, n = 92, W = 0; Q is not given (assumed Q = 1e6 diag(I_q, 0 I_qd,
+#: I_lam): weighting the delay model's velocity (u - q)/dtp like the positions makes u chase
+#: velocities and J2 rises from 2.8 % to 29 %, README).
+_PAPER_REDUCED_FORM = {"backend": "closed_form", "horizon": 1, "prediction_steps": 92,
+                       "ts_model": "delay", "weight_velocity": 0.0, "weight_increment": 0.0}
+
 #: name -> (one-line description, overrides as {section: {field: value}}).
 BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     "mujoco": (
         "reduced closed-form MPC (N = 1, n = 92, W = 0) on the MuJoCo hexapod plant, paper Sec. 5",
-        {
-            "run": {"plant": "mujoco"},
-            # Bouc-Wen branch of half the stiffness yielding at 1 mm (assumed): at the +-3 mm
-            # cord motions of a run it opens a visible loop like paper Fig. 15.
-            "cords": {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
-                      "yield_elongation": 0.001},
-            # Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps, commanded -> filtered) minus
-            # the lag of the plant without transport delay (servo + filter + one sample:
-            # 80, 80, 77, 77, 77, 77 steps, measured by bench.identify; models/README.md).
-            "transfer": {"delay_steps": (23, 17, 15, 7, 12, 13)},
-            # Paper Sec. 5.2: N = 1, n = 92, W = 0; Q is not given (assumed Q = 1e6 diag(I_q,
-            # 0 I_qd, I_lam): weighting the delay model's velocity (u - q)/dtp like the
-            # positions makes u chase velocities and J2 rises from 2.8 % to 29 %, README).
-            "controller": {"backend": "closed_form", "horizon": 1, "prediction_steps": 92,
-                           "ts_model": "delay", "weight_velocity": 0.0, "weight_increment": 0.0},
-        },
+        {"run": {"plant": "mujoco"}, "cords": dict(_HYSTERETIC_CORDS),
+         "transfer": {"delay_steps": _SERVO_DELAYS}, "controller": dict(_PAPER_REDUCED_FORM)},
     ),
     "mujoco-hydraulic": (
         "the mujoco scenario with servo-hydraulic legs (valves, oil columns, seal friction, "
@@ -52,14 +53,12 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
         {
             "run": {"plant": "mujoco"},
             "hexapod": {"actuator": "hydraulic"},
-            "cords": {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
-                      "yield_elongation": 0.001},
+            "cords": dict(_HYSTERETIC_CORDS),
             # Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps) minus the lag of the hydraulic
             # plant without transport delay (legs + filter + one sample: 79 steps in every DOF,
             # measured by bench.identify; models/README.md).
             "transfer": {"delay_steps": (24, 18, 13, 5, 10, 11)},
-            "controller": {"backend": "closed_form", "horizon": 1, "prediction_steps": 92,
-                           "ts_model": "delay", "weight_velocity": 0.0, "weight_increment": 0.0},
+            "controller": dict(_PAPER_REDUCED_FORM),
         },
     ),
     "mujoco-adaptive": (
@@ -67,9 +66,8 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
         "(controllers/regulation_adaptive.py), started from the configured delays",
         {
             "run": {"plant": "mujoco"},
-            "cords": {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
-                      "yield_elongation": 0.001},
-            "transfer": {"delay_steps": (23, 17, 15, 7, 12, 13)},
+            "cords": dict(_HYSTERETIC_CORDS),
+            "transfer": {"delay_steps": _SERVO_DELAYS},
             # The initial TS model is the configured default (paper Table 4 delays as pure
             # delays, ts_lag = 0), not an identification of this plant: adaptation has work.
             "controller": {"kind": "regulation_adaptive"},
@@ -93,9 +91,7 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     ),
     "twin": (
         "monolithic truth of the mujoco plant: the box hanging in MuJoCo from the same cords",
-        {"run": {"plant": "twin"},
-         "cords": {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
-                   "yield_elongation": 0.001}},
+        {"run": {"plant": "twin"}, "cords": dict(_HYSTERETIC_CORDS)},
     ),
     "reference": (
         "monolithic nonlinear system (NS + linear-elastic cords) under the pulse load of eq. (5)",
