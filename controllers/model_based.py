@@ -174,7 +174,24 @@ class NSPredictor:
                             d[1], self.out)
 
 
-class ModelBasedCoordinator(CoordinatorBase):
+class PredictingCoordinator(CoordinatorBase):
+    """A coordinator whose table command comes from an :class:`NSPredictor`: ``bind`` rebuilds
+    it for the run's per-DOF delays and hands it the known load and the live clock."""
+
+    predictor: NSPredictor
+    _clock = None
+
+    def _make_predictor(self, delay_steps) -> None:
+        raise NotImplementedError
+
+    def bind(self, info: RunInfo) -> None:
+        self.info = info
+        self._make_predictor(info.delay_steps)
+        self.predictor.load = np.ascontiguousarray(info.load, dtype=float)
+        self._clock = info.clock
+
+
+class ModelBasedCoordinator(PredictingCoordinator):
     """u_PS,i = the NS model's q_i one delay d_i ahead; u_NS = -lam_PS.
 
     If the NS mass matrix is not positive definite the last command is held and
@@ -195,12 +212,6 @@ class ModelBasedCoordinator(CoordinatorBase):
         targets = np.asarray(delay_steps, dtype=np.int64).reshape(1, NQ)
         self.predictor = NSPredictor(targets, self.dt, self.params.height,
                                      self.params.known_load)
-
-    def bind(self, info: RunInfo) -> None:
-        self.info = info
-        self._make_predictor(info.delay_steps)
-        self.predictor.load = np.ascontiguousarray(info.load, dtype=float)
-        self._clock = info.clock
 
     def reset(self) -> None:
         self.reset_outputs()

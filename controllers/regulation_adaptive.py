@@ -178,6 +178,16 @@ S_Y = 5              # (6,) sum b^(k-j) dy(j)^2 per DOF
 STATE_SIZE = S_Y + NQ
 
 
+@njit(cache=True, nogil=True)
+def _toward(value: float, target: float, step_max: float) -> float:
+    """``value`` moved towards ``target`` by at most ``step_max``: a bounded adaptation rate."""
+    if target > value + step_max:
+        return value + step_max
+    if target < value - step_max:
+        return value - step_max
+    return target
+
+
 @njit(cache=True)
 def _interp(hist: np.ndarray, col: int, pos: float, size: int) -> float:
     """hist[pos, col] at a fractional (non-negative) step index, ring buffer of ``size``."""
@@ -270,28 +280,12 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                     off = min(float(PEAK_HALF_WIDTH), max(-float(PEAK_HALF_WIDTH),
                                                           -0.5 * slope / curv))
                 target = base + best + off
-                step_max = cfg[5] * dt
-                d = delay[i]
-                if target > d + step_max:
-                    d += step_max
-                elif target < d - step_max:
-                    d -= step_max
-                else:
-                    d = target
-                delay[i] = max(MIN_DELAY, d)
+                delay[i] = max(MIN_DELAY, _toward(delay[i], target, cfg[5] * dt))
                 # gain: least-squares dy = a dw(L) at the estimated delay (the nearer lag)
                 li = int(round(delay[i])) - base
                 if 0 <= li < n_l and power[i, li] > 0.0 and k * dt >= cfg[2] + cfg[3]:
                     target = min(GAIN_MAX, max(GAIN_MIN, corr[i, li] / power[i, li]))
-                    step_max = cfg[10] * dt
-                    a = gain[i]
-                    if target > a + step_max:
-                        a += step_max
-                    elif target < a - step_max:
-                        a -= step_max
-                    else:
-                        a = target
-                    gain[i] = a
+                    gain[i] = _toward(gain[i], target, cfg[10] * dt)
         if k >= STIFFNESS_SPAN:
             old = (k - STIFFNESS_SPAN) % size
             num = 0.0
@@ -312,13 +306,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                                                                      * state[S_LAM2]):
                 target = state[S_NUM] / state[S_DEN]
                 target = min(STIFFNESS_MAX, max(STIFFNESS_MIN, target))
-                step_max = cfg[6] * dt
-                if target > s + step_max:
-                    s += step_max
-                elif target < s - step_max:
-                    s -= step_max
-                else:
-                    s = target
+                s = _toward(s, target, cfg[6] * dt)
                 state[S_STIFF] = s
     # -- NS predicted over each DOF's delay, coupled to the predictive cords --------------
     if not fill_ns_continuous(m, f, j, k_ns, c_ns, q_ns, qd_ns, at, bt, ct, nsw):

@@ -37,9 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.base import CoordinatorBase, RunInfo
 from controllers.condensing import condense
-from controllers.model_based import NSPredictor
+from controllers.model_based import NSPredictor, PredictingCoordinator
 from controllers.prediction import NLAM, NQ, NZ, ps_delay_model, ps_lag_model
 from controllers.qp import QPBackend, QPStatus, make_backend
 
@@ -77,7 +76,7 @@ def reference_steps(params: TrackingParams, delay_steps) -> np.ndarray:
     return (j + 1) * n * np.ones((1, NQ), dtype=np.int64)
 
 
-class TrackingMPC(CoordinatorBase):
+class TrackingMPC(PredictingCoordinator):
     """Box-constrained tracking MPC of the table pose; u_NS = -lam_PS.
 
     Attributes: ``H`` (6N, 6N) the scaled, normalized Hessian (fixed), ``g`` (6N,) the last
@@ -128,12 +127,6 @@ class TrackingMPC(CoordinatorBase):
         self.predictor = NSPredictor(reference_steps(self.params, delay_steps), self.params.dt,
                                      self.params.height, known_load=True)
         self.reference = self.predictor.out
-
-    def bind(self, info: RunInfo) -> None:
-        self.info = info
-        self._make_predictor(info.delay_steps)
-        self.predictor.load = np.ascontiguousarray(info.load, dtype=float)
-        self._clock = info.clock
 
     def reset(self) -> None:
         self.reset_outputs()
