@@ -6,20 +6,20 @@ is indexed in :mod:`controllers`):
 
 | paper | what | module |
 |---|---|---|
-| eqs (1)-(5), App. A (A.1)-(A.4) | the NS box: kinematics, Kane's equations, loads | bench.kane (derivation), bench.codegen -> bench.ns_generated, bench.ns |
-| eq. (4) | inertia (the physical box; as printed it swaps w and b) | bench.kane |
-| eq. (5) | external load f_x, f_y = amplitudes x Gamma(t) | bench.ns (external_load) |
-| eqs (6)-(9), (11), (15) | the cords: lengths, elongations, tensions, pretension f0 | bench.kane (cord_state), bench.cordlaw (plant laws), bench.ps_model |
+| eqs (1)-(5), App. A (A.1)-(A.4) | the NS box: kinematics, Kane's equations, loads | bench.ns.kane (derivation), bench.ns.codegen -> bench.ns.generated, bench.ns.model |
+| eq. (4) | inertia (the physical box; as printed it swaps w and b) | bench.ns.kane |
+| eq. (5) | external load f_x, f_y = amplitudes x Gamma(t) | bench.ns.model (external_load) |
+| eqs (6)-(9), (11), (15) | the cords: lengths, elongations, tensions, pretension f0 | bench.ns.kane (cord_state), bench.ps.cordlaw (plant laws), bench.ps.model |
 | eq. (8) | f0 = m g l0 / (4 l) | bench.config (Scenario.pretension) |
-| eqs (12)-(14) | NS interface force, M qdd + f + J^T lam = 0 | bench.ns (acceleration) |
-| eqs (16)-(18) | coupling: x_PS = x_NS, lam_PS + lam_NS = 0 | bench.loop, bench.plants.base (signs) |
+| eqs (12)-(14) | NS interface force, M qdd + f + J^T lam = 0 | bench.ns.model (acceleration) |
+| eqs (16)-(18) | coupling: x_PS = x_NS, lam_PS + lam_NS = 0 | bench.loop.hybrid, bench.plants.base (signs) |
 | eq. (28) | first-order-lag transfer system of the ideal plant | bench.plants.ideal |
-| eq. (30) | predictive cord gain G = k J (pseudo-inverse form) | bench.ps_model |
-| eqs (32)-(34) | lam linear over a control step; RK2 of the NS | bench.ns (step_rk2) |
-| Sec. 3.4 | the time-stepping loop | bench.loop, bench.loop_kernels |
-| eqs (36)-(38) | error indices J1, J2, J3 (and J3 on lam - lam(0)) | bench.metrics |
-| Sec. 5.1, Table 4 | delay identification; conditioning filter | bench.identify, bench.filters, bench.sensors |
-| Tables 1-3, 5-6 | reproduction of the studies | scripts/reproduce_paper.py, bench.sweeps (paper-table3) |
+| eq. (30) | predictive cord gain G = k J (pseudo-inverse form) | bench.ps.model |
+| eqs (32)-(34) | lam linear over a control step; RK2 of the NS | bench.ns.model (step_rk2) |
+| Sec. 3.4 | the time-stepping loop | bench.loop.hybrid, bench.loop.kernels |
+| eqs (36)-(38) | error indices J1, J2, J3 (and J3 on lam - lam(0)) | bench.analysis.metrics |
+| Sec. 5.1, Table 4 | delay identification; conditioning filter | bench.analysis.identify, bench.ps.filters, bench.ps.sensors |
+| Tables 1-3, 5-6 | reproduction of the studies | scripts/reproduce_paper.py, bench.app.sweeps (paper-table3) |
 """
 
 from controllers.numba_cache import use_versioned_cache

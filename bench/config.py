@@ -182,7 +182,7 @@ class NSConfig(Section):
     integrator: str = param("rk2", unit="-", source="paper eqs (33)-(34)",
                             doc="fixed-step NS integrator", choices=("rk2", "rk4"))
     load_kind: str = param("pulse", unit="-", source="paper eq. (5) (pulse); assumed (others)",
-                           doc="external load f(t) at C (bench/loads.py): the Gaussian pulse, a "
+                           doc="external load f(t) at C (bench/ns/loads.py): the Gaussian pulse, a "
                                "multi-sine, band-limited random, a train of pulses or a file",
                            choices=("pulse", "multisine", "random", "pulse_train", "file"))
     load_frequencies: tuple[float, ...] = param((0.45, 1.1, 2.2), unit="Hz",
@@ -207,7 +207,7 @@ class NSConfig(Section):
         if self.load_band[0] >= self.load_band[1]:
             raise ConfigError("ns.load_band", f"f_low must be below f_high, got "
                               f"{self.load_band[0]:g} >= {self.load_band[1]:g}")
-        nyquist = CONTROL_RATE_HZ  # of the DT/2 load table (bench/loads.py)
+        nyquist = CONTROL_RATE_HZ  # of the DT/2 load table (bench/ns/loads.py)
         for key, values in (("ns.load_band", self.load_band),
                             ("ns.load_frequencies", self.load_frequencies)):
             if max(values, default=0.0) >= nyquist:
@@ -620,7 +620,7 @@ class RunConfig(Section):
 
 @dataclass(frozen=True)
 class InterlocksConfig(Section):
-    """Limits of the table controller and the divergence checks (bench/interlocks.py).
+    """Limits of the table controller and the divergence checks (bench/loop/interlocks.py).
 
     Tripping one ends the test safely: the NS is frozen, the table command is ramped to the
     neutral pose (or held) over ``stop_time``, and the run ends "aborted: <limit, when, value>".
@@ -685,7 +685,7 @@ class InterlocksConfig(Section):
     max_spurious_energy: float | None = param(None, unit="J", source="assumed",
                                               doc="trip when the energy the coupling has "
                                                   "created at the interface exceeds this "
-                                                  "(bench/energy.py); empty = off", gt=0)
+                                                  "(bench/loop/energy.py); empty = off", gt=0)
 
     def check(self) -> None:
         if self.min_tension >= self.max_tension:
@@ -704,7 +704,7 @@ MAX_FAULT_DELAY_STEPS = 4096
 
 @dataclass(frozen=True)
 class FaultsConfig(Section):
-    """One injected sensor fault on the measurement the coordinator sees (bench/faults.py).
+    """One injected sensor fault on the measurement the coordinator sees (bench/ps/faults.py).
 
     ``kind``: dropout (the channel reads 0), stuck (it holds the value it had at ``start``),
     spike (``magnitude`` is added), stale (the sample is refreshed only every ``magnitude``
@@ -808,12 +808,12 @@ class Scenario:
                               f"run ({steps} steps)")
         self._check_safety(steps, hybrid)
         if self.ns.load_kind == "file":
-            from bench.loads import read_history
+            from bench.load_files import read_history
 
             read_history(self.ns.load_file)  # validated before anything runs
 
     def _check_safety(self, steps: int, hybrid: bool) -> None:
-        """Interlocks and faults against the rest of the scenario (bench/interlocks.py)."""
+        """Interlocks and faults against the rest of the scenario (bench/loop/interlocks.py)."""
         lim = self.interlocks
         if self.run.plant == "mujoco" and lim.max_leg_stroke > self.hexapod.stroke:
             raise ConfigError("interlocks.max_leg_stroke", f"must not exceed hexapod.stroke "

@@ -97,7 +97,7 @@ def adaptive_params(cfg: ControllerConfig, dt: float = DT):
 
     delay, lag = tuple(float(d) for d in cfg.delay_steps), tuple(cfg.ts_lag)
     if cfg.ts_model_file:
-        from bench.ts_model import load_ts_model
+        from bench.ps.ts_model import load_ts_model
 
         model = load_ts_model(cfg.ts_model_file, key="controller.ts_model_file")
         delay, lag = model.delay_steps, model.lag
@@ -142,7 +142,7 @@ BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
 
 def run_info(scenario: Scenario, clock: StepClock | None = None) -> RunInfo:
     """What a run tells its coordinator before it starts (:class:`controllers.base.RunInfo`)."""
-    from bench.loads import external_load, load_vector
+    from bench.ns.loads import external_load, load_vector
 
     steps = scenario.steps
     lp = load_vector(scenario)

@@ -52,7 +52,7 @@ MAX_FILTER_ORDER = 16
 #: Dense floating-point rate the horizon cost estimate assumes, flop/s (assumed: one core).
 FLOPS = 1.0e9
 #: Logged float64 columns per control step of a hybrid run (RunLog, q_ref, elongation, the
-#: energy monitor, coordinator series; counted from bench/loop.py and bench/runner.py).
+#: energy monitor, coordinator series; counted from bench/loop/hybrid.py and bench/app/runner.py).
 LOG_COLUMNS_PER_STEP = 80
 #: Plots, metrics.json and zip overhead on top of the series, bytes (assumed, measured ~1 MB).
 FIXED_OUTPUT_BYTES = 4 << 20

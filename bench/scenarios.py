@@ -32,7 +32,7 @@ _HYSTERETIC_CORDS = {"law": "hysteretic", "damping": 40.0, "hysteresis": 0.5,
                      "yield_elongation": 0.001}
 #: Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps, commanded -> filtered) minus the lag of
 #: the servo plant without transport delay (servo + filter + one sample: 80, 80, 77, 77, 77,
-#: 77 steps, measured by bench.identify; models/README.md).
+#: 77 steps, measured by bench.analysis.identify; models/README.md).
 _SERVO_DELAYS = (23, 17, 15, 7, 12, 13)
 #: Paper Sec. 5.2: N = 1, n = 92, W = 0; Q is not given (assumed Q = 1e6 diag(I_q, 0 I_qd,
 #: I_lam): weighting the delay model's velocity (u - q)/dtp like the positions makes u chase
@@ -56,7 +56,7 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
             "cords": dict(_HYSTERETIC_CORDS),
             # Paper Table 4 lags (103, 97, 92, 84, 89, 90 steps) minus the lag of the hydraulic
             # plant without transport delay (legs + filter + one sample: 79 steps in every DOF,
-            # measured by bench.identify; models/README.md).
+            # measured by bench.analysis.identify; models/README.md).
             "transfer": {"delay_steps": (24, 18, 13, 5, 10, 11)},
             "controller": dict(_PAPER_REDUCED_FORM),
         },

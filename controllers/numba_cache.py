@@ -1,11 +1,11 @@
 """numba's on-disk cache, keyed by the source of every compiled module.
 
 numba invalidates a cached kernel only when the file that defines it changes, not when a
-kernel it calls from another module changes: after an edit of ``bench/ns.py``, the cached
-loop kernels of ``bench/loop_kernels.py`` would go on running the old NS code, silently.
+kernel it calls from another module changes: after an edit of ``bench/ns/model.py``, the cached
+loop kernels of ``bench/loop/kernels.py`` would go on running the old NS code, silently.
 This module points numba's cache at a folder named by a hash of the sources of the packages
-that compile kernels (``bench``, ``bench.plants``, ``controllers``), so that any change of any
-of them starts a fresh cache and a stale kernel can never be loaded:
+that compile kernels (``bench`` and ``controllers``, with their subpackages), so that any change
+of any of them starts a fresh cache and a stale kernel can never be loaded:
 
     <base>/<16 hex digits of the sources' SHA-256>/
 
@@ -24,20 +24,21 @@ import shutil
 import time
 from pathlib import Path
 
-#: The packages whose modules define or inline compiled kernels, relative to the repository
-#: (or site-packages) root that holds this package.
-PACKAGES = ("bench", "bench/plants", "controllers")
+#: The packages whose modules (subpackages included) define or inline compiled kernels,
+#: relative to the repository (or site-packages) root that holds this package.
+PACKAGES = ("bench", "controllers")
 #: Days a cache folder of another source version is kept after its last use.
 KEEP_DAYS = 30
 
 
 def source_digest(root: Path | None = None) -> str:
-    """16 hex digits of the SHA-256 of every ``*.py`` of :data:`PACKAGES`, names included."""
+    """16 hex digits of the SHA-256 of every ``*.py`` of :data:`PACKAGES` and their
+    subpackages, names included."""
     root = Path(__file__).resolve().parents[1] if root is None else root
     digest = hashlib.sha256()
     for package in PACKAGES:
-        for path in sorted((root / package).glob("*.py")):
-            digest.update(f"{package}/{path.name}\0".encode())
+        for path in sorted((root / package).rglob("*.py")):
+            digest.update(f"{path.relative_to(root).as_posix()}\0".encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 

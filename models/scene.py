@@ -82,7 +82,7 @@ def cord_values(scenario: Scenario) -> dict[str, str]:
     A cord actuator is a ``general`` actuator on the cord tendon with force
     ``ctrl + k l0 - k L - c dL/dt`` (L the tendon length): the elastic and viscous parts of the
     cord law act at every physics step, and ``ctrl`` carries the rest (pretension, hysteresis,
-    clamp), set once per control step by :class:`bench.cordlaw.CordLaw`. A positive tendon force
+    clamp), set once per control step by :class:`bench.ps.cordlaw.CordLaw`. A positive tendon force
     pushes, so the tension is minus the actuator force. Tension-only laws clamp the force to
     ``<= 0`` (never pushes when slack, at every physics step).
     """

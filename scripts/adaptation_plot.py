@@ -25,11 +25,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--smoke", action="store_true", help="1 s run: checks the pipeline only")
     args = parser.parse_args(argv)
 
-    from bench import plots, runner, scenarios
+    from bench import scenarios
+    from bench.app import plots
+    from bench.app import runner
     from bench.config import DT
-    from bench.identify import identify
-    from bench.results import load
-    from bench.ts_model import fit_ts_model
+    from bench.analysis.identify import identify
+    from bench.analysis.results import load
+    from bench.ps.ts_model import fit_ts_model
 
     overrides = ["run.duration=1.0"] if args.smoke else []
     scenario = scenarios.load("mujoco-adaptive", overrides)

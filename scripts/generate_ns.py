@@ -1,22 +1,23 @@
-"""Regenerate bench/ns_generated.py from the symbolic Kane model (takes about a minute)."""
+"""Regenerate bench/ns/generated.py from the symbolic Kane model (takes about a minute)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from bench import codegen, kane
+from bench.ns import codegen
+from bench.ns import kane
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path,
-                        default=Path(__file__).resolve().parents[1] / "bench" / "ns_generated.py")
+                        default=Path(__file__).resolve().parents[1] / "bench" / "ns" / "generated.py")
     parser.add_argument("--smoke", action="store_true", help="derive and generate, write nothing")
     args = parser.parse_args(argv)
     source = codegen.generate(kane.derive())
     if args.smoke:
-        compile(source, "ns_generated.py", "exec")
+        compile(source, "generated.py", "exec")
         print(f"generated {len(source.splitlines())} lines (not written)")
         return 0
     args.out.write_text(source)

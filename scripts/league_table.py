@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bench import sweeps
+from bench.app import sweeps
 from bench.errors import ConfigError
 
 #: --smoke: two plant variants, the closed form only, 0.6 s with the pulse moved to 0.3 s

@@ -19,13 +19,15 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from bench import render, runner, scenarios
+from bench import scenarios
+from bench.app import render
+from bench.app import runner
 from bench.config import DT
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 #: Simulated time of the video frame, s (just after the pulse's peak at 2 s, eq. (5)).
 FRAME_TIME = 2.67
-#: Ghost exaggeration of the video frame (the residual is a few mm; see bench/render.py).
+#: Ghost exaggeration of the video frame (the residual is a few mm; see bench/app/render.py).
 FRAME_EXAGGERATE = 20.0
 
 
@@ -42,7 +44,7 @@ def video_frame(out: Path, overrides: list[str], frame_time: float) -> Path:
     """The frame of ``rtht render`` nearest ``frame_time`` as ``out/video-frame.png``."""
     import imageio.v2 as imageio
 
-    from bench.loop import run_hybrid
+    from bench.loop.hybrid import run_hybrid
 
     scenario = scenarios.load("mujoco", overrides)
     recorder = render.FrameRecorder(scenario, render.DEFAULT_FPS)

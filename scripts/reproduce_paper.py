@@ -4,8 +4,8 @@
     python scripts/reproduce_paper.py --out /tmp/p --smoke      # seconds: checks the pipeline
 
 Writes DIR/paper_comparison.md and the run directories it came from (ideal/, mujoco/,
-identify/, table3/). The paper's values come from bench/paper.py; its J3 stands beside the
-bench's J3_dynamic (eq. (38) on the dynamic force; bench/paper.py says why), with the bench's
+identify/, table3/). The paper's values come from bench/analysis/paper.py; its J3 stands beside the
+bench's J3_dynamic (eq. (38) on the dynamic force; bench/analysis/paper.py says why), with the bench's
 J3 on the total force in a row of its own.
 """
 
@@ -15,9 +15,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from bench import identify, runner, scenarios, sweeps
+from bench import scenarios
+from bench.analysis import identify
+from bench.app import runner
+from bench.app import sweeps
 from bench.config import CELL_NAMES, DOF_NAMES
-from bench.paper import (TABLE_1_J1, TABLE_1_J2, TABLE_2_J3, TABLE_3, TABLE_4, TABLE_5_J1,
+from bench.analysis.paper import (TABLE_1_J1, TABLE_1_J2, TABLE_2_J3, TABLE_3, TABLE_4, TABLE_5_J1,
                          TABLE_5_J2, TABLE_6_J3)
 
 DOFS = (*DOF_NAMES, "overall")
@@ -38,7 +41,7 @@ def _rows(label: str, names: tuple[str, ...], paper, bench: dict) -> list[str]:
 
 
 def _j3_rows(paper, metrics: dict) -> list[str]:
-    """The paper's J3 beside the bench's J3 dynamic (on lam - lam(0); bench/paper.py says why),
+    """The paper's J3 beside the bench's J3 dynamic (on lam - lam(0); bench/analysis/paper.py says why),
     then the bench's J3 on the total force."""
     return ["| J3 % (paper) | " + " | ".join(_fmt(v) for v in paper) + " |",
             "| J3 dynamic % (bench, on lam - lam(0)) | "

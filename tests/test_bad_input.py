@@ -2,8 +2,8 @@
 stderr naming the key, no traceback, no output directory; and run directories are never
 left with a half-written metrics.json.
 
-The CLI is called in-process (``bench.cli.main``) so that an uncaught exception fails the
-test with its traceback. ``bench.runner.execute`` and ``bench.sweeps.run_sweep`` are
+The CLI is called in-process (``bench.app.cli.main``) so that an uncaught exception fails the
+test with its traceback. ``bench.app.runner.execute`` and ``bench.app.sweeps.run_sweep`` are
 replaced by stubs that fail the test if a bad input reaches them, and keep a valid random
 input (possible in the free-text property tests) from starting a run.
 """
@@ -27,8 +27,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bench import results, runner, scenarios, sweeps
-from bench.cli import main
+from bench import scenarios
+from bench.analysis import results
+from bench.app import runner
+from bench.app import sweeps
+from bench.app.cli import main
 from bench.config import SECTIONS
 from bench.scenarios import parse_value
 
@@ -398,7 +401,7 @@ def test_random_sweep_files_never_give_a_traceback(no_runs, capsys, text):
 _WRITER = """
 import sys
 from pathlib import Path
-from bench import results
+from bench.analysis import results
 out = Path(sys.argv[1])
 big = {"status": "completed", "rows": [[float(i) + 0.5] * 50 for i in range(4000)]}
 big["i"] = -1
@@ -444,7 +447,7 @@ def test_a_process_killed_while_writing_never_leaves_a_half_metrics_json(tmp_pat
 def test_an_aborted_run_whose_metrics_write_crashes_leaves_no_metrics_json(tmp_path, monkeypatch):
     """The series are written first, then the metrics; a crash in the middle of writing the
     metrics leaves the series, the previous metrics (none here) and no partial file."""
-    from bench import results
+    from bench.analysis import results
 
     real = results._replace_atomically
 
@@ -465,7 +468,7 @@ def test_an_aborted_run_whose_metrics_write_crashes_leaves_no_metrics_json(tmp_p
 
 
 def test_sweep_file_that_is_not_utf8_exits_2_in_one_line(tmp_path, capsys):
-    from bench.cli import main
+    from bench.app.cli import main
 
     path = tmp_path / "bad.toml"
     path.write_bytes(b"\xff\xfe[sweep]\n")
@@ -475,7 +478,7 @@ def test_sweep_file_that_is_not_utf8_exits_2_in_one_line(tmp_path, capsys):
 
 
 def test_sweep_key_with_a_line_break_is_named_on_one_line(tmp_path, capsys):
-    from bench.cli import main
+    from bench.app.cli import main
 
     path = tmp_path / "bad.toml"
     path.write_text('[sweep]\nbase = "ideal"\n[sweep.grid]\n"run.dur\\nation" = [1.0]\n')

@@ -15,10 +15,11 @@ import scipy.integrate
 import scipy.linalg
 from numpy.polynomial import polynomial as npoly
 
-from bench import coordinators, runner, scenarios
-from bench import ns_generated as gen
+from bench import coordinators, scenarios
+from bench.app import runner
+from bench.ns import generated as gen
 from bench.config import DT, NSConfig
-from bench.ns import ns_parameters
+from bench.ns.model import ns_parameters
 from controllers.base import NSTerms, RunInfo, StepClock
 from controllers.horiuchi import HoriuchiCoordinator, HoriuchiParams, lagrange_weights
 from controllers.model_based import ModelBasedCoordinator, ModelBasedParams, load_map

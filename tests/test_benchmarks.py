@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from bench import benchmarks
+from bench.app import benchmarks
 
 EXPECTED = ["ns.eval", "ns.linearize", "ns.step", "plant.ideal.step", "plant.mujoco.step",
             "plant.mujoco.mj_step_bare", "plant.mujoco_hydraulic.step", "controller.closed_form",
@@ -32,7 +32,7 @@ def _positive(value) -> bool:
 @pytest.fixture(scope="module")
 def smoke_rows(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "bench.json"
-    proc = subprocess.run([sys.executable, "-m", "bench.cli", "bench", "--smoke", "--json",
+    proc = subprocess.run([sys.executable, "-m", "bench", "bench", "--smoke", "--json",
                            str(out)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     return json.loads(out.read_text()), proc.stdout
@@ -107,7 +107,7 @@ def test_whole_command_rows_carry_their_wall_times(smoke_rows):
 
 def test_sweep_smoke_rows(tmp_path):
     out = tmp_path / "sweep.json"
-    proc = subprocess.run([sys.executable, "-m", "bench.cli", "bench", "--sweep", "--smoke",
+    proc = subprocess.run([sys.executable, "-m", "bench", "bench", "--sweep", "--smoke",
                            "--quiet", "--json", str(out)], capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr

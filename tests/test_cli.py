@@ -9,13 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from bench import results
-from bench.cli import main
+from bench.analysis import results
+from bench.app.cli import main
 
 
 def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    """Run ``python -m bench.cli`` in a subprocess (a real exit status and real stderr)."""
-    return subprocess.run([sys.executable, "-m", "bench.cli", *args], capture_output=True,
+    """Run ``python -m bench`` in a subprocess (a real exit status and real stderr)."""
+    return subprocess.run([sys.executable, "-m", "bench", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=600)
 
 
@@ -108,7 +108,9 @@ def test_ideal_run_end_to_end(tmp_path):
     assert m["deadline_misses"] >= 0 and m["controller_time_us"]["median"] > 0
     # Fig. 7c, 7f: in z and yaw (no load there, pure coupling) the NS follows the nonlinear
     # reference, not the linearized one, which stays at zero in those DOFs.
-    from bench import metrics, reference, scenarios
+    from bench import scenarios
+    from bench.analysis import metrics
+    from bench.ns import reference
 
     q_ns = results.load(out).arrays["q_ns"]
     linear = reference.simulate(scenarios.load("ideal"), linear=True)["q"]
@@ -132,7 +134,8 @@ def test_readme_scenario_and_sweep_examples_are_valid(tmp_path, monkeypatch):
     import re
     from pathlib import Path
 
-    from bench import scenarios, sweeps
+    from bench import scenarios
+    from bench.app import sweeps
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     blocks = re.findall(r"```toml\n(.*?)```", readme, re.S)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import results
+from bench.analysis import results
 from bench.config import CONTROL_RATE_HZ
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,7 +24,7 @@ LONG_RUN = 60
 
 
 def rtht(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "bench.cli", *args], cwd=cwd, env=env or ENV,
+    return subprocess.run([sys.executable, "-m", "bench", *args], cwd=cwd, env=env or ENV,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -46,7 +46,7 @@ def wait_for_progress(proc: subprocess.Popen, timeout: float = 60.0) -> str:
 
 def test_interrupted_run_leaves_partial_results_and_rerun_refuses(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "bench.cli", "run", "ideal", "--set",
+    proc = subprocess.Popen([sys.executable, "-m", "bench", "run", "ideal", "--set",
                              f"run.duration={LONG_RUN}", "--out", str(out)], cwd=tmp_path,
                             env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -128,8 +128,9 @@ class FakeViewer:
 
 
 def test_viewer_hook_draws_the_ghost_and_closing_the_window_stops_the_run():
-    from bench import scenarios, viewer
-    from bench.loop import make_plant, run_hybrid
+    from bench import scenarios
+    from bench.app import viewer
+    from bench.loop.hybrid import make_plant, run_hybrid
 
     scenario = scenarios.load("mujoco", ["run.duration=0.5"])
     plant = make_plant(scenario)
@@ -150,8 +151,8 @@ def test_viewer_hook_draws_the_ghost_and_closing_the_window_stops_the_run():
 def test_viewer_opens_on_the_whole_rig():
     import mujoco
 
-    from bench import viewer
-    from bench.render import FREE_CAMERAS
+    from bench.app import viewer
+    from bench.app.render import FREE_CAMERAS
 
     cam = mujoco.MjvCamera()
     viewer.overview_camera(cam)

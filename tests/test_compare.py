@@ -11,8 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench import loads, metrics, runner, scenarios, sweeps
-from bench.cli import main
+from bench import scenarios
+from bench.ns import loads
+from bench.analysis import metrics
+from bench.app import runner
+from bench.app import sweeps
+from bench.app.cli import main
 from bench.config import DOF_NAMES, DT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -82,7 +86,7 @@ def test_a_run_that_stops_before_the_pulse_reports_null_with_the_reason(tmp_path
         assert m["reference_error"]["overall"] is None and m["J2_true"]["overall"] is None
         assert "before the load acts (t = 2 s)" in m["null_reasons"]["reference_error"]["x"]
         assert m["reference_error_rms"]["translation"] is not None
-    from bench.results import format_metrics_table
+    from bench.analysis.results import format_metrics_table
 
     table = format_metrics_table(saved)
     assert "reference_error null" in table and "ref. RMS [mm|mrad]" in table
@@ -182,7 +186,7 @@ def test_load_file_errors_exit_2_naming_the_field(tmp_path, capsys, content, mes
 def test_load_file_npz_shape_error_through_the_cli(tmp_path):
     path = tmp_path / "load.npz"
     np.savez(path, t=np.arange(5.0), force=np.zeros((5, 3)))
-    proc = subprocess.run([sys.executable, "-m", "bench.cli", "run", "ideal", "--set",
+    proc = subprocess.run([sys.executable, "-m", "bench", "run", "ideal", "--set",
                            "ns.load_kind=file", "--set", f"ns.load_file={path}", "--out",
                            str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)
@@ -274,7 +278,7 @@ def test_a_sweep_file_grids_over_controller_kind_with_a_plugin(tmp_path):
         '"ns.pulse_width" = 0.05\n[sweep.grid]\n'
         f'"controller.kind" = ["regulation", "{plugin}:Naive"]\n')
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "bench.cli", "sweep", str(sweep_file), "--out",
+    proc = subprocess.run([sys.executable, "-m", "bench", "sweep", str(sweep_file), "--out",
                            str(out), "--workers", "1", "--quiet"], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr

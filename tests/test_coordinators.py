@@ -15,7 +15,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from bench import coordinators, runner, scenarios
+from bench import coordinators, scenarios
+from bench.app import runner
 from bench.config import COORDINATOR_KINDS
 from bench.errors import ConfigError
 
@@ -78,7 +79,7 @@ def plugin(tmp_path):
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "bench.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "bench", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=600)
 
 

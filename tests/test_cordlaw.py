@@ -1,11 +1,11 @@
-"""The cord force laws of bench/cordlaw.py against their definitions."""
+"""The cord force laws of bench/ps/cordlaw.py against their definitions."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from bench.cordlaw import CordLaw
+from bench.ps.cordlaw import CordLaw
 from bench.scenarios import load
 
 

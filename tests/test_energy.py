@@ -1,4 +1,4 @@
-"""The interface energy monitor (bench/energy.py) against independent oracles:
+"""The interface energy monitor (bench/loop/energy.py) against independent oracles:
 
 - on the monolithic reference (linear cords), the work the cords do on the box is minus the
   change of the cords' potential energy sum(f0 delta + k delta^2 / 2) (physics formula), and
@@ -15,10 +15,14 @@ import math
 
 import numpy as np
 
-from bench import energy, ns_generated, reference, results, scenarios
+from bench import scenarios
+from bench.loop import energy
+from bench.ns import generated as ns_generated
+from bench.ns import reference
+from bench.analysis import results
 from bench.config import DT
-from bench.ns import cord_parameters
-from bench.runner import cord_elongations, execute
+from bench.ns.model import cord_parameters
+from bench.app.runner import cord_elongations, execute
 
 
 def _jacobians(scenario, q: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Injected sensor faults (bench/faults.py): what each fault does to a reading, and whether
+"""Injected sensor faults (bench/ps/faults.py): what each fault does to a reading, and whether
 the hybrid test rides it through or trips an interlock.
 
 Every run here is the default mujoco scenario (closed form, N = 1, n = 92) shortened to
@@ -17,8 +17,8 @@ import pytest
 
 from bench import scenarios
 from bench.config import DT, FaultsConfig
-from bench.faults import SensorFault
-from bench.loop import make_plant, run_hybrid
+from bench.ps.faults import SensorFault
+from bench.loop.hybrid import make_plant, run_hybrid
 
 BASE = ["run.duration=1.6", "ns.pulse_center=0.8", "faults.start=0.7"]
 ONSET = round(0.7 / DT)

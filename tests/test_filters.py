@@ -7,7 +7,7 @@ import pytest
 from scipy import signal
 
 from bench.config import CONTROL_RATE_HZ, SensorsConfig
-from bench.filters import ChebyshevLowpass, design_order, design_sos
+from bench.ps.filters import ChebyshevLowpass, design_order, design_sos
 
 FS = CONTROL_RATE_HZ
 #: Streaming and offline filtering run the same recursion in the same order; only the

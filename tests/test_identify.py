@@ -1,4 +1,4 @@
-"""Delay identification (bench/identify.py, paper Sec. 5.1) on the mujoco plant."""
+"""Delay identification (bench/analysis/identify.py, paper Sec. 5.1) on the mujoco plant."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from bench.config import DOF_NAMES
-from bench.identify import (amplitude_lag, command_signal, estimate_lag, frf_lines, identify,
+from bench.analysis.identify import (amplitude_lag, command_signal, estimate_lag, frf_lines, identify,
                             run_identification)
 from bench.scenarios import load
 

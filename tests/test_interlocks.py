@@ -1,5 +1,5 @@
 """Interlocks, divergence detection, the safe stop and the solver-failure fallback
-(bench/interlocks.py and its use in bench/loop.py).
+(bench/loop/interlocks.py and its use in bench/loop/hybrid.py).
 
 Three tiers: every check of :class:`Interlocks` on hand-made measurements (a limit just
 crossed trips and names itself, the channel, the time and the value); each limit end to end
@@ -16,12 +16,14 @@ import re
 import numpy as np
 import pytest
 
-from bench import results, runner, scenarios
-from bench.cli import main
+from bench import scenarios
+from bench.analysis import results
+from bench.app import runner
+from bench.app.cli import main
 from bench.config import DT
 from bench.coordinators import regulation_params
-from bench.interlocks import ACCEL_SPAN, Interlocks, SafeStop
-from bench.loop import make_plant, run_hybrid
+from bench.loop.interlocks import ACCEL_SPAN, Interlocks, SafeStop
+from bench.loop.hybrid import make_plant, run_hybrid
 from bench.plants.ideal import IdealPlant
 from controllers.mpc import RegulationMPC
 from controllers.qp import QPStatus
@@ -358,10 +360,10 @@ def test_a_failing_qp_always_leaves_a_clipped_command():
 def test_intermittent_solver_failures_are_ridden_through_and_reported(monkeypatch, tmp_path):
     """Every 3rd solve fails: the run completes, 1/3 of the steps are counted in
     metrics.json, never more than one in a row."""
-    import bench.loop
+    import bench.loop.hybrid
 
     scenario = scenarios.load("ideal", IDEAL_SHORT + ["run.compare_reference=false"])
-    monkeypatch.setattr(bench.loop, "make_coordinator",
+    monkeypatch.setattr(bench.loop.hybrid, "make_coordinator",
                         lambda s: RegulationMPC(regulation_params(s.controller), backend=FailingBackend(3)))
     metrics = runner.execute(scenario, tmp_path / "run", plots=False)
     assert metrics["status"] == "completed"
@@ -427,7 +429,7 @@ def test_bad_commands_are_never_applied(fail, limit):
 def test_the_step_hook_follows_the_safe_stop():
     """A video of an aborted run shows the table ramping back (the hook runs through the stop)."""
     from bench import scenarios
-    from bench.loop import run_hybrid
+    from bench.loop.hybrid import run_hybrid
 
     seen = []
     scenario = scenarios.load("ideal", ["run.duration=2", "interlocks.max_displacement=0.01"])

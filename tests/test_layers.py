@@ -51,3 +51,70 @@ def test_the_walker_sees_a_forbidden_import(tmp_path):
     f = tmp_path / "x.py"
     f.write_text("import numpy\nfrom bench.config import DT\n\ndef g():\n    import mujoco\n")
     assert imported_modules(f) == {"numpy", "bench.config", "mujoco"}
+
+
+#: The bench's layers, lowest first: a module may import its own layer and those below it,
+#: never one above (docs/design.md §2). ``bench`` itself and the leaf modules hold the
+#: configuration every layer reads.
+LAYERS = (
+    ("leaf", ("bench", "bench.config", "bench.errors", "bench.limits", "bench.scenarios",
+              "bench.load_files")),
+    ("ns", ("bench.ns",)),
+    ("ps", ("bench.ps",)),
+    ("plants", ("bench.plants",)),
+    ("coordinators", ("bench.coordinators",)),
+    ("loop", ("bench.loop",)),
+    ("analysis", ("bench.analysis",)),
+    ("app", ("bench.app", "bench.__main__")),
+)
+
+
+def layer_of(module: str) -> int | None:
+    """The index in :data:`LAYERS` of a bench module (by its longest matching prefix), None for
+    a module outside the bench."""
+    best, rank = -1, None
+    for index, (_, prefixes) in enumerate(LAYERS):
+        for prefix in prefixes:
+            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > best:
+                best, rank = len(prefix), index
+    return rank
+
+
+def imported_bench_modules(path: Path) -> set[str]:
+    """:func:`imported_modules` of the bench, with ``from bench import x`` read as ``bench.x``
+    (a submodule, or a name of ``bench`` itself, which is then its leaf layer)."""
+    names = {m for m in imported_modules(path) if m.split(".")[0] == "bench"}
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module == "bench":
+            names.update(f"bench.{alias.name}" for alias in node.names)
+    return names
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+@pytest.mark.parametrize("path", _sources("bench"), ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_bench_module_imports_a_higher_layer(path):
+    own = layer_of(module_name(path))
+    assert own is not None, f"{path.relative_to(ROOT)} is in no layer of LAYERS"
+    bad = sorted(m for m in imported_bench_modules(path) if layer_of(m) > own)
+    assert not bad, (f"{path.relative_to(ROOT)} (layer {LAYERS[own][0]}) imports "
+                     + ", ".join(f"{m} (layer {LAYERS[layer_of(m)][0]})" for m in bad))
+
+
+def test_every_bench_package_is_in_a_layer():
+    packages = {module_name(p) for p in _sources("bench") if p.name == "__init__.py"}
+    assert all(layer_of(p) is not None for p in packages), packages
+
+
+def test_the_layer_check_sees_an_upward_import(tmp_path):
+    """The check can fail: the NS importing the loop is an arrow against the layers."""
+    f = tmp_path / "x.py"
+    f.write_text("from bench import coordinators\nfrom bench.loop import hybrid\n")
+    assert imported_bench_modules(f) == {"bench", "bench.coordinators", "bench.loop"}
+    assert layer_of("bench.ns.model") < layer_of("bench.loop.hybrid")
+    assert layer_of("bench.config") == 0 and layer_of("bench.app.sweeps.spec") == len(LAYERS) - 1
+    assert layer_of("numpy") is None

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench import metrics, scenarios
-from bench.loop import run_hybrid
+from bench import scenarios
+from bench.analysis import metrics
+from bench.loop.hybrid import run_hybrid
 
 
 def _run(name: str, *overrides: str):
@@ -103,7 +104,7 @@ def test_compiled_steps_are_called_before_the_timed_loop_and_change_no_result(mo
     """The first call of a compiled kernel loads or compiles it: the loop makes that call
     before its timed steps (so no controller time, wall time or real-time factor includes
     it), and the warm-up leaves no trace in the results (same logs without it)."""
-    from bench import loop as loop_mod
+    from bench.loop import hybrid as loop_mod
     from bench import scenarios
 
     scenario = scenarios.load("ideal", ["run.duration=0.3", "ns.pulse_center=0.1",

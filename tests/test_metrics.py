@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bench.config import CELL_NAMES, DOF_NAMES, DT
-from bench.metrics import (DEADLINE_US, MAX_LAG_STEPS, compute_metrics, cross_correlation,
+from bench.analysis.metrics import (DEADLINE_US, MAX_LAG_STEPS, compute_metrics, cross_correlation,
                            lag_steps, overall_lag_steps, timing_summary)
 
 T = 4096

@@ -186,7 +186,7 @@ def test_hysteretic_cord_loop_on_the_load_cell():
     # Work done on the cord over a cycle, the closed integral of T d(delta): > 0 dissipates.
     area = np.sum(0.5 * (lam[1:] + lam[:-1]) * np.diff(delta))
     # Oracle: the cord law alone, driven by the same elongation history.
-    from bench.cordlaw import CordLaw
+    from bench.ps.cordlaw import CordLaw
 
     law = CordLaw(plant.scenario)
     rate = np.gradient(out["delta"], DT, axis=0)
@@ -295,16 +295,41 @@ def test_compiled_step_is_bit_identical_to_the_kernel_by_kernel_step(case):
     assert np.array_equal(fast.pose_sensor.raw, slow.pose_sensor.raw)
 
 
+#: On another MuJoCo version than the golden run's, the recorded rows must still agree to this
+#: fraction of each array's largest magnitude (assumed: last-bit differences of another
+#: MuJoCo build, grown over one second of a damped, stable rig, stay far below it; a changed
+#: model, servo or sensor chain moves them by 1e-4 and more).
+OTHER_VERSION_TOLERANCE = 1e-8
+
+
 @pytest.mark.parametrize("case", ["default", "hysteretic_plate_unfiltered"])
 def test_one_second_matches_the_golden_run(case):
     """Bit for bit against tests/data/mujoco_plant_golden.npz, made by
-    scripts/mujoco_plant_golden.py at commit 768ce81 (before the structref step)."""
+    scripts/mujoco_plant_golden.py at commit 768ce81 (before the structref step), with the
+    MuJoCo version it was made with; with another version, within
+    :data:`OTHER_VERSION_TOLERANCE` of it, row for row, instead of skipping."""
     golden = np.load(GOLDEN)
-    if str(golden["mujoco_version"]) != mujoco.__version__:
-        pytest.skip(f"golden run made with MuJoCo {golden['mujoco_version']}")
     script = _golden_script()
     out = script.record(script.CASES[case], float(golden["duration"]))
+    same_version = str(golden["mujoco_version"]) == mujoco.__version__
     for name, a in out.items():
         rows = golden[f"{case}/{name}/rows"]
-        np.testing.assert_array_equal(a[::script.DECIMATE], rows, err_msg=name)
-        assert script.digest(a) == str(golden[f"{case}/{name}/sha256"]), name
+        if same_version:
+            np.testing.assert_array_equal(a[::script.DECIMATE], rows, err_msg=name)
+            assert script.digest(a) == str(golden[f"{case}/{name}/sha256"]), name
+        else:
+            scale = float(np.max(np.abs(rows)))
+            np.testing.assert_allclose(a[::script.DECIMATE], rows, rtol=0,
+                                       atol=OTHER_VERSION_TOLERANCE * scale, err_msg=name)
+
+
+def test_the_other_version_tolerance_sees_a_small_change_of_the_plant():
+    """The tolerance that replaces bit identity on another MuJoCo version can fail: a cord
+    stiffness 0.1 % off (10 010 N/m for 10 000) moves the load cells' rows far past it."""
+    golden = np.load(GOLDEN)
+    script = _golden_script()
+    out = script.record(["cords.stiffness=10010.0"], float(golden["duration"]))
+    rows = golden["default/lam_true/rows"]
+    deviation = float(np.max(np.abs(out["lam_true"][::script.DECIMATE] - rows)))
+    # measured: 0.121 N of a 1865 N peak, 6.5e-5 of it (6500 x the tolerance)
+    assert deviation > 1000 * OTHER_VERSION_TOLERANCE * float(np.max(np.abs(rows)))

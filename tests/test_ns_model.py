@@ -2,7 +2,7 @@
 (A.1) vs scipy, linearizations vs finite differences, MuJoCo's rigid body as an independent
 oracle, the NS integrator and the predictive cords (paper Sec. 2.3, App. A).
 
-The symbolic derivation (:func:`bench.kane.derive`) runs once per module (fixture ``symbolic``).
+The symbolic derivation (:func:`bench.ns.kane.derive`) runs once per module (fixture ``symbolic``).
 """
 
 from __future__ import annotations
@@ -15,12 +15,14 @@ import pytest
 import sympy as sm
 from scipy.spatial.transform import Rotation
 
-from bench import kane, reference, scenarios
-from bench import ns_generated as gen
+from bench import scenarios
+from bench.ns import kane
+from bench.ns import reference
+from bench.ns import generated as gen
 from bench.config import DT, Scenario
-from bench.ns import (NumericalSubstructure, acceleration, cord_parameters, external_load,
+from bench.ns.model import (NumericalSubstructure, acceleration, cord_parameters, external_load,
                       load_parameters, ns_parameters, prediction_terms, step_rk2)
-from bench.ps_model import PredictiveCords
+from bench.ps.model import PredictiveCords
 
 #: Random states of the comparisons (brief: >= 20, positions +-0.1 m, angles +-0.3 rad,
 #: speeds +-0.5 m/s or rad/s).
@@ -240,7 +242,7 @@ def test_cord_stiffness_and_tension_derivative_match_central_differences(pc):
 def test_prediction_terms_are_consistent_with_the_acceleration(p, scenario):
     """The NS prediction (eqs (33)-(35)) linearizes qdd = -M^-1 (f + J^T lam): with K evaluated
     at the current acceleration a, d qdd/dq = -M^-1 K and d qdd/du = -M^-1 C (the M a term of K
-    carries dM/dq). Checked against central differences of bench.ns.acceleration."""
+    carries dM/dq). Checked against central differences of bench.ns.model.acceleration."""
     lp = load_parameters(scenario.ns)
     M, f, J, K, C, a = (np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6)), np.zeros((6, 6)),
                         np.zeros((6, 6)), np.zeros(6))
@@ -529,7 +531,7 @@ def test_cord_jacobian_has_rank_3_everywhere(pc):
 
 
 def test_predictive_gain_is_the_exact_tension_derivative(scenario):
-    """bench.ps_model: G = -d tension/dq = k J, so T(q + dq) - T(q) = -G dq + O(|dq|^2)."""
+    """bench.ps.model: G = -d tension/dq = k J, so T(q + dq) - T(q) = -G dq + O(|dq|^2)."""
     cords = PredictiveCords(scenario, stiffness_scale=1.0)
     k = cords.stiffness
     states = [np.zeros(6)] + [q for q, *_ in _states()]
@@ -574,7 +576,7 @@ def test_cord_stiffness_splits_into_material_and_geometric_parts(pc, scenario):
 
 def test_cord_state_is_the_cheap_part_of_cord_terms():
     """The loop's cord_state gives the same J and tensions as cord_terms (to rounding: each
-    function has its own cse), and d tension/dq = -k J, the gain G of bench.ps_model."""
+    function has its own cse), and d tension/dq = -k J, the gain G of bench.ps.model."""
     scenario = Scenario()
     pc = cord_parameters(scenario, scenario.cords.stiffness)
     rng = np.random.default_rng(3)

@@ -15,16 +15,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _copy_sources(dest: Path) -> None:
     for package in numba_cache.PACKAGES:
-        (dest / package).mkdir(parents=True, exist_ok=True)
-        for path in (ROOT / package).glob("*.py"):
-            shutil.copy(path, dest / package / path.name)
+        for path in (ROOT / package).rglob("*.py"):
+            target = dest / path.relative_to(ROOT)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(path, target)
 
 
 def test_an_edit_of_any_kernel_module_changes_the_cache_folder(tmp_path):
     _copy_sources(tmp_path)
     before = numba_cache.source_digest(tmp_path)
     assert before == numba_cache.source_digest(ROOT)        # the same sources, the same key
-    ns = tmp_path / "bench" / "ns.py"
+    ns = tmp_path / "bench" / "ns" / "model.py"
     ns.write_text(ns.read_text() + "\n# an edit\n")
     assert numba_cache.source_digest(tmp_path) != before
     ns.write_text(ns.read_text().removesuffix("\n# an edit\n"))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from bench.config import DT
-from bench.plots import plot_coordinates, plot_run, summary_title
+from bench.app.plots import plot_coordinates, plot_run, summary_title
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 T = 600
@@ -62,9 +62,9 @@ def test_titles_keep_significant_digits():
 
 
 def test_plot_run_vector_formats(tmp_path):
-    from bench.plots import FORMATS
+    from bench.app.plots import FORMATS
 
-    assert FORMATS == ("png", "svg", "pdf")  # bench/cli.py --plot-format lists the same
+    assert FORMATS == ("png", "svg", "pdf")  # bench/app/cli.py --plot-format lists the same
     svg = plot_run(tmp_path, _series(), fmt="svg")
     assert svg and all(p.suffix == ".svg" for p in svg)
     assert svg[0].read_text()[:200].lstrip().startswith(("<?xml", "<svg"))
@@ -81,7 +81,7 @@ def test_run_with_plot_format_svg_and_a_bad_format(tmp_path):
     root = Path(__file__).resolve().parents[1]
 
     def rtht(*args):
-        return subprocess.run([sys.executable, "-m", "bench.cli", "run", "ideal", "--set",
+        return subprocess.run([sys.executable, "-m", "bench", "run", "ideal", "--set",
                                "run.duration=0.2", "--quiet", *args], cwd=root,
                               capture_output=True, text=True, timeout=300)
 

@@ -1,4 +1,4 @@
-"""Property tests of hostile input through the real pipeline (``bench.cli.main``, no stubs):
+"""Property tests of hostile input through the real pipeline (``bench.app.cli.main``, no stubs):
 huge integers, out-of-range and non-finite floats in every numeric field of every section,
 as ``--set`` values and in scenario files. Each example asserts exit status 2, one line,
 and the exact key (``section.field`` or ``section.field[i]``) in it. The number of examples
@@ -17,8 +17,8 @@ from pathlib import Path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench import results
-from bench.cli import main
+from bench.analysis import results
+from bench.app.cli import main
 from bench.config import SECTIONS
 
 SHORT = ["--set", "run.duration=0.05"]

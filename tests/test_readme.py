@@ -57,7 +57,7 @@ def toml_files(text: str) -> dict[str, str]:
 def shortened(words: list[str]) -> list[str]:
     """The same command, made short: runs last SHORT s, benchmarks and scripts smoke."""
     if words[:1] == ["rtht"]:
-        words = [sys.executable, "-m", "bench.cli", *words[1:]]
+        words = [sys.executable, "-m", "bench", *words[1:]]
         sub = words[3] if len(words) > 3 else ""
         if sub == "run":
             words += ["--set", f"run.duration={SHORT}"]

@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench import realtime, runner, scenarios
-from bench.cli import main
+from bench import scenarios
+from bench.loop import realtime
+from bench.app import runner
+from bench.app.cli import main
 
 
 class FakeClock:

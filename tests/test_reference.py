@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench import reference, scenarios
-from bench import ns_generated as gen
+from bench import scenarios
+from bench.ns import reference
+from bench.ns import generated as gen
 from bench.config import DT, Scenario
-from bench.ns import cord_parameters, load_parameters, ns_parameters
+from bench.ns.model import cord_parameters, load_parameters, ns_parameters
 
 EPS = np.finfo(float).eps
 #: Central-difference step of the linearization checks; truncation h^2/6 |r'''| is negligible,
@@ -49,7 +50,7 @@ ENERGY_DURATION = 5.0
 def _energy_drift(dt: float, yaw_stiffness: float = 0.0) -> tuple[float, float]:
     """(max |E(t) - E(0.8 s)|, max kinetic energy) of the undamped, unloaded reference at dt.
 
-    E = kinetic + gravity (ns_generated.energy) + sum_i (f0 delta_i + k delta_i^2 / 2), the
+    E = kinetic + gravity (bench.ns.generated.energy) + sum_i (f0 delta_i + k delta_i^2 / 2), the
     potential of the cord tension k delta + f0 (eqs (8)-(9)). The yaw spring k_psi is off: the
     moment -k_psi q_psi a_z with q_psi the Euler yaw has no potential (its generalized forces
     F_psi = -k_psi q_psi c_phi c_theta, F_theta = k_psi q_psi s_phi have a non-zero curl, see
@@ -115,7 +116,7 @@ def test_modal_frequencies_with_the_defaults():
 
 def test_linear_model_matches_central_differences_of_the_nonlinear_reference():
     """A, B, c of the linearized model vs central differences of the monolithic derivative
-    (bench.reference._monolithic_derivative, the right-hand side the nonlinear run integrates)
+    (bench.ns.reference._monolithic_derivative, the right-hand side the nonlinear run integrates)
     about x = 0, and r0 = 0 (q = 0 is an equilibrium)."""
     scenario = Scenario()
     model = reference.linearize(scenario)
@@ -123,7 +124,7 @@ def test_linear_model_matches_central_differences_of_the_nonlinear_reference():
     p, lp = ns_parameters(scenario.ns), load_parameters(scenario.ns)
     pc = cord_parameters(scenario, scenario.cords.stiffness)
     lp_off = lp.copy()
-    lp_off[1:3] = 0.0  # [kind, load_x, load_y, centre, width] (bench/loads.py)
+    lp_off[1:3] = 0.0  # [kind, load_x, load_y, centre, width] (bench/ns/loads.py)
     # scratch: M, f, J, cord J, tension, lam, Cholesky factor
     buffers = (np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6)), np.zeros((4, 6)), np.zeros(4),
                np.zeros(4), np.zeros((6, 6)))

@@ -1,5 +1,5 @@
 """The adaptive regulation coordinator (controllers/regulation_adaptive.py) and the TS model fit
-(bench/ts_model.py): each equation against an independent oracle, and the estimators on
+(bench/ps/ts_model.py): each equation against an independent oracle, and the estimators on
 synthetic plants whose delay and stiffness are known."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from scipy import linalg, signal
 from bench import coordinators, scenarios
 from bench.config import DT, ControllerConfig
 from bench.errors import ConfigError
-from bench.ts_model import TSModel, fit_dof, load_ts_model, save_ts_model
+from bench.ps.ts_model import TSModel, fit_dof, load_ts_model, save_ts_model
 from controllers.base import NSTerms, RunInfo
 from controllers.prediction import ns_continuous_model
 from controllers.regulation_adaptive import AdaptiveParams, RegulationAdaptive
@@ -175,7 +175,7 @@ def test_the_builtin_scenario_builds_the_adaptive_coordinator():
 
 
 def test_run_directory_plot_of_the_estimates(tmp_path):
-    from bench import plots
+    from bench.app import plots
 
     n = 500
     series = {"t": np.arange(n) * DT,
@@ -191,7 +191,7 @@ def test_run_directory_plot_of_the_estimates(tmp_path):
 def test_identify_writes_a_loadable_ts_model(tmp_path):
     """rtht identify's ts_model.json: its delay + lag (in steps) is the cross-correlation lag
     of delay.json to within a few steps (measured: 0.5, 0.5, 0.8, 0.5, 0.5, 0.8)."""
-    from bench.identify import run_identification
+    from bench.analysis.identify import run_identification
 
     summary = run_identification(scenarios.load("mujoco"), tmp_path)
     model = load_ts_model(tmp_path / "ts_model.json")
@@ -353,7 +353,7 @@ def test_mujoco_run_with_a_horizon_of_three(tmp_path):
     import sys
 
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "bench.cli", "run", "mujoco-adaptive",
+    proc = subprocess.run([sys.executable, "-m", "bench", "run", "mujoco-adaptive",
                            "--set", "run.duration=3", "--set", "controller.adaptive_horizon=3",
                            "--set", "controller.backend=daqp", "--out", str(out), "--quiet",
                            "--force"], capture_output=True, text=True, timeout=600)

@@ -6,7 +6,7 @@
   failure in ``status`` / ``stages`` and exits 1;
 - an output folder is locked while written and swapped in whole, so a second writer is
   refused and a failed rewrite leaves the old run intact;
-- ``bench.results.load`` names what is wrong with a corrupt or mixed folder;
+- ``bench.analysis.results.load`` names what is wrong with a corrupt or mixed folder;
 - SIGINT, SIGTERM and SIGHUP stop a run and its results are written (tests at the end).
 """
 
@@ -24,8 +24,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench import limits, outdir, results, runner, scenarios
-from bench.cli import main
+from bench import limits, scenarios
+from bench.app import outdir
+from bench.analysis import results
+from bench.app import runner
+from bench.app.cli import main
 from bench.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,7 +110,7 @@ def test_hostile_sweeps_are_refused_before_any_case(capsys, tmp_path, monkeypatc
     grid = ", ".join(str(v) for v in range(1000))
     path.write_text('[sweep]\nbase = "ideal"\n[sweep.grid]\n'
                     f'"run.seed" = [{grid}]\n"ns.mass" = [{grid}]\n"cords.stiffness" = [{grid}]\n')
-    from bench import sweeps
+    from bench.app import sweeps
 
     def never(*args):
         raise AssertionError("the grid was enumerated")
@@ -146,7 +149,7 @@ def test_chebyshev_order_matches_scipy():
 def test_the_file_size_limit_is_checked_before_the_run(tmp_path):
     out = tmp_path / "out"
     code = subprocess.run(
-        ["bash", "-c", f"ulimit -f 500; exec {sys.executable} -m bench.cli run --out {out}"],
+        ["bash", "-c", f"ulimit -f 500; exec {sys.executable} -m bench run --out {out}"],
         cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert code.returncode == 2, code.stderr
     assert "ulimit -f" in code.stderr and len(code.stderr.strip().splitlines()) == 1
@@ -206,7 +209,7 @@ def test_failing_scoring_and_plots_keep_the_loop_results(tmp_path, monkeypatch):
     assert run.status.startswith("failed after the loop: scoring ValueError")
     assert run["q_ns"].shape == (205, 6)
     monkeypatch.undo()
-    from bench import plots
+    from bench.app import plots
 
     monkeypatch.setattr(plots, "plot_run", boom)
     out = tmp_path / "b"
@@ -305,7 +308,7 @@ def test_load_never_returns_parts_of_two_runs(tmp_path):
 def _start(argv: list[str], out: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     # A session of its own: a signal to its process group (a Ctrl-C) does not reach pytest.
-    return subprocess.Popen([sys.executable, "-m", "bench.cli", *argv, "--out", str(out)],
+    return subprocess.Popen([sys.executable, "-m", "bench", *argv, "--out", str(out)],
                             cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                             env=env, start_new_session=True)
 

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 
-from bench import render, scenarios
+from bench import scenarios
+from bench.app import render
 from bench.errors import ConfigError
 from bench.config import DT
 
@@ -26,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def rtht(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": "egl"}
-    return subprocess.run([sys.executable, "-m", "bench.cli", *args], cwd=cwd, env=env,
+    return subprocess.run([sys.executable, "-m", "bench", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=240)
 
 
@@ -89,7 +90,7 @@ def test_recorder_is_paced_by_simulation_time():
 def test_ghost_is_drawn_and_moves_with_the_ns(tmp_path):
     """Ideal plant: the twin box at q_PS and the ghost at q_NS; a frame with the ghost differs
     from one without, and shows its green."""
-    from bench.loop import run_hybrid
+    from bench.loop.hybrid import run_hybrid
 
     scenario = scenarios.load("ideal", ["run.duration=0.5", "run.compare_reference=false"])
     recorder = render.FrameRecorder(scenario, fps=8)

@@ -8,10 +8,10 @@ import os
 import numpy as np
 import pytest
 
-from bench import results
+from bench.analysis import results
 from bench.config import DT, Scenario
 from bench.errors import BenchError, ConfigError
-from bench.results import (OutputExistsError, ResultsNotFound, format_metrics_table, load,
+from bench.analysis.results import (OutputExistsError, ResultsNotFound, format_metrics_table, load,
                            prepare_out_dir, write_run)
 
 T = 64
@@ -153,7 +153,7 @@ def test_metrics_table():
 
 def test_small_indices_print_significant_digits_not_zeros():
     """`rtht run ideal` has J2 = 1.6e-4 % and J3 = 3.9e-7 %: the table shows them, not 0.000."""
-    from bench.results import _cell
+    from bench.analysis.results import _cell
 
     assert _cell(1.63e-4, 3) == "1.63e-04" and _cell(3.87e-7, 3) == "3.87e-07"
     assert _cell(0.0742, 3) == "0.074" and _cell(0.832, 3) == "0.832" and _cell(0.0, 3) == "0.000"

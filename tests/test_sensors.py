@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from bench.config import CONTROL_RATE_HZ, DT, SensorsConfig
-from bench.filters import ChebyshevLowpass
-from bench.sensors import NOISE_BLOCK_STEPS, LoadCells, PoseSensor
+from bench.ps.filters import ChebyshevLowpass
+from bench.ps.sensors import NOISE_BLOCK_STEPS, LoadCells, PoseSensor
 
 F0 = np.full(4, 1742.0)  # about the pretension of paper eq. (8), N
 #: Steps read in the statistical tests: 5 s, crossing two noise blocks.
@@ -169,7 +169,7 @@ def test_velocity_of_a_ramp_after_the_filter_settles():
 def test_velocity_noise_with_the_default_filter():
     sensor = PoseSensor(SensorsConfig(), 4)
     _, velocity = _poses(sensor, np.zeros((STEPS, 6)))
-    # documented in bench/sensors.py: about 3e-4 m/s rms for 2e-5 m pose noise
+    # documented in bench/ps/sensors.py: about 3e-4 m/s rms for 2e-5 m pose noise
     assert 1e-4 < velocity[CONTROL_RATE_HZ:].std() < 5e-4
 
 

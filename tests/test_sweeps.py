@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from bench import scenarios, sweeps
+from bench import scenarios
+from bench.app import sweeps
 from bench.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,7 +39,7 @@ seed = 1
 
 def rtht(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "bench.cli", *args], cwd=cwd, env=env,
+    return subprocess.run([sys.executable, "-m", "bench", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -163,7 +164,7 @@ def test_builtin_sweeps_validate():
 
 
 def test_failed_case_is_recorded_not_raised(tmp_path, monkeypatch):
-    from bench import runner
+    from bench.app import runner
 
     def explode(scenario, out_dir=None, **_):
         raise RuntimeError("solver blew up")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench import reference
+from bench.ns import reference
 from bench.config import DT
 from bench.plants.twin import simulate_twin
 from bench.scenarios import load
@@ -29,7 +29,7 @@ def test_time_base_and_shapes():
 
 
 def test_linear_twin_matches_kane_reference():
-    # Independent oracle: MuJoCo's rigid body on tendons vs the Kane model of bench/reference.py,
+    # Independent oracle: MuJoCo's rigid body on tendons vs the Kane model of bench/ns/reference.py,
     # both with linear-elastic cords, through the load pulse (peak near t = 2.5 s).
     sc = load("twin", ["cords.law=linear", "run.duration=4.0"])
     twin = simulate_twin(sc)

@@ -9,9 +9,9 @@ import math
 
 import numpy as np
 
-from bench import ns_generated as gen
+from bench.ns import generated as gen
 from bench.config import DT, Scenario
-from bench.ns import cord_parameters
+from bench.ns.model import cord_parameters
 
 
 class IdealPlant:

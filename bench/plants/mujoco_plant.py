@@ -7,15 +7,15 @@ One control step (DT) of :meth:`MujocoPlant.step`, in this order:
    ``transfer.delay_steps[i]`` control steps later (zero-order held in between);
 2. leg inverse kinematics turn the delayed pose into leg extensions, clamped to the stroke
    (``stroke_clamped`` counts the clamped legs) and sent to the six PID leg servos;
-3. the cord law (bench/cordlaw.py) is stepped on the cord elongations and sets the cord
+3. the cord law (bench/ps/cordlaw.py) is stepped on the cord elongations and sets the cord
    actuators' controls;
 4. ``hexapod.substeps`` MuJoCo steps;
 5. truth: ``q_true`` the table pose from its free joint, ``lam_true`` the load cells' axial
    force (positive in tension) from the MuJoCo force sensors, tared for the cells' own weight;
 6. measurement: the table pose ``q_legs`` from the leg lengths by forward kinematics (Newton
    iteration, warm-started; ``hexapod.pose_from = "plate"`` takes the plate's pose instead),
-   then ``q``, ``qd`` through :class:`bench.sensors.PoseSensor`; ``lam`` through
-   :class:`bench.sensors.LoadCells` (noise, hum, quantization, Chebyshev II filter).
+   then ``q``, ``qd`` through :class:`bench.ps.sensors.PoseSensor`; ``lam`` through
+   :class:`bench.ps.sensors.LoadCells` (noise, hum, quantization, Chebyshev II filter).
 
 With servo-hydraulic legs (``hexapod.actuator = "hydraulic"``) the leg actuators are force
 actuators: step 2 keeps the setpoints (and their rate and acceleration), and before each of the
@@ -48,11 +48,11 @@ from numba.core import types
 from numba.experimental import structref
 
 from bench.config import CELL_NAMES, DT, Scenario
-from bench.cordlaw import CordLaw, cord_step
+from bench.ps.cordlaw import CordLaw, cord_step
 from bench.plants import hydraulics, nonlinearities
 from bench.plants.hydraulics import step_legs
 from bench.plants.nonlinearities import current_delays, leg_setpoints
-from bench.sensors import (NOISE_BLOCK_STEPS, LoadCells, PoseSensor, read_forces_into,
+from bench.ps.sensors import (NOISE_BLOCK_STEPS, LoadCells, PoseSensor, read_forces_into,
                            read_pose_into)
 from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz,
                             hexapod_geometry)
@@ -463,7 +463,7 @@ class MujocoPlant:
         self._legs_entry = (_legs.compile((numba.typeof(self._bufs),)) if self.hydraulic
                             else None)
         self._command_seen = None
-        #: Both sensor chains draw their noise in blocks of NOISE_BLOCK_STEPS (bench/sensors.py):
+        #: Both sensor chains draw their noise in blocks of NOISE_BLOCK_STEPS (bench/ps/sensors.py):
         #: the first step at or past ``_noise_next`` has them draw the next one.
         self._noisy = bool(scenario.sensors.enabled)
         self._noise_next = 0

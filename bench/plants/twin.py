@@ -1,9 +1,9 @@
 """The twin: the monolithic truth of the mujoco plant, simulated in MuJoCo (models/twin.py).
 
-The NS box hangs from the plant's cords (the same :class:`bench.cordlaw.CordLaw`) under the NS
+The NS box hangs from the plant's cords (the same :class:`bench.ps.cordlaw.CordLaw`) under the NS
 loads of paper eq. (5): gravity; translational damping -c_t v^C at C; rotational damping
 -c_r omega; the yaw spring -k_psi q_psi a_z (q_psi the space-fixed X-Y-Z yaw angle, a_z the
-body's z axis); and the external load (f_x, f_y) at C of :mod:`bench.loads` (by default the
+body's z axis); and the external load (f_x, f_y) at C of :mod:`bench.ns.loads` (by default the
 pulse f_x = ns.load_x Gamma(t), f_y = ns.load_y Gamma(t), Gamma(t) = exp(-1/2 ((t -
 ns.pulse_center) / ns.pulse_width)^2), evaluated here as it always was; the other load kinds
 through the run's load table, whose DT/2 grid holds the step midpoints).
@@ -22,8 +22,8 @@ import mujoco
 import numpy as np
 
 from bench.config import CELL_NAMES, DT, Scenario
-from bench.cordlaw import CordLaw
-from bench.loads import external_load, load_vector
+from bench.ps.cordlaw import CordLaw
+from bench.ns.loads import external_load, load_vector
 from models.hexapod import euler_rate_matrix, euler_xyz
 from models.twin import TOP_FACE_HEIGHT, TWIN_SUBSTEPS, build_twin
 

@@ -15,11 +15,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from bench import loads
-from bench import ns_generated as gen
+from bench.ns import loads
+from bench.ns import generated as gen
 from bench.config import DT, NSConfig, Scenario
-from bench.kane import CORD_PARAMETERS, NS_PARAMETERS
-from bench.loads import external_load
+from bench.ns.kane import CORD_PARAMETERS, NS_PARAMETERS
+from bench.ns.loads import external_load
 from controllers.linalg import cholesky_inplace, cholesky_solve_vec
 
 
@@ -43,7 +43,7 @@ def cord_parameters(scenario: Scenario, stiffness: float) -> np.ndarray:
 
 
 def load_parameters(source: Scenario | NSConfig) -> np.ndarray:
-    """The load vector ``lp`` of :func:`bench.loads.external_load`: of a whole scenario (every
+    """The load vector ``lp`` of :func:`bench.ns.loads.external_load`: of a whole scenario (every
     ``ns.load_kind``), or of an NSConfig alone (the paper's pulse, eq. (5))."""
     if isinstance(source, Scenario):
         return loads.load_vector(source)
@@ -149,7 +149,7 @@ class NumericalSubstructure:
     Attributes updated in place: ``x`` (12,) = [q, qd], views ``q`` and ``qd``, ``lam`` (4,)
     the current interface force (paper sign), and the prediction terms ``M``, ``f``, ``J``,
     ``K``, ``C``, ``a`` after :meth:`linearize`. Scratch of the integrators, public because
-    the loop's compiled step works on the same arrays (bench/loop_kernels.py): ``k1``, ``k2``,
+    the loop's compiled step works on the same arrays (bench/loop/kernels.py): ``k1``, ``k2``,
     ``xt`` (12,), ``lam_mid`` (4,), ``chol`` (6, 6).
     """
 

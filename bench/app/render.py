@@ -110,7 +110,7 @@ class Frames:
 
 
 class FrameRecorder:
-    """``on_step(k, plant, ns)`` hook of :func:`bench.loop.run_hybrid` that records frame states.
+    """``on_step(k, plant, ns)`` hook of :func:`bench.loop.hybrid.run_hybrid` that records frame states.
 
     Frame i is recorded after the control step that ends at max(1, round(i / (fps DT))) steps,
     for i < round(duration fps): the video is paced by simulation time.
@@ -498,7 +498,7 @@ def render_run(scenario: Scenario, out_dir: str | os.PathLike, camera: str = DEF
 
     Returns the rendering info of :func:`write_video` plus "status" of the run and "path".
     """
-    from bench.loop import run_hybrid
+    from bench.loop.hybrid import run_hybrid
 
     check_plant(scenario)
     check_size(width, height)

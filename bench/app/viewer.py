@@ -3,10 +3,10 @@
 The loop runs in this process; its ``on_step`` hook paces it to ``speed`` simulated seconds
 per wall-clock second (an explicit real-time mode, never used by batch runs), redraws the
 viewer at about 60 frames per simulated second, and draws the NS ghost (as in
-:mod:`bench.render`) into the viewer's user scene. Closing the window ends the test like a
+:mod:`bench.app.render`) into the viewer's user scene. Closing the window ends the test like a
 Ctrl-C: the loop returns "aborted: interrupted ...".
 
-The window opens on the whole rig (the ``close`` free camera of :mod:`bench.render`); the
+The window opens on the whole rig (the ``close`` free camera of :mod:`bench.app.render`); the
 command prints how to move the camera and how to leave before the window opens, and a status
 line (simulated time, real-time pace, residual) once per simulated second while it runs.
 
@@ -74,7 +74,7 @@ class _ViewerHook:
         self.duration = scenario.run.duration
 
     def _ghost(self, plant, ns) -> None:
-        from bench.render import GHOST_CORD_WIDTH, GHOST_RGBA
+        from bench.app.render import GHOST_CORD_WIDTH, GHOST_RGBA
         from models.hexapod import rotation_xyz
 
         mj = self.mujoco
@@ -114,10 +114,10 @@ class _ViewerHook:
 
 
 def overview_camera(cam) -> None:
-    """Point a viewer camera at the whole rig (the ``close`` free camera of bench.render)."""
+    """Point a viewer camera at the whole rig (the ``close`` free camera of bench.app.render)."""
     import mujoco
 
-    from bench.render import FREE_CAMERAS
+    from bench.app.render import FREE_CAMERAS
 
     lookat, distance, azimuth, elevation = FREE_CAMERAS["close"]
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -138,7 +138,7 @@ def view(scenario: Scenario, speed: float = 1.0, printer=None) -> str:
         raise ConfigError("--speed", f"must be > 0, got {speed!r}")
     import mujoco.viewer
 
-    from bench.loop import make_plant, run_hybrid
+    from bench.loop.hybrid import make_plant, run_hybrid
 
     plant = make_plant(scenario)
     if printer is not None:

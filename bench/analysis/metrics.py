@@ -36,7 +36,7 @@ Indices that rank coordinators against the truth (on top of the paper's):
 
 A percentage against a signal that has not moved is meaningless (a run that aborts before the
 load acts reads 1e5-1e12 %): reference_error and J2_true are None for every channel when the
-record stops before ``load_onset`` (the load pulse's centre, :func:`bench.loads.onset`), and
+record stops before ``load_onset`` (the load pulse's centre, :func:`bench.ns.loads.onset`), and
 for a channel whose normalising RMS (of q_ref, resp. q_NS) over the record is below
 :data:`NORMALISING_FLOOR`; ``null_reasons`` says why, per index and channel. ``signals`` names
 the signals each index uses.

@@ -24,7 +24,7 @@ and the NS equation of motion reads (eq. (14))
 so the NS feels -J^T lam_ns and the cords' pull is lam_ns = -tension (bench.plants.base).
 
 :func:`derive` returns every expression the bench evaluates numerically; code generation
-(:mod:`bench.codegen`) turns them into straight-line compiled code. Nothing here runs at
+(:mod:`bench.ns.codegen`) turns them into straight-line compiled code. Nothing here runs at
 import time of the bench: the generated module is committed.
 """
 

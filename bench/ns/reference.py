@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from bench import ns_generated as gen
+from bench.ns import generated as gen
 from bench.config import DT, Scenario
-from bench.ns import acceleration, cord_parameters, external_load, load_parameters, ns_parameters
+from bench.ns.model import acceleration, cord_parameters, external_load, load_parameters, ns_parameters
 
 
 @njit(cache=True, nogil=True)

@@ -11,7 +11,7 @@ At each step k (t_k = k DT):
 
 Every array is preallocated; the log rows are written in place.
 
-Safety (bench/interlocks.py, bench/faults.py): an injected sensor fault acts on the
+Safety (bench/loop/interlocks.py, bench/ps/faults.py): an injected sensor fault acts on the
 measurement right after the plant is read, so the coordinator, the log (``q_ps``, ``qd_ps``,
 ``lam_ps``; ``*_true`` stay the truth) and the interlocks all see the faulty reading. After
 step 3 every interlock and divergence check runs on the measurement, the NS state and the
@@ -33,13 +33,13 @@ import numpy as np
 
 from bench.config import DT, Scenario
 from bench.errors import BenchError
-from bench.energy import EnergyMonitor
-from bench.faults import SensorFault, make_fault
-from bench.interlocks import Interlocks, SafeStop, StopLog, Trip, check_scenario
-from bench.ns import NumericalSubstructure
+from bench.loop.energy import EnergyMonitor
+from bench.ps.faults import SensorFault, make_fault
+from bench.loop.interlocks import Interlocks, SafeStop, StopLog, Trip, check_scenario
+from bench.ns.model import NumericalSubstructure
 from bench.plants.base import Plant
-from bench.ps_model import PredictiveCords
-from bench import loop_kernels
+from bench.ps.model import PredictiveCords
+from bench.loop import kernels as loop_kernels
 from bench.coordinators import as_coordinator, make_coordinator, run_info
 from controllers.base import NSTerms
 
@@ -113,9 +113,9 @@ class LoopResult:
     #: What the coordinator recorded (controllers.base.CoordinatorBase.diagnostics).
     coordinator_series: dict = field(default_factory=dict)
     coordinator_summary: dict = field(default_factory=dict)
-    #: The run was stopped by a signal (SIGINT, SIGTERM, SIGHUP: bench/signals.py).
+    #: The run was stopped by a signal (SIGINT, SIGTERM, SIGHUP: bench/app/signals.py).
     interrupted: bool = False
-    #: The interface energy monitor (bench/energy.py).
+    #: The interface energy monitor (bench/loop/energy.py).
     energy: EnergyMonitor | None = None
 
     def series(self) -> dict[str, np.ndarray]:

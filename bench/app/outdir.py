@@ -114,7 +114,7 @@ class OutputFolder:
             raise ConfigError("--out", f"cannot create {str(parent)!r}: {exc.strerror}") from None
         self._lock()
         if target.is_dir() and not self.force and any(target.iterdir()):
-            from bench.results import OutputExistsError
+            from bench.analysis.results import OutputExistsError
 
             raise OutputExistsError(target)
         try:

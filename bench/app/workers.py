@@ -36,7 +36,7 @@ _PR_SET_PDEATHSIG = 1
 
 def init_worker(parent_pid: int) -> None:
     """Signals and parent watch of a pool worker (see the module docstring)."""
-    from bench.signals import Interrupts
+    from bench.app.signals import Interrupts
 
     Interrupts().install()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -54,7 +54,7 @@ def init_worker(parent_pid: int) -> None:
 def told_to_stop() -> bool:
     """True in a worker that has received SIGTERM or SIGHUP: it must not start another case
     (the pool may already have queued one to it). Read from the installed handler."""
-    from bench.signals import Interrupts
+    from bench.app.signals import Interrupts
 
     owner = getattr(signal.getsignal(signal.SIGTERM), "__self__", None)
     return isinstance(owner, Interrupts) and owner.interrupted

@@ -2,7 +2,7 @@
 
 :class:`Interrupts` installs one handler for the three signals: outside a
 :meth:`Interrupts.deferred` span a signal raises KeyboardInterrupt in the main thread (the
-loop turns it into "aborted: interrupted", :mod:`bench.runner` then skips the long truth
+loop turns it into "aborted: interrupted", :mod:`bench.app.runner` then skips the long truth
 simulation); inside one (writing the results, swapping the folder in) it is only counted, so
 a second Ctrl-C or a SIGTERM while the results are written cannot lose them.
 """

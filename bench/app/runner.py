@@ -16,12 +16,15 @@ from typing import Any
 
 import numpy as np
 
-from bench import metrics as metrics_mod
-from bench import energy, loads, realtime, reference, results
+from bench.analysis import metrics as metrics_mod
+from bench.ns import loads
+from bench.loop import realtime
+from bench.ns import reference
+from bench.analysis import results
 from bench.config import DOF_NAMES, DT, Scenario
 from bench.errors import BenchError
-from bench.loop import LoopResult, StepHook, run_hybrid
-from bench.signals import Interrupts, NoInterrupts
+from bench.loop.hybrid import LoopResult, StepHook, run_hybrid
+from bench.app.signals import Interrupts, NoInterrupts
 
 Progress = Callable[[int, int, float], None]
 
@@ -103,8 +106,8 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
 
 def cord_elongations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
     """Cord elongations delta_i = |P_i O| - l0 (T, 4), m, of table poses q (T, 6), eq. (9)."""
-    from bench import ns_generated as gen
-    from bench.ns import cord_parameters
+    from bench.ns import generated as gen
+    from bench.ns.model import cord_parameters
 
     pc = cord_parameters(scenario, 1.0)
     pc[4] = 0.0  # unit stiffness, no pretension: the "tension" is the elongation itself
@@ -135,7 +138,7 @@ def score(scenario: Scenario, result: LoopResult,
     scores["controller_time_us"] = timing
     scores["deadline_misses"] = misses
     scores["solver_failures"] = result.solver_failures
-    # Safety (bench/interlocks.py, bench/faults.py): what stopped the run, the safe stop
+    # Safety (bench/loop/interlocks.py, bench/ps/faults.py): what stopped the run, the safe stop
     # after it, and the injected fault; None where there was none.
     scores["solver_failures_max_in_row"] = result.max_solver_failure_streak
     scores["trip"] = result.trip.to_dict() if result.trip is not None else None
@@ -163,15 +166,15 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                                  out_dir="runs/mine")
         print(metrics["status"], metrics["J2"]["overall"], metrics["reference_error"])
 
-    ``on_step(k, plant, ns)`` is passed to :func:`bench.loop.run_hybrid` (e.g. a video
+    ``on_step(k, plant, ns)`` is passed to :func:`bench.loop.hybrid.run_hybrid` (e.g. a video
     recorder); monolithic plants have no loop and never call it. A ``pacer``
-    (:class:`bench.realtime.Pacer`) runs after ``on_step`` at every step and its summary
+    (:class:`bench.loop.realtime.Pacer`) runs after ``on_step`` at every step and its summary
     becomes the ``"realtime"`` section of the metrics (jitter, late starts, deadline misses).
 
     After the loop (hybrid plants) its series are written first; the truth, scoring and
     plots follow, and a failure or an interrupt in any of them is recorded in ``"stages"``
     and the status ("failed after the loop: ..." or "aborted: interrupted ..."), never losing
-    what the loop produced. ``interrupts`` (:class:`bench.signals.Interrupts`, the CLI's
+    what the loop produced. ``interrupts`` (:class:`bench.app.signals.Interrupts`, the CLI's
     handler) tells whether a signal arrived, and its deferred spans protect the writes.
 
     ``truth_cache``: a folder where the monolithic truth is shared between runs of the same
@@ -181,7 +184,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     and loading the compiled kernels, the truth, scoring, writing, plots), so that no phase
     of a long run is silent.
 
-    ``plot_format``: the figures' file format, png, svg or pdf (:data:`bench.plots.FORMATS`).
+    ``plot_format``: the figures' file format, png, svg or pdf (:data:`bench.app.plots.FORMATS`).
 
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
@@ -227,11 +230,11 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
         if plots:
             say("drawing the plots")
             try:
-                from bench import plots as plots_mod
+                from bench.app import plots as plots_mod
 
                 plots_mod.plot_run(out_dir, series, out, plot_format)
-                energy.plot(out_dir, series, scenario.interlocks.max_spurious_energy,
-                            plot_format)
+                plots_mod.plot_energy(out_dir, series, scenario.interlocks.max_spurious_energy,
+                                      plot_format)
             except KeyboardInterrupt:
                 _record(out, stages, "plots", "skipped (interrupted)", None)
             except Exception as exc:  # the results are on disk; say what is missing

@@ -13,7 +13,7 @@ see the command of k (so does the lab's loop).
 :func:`identify` runs the tests; :func:`run_identification` also writes ``DIR/delay.json`` =
 ``{"lag_steps": {"x": ..., ..., "average": ...}, "tau_ms": {...}}``, a figure like the
 paper's Fig. 12, ``DIR/identification.png``, and ``DIR/ts_model.json``, the per-DOF delay +
-lag model of bench/ts_model.py fitted to the same records (``controller.ts_model_file``).
+lag model of bench/ps/ts_model.py fitted to the same records (``controller.ts_model_file``).
 """
 
 from __future__ import annotations
@@ -322,7 +322,7 @@ def run_identification(scenario: Scenario, out_dir: str | Path,
     result = identify(scenario, scenario.run.seed, plant)
     summary = {"lag_steps": result["lag_steps"], "tau_ms": result["tau_ms"]}
     (out / "delay.json").write_text(json.dumps(summary, indent=2) + "\n")
-    from bench.ts_model import fit_ts_model, save_ts_model
+    from bench.ps.ts_model import fit_ts_model, save_ts_model
 
     save_ts_model(fit_ts_model(result["signals"]), out / "ts_model.json")
     plot_identification(result, out / "identification.png")

@@ -78,7 +78,7 @@ def fit_dof(u: np.ndarray, y: np.ndarray, max_delay: int = FIT_MAX_DELAY,
 
 
 def fit_ts_model(signals: dict[str, dict[str, np.ndarray]]) -> TSModel:
-    """Fit every DOF of an identification record (``bench.identify.identify()["signals"]``:
+    """Fit every DOF of an identification record (``bench.analysis.identify.identify()["signals"]``:
     per DOF ``commanded`` and ``filtered`` arrays)."""
     fits = [fit_dof(signals[name]["commanded"], signals[name]["filtered"])
             for name in DOF_NAMES]

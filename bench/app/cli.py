@@ -44,7 +44,7 @@ def _scenario_args(parser: argparse.ArgumentParser, out: bool = True) -> None:
 
 
 def _video_args(parser: argparse.ArgumentParser) -> None:
-    # Defaults are filled in from bench.render when a video is made (it imports MuJoCo).
+    # Defaults are filled in from bench.app.render when a video is made (it imports MuJoCo).
     parser.add_argument("--camera", default=None,
                         help="camera: close, front, top (free views) or a model camera such as "
                              "overview, side (default: close)")
@@ -169,9 +169,10 @@ def _target(args, name: str) -> Path:
 
 
 def _out_folder(args, scenario, suffix: str = ""):
-    """The locked, checked output folder of a command (bench/outdir.py); it writes into
+    """The locked, checked output folder of a command (bench/app/outdir.py); it writes into
     ``folder.stage`` and swaps it in with ``folder.commit()``."""
-    from bench import limits, outdir
+    from bench import limits
+    from bench.app import outdir
 
     out = _target(args, f"{scenario.name}{suffix}")
     return outdir.OutputFolder(out, force=args.force, need=limits.output_bytes(scenario))
@@ -217,7 +218,8 @@ def _progress_printer(quiet: bool):
 
 
 def cmd_list(args) -> int:
-    from bench import coordinators, scenarios, sweeps
+    from bench import coordinators, scenarios
+    from bench.app import sweeps
 
     print("scenarios:")
     for name, (description, _) in scenarios.BUILTIN.items():
@@ -233,7 +235,7 @@ def cmd_list(args) -> int:
 
 def _check_video(args, scenario) -> None:
     """Fill in the video defaults and check the options before anything runs (exit 2)."""
-    from bench import render
+    from bench.app import render
 
     for key, default in (("camera", render.DEFAULT_CAMERA), ("width", render.DEFAULT_WIDTH),
                          ("height", render.DEFAULT_HEIGHT), ("fps", render.DEFAULT_FPS)):
@@ -263,7 +265,10 @@ def _realtime_line(rt: dict) -> str:
 def cmd_run(args) -> int:
     import time
 
-    from bench import limits, realtime, results, runner
+    from bench import limits
+    from bench.loop import realtime
+    from bench.analysis import results
+    from bench.app import runner
 
     started = time.perf_counter()
     scenario = _load(args)
@@ -277,7 +282,7 @@ def cmd_run(args) -> int:
         pacer = realtime.Pacer(scenario.steps)
     recorder = None
     if args.video:
-        from bench import render
+        from bench.app import render
 
         _check_video(args, scenario)
         render.check_camera(scenario, args.camera)
@@ -316,7 +321,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from bench import render
+    from bench.app import render
 
     scenario = _load(args)
     if args.duration is not None:
@@ -344,7 +349,9 @@ def cmd_render(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from bench import limits, outdir, sweeps
+    from bench import limits
+    from bench.app import outdir
+    from bench.app import sweeps
 
     limits.check_scheduler(args.scheduler)
     if args.scheduler is not None:
@@ -393,7 +400,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_view(args) -> int:
-    from bench import viewer
+    from bench.app import viewer
 
     viewer.require_display()
     scenario = _load(args)
@@ -404,7 +411,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    from bench import identify
+    from bench.analysis import identify
 
     scenario = _load(args)
     with _out_folder(args, scenario, "-identify") as folder:
@@ -425,7 +432,7 @@ def cmd_bench(args) -> int:
     import dataclasses
     import json
 
-    from bench import benchmarks
+    from bench.app import benchmarks
 
     if args.repeat < 1:
         raise ConfigError("--repeat", f"must be at least 1, got {args.repeat}")
@@ -452,11 +459,11 @@ COMMANDS = {"list": cmd_list, "run": cmd_run, "identify": cmd_identify, "render"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from bench.signals import Interrupts
+    from bench.app.signals import Interrupts
 
     interrupts = Interrupts()
     try:
-        with interrupts:  # SIGINT, SIGTERM and SIGHUP alike (bench/signals.py)
+        with interrupts:  # SIGINT, SIGTERM and SIGHUP alike (bench/app/signals.py)
             args = build_parser().parse_args(argv)
             args.interrupts = interrupts
             return COMMANDS[args.command](args)

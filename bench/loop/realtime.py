@@ -1,6 +1,6 @@
 """Soft real-time pacing of the hybrid-test loop against the wall clock (``rtht run --realtime``).
 
-A :class:`Pacer` is a loop hook (``on_step(k, plant, ns)`` of :func:`bench.loop.run_hybrid`,
+A :class:`Pacer` is a loop hook (``on_step(k, plant, ns)`` of :func:`bench.loop.hybrid.run_hybrid`,
 called after step k). It holds the loop back until the wall-clock instant at which step
 k + 1 is due, so that the simulated time advances at one second per second, for users who
 couple the bench to external hardware-in-the-loop code. It only waits: it never touches the

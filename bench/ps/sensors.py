@@ -37,7 +37,7 @@ import numba
 import numpy as np
 
 from bench.config import CONTROL_RATE_HZ, DT, SensorsConfig
-from bench.filters import ChebyshevLowpass, sos_step
+from bench.ps.filters import ChebyshevLowpass, sos_step
 
 #: Steps of noise pregenerated at a time (2 s at 2048 Hz).
 NOISE_BLOCK_STEPS = 4096

@@ -4,7 +4,7 @@ Figures are built on :class:`matplotlib.figure.Figure` objects rendered by the A
 (no pyplot, no change to matplotlib's global backend), so they work without a display and
 leave the caller's matplotlib state alone. Translations are drawn in millimetres and angles
 in degrees (the data stay SI / radians). Every function takes the run's series (the keys of
-``timeseries.npz``, see :mod:`bench.results`) and returns the path written, or None when
+``timeseries.npz``, see :mod:`bench.analysis.results`) and returns the path written, or None when
 the series it needs are missing.
 
 Optional series: ``q_ref`` (T, 6) reference motion; ``lam_ref`` (T, 4) reference interface
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from bench.config import CELL_NAMES, DOF_NAMES, DT
-from bench.metrics import DEADLINE_US
+from bench.analysis.metrics import DEADLINE_US
 
 #: Most points drawn per line; longer records are thinned by a constant stride.
 MAX_POINTS = 6000
@@ -295,6 +295,34 @@ def plot_adaptation(out_dir: str | os.PathLike, series: Mapping[str, Any],
     if not draw_adaptation(fig, series):
         return None
     return _save(fig, out_dir, name)
+
+
+def plot_energy(out_dir: str | os.PathLike, series: Mapping[str, Any], limit: float | None = None,
+                fmt: str = "png") -> Path | None:
+    """``energy.<fmt>`` (png, svg or pdf): the interface powers (top) and the spurious
+    energy (bottom) of the energy monitor (bench/loop/energy.py); None without its series."""
+    if "energy_spurious" not in series or not len(series["energy_spurious"]):
+        return None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    t = series["t"][: len(series["energy_spurious"])]
+    fig = Figure(figsize=(8, 5), layout="constrained")
+    FigureCanvasAgg(fig)
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    top.plot(t, series["energy_power_ns"], lw=0.8, label="P_NS (into the NS)")
+    top.plot(t, series["energy_power_ps"], lw=0.8, label="P_PS (from the PS cords)")
+    top.set_ylabel("power [W]")
+    top.legend(fontsize=8)
+    bottom.plot(t, series["energy_spurious"], color="tab:red", lw=1.0)
+    if limit is not None:
+        bottom.axhline(limit, color="k", ls="--", lw=0.8, label="max_spurious_energy")
+        bottom.legend(fontsize=8)
+    bottom.set_ylabel("spurious energy [J]")
+    bottom.set_xlabel("t [s]")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+    return save_figure(fig, figure_path(out_dir, "energy.png", fmt))
 
 
 def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],

@@ -2,7 +2,7 @@
 energy the coupling (delay, model mismatch) creates or destroys.
 
 The cords' generalized force on a body with cord Jacobian J (4, 6) and tensions T (4,) is
-J^T T (bench/ns.py: M qdd + f + J^T lam_NS = 0 with lam_NS = -T). At every control step k,
+J^T T (bench/ns/model.py: M qdd + f + J^T lam_NS = 0 with lam_NS = -T). At every control step k,
 from what each side has at t_k:
 
     P_NS(k) = -(J_NS^T lam_NS) . qd_NS      power the interface force delivers to the NS
@@ -29,7 +29,6 @@ it: the energy a delay injects grows before any displacement limit is reached.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -120,32 +119,3 @@ def spurious_energy(J_ns, lam_ns, qd_ns, J_ps, lam_ps, qd_ps) -> np.ndarray:
                      np.ascontiguousarray(qd_ns[k]), np.ascontiguousarray(J_ps[k]),
                      np.ascontiguousarray(lam_ps[k]), np.ascontiguousarray(qd_ps[k]))
     return monitor.spurious.copy()
-
-
-def plot(out_dir, series: dict, limit: float | None = None, fmt: str = "png") -> Path | None:
-    """``energy.<fmt>`` (png, svg or pdf): the interface powers (top) and the spurious
-    energy (bottom)."""
-    if "energy_spurious" not in series or not len(series["energy_spurious"]):
-        return None
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    t = series["t"][: len(series["energy_spurious"])]
-    fig = Figure(figsize=(8, 5), layout="constrained")
-    FigureCanvasAgg(fig)
-    top, bottom = fig.subplots(2, 1, sharex=True)
-    top.plot(t, series["energy_power_ns"], lw=0.8, label="P_NS (into the NS)")
-    top.plot(t, series["energy_power_ps"], lw=0.8, label="P_PS (from the PS cords)")
-    top.set_ylabel("power [W]")
-    top.legend(fontsize=8)
-    bottom.plot(t, series["energy_spurious"], color="tab:red", lw=1.0)
-    if limit is not None:
-        bottom.axhline(limit, color="k", ls="--", lw=0.8, label="max_spurious_energy")
-        bottom.legend(fontsize=8)
-    bottom.set_ylabel("spurious energy [J]")
-    bottom.set_xlabel("t [s]")
-    for ax in (top, bottom):
-        ax.grid(True, alpha=0.3)
-    from bench.plots import figure_path, save_figure
-
-    return save_figure(fig, figure_path(out_dir, "energy.png", fmt))

@@ -3,7 +3,7 @@
 A sweep is a base scenario and a list of cases, each a set of field overrides; every case is
 validated by the scenario machinery (:mod:`bench.scenarios`) before anything runs, so a bad
 key or value is a ConfigError (exit 2) naming it. The cases run through
-:func:`bench.runner.execute` in a process pool (``workers``), or on Dask (``scheduler`` an
+:func:`bench.app.runner.execute` in a process pool (``workers``), or on Dask (``scheduler`` an
 address, or ``"local"`` for a LocalCluster on 127.0.0.1; the optional ``dask`` extra). Each case
 writes its own run directory ``DIR/cases/<id>/``; the sweep writes ``DIR/sweep.json`` (the
 definition), ``DIR/summary.csv``, ``DIR/summary.md`` (a table like the paper's Table 3) and
@@ -51,7 +51,7 @@ import numpy as np
 
 from bench import limits, scenarios
 from bench.config import SECTIONS, Scenario
-from bench.paper import TABLE_3
+from bench.analysis.paper import TABLE_3
 from bench.errors import ConfigError
 
 SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, SWEEP_JSON = ("summary.csv", "summary.md", "summary.png",
@@ -205,7 +205,7 @@ def _paper_table3(duration: float | None) -> Sweep:
         Case("tau_half", "tau_model = tau / 2", {"controller.tau_model": tau / 2}),
         Case("tau_double", "tau_model = 2 tau", {"controller.tau_model": 2 * tau}),
     ]
-    # paper Table 3 (J2 overall %, J3 overall %), bench/paper.py.
+    # paper Table 3 (J2 overall %, J3 overall %), bench/analysis/paper.py.
     paper = {case: values[1:] for case, values in TABLE_3.items()}
     return build("paper-table3", BUILTIN["paper-table3"][0], "ideal", cases,
                  ("controller.stiffness_scale", "controller.tau_model"), duration,
@@ -482,16 +482,17 @@ def run_case(scenario: Scenario, out_dir: str | None,
     """Run one case (in a worker); never raises. With ``out_dir`` None the run directory is
     returned as {"files": {name: bytes}} for the caller to write (remote Dask workers).
     ``truth_dir``: a folder shared by the cases to compute the truth once per distinct plant
-    (:func:`bench.runner.cached_truth`). ``plots``: draw the case's figures too (off by
+    (:func:`bench.app.runner.cached_truth`). ``plots``: draw the case's figures too (off by
     default: a sweep is read from its summary, and the figures cost wall time per case), in
     ``plot_format`` (png, svg or pdf)."""
     tmp = None
-    from bench.workers import told_to_stop
+    from bench.app.workers import told_to_stop
 
     if told_to_stop():  # a stopped worker handed a queued case
         return _failed("not run (the sweep was interrupted)")
     try:
-        from bench import realtime, runner
+        from bench.loop import realtime
+        from bench.app import runner
 
         realtime.limit_blas_threads(1)  # as rtht run: tiny matrices, and workers share cores
         target = out_dir
@@ -503,7 +504,7 @@ def run_case(scenario: Scenario, out_dir: str | None,
             metrics = runner.execute(scenario, target, plots=plots, truth_cache=truth_dir,
                                      plot_format=plot_format)
             row = summary_row(metrics)
-        except KeyboardInterrupt:  # told to stop (bench/workers.py) before its loop ran
+        except KeyboardInterrupt:  # told to stop (bench/app/workers.py) before its loop ran
             row = {**_failed("interrupted before its loop"),
                    "status": "aborted: interrupted before its loop"}
         except Exception as exc:  # a failed case is recorded, never raised
@@ -525,7 +526,7 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
     """Run ``jobs`` (index, scenario, out_dir) in a process pool; a case whose worker dies
     is retried alone in a fresh pool, and recorded as failed if its worker dies again.
 
-    Workers never outlive this process (bench/workers.py). On a signal (KeyboardInterrupt
+    Workers never outlive this process (bench/app/workers.py). On a signal (KeyboardInterrupt
     here) nothing more is dispatched: queued cases are cancelled, running ones are told to
     stop (they end "aborted: interrupted" and are recorded as such), and the interrupt is
     raised again once every case that ended is recorded.
@@ -534,8 +535,8 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    from bench import workers as workers_mod
-    from bench.signals import NoInterrupts
+    from bench.app import workers as workers_mod
+    from bench.app.signals import NoInterrupts
 
     interrupts = interrupts if interrupts is not None else NoInterrupts()
     context = multiprocessing.get_context("spawn")
@@ -649,7 +650,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
               plot_format: str = "png") -> list[dict[str, Any]]:
     """Run every case of ``sweep`` into ``out_dir/cases/<id>/``; write the summary files.
 
-    ``plots``: also draw every case's figures (:func:`bench.plots.plot_run`); summary.png is
+    ``plots``: also draw every case's figures (:func:`bench.app.plots.plot_run`); summary.png is
     always drawn. ``plot_format``: png, svg or pdf, of the cases' figures and the summary's.
 
     Returns the summary rows in case order (see :func:`summary_row`, plus "id", "label" and
@@ -684,7 +685,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, workers: int = 2,
     # The monolithic truth once per distinct plant, shared by the cases through this folder
     # (fresh for every sweep run, so never stale; removed at the end).
     truth_dir = tempfile.mkdtemp(dir=out, prefix=".truth-")
-    from bench.signals import NoInterrupts
+    from bench.app.signals import NoInterrupts
 
     interrupts = interrupts if interrupts is not None else NoInterrupts()
     try:
@@ -705,7 +706,7 @@ def read_sweep(out_dir: str | os.PathLike) -> tuple[Sweep, list[dict[str, Any]]]
     """A finished (or interrupted) sweep folder: its definition (sweep.json, without resolved
     scenarios) and the summary rows rebuilt from each case's metrics.json (a case without
     one is "not run"). ConfigError ("--from") if the folder holds no sweep."""
-    from bench import results
+    from bench.analysis import results
 
     out = Path(out_dir)
     try:
@@ -735,7 +736,7 @@ def read_sweep(out_dir: str | os.PathLike) -> tuple[Sweep, list[dict[str, Any]]]
 
 # -- summaries -------------------------------------------------------------------------------
 def _jsonable(value: Any) -> Any:
-    from bench.results import to_json_data
+    from bench.analysis.results import to_json_data
 
     return to_json_data(value)
 
@@ -784,7 +785,7 @@ def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.Pa
                   plot_format: str = "png") -> None:
     """summary.csv (SI units, named in the columns), summary.md and summary.png of ``rows``
     (summary.svg or summary.pdf with that ``plot_format``)."""
-    from bench.plots import figure_path
+    from bench.app.plots import figure_path
 
     out = Path(out_dir)
     keys = row_keys(sweep)
@@ -829,7 +830,7 @@ def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
                 *(label for _, _, _, label, _ in METRIC_COLUMNS)]
     if sweep.paper:
         # The paper's J3 fits an index on the dynamic force: compare it with J3 dynamic
-        # (bench/paper.py).
+        # (bench/analysis/paper.py).
         head += ["paper J2 [%]", "paper J3 [%] (cf. J3 dynamic)"]
     head += ["stable", "status"]
     lines = [f"### Sweep `{sweep.name}`: {sweep.description}", "",
@@ -977,7 +978,7 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
         grid[0][0].plot([], [], "o", color=colour, label=f"{label.split(' overall')[0]}, stable")
     grid[0][0].plot([], [], "x", color="tab:red", mew=2, label="unstable / failed")
     grid[0][0].legend(fontsize=7, loc="best")
-    from bench.plots import save_figure
+    from bench.app.plots import save_figure
 
     return save_figure(fig, Path(path), dpi=110)
 
@@ -1031,7 +1032,7 @@ def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLik
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center",
                ncols=min(6, len(names) + 1), fontsize=8, title="coordinator (controller.kind)",
                title_fontsize=8)
-    from bench.plots import save_figure
+    from bench.app.plots import save_figure
 
     return save_figure(fig, Path(path), dpi=110)
 

@@ -4,7 +4,7 @@ Every array the loop touches per step (the RunLog rows, the NS state and its mod
 predictive cords, the interlock work vector and, for the closed form, the coordinator's
 workspace) is held by one :class:`LoopBuffers`, so that each compiled call unboxes one
 object instead of tens of arrays (about 0.16 us each). The kernels write exactly what
-:mod:`bench.loop` would write with numpy row assignments; the logs are bit-identical.
+:mod:`bench.loop.hybrid` would write with numpy row assignments; the logs are bit-identical.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import numpy as np
 from numba.core import types
 from numba.experimental import structref
 
-from bench.interlocks import check_step
-from bench.ns import prediction_terms, step_rk2, step_rk4
-from bench.ps_model import equilibrium_gain
+from bench.loop.interlocks import check_step
+from bench.ns.model import prediction_terms, step_rk2, step_rk4
+from bench.ps.model import equilibrium_gain
 from controllers.closed_form import closed_form_step
 
 
@@ -108,7 +108,7 @@ def models_closed_form(b, k, q, qd, lam):
 
 @numba.njit(cache=True, nogil=True)
 def log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
-    """The commands' log rows, then every interlock (bench.interlocks.check_step)."""
+    """The commands' log rows, then every interlock (bench.loop.interlocks.check_step)."""
     b.l_ctime[k] = ctime_us
     for i in range(6):
         b.l_u_ps[k, i] = u_ps[i]

@@ -5,7 +5,7 @@ Every figure is the wall time of single calls, in microseconds, measured after a
 to one core where the OS allows it; a row reports the median, the 99th percentile and the
 maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
 
-- ``ns.eval``: the generated NS model ``ns_generated.ns_terms`` (M, f, J), called from Python;
+- ``ns.eval``: the generated NS model ``bench.ns.generated.ns_terms`` (M, f, J), called from Python;
 - ``ns.linearize``: :meth:`NumericalSubstructure.linearize` (``prediction_terms``);
 - ``ns.step``: one RK2 step of the NS integrator;
 - ``plant.ideal.step``, ``plant.mujoco.step``: one control step of each plant;
@@ -26,7 +26,7 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   is the fraction of calls that ended with a bound active;
 - ``controller.<kind>``: ns.linearize + cords.update + the step of each built-in baseline
   coordinator (naive, horiuchi, model_based, tracking_mpc) with the mujoco scenario's settings;
-- ``loop.<scenario>.<controller>``: the whole loop (:func:`bench.loop.run_hybrid`) per step,
+- ``loop.<scenario>.<controller>``: the whole loop (:func:`bench.loop.hybrid.run_hybrid`) per step,
   timed by a step hook, with ``realtime_factor`` = simulated time / wall time of the run;
   the mujoco loop also carries ``ratio_to_mj_step_bare`` = its median step over
   (physics substeps x the median bare ``mj_step``), both measured in the same invocation,
@@ -35,7 +35,7 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   its loop's wall time beside it (``ratio_to_loop``); ``startup.cold``: a first run in an
   empty numba cache (``wall_s``), see :func:`command_rows`.
 
-BLAS is limited to one thread (:func:`bench.realtime.limit_blas_threads`): its worker pool
+BLAS is limited to one thread (:func:`bench.loop.realtime.limit_blas_threads`): its worker pool
 only adds wake-up latency at these sizes. The controllers are timed on realistic inputs:
 the measured and NS states of a recorded ideal-plant run through the pulse load (its pulse
 moved to 0.5 s so that the run is short), replayed in order so that warm starts see
@@ -58,7 +58,7 @@ from typing import Any
 
 import numpy as np
 
-from bench import realtime
+from bench.loop import realtime
 from bench.config import DT, Scenario
 
 #: The control period, microseconds (2048 Hz, paper Sec. 5.2: 488.3 us).
@@ -198,7 +198,7 @@ class Recording:
 
 def record_states(duration: float = STATE_DURATION) -> Recording:
     """States of the ideal scenario's closed loop through the pulse load (moved to 0.5 s)."""
-    from bench.loop import run_hybrid
+    from bench.loop.hybrid import run_hybrid
 
     scenario = _scenario("ideal", ns={"pulse_center": STATE_PULSE_CENTER},
                          run={"duration": duration})
@@ -209,8 +209,8 @@ def record_states(duration: float = STATE_DURATION) -> Recording:
 
 # -- rows --------------------------------------------------------------------------------------
 def ns_rows(settings: Settings, rec: Recording) -> list[dict[str, Any]]:
-    from bench import ns_generated as gen
-    from bench.ns import NumericalSubstructure, external_load
+    from bench.ns import generated as gen
+    from bench.ns.model import NumericalSubstructure, external_load
 
     ns = NumericalSubstructure(_scenario("ideal"))
     n = len(rec)
@@ -276,12 +276,12 @@ def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
 
     A coordinator with a compiled step (``kernel_state``, the closed form) is timed as the
     loop runs it: the three fused into one compiled call
-    (:func:`bench.loop_kernels.models_closed_form`, called as an entry point), then
+    (:func:`bench.loop.kernels.models_closed_form`, called as an entry point), then
     ``record`` of its status."""
-    from bench import loop_kernels
+    from bench.loop import kernels as loop_kernels
     from bench.coordinators import make_coordinator, run_info
-    from bench.ns import NumericalSubstructure
-    from bench.ps_model import PredictiveCords
+    from bench.ns.model import NumericalSubstructure
+    from bench.ps.model import PredictiveCords
     from controllers.base import NSTerms
 
     ns = NumericalSubstructure(scenario)
@@ -383,7 +383,7 @@ class _StepClock:
 
 def loop_row(scenario_name: str, backend: str, settings: Settings) -> tuple[dict[str, Any], Any]:
     """``loop.<scenario>.<backend>``: per-step times of one run, and the plant it ran on."""
-    from bench.loop import make_plant, run_hybrid
+    from bench.loop.hybrid import make_plant, run_hybrid
 
     scenario = _scenario(scenario_name, controller={"backend": backend},
                          run={"duration": settings.loop_duration})
@@ -449,7 +449,7 @@ def loop_breakdown_rows(scenario_name: str, backend: str, settings: Settings, pl
     ``.plant_step`` (PS + TS: delay, IK, cord law, MuJoCo, truth, sensors), ``.controller``
     (NS linearization + cord gain + coordinator, as the loop logs it) and ``.other`` (the
     rest: NS integrator step, logging, hooks)."""
-    from bench.loop import run_hybrid
+    from bench.loop.hybrid import run_hybrid
 
     scenario = _scenario(scenario_name, controller={"backend": backend},
                          run={"duration": settings.loop_duration})
@@ -477,7 +477,7 @@ def _rtht_run(args: Sequence[str], out_dir: str, env: dict[str, str] | None = No
     from pathlib import Path
 
     scenario, *sets = args
-    command = [sys.executable, "-m", "bench.cli", "run", scenario, "--quiet", "--force",
+    command = [sys.executable, "-m", "bench", "run", scenario, "--quiet", "--force",
                "--out", out_dir]
     for item in sets:
         command += ["--set", item]
@@ -552,7 +552,7 @@ SWEEP_SCALES = (0.5, 0.8, 1.25, 2.0)
 def bench_sweep(duration: float):
     """The timed sweep: 4 cases of the ideal scenario, k_model / k in :data:`SWEEP_SCALES`
     (one plant, so the truth is computed once and shared, as in any sweep)."""
-    from bench import sweeps
+    from bench.app import sweeps
 
     cases = [sweeps.Case(f"k{scale:g}", f"k_model = {scale:g} k",
                          {"controller.stiffness_scale": scale}) for scale in SWEEP_SCALES]
@@ -561,8 +561,8 @@ def bench_sweep(duration: float):
 
 
 def _timed_sweep(sweep, out_dir: str, workers: int, scheduler: str | None = None) -> float:
-    """Wall time (s) of :func:`bench.sweeps.run_sweep`; RuntimeError if a case failed."""
-    from bench import sweeps
+    """Wall time (s) of :func:`bench.app.sweeps.run_sweep`; RuntimeError if a case failed."""
+    from bench.app import sweeps
 
     start = time.perf_counter()
     rows = sweeps.run_sweep(sweep, out_dir, workers=workers, scheduler=scheduler)

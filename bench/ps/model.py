@@ -25,10 +25,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from bench import ns_generated as gen
+from bench.ns import generated as gen
 from bench.config import Scenario
-from bench.kane import CORD_PARAMETERS
-from bench.ns import cord_parameters
+from bench.ns.kane import CORD_PARAMETERS
+from bench.ns.model import cord_parameters
 
 #: Index of the cord stiffness k in the parameter vector of the generated cord code.
 CORD_STIFFNESS = CORD_PARAMETERS.index("stiffness")
