@@ -44,8 +44,14 @@ class CordLaw:
     carries natively; :attr:`clamped` says whether the law is tension-only. The Bouc-Wen
     parameters :attr:`share` (of the stiffness on the hysteretic branch), :attr:`beta`,
     :attr:`gamma` (1/m) and :attr:`z_max` (m) are public: the plant's compiled step runs the
-    same law on them (bench/plants/mujoco_plant.py).
+    same law on them (bench/plants/mujoco_plant.py), on the fields of :meth:`kernel_fields`.
     """
+
+    #: Names of :meth:`kernel_fields`, in order.
+    KERNEL_FIELDS = ("cord_rest_length", "cord_elongation", "cord_hysteretic_elongation",
+                     "cord_last_elongation", "cord_offset", "cord_tension", "cord_stiffness",
+                     "cord_damping", "cord_pretension", "cord_hysteretic_share", "cord_beta",
+                     "cord_gamma", "cord_yield_elongation", "cord_tension_only")
 
     def __init__(self, scenario: Scenario, n: int = 4) -> None:
         cords = scenario.cords
@@ -62,22 +68,37 @@ class CordLaw:
         self.z = np.zeros(n)
         self.tension = np.zeros(n)
         self.offset = np.zeros(n)
-        self._last = np.zeros(n)
+        #: The elongation of the previous sample (n,), m (the Bouc-Wen increment's origin).
+        self.last_elongation = np.zeros(n)
+        #: An elongation buffer (n,), m, for a compiled caller (:func:`cord_step_into`).
+        self.elongation = np.zeros(n)
         self.reset()
 
     def reset(self) -> None:
         """Rest state: z = 0, previous elongation 0, tension f0."""
         self.z[:] = 0.0
-        self._last[:] = 0.0
+        self.last_elongation[:] = 0.0
         self.tension[:] = self.pretension
         self.offset[:] = self.pretension
 
     def step(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
         """Advance one sample; return the tension (n,), N (an internal buffer)."""
-        cord_step(delta, delta_dot, self.z, self._last, self.offset, self.tension, self.stiffness,
+        cord_step(delta, delta_dot, self.z, self.last_elongation, self.offset, self.tension, self.stiffness,
                   self.damping, self.pretension, self.share, self.beta, self.gamma,
                   self.z_max, self.clamped)
         return self.tension
+
+    def kernel_fields(self) -> dict[str, object]:
+        """The law's buffers and settings for :func:`cord_step_into`, by field name (the arrays
+        themselves, updated in place by both paths)."""
+        return {"cord_rest_length": float(self.rest_length), "cord_elongation": self.elongation,
+                "cord_hysteretic_elongation": self.z,
+                "cord_last_elongation": self.last_elongation, "cord_offset": self.offset,
+                "cord_tension": self.tension, "cord_stiffness": float(self.stiffness),
+                "cord_damping": float(self.damping), "cord_pretension": float(self.pretension),
+                "cord_hysteretic_share": float(self.share), "cord_beta": float(self.beta),
+                "cord_gamma": float(self.gamma), "cord_yield_elongation": float(self.z_max),
+                "cord_tension_only": bool(self.clamped)}
 
 
 @numba.njit(cache=True, nogil=True)
@@ -107,3 +128,14 @@ def cord_step(delta, delta_dot, z, last, offset, tension, k, c, f0, share, beta,
         if clamped and t < 0.0:
             t = 0.0
         tension[i] = t
+
+
+@numba.njit(cache=True, nogil=True)
+def cord_step_into(b, elongation_rate):
+    """One sample of the law on the fields ``cord_*`` of the structref ``b`` (from
+    :meth:`CordLaw.kernel_fields`): elongation ``b.cord_elongation``, its rate
+    ``elongation_rate`` (n,); the outputs are ``b.cord_offset``, ``b.cord_tension``."""
+    cord_step(b.cord_elongation, elongation_rate, b.cord_hysteretic_elongation,
+              b.cord_last_elongation, b.cord_offset, b.cord_tension, b.cord_stiffness,
+              b.cord_damping, b.cord_pretension, b.cord_hysteretic_share, b.cord_beta,
+              b.cord_gamma, b.cord_yield_elongation, b.cord_tension_only)

@@ -135,19 +135,24 @@ StepHook = Callable[[int, Plant, NumericalSubstructure], None]
 
 
 def _warm_up_kernels(calls: loop_kernels.Calls, bufs, fused: bool, plant: Plant,
-                     ns: NumericalSubstructure, guard: Interlocks) -> None:
+                     ns: NumericalSubstructure, guard: Interlocks, energy: EnergyMonitor) -> None:
     """Call every compiled step of the loop once at k = 0, then undo what they changed.
 
     The first call of a numba kernel loads (or compiles) it; done here, that cost never lands
     in the first step's controller time, the wall time or the real-time factor. Row 0 of the
-    logs is rewritten by step 0; the NS state and the interlocks' memory are reset.
+    logs is rewritten by step 0; the NS state, the interlocks' memory and the energy monitor
+    (which :func:`bench.loop_kernels.log_step` steps) are reset.
     """
     q, qd, lam = plant.q, plant.qd, plant.lam
     if fused:
         calls.models_closed_form(bufs, 0, q, qd, lam)
     else:
         calls.models(bufs, 0, q)
+    energy_state = energy.state.copy()
     calls.log_step(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
+    energy.state[:] = energy_state
+    for series in (energy.power_ns, energy.power_ps, energy.spurious):
+        series[0] = np.nan
     calls.ns_step(bufs, 0, ns.lam.copy())
     ns.reset()
     guard.reset()
@@ -198,7 +203,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
         fault.reset()
     # One bundle of every per-step array; the closed form is fused into the compiled step.
     kernel_state = coordinator.kernel_state
-    bufs = loop_kernels.make(log, plant, ns, cords, DT, guard, kernel_state)
+    bufs = loop_kernels.make(log, plant, ns, cords, DT, guard, kernel_state, energy)
     fused = kernel_state is not None
     calls = loop_kernels.entry_points(
         bufs, ns.integrator == "rk4", fused,
@@ -206,8 +211,10 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
         kernel_state[4:6] if fused else None)
     models, models_closed_form, log_step, ns_step = calls
     G = cords.G
+    # a fused coordinator writes its commands into these buffers (its kernel state)
+    fused_u_ps, fused_u_ns = (kernel_state[4], kernel_state[5]) if fused else (None, None)
     if trip is None:
-        _warm_up_kernels(calls, bufs, fused, plant, ns, guard)
+        _warm_up_kernels(calls, bufs, fused, plant, ns, guard, energy)
         coordinator.reset()
     now_ns = time.perf_counter_ns
     start = time.perf_counter()
@@ -226,7 +233,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             try:
                 if fused:
                     coordinator.record(models_closed_form(bufs, k, q, qd, lam))
-                    u_ps, u_ns = coordinator.u_ps, coordinator.u_ns
+                    u_ps, u_ns = fused_u_ps, fused_u_ns
                 else:
                     models(bufs, k, q)
                     u_ps, u_ns = coordinator.step(q, qd, lam, ns.q, ns.qd, ns.lam, terms, G)
@@ -235,13 +242,14 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                 trip = (guard.check(k, q, qd, lam, ns.x, np.zeros(6), np.zeros(4))
                         or guard.controller_error(k, exc))
                 break
-            # Log rows (the inputs too), then interlocks and divergence, before anything is
-            # applied.
+            # Log rows (the inputs too), then interlocks and divergence, and the energy
+            # monitor's step, before anything is applied.
             code = log_step(bufs, k, q, qd, lam, u_ps, u_ns, (now_ns() - tick) * 1e-3)
-            trip = None if code == 0 else guard.trip(code, k)
+            energy.steps_done = k + 1
+            trip = None if code <= 0 else guard.trip(code, k)
             if trip is None:
                 trip = guard.solver_check(k, coordinator.solver_failures, coordinator.last_status)
-            if energy.step(k, ns.J, ns.lam, ns.qd, cords.J, lam, qd) and trip is None:
+            if code == loop_kernels.ENERGY_EXCEEDED and trip is None:
                 trip = Trip("interlock", "max_spurious_energy", "interface", k, energy.value,
                             energy.limit, "J")
             if trip is not None:

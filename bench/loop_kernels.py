@@ -17,6 +17,7 @@ import numpy as np
 from numba.core import types
 from numba.experimental import structref
 
+from bench.energy import update as energy_update
 from bench.interlocks import check_step
 from bench.ns import prediction_terms, step_rk2, step_rk4
 from bench.ps_model import equilibrium_gain
@@ -33,12 +34,31 @@ class LoopBuffers(structref.StructRefProxy):
     """Arrays of one run's loop, shared (not copied) with their owners."""
 
 
-FIELDS = ("l_q_ps", "l_qd_ps", "l_lam_ps", "l_q_true", "l_lam_true", "l_q_ns", "l_qd_ns",
-          "l_lam_ns", "l_u_ps", "l_u_ns", "l_ctime", "q_true", "lam_true",
-          "p", "lp", "x", "lam_ns", "M", "f", "J", "K", "C", "a", "chol", "k1", "k2", "xt",
-          "lm", "rk4", "dt", "pc", "cJ", "cT", "G", "qpos", "work",
-          "par", "ws", "h", "v", "u_ps", "u_ns")
+#: Field names of LoopBuffers by block, in constructor order: the RunLog rows (``log_*``),
+#: the plant's truth (``plant_*``), the NS (``ns_*``), the predictive cords (``cords_*``), the
+#: interlocks (``interlock_*``), the energy monitor (``energy_*``, bench/energy.py) and the
+#: closed-form coordinator's arrays (``coordinator_*``, controllers/closed_form.py).
+BLOCKS = {
+    "log": ("log_q_ps", "log_qd_ps", "log_lam_ps", "log_q_ps_true", "log_lam_ps_true",
+            "log_q_ns", "log_qd_ns", "log_lam_ns", "log_u_ps", "log_u_ns",
+            "log_controller_time_us"),
+    "plant": ("plant_q_true", "plant_lam_true"),
+    "ns": ("ns_params", "ns_load_params", "ns_state", "ns_lam", "ns_M", "ns_f", "ns_J", "ns_K",
+           "ns_C", "ns_qdd", "ns_chol", "ns_k1", "ns_k2", "ns_x_trial", "ns_lam_mid", "ns_rk4",
+           "ns_dt"),
+    "cords": ("cords_params", "cords_jacobian", "cords_tension", "cords_gain"),
+    "interlock": ("interlock_leg_qpos", "interlock_work"),
+    "energy": ("energy_on", "energy_state", "energy_power_ns", "energy_power_ps",
+               "energy_spurious"),
+    "coordinator": ("coordinator_params", "coordinator_workspace", "coordinator_hessian",
+                    "coordinator_solution", "coordinator_u_ps", "coordinator_u_ns"),
+}
+FIELDS = tuple(name for block in BLOCKS.values() for name in block)
 structref.define_proxy(LoopBuffers, _LoopBuffersType, list(FIELDS))
+
+#: What :func:`log_step` returns when no interlock tripped but the spurious energy exceeds
+#: its limit (the interlocks' codes are positive, bench/interlocks.py).
+ENERGY_EXCEEDED = -1
 
 
 @numba.njit(cache=True)
@@ -50,15 +70,33 @@ _NO_KERNEL_STATE = (np.zeros(1), np.zeros(1), np.zeros((1, 1)), np.zeros(1), np.
                     np.zeros(4))
 
 
-def make(log, plant, ns, cords, dt: float, guard, kernel_state=None) -> LoopBuffers:
-    """Bundle the arrays of a run; ``kernel_state`` is a closed-form coordinator's, or None."""
+def _no_energy():
+    return SimpleNamespace(state=np.zeros(1), power_ns=np.zeros(1), power_ps=np.zeros(1),
+                           spurious=np.zeros(1))
+
+
+def make(log, plant, ns, cords, dt: float, guard, kernel_state=None,
+         energy=None) -> LoopBuffers:
+    """Bundle the arrays of a run; ``kernel_state`` is a closed-form coordinator's, or None;
+    ``energy`` the run's :class:`bench.energy.EnergyMonitor` (updated by :func:`log_step`),
+    or None (not updated)."""
     par, ws, h, v, u_ps, u_ns = kernel_state if kernel_state is not None else _NO_KERNEL_STATE
-    return _new(log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
-                log.qd_ns, log.lam_ns, log.u_ps, log.u_ns, log.controller_time_us,
-                plant.q_true, plant.lam_true, ns.p, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K,
-                ns.C, ns.a, ns.chol, ns.k1, ns.k2, ns.xt, ns.lam_mid, ns.integrator == "rk4",
-                float(dt), cords.pc, cords.J, cords.tension, cords.G, guard.qpos,
-                guard.work, par, ws, h, v, u_ps, u_ns)
+    monitor = energy if energy is not None else _no_energy()
+    fields = {
+        "log": (log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
+                log.qd_ns, log.lam_ns, log.u_ps, log.u_ns, log.controller_time_us),
+        "plant": (plant.q_true, plant.lam_true),
+        "ns": (ns.p, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K, ns.C, ns.a, ns.chol, ns.k1,
+               ns.k2, ns.xt, ns.lam_mid, ns.integrator == "rk4", float(dt)),
+        "cords": (cords.pc, cords.J, cords.tension, cords.G),
+        "interlock": (guard.qpos, guard.work),
+        "energy": (energy is not None, monitor.state, monitor.power_ns, monitor.power_ps,
+                   monitor.spurious),
+        "coordinator": (par, ws, h, v, u_ps, u_ns),
+    }
+    if any(len(fields[name]) != len(names) for name, names in BLOCKS.items()):
+        raise RuntimeError("LoopBuffers fields out of step with their blocks")
+    return _new(*(value for block in fields.values() for value in block))
 
 
 def make_models(ns, cords, dt: float, kernel_state) -> LoopBuffers:
@@ -78,78 +116,99 @@ def make_models(ns, cords, dt: float, kernel_state) -> LoopBuffers:
 @numba.njit(cache=True, nogil=True)
 def log_inputs(b, k, q, qd, lam):
     """Step 1's log rows: the (possibly faulty) measurement, the truth and the NS state."""
+    x = b.ns_state
     for i in range(6):
-        b.l_q_ps[k, i] = q[i]
-        b.l_qd_ps[k, i] = qd[i]
-        b.l_q_true[k, i] = b.q_true[i]
-        b.l_q_ns[k, i] = b.x[i]
-        b.l_qd_ns[k, i] = b.x[6 + i]
+        b.log_q_ps[k, i] = q[i]
+        b.log_qd_ps[k, i] = qd[i]
+        b.log_q_ps_true[k, i] = b.plant_q_true[i]
+        b.log_q_ns[k, i] = x[i]
+        b.log_qd_ns[k, i] = x[6 + i]
     for i in range(4):
-        b.l_lam_ps[k, i] = lam[i]
-        b.l_lam_true[k, i] = b.lam_true[i]
-        b.l_lam_ns[k, i] = b.lam_ns[i]
+        b.log_lam_ps[k, i] = lam[i]
+        b.log_lam_ps_true[k, i] = b.plant_lam_true[i]
+        b.log_lam_ns[k, i] = b.ns_lam[i]
 
 
 @numba.njit(cache=True, nogil=True)
 def models(b, k, q):
     """Step 2: NS linearization at its state and time k dt, PS cord gain at the pose q."""
-    prediction_terms(b.p, b.lp, b.x[:6], b.x[6:], b.lam_ns, k * b.dt, b.M, b.f, b.J, b.K, b.C,
-                     b.a, b.chol)
-    equilibrium_gain(b.pc, q, b.cJ, b.cT, b.G)
+    x = b.ns_state
+    prediction_terms(b.ns_params, b.ns_load_params, x[:6], x[6:], b.ns_lam, k * b.ns_dt,
+                     b.ns_M, b.ns_f, b.ns_J, b.ns_K, b.ns_C, b.ns_qdd, b.ns_chol)
+    equilibrium_gain(b.cords_params, q, b.cords_jacobian, b.cords_tension, b.cords_gain)
 
 
 @numba.njit(cache=True, nogil=True)
 def models_closed_form(b, k, q, qd, lam):
     """Steps 2-3 with the closed-form coordinator (eq. (46)); returns its status."""
     models(b, k, q)
-    return closed_form_step(q, qd, lam, b.x[:6], b.x[6:], b.lam_ns, b.M, b.f, b.J, b.K, b.C,
-                            b.G, b.par, b.ws, b.h, b.v, b.u_ps, b.u_ns)
+    x = b.ns_state
+    return closed_form_step(q, qd, lam, x[:6], x[6:], b.ns_lam, b.ns_M, b.ns_f, b.ns_J,
+                            b.ns_K, b.ns_C, b.cords_gain, b.coordinator_params,
+                            b.coordinator_workspace, b.coordinator_hessian,
+                            b.coordinator_solution, b.coordinator_u_ps, b.coordinator_u_ns)
 
 
 @numba.njit(cache=True, nogil=True)
 def log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
     """The commands' log rows, then every interlock (bench.interlocks.check_step)."""
-    b.l_ctime[k] = ctime_us
+    b.log_controller_time_us[k] = ctime_us
     for i in range(6):
-        b.l_u_ps[k, i] = u_ps[i]
+        b.log_u_ps[k, i] = u_ps[i]
     for i in range(4):
-        b.l_u_ns[k, i] = u_ns[i]
-    return check_step(k, q, qd, lam, b.x, u_ps, u_ns, b.qpos, b.work)
+        b.log_u_ns[k, i] = u_ns[i]
+    return check_step(k, q, qd, lam, b.ns_state, u_ps, u_ns, b.interlock_leg_qpos,
+                      b.interlock_work)
+
+
+@numba.njit(cache=True, nogil=True)
+def energy_step(b, k, qd, lam):
+    """Step k of the energy monitor (bench.energy.update) on the NS's interface and the
+    measured one (cord Jacobian at the measured pose); True when over its limit."""
+    if not b.energy_on:
+        return False
+    return energy_update(b.energy_state, k, b.ns_J, b.ns_lam, b.ns_state[6:], b.cords_jacobian,
+                         lam, qd, b.energy_power_ns, b.energy_power_ps, b.energy_spurious)
 
 
 @numba.njit(cache=True, nogil=True)
 def log_step(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
     """Every log row of step k, after the controller (which changes none of its inputs): the
-    rows of :func:`log_inputs`, then those of :func:`log_and_check` and every interlock;
-    returns the trip code."""
+    rows of :func:`log_inputs`, then those of :func:`log_and_check` and every interlock,
+    then the energy monitor's step; returns the interlocks' trip code, else ENERGY_EXCEEDED
+    if the spurious energy is over its limit, else 0."""
     log_inputs(b, k, q, qd, lam)
-    return log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us)
+    code = log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us)
+    exceeded = energy_step(b, k, qd, lam)
+    if code == 0 and exceeded:
+        return ENERGY_EXCEEDED
+    return code
 
 
 @numba.njit(cache=True, nogil=True)
 def ns_step_rk2(b, k, u_ns):
     """Step 4 of the NS with RK2: integrate from t_k with its force moving to u_ns;
     lam_ns = u_ns."""
-    step_rk2(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
-             b.xt, b.chol)
+    step_rk2(b.ns_params, b.ns_load_params, b.ns_state, b.ns_lam, u_ns, k * b.ns_dt, b.ns_dt,
+             b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_x_trial, b.ns_chol)
     for i in range(4):
-        b.lam_ns[i] = u_ns[i]
+        b.ns_lam[i] = u_ns[i]
 
 
 @numba.njit(cache=True, nogil=True)
 def ns_step_rk4(b, k, u_ns):
     """Step 4 of the NS with RK4 (reference runs); as :func:`ns_step_rk2`."""
-    step_rk4(b.p, b.lp, b.x, b.lam_ns, u_ns, k * b.dt, b.dt, b.M, b.f, b.J, b.k1, b.k2,
-             b.xt, b.chol, b.lm)
+    step_rk4(b.ns_params, b.ns_load_params, b.ns_state, b.ns_lam, u_ns, k * b.ns_dt, b.ns_dt,
+             b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_x_trial, b.ns_chol, b.ns_lam_mid)
     for i in range(4):
-        b.lam_ns[i] = u_ns[i]
+        b.ns_lam[i] = u_ns[i]
 
 
 @numba.njit(cache=True, nogil=True)
 def ns_step(b, k, u_ns):
-    """Step 4 of the NS with the integrator of ``b.rk4`` (compiles both; the loop calls the
+    """Step 4 of the NS with the integrator of ``b.ns_rk4`` (compiles both; the loop calls the
     one it needs, :func:`entry_points`)."""
-    if b.rk4:
+    if b.ns_rk4:
         ns_step_rk4(b, k, u_ns)
     else:
         ns_step_rk2(b, k, u_ns)

@@ -256,17 +256,17 @@ def _golden_script():
 
 
 def _step_kernel_by_kernel(plant: MujocoPlant, u_ps: np.ndarray) -> None:
-    """One plant step as the separate kernels and sensor reads that make it up (the plant's
-    step before its buffers were gathered into one structref), from Python."""
+    """One plant step as the separate pieces that make it up (the plant's step before its
+    buffers were gathered into one structref), from Python: the delay line and IK kernel,
+    the cord law through :meth:`CordLaw.step`, MuJoCo, the truth and both sensor chains'
+    ``read``."""
     k = plant.k
-    g, law = plant.geometry, plant.cord_law
-    plant.stroke_clamped += mp._pre_step(
-        k, u_ps, plant._ring, plant.delay_steps, plant.u_applied, g.base_points,
-        g.platform_points, g.surface_centre, g.neutral_lengths, g.stroke, plant.leg_setpoint,
-        plant._ctrl, plant._leg_slice.start, plant._cord_slice.start, plant._ten_length,
-        plant._ten_velocity, plant._ten_slice.start, plant.rest_length, plant._delta, law.z,
-        law._last, law.offset, law.tension, law.stiffness, law.damping, law.pretension,
-        law.share, law.beta, law.gamma, law.z_max, law.clamped)
+    law, d = plant.cord_law, plant.data
+    legs, cords, tendons = plant._leg_slice, plant._cord_slice, plant._ten_slice
+    plant.stroke_clamped += mp._command(plant._bufs, k, u_ps, plant.delay_steps)
+    d.ctrl[legs] = plant.leg_setpoint
+    law.step(d.ten_length[tendons] - plant.rest_length, d.ten_velocity[tendons])
+    d.ctrl[cords] = -law.offset
     mujoco.mj_step(plant.model, plant.data, plant.substeps)
     plant.k = k + 1
     plant._update_truth()

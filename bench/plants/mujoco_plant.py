@@ -48,7 +48,7 @@ from numba.core import types
 from numba.experimental import structref
 
 from bench.config import CELL_NAMES, DT, Scenario
-from bench.cordlaw import CordLaw, cord_step
+from bench.cordlaw import CordLaw, cord_step_into
 from bench.plants import hydraulics, nonlinearities
 from bench.plants.hydraulics import step_legs
 from bench.plants.nonlinearities import current_delays, leg_setpoints
@@ -68,40 +68,31 @@ FK_ITERATIONS = 2
 
 
 @numba.njit(cache=True, nogil=True)
-def _pre_step(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext, ctrl,
-              leg0, cord0, ten_length, ten_velocity, ten0, rest_length, delta, z, last, offset,
-              tension, stiffness, damping, f0, share, beta, gamma, z_max, clamped):
-    """Steps 1-3 of a control step: delay, IK, clamp, leg servo setpoints and the cord law into
-    ``ctrl``. Returns the number of clamped legs."""
-    n_clamped = _command(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext)
-    for j in range(6):
-        ctrl[leg0 + j] = ext[j]
-    _cord_controls(ctrl, cord0, ten_length, ten_velocity, ten0, rest_length, delta, z, last,
-                   offset, tension, stiffness, damping, f0, share, beta, gamma, z_max, clamped)
-    return n_clamped
-
-
-@numba.njit(cache=True, nogil=True)
-def _cord_controls(ctrl, cord0, ten_length, ten_velocity, ten0, rest_length, delta, z, last,
-                   offset, tension, stiffness, damping, f0, share, beta, gamma, z_max, clamped):
-    """Step 3: the cord law on the cord elongations, its rest force into the cord controls."""
+def _cord_controls(b):
+    """Step 3: the cord law (bench/cordlaw.py) on the cord elongations, its rest force into
+    the cord controls."""
+    ctrl, cord0, ten0 = b.ctrl, b.cord_ctrl_start, b.cord_tendon_start
+    ten_length, rest_length = b.ten_length, b.cord_rest_length
+    delta, offset = b.cord_elongation, b.cord_offset
     n = delta.shape[0]
     for i in range(n):
         delta[i] = ten_length[ten0 + i] - rest_length
-    cord_step(delta, ten_velocity[ten0:ten0 + n], z, last, offset, tension, stiffness, damping, f0,
-              share, beta, gamma, z_max, clamped)
+    cord_step_into(b, b.ten_velocity[ten0:ten0 + n])
     for i in range(n):
         ctrl[cord0 + i] = -offset[i]
 
 
 @numba.njit(cache=True, nogil=True)
-def _command(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke, ext):
+def _command(b, k, u, delays):
     """Steps 1-2 of a control step: delay line, leg inverse kinematics, stroke clamp.
 
-    Writes ``u`` (6,) into row k of ``ring`` (R, 6), reads DOF i from row k - delays[i] into
-    ``u_applied``; leg extensions (6,) of that pose into ``ext``, clamped to +-stroke.
-    Returns the number of clamped legs.
+    Writes ``u`` (6,) into row k of ``b.delay_ring`` (R, 6), reads DOF i from row
+    k - delays[i] into ``b.u_applied``; leg extensions (6,) of that pose into
+    ``b.leg_setpoint``, clamped to +-``b.stroke``. Returns the number of clamped legs.
     """
+    ring, u_applied, ext = b.delay_ring, b.u_applied, b.leg_setpoint
+    base, plat, surface = b.base_points, b.platform_points, b.surface_centre
+    neutral, stroke = b.neutral_lengths, b.stroke
     n = ring.shape[0]
     for i in range(6):
         ring[k % n, i] = u[i]
@@ -131,14 +122,19 @@ def _command(k, u, ring, delays, u_applied, base, plat, surface, neutral, stroke
 
 
 @numba.njit(cache=True, nogil=True)
-def _truth(qpos, adr, surface, sensordata, sensor_adr, site_xmat, site_xpos, cell_sites,
-           anchor_sites, support_site, tare, q, lam):
-    """Step 5: table pose ``q`` (6,) from the free joint; axial load-cell forces ``lam`` (4,).
+def _truth(b):
+    """Step 5: table pose ``b.q_true`` (6,) from the free joint; axial load-cell forces
+    ``b.lam_true`` (4,).
 
     The force sensor gives the force of the table on a cell in the cell's site frame; rotated
     to the world, minus the tare (the cell's weight), projected on the unit cord direction from
     the anchor to O and negated, it is the cord tension.
     """
+    qpos, adr, surface = b.qpos, b.table_qpos_start, b.surface_centre
+    sensordata, sensor_adr = b.sensordata, b.cell_sensor_start
+    site_xmat, site_xpos = b.site_xmat, b.site_xpos
+    cell_sites, anchor_sites, support_site = b.cell_sites, b.anchor_sites, b.support_site
+    tare, q, lam = b.cell_tare, b.q_true, b.lam_true
     q[0] = qpos[adr] - surface[0]
     q[1] = qpos[adr + 1] - surface[1]
     q[2] = qpos[adr + 2] - surface[2]
@@ -166,12 +162,16 @@ def _truth(qpos, adr, surface, sensordata, sensor_adr, site_xmat, site_xpos, cel
 
 
 @numba.njit(cache=True, nogil=True)
-def _leg_pose(qpos, leg_adr, neutral, base, plat, surface, q, jac, res, iterations):
-    """Table pose from the leg lengths (the stroke joints), by Newton iteration from ``q`` (6,),
-    updated in place: ``iterations`` steps of q -= J^-1 (l(q) - l_measured), J = d l / d q
-    (rows n_j^T [I, ((R p_j) x n_j)^T E(q)], as :meth:`models.hexapod.HexapodKinematics.jacobian`).
+def _leg_pose(b):
+    """Table pose ``b.q_legs`` (6,) from the leg lengths (the stroke joints), by Newton
+    iteration from its value, updated in place: ``b.fk_iterations`` steps of
+    q -= J^-1 (l(q) - l_measured), J = d l / d q (rows n_j^T [I, ((R p_j) x n_j)^T E(q)], as
+    :meth:`models.hexapod.HexapodKinematics.jacobian`).
     """
-    for _ in range(iterations):
+    qpos, leg_adr, neutral = b.qpos, b.leg_qpos, b.neutral_lengths
+    base, plat, surface = b.base_points, b.platform_points, b.surface_centre
+    q, jac, res = b.q_legs, b.fk_jacobian, b.fk_residual
+    for _ in range(b.fk_iterations):
         cf, sf = math.cos(q[3]), math.sin(q[3])
         ct, st = math.cos(q[4]), math.sin(q[4])
         cp, sp = math.cos(q[5]), math.sin(q[5])
@@ -246,29 +246,30 @@ class StepBuffers(structref.StructRefProxy):
     """
 
 
-#: Field names of StepBuffers, in constructor order (the sensor chains' come last).
+#: Field names of StepBuffers, in constructor order (the cord law's and the sensor chains'
+#: come last, from their own ``KERNEL_FIELDS``).
 _PLANT_FIELDS = (
     # transport delay and leg inverse kinematics
-    "ring", "delays", "u_applied", "base", "plat", "surface", "neutral", "stroke", "ext",
+    "delay_ring", "delay_steps", "u_applied", "base_points", "platform_points",
+    "surface_centre", "neutral_lengths", "stroke", "leg_setpoint",
     # MjData views and the ids into them
     "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "ten_length", "ten_velocity",
-    "leg0", "cord0", "ten0", "table_qpos", "sens0", "cell_sites", "anchor_sites",
-    "support_site", "leg_qpos",
-    # cord law
-    "rest_length", "delta", "z", "last", "offset", "tension", "stiffness", "damping", "f0",
-    "share", "beta", "gamma", "z_max", "clamped",
+    "leg_ctrl_start", "cord_ctrl_start", "cord_tendon_start", "table_qpos_start",
+    "cell_sensor_start", "cell_sites", "anchor_sites", "support_site", "leg_qpos",
     # truth and forward kinematics
-    "tare", "q_true", "lam_true", "from_legs", "q_legs", "jac", "res", "fk_iterations",
+    "cell_tare", "q_true", "lam_true", "pose_from_legs", "q_legs", "fk_jacobian",
+    "fk_residual", "fk_iterations",
     # measurement outputs
     "q", "qd", "lam",
     # command-path nonlinearities (bench/plants/nonlinearities.py)
-    "general", "delays_now", "jitter", "drift", "drift_period", "rng", "max_delay",
-    "rate_state", "play_state", "rate_step", "dead_band", "backlash",
+    "general_step", "delays_now", "delay_jitter", "delay_drift", "delay_drift_period_steps",
+    "delay_rng", "max_delay", "rate_state", "play_state", "rate_limit_step", "dead_band",
+    "backlash",
     # hydraulic legs (bench/plants/hydraulics.py)
-    "hydraulic", "hyd", "hyd_state", "qvel", "qacc", "leg_dof", "ref_prev", "ref_v", "ref_a",
-    "leg_force", "physics_dt")
-_SENSOR_FIELDS = PoseSensor.KERNEL_FIELDS + LoadCells.KERNEL_FIELDS
-structref.define_proxy(StepBuffers, _StepBuffersType, list(_PLANT_FIELDS + _SENSOR_FIELDS))
+    "hydraulic", "hydraulic_params", "hydraulic_state", "qvel", "qacc", "leg_dof",
+    "setpoint_previous", "setpoint_rate", "setpoint_acceleration", "leg_force", "physics_dt")
+_BLOCK_FIELDS = CordLaw.KERNEL_FIELDS + PoseSensor.KERNEL_FIELDS + LoadCells.KERNEL_FIELDS
+structref.define_proxy(StepBuffers, _StepBuffersType, list(_PLANT_FIELDS + _BLOCK_FIELDS))
 
 
 @numba.njit(cache=True)
@@ -282,11 +283,12 @@ def _new_step_buffers(*fields):
 def _pre(b, k, u):
     """Steps 1-3 of control step k with the command ``u`` (6,), on the StepBuffers ``b``.
     Returns the number of clamped legs."""
-    return _pre_step(k, u, b.ring, b.delays, b.u_applied, b.base, b.plat, b.surface,
-                     b.neutral, b.stroke, b.ext, b.ctrl, b.leg0, b.cord0, b.ten_length,
-                     b.ten_velocity, b.ten0, b.rest_length, b.delta, b.z, b.last, b.offset,
-                     b.tension, b.stiffness, b.damping, b.f0, b.share, b.beta, b.gamma,
-                     b.z_max, b.clamped)
+    n_clamped = _command(b, k, u, b.delay_steps)
+    ctrl, leg0, ext = b.ctrl, b.leg_ctrl_start, b.leg_setpoint
+    for j in range(6):
+        ctrl[leg0 + j] = ext[j]
+    _cord_controls(b)
+    return n_clamped
 
 
 @numba.njit(cache=True, nogil=True)
@@ -295,31 +297,33 @@ def _pre_general(b, k, u):
     delays, IK and clamp, rate limit / dead band / backlash of the leg setpoints; the servo
     setpoints into ``ctrl`` (servo) or the setpoint rate and acceleration (hydraulic, whose
     forces :func:`_legs` sets every physics step); the cord law. Returns the clamped legs."""
-    current_delays(k, b.delays, b.delays_now, b.jitter, b.drift, b.drift_period, b.rng,
-                   b.max_delay)
-    n_clamped = _command(k, u, b.ring, b.delays_now, b.u_applied, b.base, b.plat, b.surface,
-                         b.neutral, b.stroke, b.ext)
-    leg_setpoints(b.ext, b.rate_state, b.play_state, b.rate_step, b.dead_band, b.backlash)
+    current_delays(k, b.delay_steps, b.delays_now, b.delay_jitter, b.delay_drift,
+                   b.delay_drift_period_steps, b.delay_rng, b.max_delay)
+    n_clamped = _command(b, k, u, b.delays_now)
+    ext = b.leg_setpoint
+    leg_setpoints(ext, b.rate_state, b.play_state, b.rate_limit_step, b.dead_band, b.backlash)
     if b.hydraulic:
+        previous, setpoint_rate, acceleration = (b.setpoint_previous, b.setpoint_rate,
+                                                 b.setpoint_acceleration)
         for j in range(6):
-            rate = (b.ext[j] - b.ref_prev[j]) / DT
-            b.ref_a[j] = (rate - b.ref_v[j]) / DT
-            b.ref_v[j] = rate
-            b.ref_prev[j] = b.ext[j]
+            rate = (ext[j] - previous[j]) / DT
+            acceleration[j] = (rate - setpoint_rate[j]) / DT
+            setpoint_rate[j] = rate
+            previous[j] = ext[j]
     else:
+        ctrl, leg0 = b.ctrl, b.leg_ctrl_start
         for j in range(6):
-            b.ctrl[b.leg0 + j] = b.ext[j]
-    _cord_controls(b.ctrl, b.cord0, b.ten_length, b.ten_velocity, b.ten0, b.rest_length, b.delta,
-                   b.z, b.last, b.offset, b.tension, b.stiffness, b.damping, b.f0, b.share,
-                   b.beta, b.gamma, b.z_max, b.clamped)
+            ctrl[leg0 + j] = ext[j]
+    _cord_controls(b)
     return n_clamped
 
 
 @numba.njit(cache=True, nogil=True)
 def _legs(b):
     """The hydraulic legs over one physics step: their forces into the leg actuators' ctrl."""
-    step_legs(b.hyd, b.hyd_state, b.qpos, b.leg_qpos, b.qvel, b.qacc, b.leg_dof, b.ext, b.ref_v,
-              b.ref_a, b.ctrl, b.leg0, b.leg_force, b.physics_dt)
+    step_legs(b.hydraulic_params, b.hydraulic_state, b.qpos, b.leg_qpos, b.qvel, b.qacc,
+              b.leg_dof, b.leg_setpoint, b.setpoint_rate, b.setpoint_acceleration, b.ctrl,
+              b.leg_ctrl_start, b.leg_force, b.physics_dt)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -327,11 +331,9 @@ def _post(b, k, pose_row, force_row):
     """Steps 5-6 after the physics of a step, at control step k (the new one): truth, leg
     forward kinematics, both sensor chains (noise rows ``pose_row``, ``force_row``) and
     ``q``, ``qd``, ``lam`` filled in place."""
-    _truth(b.qpos, b.table_qpos, b.surface, b.sensordata, b.sens0, b.site_xmat, b.site_xpos,
-           b.cell_sites, b.anchor_sites, b.support_site, b.tare, b.q_true, b.lam_true)
-    if b.from_legs:
-        _leg_pose(b.qpos, b.leg_qpos, b.neutral, b.base, b.plat, b.surface, b.q_legs, b.jac,
-                  b.res, b.fk_iterations)
+    _truth(b)
+    if b.pose_from_legs:
+        _leg_pose(b)
     else:
         for i in range(b.q_legs.shape[0]):
             b.q_legs[i] = b.q_true[i]
@@ -430,9 +432,9 @@ class MujocoPlant:
         self.hydraulic_params = hydraulics.leg_params(scenario.hydraulic, hx.stroke)
         self.hydraulic_state = hydraulics.initial_state(self.hydraulic_params)
         self.leg_force = np.zeros(6)
-        self._ref_prev = np.zeros(6)
-        self._ref_v = np.zeros(6)
-        self._ref_a = np.zeros(6)
+        self._setpoint_previous = np.zeros(6)
+        self._setpoint_rate = np.zeros(6)
+        self._setpoint_acceleration = np.zeros(6)
         self._leg_dof = np.array([m.jnt_dofadr[m.joint(f"leg_{n}_stroke").id] for n in LEG_NAMES])
 
         # Preallocated buffers.
@@ -441,12 +443,11 @@ class MujocoPlant:
         self.lam = np.zeros(4)
         self.q_true = np.zeros(6)
         self.q_legs = np.zeros(6)
-        self._jac = np.zeros((6, 6))
-        self._res = np.zeros(6)
+        self._fk_jacobian = np.zeros((6, 6))
+        self._fk_residual = np.zeros(6)
         self.lam_true = np.zeros(4)
         self.u_applied = np.zeros(6)
         self.leg_setpoint = np.zeros(6)
-        self._delta = np.zeros(4)
         self.stroke_clamped = 0
         self.k = 0
 
@@ -467,7 +468,7 @@ class MujocoPlant:
         #: the first step at or past ``_noise_next`` has them draw the next one.
         self._noisy = bool(scenario.sensors.enabled)
         self._noise_next = 0
-        self._rest_state = self._settle()
+        self._fk_residualt_state = self._settle()
         self.reset(scenario.run.seed)
 
     def _step_buffers(self) -> StepBuffers:
@@ -475,40 +476,42 @@ class MujocoPlant:
         g, law = self.geometry, self.cord_law
         tr = self.scenario.transfer
         plant = dict(
-            ring=self._ring, delays=self.delay_steps, u_applied=self.u_applied,
-            base=g.base_points, plat=g.platform_points, surface=g.surface_centre,
-            neutral=g.neutral_lengths, stroke=float(g.stroke), ext=self.leg_setpoint,
+            delay_ring=self._ring, delay_steps=self.delay_steps, u_applied=self.u_applied,
+            base_points=g.base_points, platform_points=g.platform_points,
+            surface_centre=g.surface_centre, neutral_lengths=g.neutral_lengths,
+            stroke=float(g.stroke), leg_setpoint=self.leg_setpoint,
             qpos=self._qpos, ctrl=self._ctrl, sensordata=self._sensordata,
             site_xmat=self._site_xmat, site_xpos=self._site_xpos, ten_length=self._ten_length,
-            ten_velocity=self._ten_velocity, leg0=int(self._leg_slice.start),
-            cord0=int(self._cord_slice.start), ten0=int(self._ten_slice.start),
-            table_qpos=int(self._table_qpos), sens0=int(self._sens_slice.start),
-            cell_sites=self._cell_site, anchor_sites=self._anchor_site,
-            support_site=int(self._support_site), leg_qpos=self._leg_qpos,
-            rest_length=float(self.rest_length), delta=self._delta, z=law.z, last=law._last,
-            offset=law.offset, tension=law.tension, stiffness=float(law.stiffness),
-            damping=float(law.damping), f0=float(law.pretension), share=float(law.share),
-            beta=float(law.beta), gamma=float(law.gamma), z_max=float(law.z_max),
-            clamped=bool(law.clamped), tare=self._tare, q_true=self.q_true,
-            lam_true=self.lam_true, from_legs=bool(self.pose_from_legs), q_legs=self.q_legs,
-            jac=self._jac, res=self._res, fk_iterations=int(FK_ITERATIONS), q=self.q,
-            qd=self.qd, lam=self.lam,
-            general=bool(self.general_step), delays_now=self.delays_now,
-            jitter=int(tr.delay_jitter), drift=float(tr.delay_drift),
-            drift_period=float(tr.delay_drift_period / DT), rng=self._rng,
+            ten_velocity=self._ten_velocity, leg_ctrl_start=int(self._leg_slice.start),
+            cord_ctrl_start=int(self._cord_slice.start),
+            cord_tendon_start=int(self._ten_slice.start),
+            table_qpos_start=int(self._table_qpos),
+            cell_sensor_start=int(self._sens_slice.start), cell_sites=self._cell_site,
+            anchor_sites=self._anchor_site, support_site=int(self._support_site),
+            leg_qpos=self._leg_qpos,
+            cell_tare=self._tare, q_true=self.q_true, lam_true=self.lam_true,
+            pose_from_legs=bool(self.pose_from_legs), q_legs=self.q_legs,
+            fk_jacobian=self._fk_jacobian, fk_residual=self._fk_residual,
+            fk_iterations=int(FK_ITERATIONS), q=self.q, qd=self.qd, lam=self.lam,
+            general_step=bool(self.general_step), delays_now=self.delays_now,
+            delay_jitter=int(tr.delay_jitter), delay_drift=float(tr.delay_drift),
+            delay_drift_period_steps=float(tr.delay_drift_period / DT), delay_rng=self._rng,
             max_delay=int(self._max_delay), rate_state=self._rate_state,
             play_state=self._play_state,
-            rate_step=math.inf if tr.rate_limit is None else float(tr.rate_limit * DT),
+            rate_limit_step=math.inf if tr.rate_limit is None else float(tr.rate_limit * DT),
             dead_band=float(tr.dead_band), backlash=float(tr.backlash),
-            hydraulic=bool(self.hydraulic), hyd=self.hydraulic_params,
-            hyd_state=self.hydraulic_state, qvel=self.data.qvel, qacc=self.data.qacc,
-            leg_dof=self._leg_dof, ref_prev=self._ref_prev, ref_v=self._ref_v, ref_a=self._ref_a,
-            leg_force=self.leg_force, physics_dt=float(self.model.opt.timestep))
-        sensors = {**self.pose_sensor.kernel_fields(), **self.load_cells.kernel_fields()}
-        if tuple(plant) != _PLANT_FIELDS or tuple(sensors) != _SENSOR_FIELDS:
-            raise RuntimeError("StepBuffers fields out of step with the plant or sensors")
-        return _new_step_buffers(*plant.values(), *sensors.values())
-
+            hydraulic=bool(self.hydraulic), hydraulic_params=self.hydraulic_params,
+            hydraulic_state=self.hydraulic_state, qvel=self.data.qvel, qacc=self.data.qacc,
+            leg_dof=self._leg_dof, setpoint_previous=self._setpoint_previous,
+            setpoint_rate=self._setpoint_rate,
+            setpoint_acceleration=self._setpoint_acceleration, leg_force=self.leg_force,
+            physics_dt=float(self.model.opt.timestep))
+        blocks = {**law.kernel_fields(), **self.pose_sensor.kernel_fields(),
+                  **self.load_cells.kernel_fields()}
+        if tuple(plant) != _PLANT_FIELDS or tuple(blocks) != _BLOCK_FIELDS:
+            raise RuntimeError("StepBuffers fields out of step with the plant, cord law or "
+                               "sensors")
+        return _new_step_buffers(*plant.values(), *blocks.values())
     # -- construction --------------------------------------------------------------------
     def _settle(self) -> np.ndarray:
         """Full physics state at rest: home keyframe, then SETTLE_TIME at the neutral command."""
@@ -544,15 +547,15 @@ class MujocoPlant:
         m, d = self.model, self.data
         self.hydraulic_state[:] = hydraulics.initial_state(self.hydraulic_params)
         self.leg_setpoint[:] = 0.0
-        self._ref_v[:] = 0.0
-        self._ref_a[:] = 0.0
+        self._setpoint_rate[:] = 0.0
+        self._setpoint_acceleration[:] = 0.0
         mujoco.mj_forward(m, d)
         b = self._bufs
         for _ in range(round(SETTLE_TIME / m.opt.timestep)):
             _legs(b)
             mujoco.mj_step(m, d)
-        self._rest_hydraulic = self.hydraulic_state.copy()
-        self._rest_ctrl = d.ctrl[self._leg_slice].copy()
+        self._fk_residualt_hydraulic = self.hydraulic_state.copy()
+        self._fk_residualt_ctrl = d.ctrl[self._leg_slice].copy()
         spec = mujoco.mjtState.mjSTATE_PHYSICS
         state = np.empty(mujoco.mj_stateSize(m, spec))
         d.qvel[:] = 0.0
@@ -564,23 +567,23 @@ class MujocoPlant:
         """Rest at the neutral pose, t = 0, empty delay line, reseeded sensors."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        mujoco.mj_setState(m, d, self._rest_state, mujoco.mjtState.mjSTATE_PHYSICS)
+        mujoco.mj_setState(m, d, self._fk_residualt_state, mujoco.mjtState.mjSTATE_PHYSICS)
         d.time = 0.0
         self.cord_law.reset()
         d.ctrl[self._leg_slice] = 0.0
         if self.hydraulic:
-            self.hydraulic_state[:] = self._rest_hydraulic
-            d.ctrl[self._leg_slice] = self._rest_ctrl
-            self.leg_force[:] = self._rest_ctrl
+            self.hydraulic_state[:] = self._fk_residualt_hydraulic
+            d.ctrl[self._leg_slice] = self._fk_residualt_ctrl
+            self.leg_force[:] = self._fk_residualt_ctrl
         d.ctrl[self._cord_slice] = -self.cord_law.offset
         mujoco.mj_forward(m, d)
         self._rng[:] = nonlinearities.seed_state(seed)
         self.delays_now[:] = self.delay_steps
         self._rate_state[:] = 0.0
         self._play_state[:] = 0.0
-        self._ref_prev[:] = 0.0
-        self._ref_v[:] = 0.0
-        self._ref_a[:] = 0.0
+        self._setpoint_previous[:] = 0.0
+        self._setpoint_rate[:] = 0.0
+        self._setpoint_acceleration[:] = 0.0
         self._ring[:] = 0.0
         self.u_applied[:] = 0.0
         self.leg_setpoint[:] = 0.0
@@ -627,17 +630,12 @@ class MujocoPlant:
         """``q_legs``: the table pose from the leg lengths (as the table controller measures it),
         warm-started from the previous one; two Newton steps reach ~1e-12 m at these speeds."""
         if self.pose_from_legs:
-            g = self.geometry
-            _leg_pose(self._qpos, self._leg_qpos, g.neutral_lengths, g.base_points,
-                      g.platform_points, g.surface_centre, self.q_legs, self._jac, self._res,
-                      FK_ITERATIONS)
+            _leg_pose(self._bufs)
         else:
             self.q_legs[:] = self.q_true
 
     def _update_truth(self) -> None:
-        _truth(self._qpos, self._table_qpos, self.geometry.surface_centre, self._sensordata,
-               self._sens_slice.start, self._site_xmat, self._site_xpos, self._cell_site,
-               self._anchor_site, self._support_site, self._tare, self.q_true, self.lam_true)
+        _truth(self._bufs)
 
     # -- named accessors (rendering, tests) ------------------------------------------------
     def table_pose(self) -> np.ndarray:
