@@ -217,6 +217,10 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
         _warm_up_kernels(calls, bufs, fused, plant, ns, guard, energy)
         coordinator.reset()
     now_ns = time.perf_counter_ns
+    plant_step, record = plant.step, coordinator.record if fused else None
+    energy_exceeded, dt = loop_kernels.ENERGY_EXCEEDED, DT
+    # the plant's measurement buffers (never reallocated, bench.plants.base)
+    measured = plant.q, plant.qd, plant.lam
     start = time.perf_counter()
     status = "completed"
     interrupted = False
@@ -224,15 +228,13 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     try:
         for k in range(steps if trip is None else 0):
             # 1. evaluate plant (through the injected sensor fault, if any)
-            q, qd, lam = plant.q, plant.qd, plant.lam
-            if fault is not None:
-                q, qd, lam = fault.apply(k, q, qd, lam)
+            q, qd, lam = measured if fault is None else fault.apply(k, *measured)
             # 2.-3. update the predictive models and optimize (timed: the controller's work)
-            clock.k, clock.t = k, k * DT
+            clock.k, clock.t = k, k * dt
             tick = now_ns()
             try:
                 if fused:
-                    coordinator.record(models_closed_form(bufs, k, q, qd, lam))
+                    record(models_closed_form(bufs, k, q, qd, lam))
                     u_ps, u_ns = fused_u_ps, fused_u_ns
                 else:
                     models(bufs, k, q)
@@ -249,13 +251,13 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
             trip = None if code <= 0 else guard.trip(code, k)
             if trip is None:
                 trip = guard.solver_check(k, coordinator.solver_failures, coordinator.last_status)
-            if code == loop_kernels.ENERGY_EXCEEDED and trip is None:
+            if code == energy_exceeded and trip is None:
                 trip = Trip("interlock", "max_spurious_energy", "interface", k, energy.value,
                             energy.limit, "J")
             if trip is not None:
                 break
             # 4. apply the first inputs
-            plant.step(u_ps)
+            plant_step(u_ps)
             try:
                 ns_step(bufs, k, u_ns)
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:

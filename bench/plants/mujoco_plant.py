@@ -601,14 +601,13 @@ class MujocoPlant:
 
     def step(self, u_ps: np.ndarray) -> None:
         """Advance one control period DT holding the command ``u_ps`` (6,)."""
-        b = self._bufs
-        if u_ps is not self._command_seen:
-            # a new command array: the entry point takes it only if it has the compiled type
-            self._command_seen = u_ps if _is_command(u_ps) else None
-        if u_ps is self._command_seen:
-            self.stroke_clamped += self._pre_entry(b, self.k, u_ps)
+        b, k = self._bufs, self.k
+        if u_ps is self._command_seen or self._takes(u_ps):
+            clamped = self._pre_entry(b, k, u_ps)
         else:
-            self.stroke_clamped += (_pre_general if self.general_step else _pre)(b, self.k, u_ps)
+            clamped = (_pre_general if self.general_step else _pre)(b, k, u_ps)
+        if clamped:
+            self.stroke_clamped += clamped
         if self.hydraulic:
             m, d, legs = self.model, self.data, self._legs_entry
             for _ in range(self.substeps):
@@ -616,14 +615,25 @@ class MujocoPlant:
                 mujoco.mj_step(m, d)
         else:
             mujoco.mj_step(self.model, self.data, self.substeps)
-        k = self.k = self.k + 1
+        k += 1
+        self.k = k
         if k >= self._noise_next:
-            # a new noise block; inside one, step k's row is k mod NOISE_BLOCK_STEPS
-            self.pose_sensor.noise_row(k)
-            self.load_cells.noise_row(k)
-            self._noise_next = (k // NOISE_BLOCK_STEPS + 1) * NOISE_BLOCK_STEPS
+            self._next_noise_block(k)
         row = k % NOISE_BLOCK_STEPS if self._noisy else 0
         self._post_entry(b, k, row, row)
+
+    def _takes(self, u_ps) -> bool:
+        """Whether the compiled entry point takes the new command array ``u_ps`` (it has the
+        compiled type); remembers it, so that the same array is not checked again."""
+        self._command_seen = u_ps if _is_command(u_ps) else None
+        return self._command_seen is u_ps
+
+    def _next_noise_block(self, k: int) -> None:
+        """Both sensor chains draw the noise block of step k; inside a block, step k's row is
+        k mod NOISE_BLOCK_STEPS."""
+        self.pose_sensor.noise_row(k)
+        self.load_cells.noise_row(k)
+        self._noise_next = (k // NOISE_BLOCK_STEPS + 1) * NOISE_BLOCK_STEPS
 
     # -- truth ---------------------------------------------------------------------------
     def _measure_pose(self) -> None:
