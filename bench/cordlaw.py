@@ -83,9 +83,9 @@ class CordLaw:
 
     def step(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
         """Advance one sample; return the tension (n,), N (an internal buffer)."""
-        cord_step(delta, delta_dot, self.z, self.last_elongation, self.offset, self.tension, self.stiffness,
-                  self.damping, self.pretension, self.share, self.beta, self.gamma,
-                  self.z_max, self.clamped)
+        cord_step(delta, delta_dot, self.z, self.last_elongation, self.offset, self.tension,
+                  self.stiffness, self.damping, self.pretension, self.share, self.beta,
+                  self.gamma, self.z_max, self.clamped)
         return self.tension
 
     def kernel_fields(self) -> dict[str, object]:

@@ -1,10 +1,14 @@
 """The loop's per-step bookkeeping as a few compiled calls on one structref.
 
 Every array the loop touches per step (the RunLog rows, the NS state and its model, the
-predictive cords, the interlock work vector and, for the closed form, the coordinator's
-workspace) is held by one :class:`LoopBuffers`, so that each compiled call unboxes one
-object instead of tens of arrays (about 0.16 us each). The kernels write exactly what
-:mod:`bench.loop` would write with numpy row assignments; the logs are bit-identical.
+predictive cords, the interlock work vector, the energy monitor and, for the closed form, the
+coordinator's workspace) is held by one :class:`LoopBuffers`, so that each compiled call
+unboxes one object instead of tens of arrays (about 0.16 us each). Its fields are named by
+the block they come from (:data:`BLOCKS`: ``log_*``, ``plant_*``, ``ns_*``, ``cords_*``,
+``interlock_*``, ``energy_*``, ``coordinator_*``), each taken from that block's public
+attributes. The kernels write exactly what :mod:`bench.loop` would write with numpy row
+assignments and what :meth:`bench.energy.EnergyMonitor.step` would record; the logs are
+bit-identical.
 """
 
 from __future__ import annotations

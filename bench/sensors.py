@@ -124,20 +124,21 @@ def _read_pose(true_pose, noise, row, enabled, noise_std, rate, sos, zi, raw, pr
 def read_forces_into(b, k, row):
     """The load-cell chain of step k on the fields ``force_*`` of the structref ``b`` (from
     :meth:`LoadCells.kernel_fields`), input ``b.lam_true`` (4,); the reading is in
-    ``b.force_out``."""
-    _read_forces(b.lam_true, b.force_block, row, b.force_enabled, b.force_noise,
+    ``b.force_reading``."""
+    _read_forces(b.lam_true, b.force_noise_block, row, b.force_enabled, b.force_noise_std,
                  b.force_hum_amplitude, b.force_hum_cycles_per_step, k, b.force_hum_phase,
-                 b.force_resolution, b.force_sos, b.force_zi, b.force_raw, b.force_out)
+                 b.force_resolution, b.force_filter_sos, b.force_filter_state, b.force_raw,
+                 b.force_reading)
 
 
 @numba.njit(cache=True, nogil=True)
 def read_pose_into(b, row):
     """The pose chain of one step on the fields ``pose_*`` of the structref ``b`` (from
     :meth:`PoseSensor.kernel_fields`), input ``b.q_legs`` (6,); the reading is in
-    ``b.pose_pose``, ``b.pose_velocity``."""
-    _read_pose(b.q_legs, b.pose_block, row, b.pose_enabled, b.pose_noise, b.pose_rate,
-               b.pose_sos, b.pose_zi, b.pose_raw, b.pose_previous, b.pose_pose,
-               b.pose_velocity)
+    ``b.pose_reading``, ``b.pose_velocity_reading``."""
+    _read_pose(b.q_legs, b.pose_noise_block, row, b.pose_enabled, b.pose_noise_std,
+               b.pose_difference_rate, b.pose_filter_sos, b.pose_filter_state, b.pose_raw,
+               b.pose_previous, b.pose_reading, b.pose_velocity_reading)
 
 
 def _initial(initial: np.ndarray | None, n: int, what: str) -> np.ndarray:
@@ -183,9 +184,10 @@ class LoadCells(_Chain):
     """
 
     #: Names of :meth:`kernel_fields`, in order.
-    KERNEL_FIELDS = ("force_block", "force_enabled", "force_noise", "force_hum_amplitude",
-                     "force_hum_cycles_per_step", "force_hum_phase", "force_resolution",
-                     "force_sos", "force_zi", "force_raw", "force_out")
+    KERNEL_FIELDS = ("force_noise_block", "force_enabled", "force_noise_std",
+                     "force_hum_amplitude", "force_hum_cycles_per_step", "force_hum_phase",
+                     "force_resolution", "force_filter_sos", "force_filter_state", "force_raw",
+                     "force_reading")
 
     def __init__(self, cfg: SensorsConfig, seed: int = 0) -> None:
         self.cfg = cfg
@@ -212,13 +214,14 @@ class LoadCells(_Chain):
         """The chain's buffers and settings for :func:`read_forces_into`, by field name (the
         arrays themselves, updated in place by both paths)."""
         cfg = self.cfg
-        return {"force_block": self._noise.block, "force_enabled": bool(cfg.enabled),
-                "force_noise": float(cfg.force_noise),
+        return {"force_noise_block": self._noise.block, "force_enabled": bool(cfg.enabled),
+                "force_noise_std": float(cfg.force_noise),
                 "force_hum_amplitude": float(cfg.hum_amplitude),
                 "force_hum_cycles_per_step": float(self._hum_cycles_per_step),
                 "force_hum_phase": self.hum_phase,
-                "force_resolution": float(cfg.force_resolution), "force_sos": self._sos,
-                "force_zi": self._zi, "force_raw": self.raw, "force_out": self._out}
+                "force_resolution": float(cfg.force_resolution),
+                "force_filter_sos": self._sos, "force_filter_state": self._zi,
+                "force_raw": self.raw, "force_reading": self._out}
 
     def read(self, k: int, true_force: np.ndarray) -> np.ndarray:
         """Reading (4,) N at step k >= 0 of the noise-free forces ``true_force`` (4,) N."""
@@ -241,8 +244,9 @@ class PoseSensor(_Chain):
     """
 
     #: Names of :meth:`kernel_fields`, in order.
-    KERNEL_FIELDS = ("pose_block", "pose_enabled", "pose_noise", "pose_rate", "pose_sos",
-                     "pose_zi", "pose_raw", "pose_previous", "pose_pose", "pose_velocity")
+    KERNEL_FIELDS = ("pose_noise_block", "pose_enabled", "pose_noise_std",
+                     "pose_difference_rate", "pose_filter_sos", "pose_filter_state", "pose_raw",
+                     "pose_previous", "pose_reading", "pose_velocity_reading")
 
     def __init__(self, cfg: SensorsConfig, seed: int = 0) -> None:
         self.cfg = cfg
@@ -271,11 +275,12 @@ class PoseSensor(_Chain):
         """The chain's buffers and settings for :func:`read_pose_into`, by field name (the
         arrays themselves, updated in place by both paths)."""
         cfg = self.cfg
-        return {"pose_block": self._noise.block, "pose_enabled": bool(cfg.enabled),
-                "pose_noise": float(cfg.pose_noise), "pose_rate": float(CONTROL_RATE_HZ),
-                "pose_sos": self._sos, "pose_zi": self._zi, "pose_raw": self.raw,
-                "pose_previous": self._previous, "pose_pose": self._pose,
-                "pose_velocity": self._velocity}
+        return {"pose_noise_block": self._noise.block, "pose_enabled": bool(cfg.enabled),
+                "pose_noise_std": float(cfg.pose_noise),
+                "pose_difference_rate": float(CONTROL_RATE_HZ),
+                "pose_filter_sos": self._sos, "pose_filter_state": self._zi, "pose_raw": self.raw,
+                "pose_previous": self._previous, "pose_reading": self._pose,
+                "pose_velocity_reading": self._velocity}
 
     def read(self, k: int, true_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(pose (6,) m/rad, velocity (6,) m/s, rad/s) at step k >= 0 of ``true_pose`` (6,)."""

@@ -34,7 +34,8 @@ Speed: every buffer a step touches (the plant's, the cord law's, both sensor cha
 of the MjData arrays) is a field of one numba structref, :class:`StepBuffers`, built once at
 construction (the arrays are shared, not copied). A step is then two compiled calls around
 ``mj_step``, ``_pre`` (steps 1-3) and ``_post`` (steps 5-6), each unboxing one object instead
-of some thirty arguments; only the noise blocks (every 4096 steps) are drawn in Python.
+of some thirty arguments and reading its fields by name; only the noise blocks (every 4096
+steps) are drawn in Python.
 """
 
 from __future__ import annotations
@@ -240,9 +241,14 @@ class _StepBuffersType(types.StructRef):
 class StepBuffers(structref.StructRefProxy):
     """Every buffer and setting of one plant step, as fields of one compiled object.
 
-    Built by :meth:`MujocoPlant._step_buffers` from the plant's arrays, the MjData views, the
-    cord law's state and the sensor chains' :meth:`kernel_fields` (the same arrays, so that
-    Python-side code such as :meth:`MujocoPlant.reset` and the kernels see one state).
+    Built by :meth:`MujocoPlant._step_buffers` from the plant's arrays and the MjData views
+    (the fields of ``_PLANT_FIELDS``) and from the :meth:`kernel_fields` of the cord law
+    (``cord_*``, bench/cordlaw.py) and of both sensor chains (``pose_*``, ``force_*``,
+    bench/sensors.py): the same arrays, so that Python-side code such as
+    :meth:`MujocoPlant.reset` and the kernels see one state. Every kernel takes the structref
+    and reads its fields by name; each block's own kernel (:func:`bench.cordlaw.cord_step_into`,
+    :func:`bench.sensors.read_pose_into`, :func:`bench.sensors.read_forces_into`) reads only
+    its block's fields and its named input.
     """
 
 
@@ -339,11 +345,11 @@ def _post(b, k, pose_row, force_row):
             b.q_legs[i] = b.q_true[i]
     read_pose_into(b, pose_row)
     for i in range(b.q.shape[0]):
-        b.q[i] = b.pose_pose[i]
-        b.qd[i] = b.pose_velocity[i]
+        b.q[i] = b.pose_reading[i]
+        b.qd[i] = b.pose_velocity_reading[i]
     read_forces_into(b, k, force_row)
     for i in range(b.lam.shape[0]):
-        b.lam[i] = b.force_out[i]
+        b.lam[i] = b.force_reading[i]
 
 
 def _is_command(u) -> bool:
