@@ -4,7 +4,7 @@ numba invalidates a cached kernel only when the file that defines it changes, no
 kernel it calls from another module changes: after an edit of ``bench/ns/model.py``, the cached
 loop kernels of ``bench/loop/kernels.py`` would go on running the old NS code, silently.
 This module points numba's cache at a folder named by a hash of the sources of the packages
-that compile kernels (``bench`` and ``controllers``, with their subpackages), so that any change
+that compile kernels (``bench``, ``controllers`` and ``models``, with their subpackages), so that any change
 of any of them starts a fresh cache and a stale kernel can never be loaded:
 
     <base>/<16 hex digits of the sources' SHA-256>/
@@ -26,7 +26,7 @@ from pathlib import Path
 
 #: The packages whose modules (subpackages included) define or inline compiled kernels,
 #: relative to the repository (or site-packages) root that holds this package.
-PACKAGES = ("bench", "controllers")
+PACKAGES = ("bench", "controllers", "models")
 #: Days a cache folder of another source version is kept after its last use.
 KEEP_DAYS = 30
 

@@ -33,6 +33,7 @@ from importlib import resources
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from bench.config import CELL_NAMES, HexapodConfig, Scenario
 from bench.errors import ConfigError
@@ -85,17 +86,25 @@ OVERVIEW_CAMERA = ((5.2, -2.1, 2.9), (0.0, 0.0, 1.3))
 SIDE_CAMERA = ((0.0, -5.5, 1.8), (0.0, 0.0, 1.6))
 
 
+@njit(cache=True, nogil=True)
+def rotation_entries(roll: float, pitch: float, yaw: float) -> tuple:
+    """The nine entries, row-major, of R = Rz(yaw) Ry(pitch) Rx(roll) of space-fixed X-Y-Z
+    Euler angles (rad), the transpose of paper eq. (A.1): the bench's one rotation. The
+    plant's compiled kinematics call it (bench/plants/mujoco_plant.py), :func:`rotation_xyz`
+    wraps it for Python."""
+    cf, sf = math.cos(roll), math.sin(roll)
+    ct, st = math.cos(pitch), math.sin(pitch)
+    cp, sp = math.cos(yaw), math.sin(yaw)
+    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
+            ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
+            -st, sf * ct, cf * ct)
+
+
 def rotation_xyz(angles: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) of space-fixed X-Y-Z Euler angles [roll, pitch, yaw] (rad):
-    R = Rz(yaw) Ry(pitch) Rx(roll), the transpose of paper eq. (A.1)."""
-    cf, sf = math.cos(angles[0]), math.sin(angles[0])
-    ct, st = math.cos(angles[1]), math.sin(angles[1])
-    cp, sp = math.cos(angles[2]), math.sin(angles[2])
-    return np.array([
-        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
-        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
-        [-st, sf * ct, cf * ct],
-    ])
+    R = Rz(yaw) Ry(pitch) Rx(roll), the transpose of paper eq. (A.1) (:func:`rotation_entries`)."""
+    return np.array(rotation_entries(float(angles[0]), float(angles[1]),
+                                     float(angles[2]))).reshape(3, 3)
 
 
 def euler_xyz(mat: np.ndarray) -> tuple[float, float, float]:

@@ -56,7 +56,7 @@ from bench.plants.nonlinearities import current_delays, leg_setpoints
 from bench.ps.sensors import (NOISE_BLOCK_STEPS, LoadCells, PoseSensor, read_forces_into,
                            read_pose_into)
 from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz,
-                            hexapod_geometry)
+                            hexapod_geometry, rotation_entries)
 
 #: Simulated time the rig settles at construction, from the home keyframe to the rest state
 #: (the leg servos' integrators take up the table weight), s (assumed; leaves < 1 um of sag).
@@ -99,12 +99,8 @@ def _command(b, k, u, delays):
         ring[k % n, i] = u[i]
     for i in range(6):
         u_applied[i] = ring[(k - delays[i]) % n, i]
-    cf, sf = math.cos(u_applied[3]), math.sin(u_applied[3])
-    ct, st = math.cos(u_applied[4]), math.sin(u_applied[4])
-    cp, sp = math.cos(u_applied[5]), math.sin(u_applied[5])
-    r00, r01, r02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-    r10, r11, r12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-    r20, r21, r22 = -st, sf * ct, cf * ct
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(u_applied[3], u_applied[4],
+                                                                   u_applied[5])
     clamped = 0
     for j in range(6):
         px, py, pz = plat[j, 0], plat[j, 1], plat[j, 2]
@@ -173,16 +169,12 @@ def _leg_pose(b):
     base, plat, surface = b.base_points, b.platform_points, b.surface_centre
     q, jac, res = b.q_legs, b.fk_jacobian, b.fk_residual
     for _ in range(b.fk_iterations):
-        cf, sf = math.cos(q[3]), math.sin(q[3])
-        ct, st = math.cos(q[4]), math.sin(q[4])
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(q[3], q[4], q[5])
+        # E: omega = E d(angles)/dt, columns Rz Ry x (= R's first column), Rz y, z.
         cp, sp = math.cos(q[5]), math.sin(q[5])
-        r00, r01, r02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-        r10, r11, r12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-        r20, r21, r22 = -st, sf * ct, cf * ct
-        # E: omega = E d(angles)/dt, columns Rz Ry x, Rz y, z.
-        e00, e01 = ct * cp, -sp
-        e10, e11 = ct * sp, cp
-        e20 = -st
+        e00, e01 = r00, -sp
+        e10, e11 = r10, cp
+        e20 = r20
         for j in range(6):
             px, py, pz = plat[j, 0], plat[j, 1], plat[j, 2]
             ax = r00 * px + r01 * py + r02 * pz
@@ -373,8 +365,6 @@ class MujocoPlant:
         self.scenario = scenario
         hx = scenario.hexapod
         self.substeps = hx.substeps
-        if abs(self.substeps * hx.timestep - DT) > 1e-15:
-            raise ValueError(f"hexapod.timestep {hx.timestep:g} s does not divide DT = {DT:g} s")
         self.model = build_model(scenario)
         self.data = mujoco.MjData(self.model)
         m = self.model
