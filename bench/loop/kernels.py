@@ -48,8 +48,8 @@ BLOCKS = {
             "log_controller_time_us"),
     "plant": ("plant_q_true", "plant_lam_true"),
     "ns": ("ns_params", "ns_load_params", "ns_state", "ns_lam", "ns_M", "ns_f", "ns_J", "ns_K",
-           "ns_C", "ns_qdd", "ns_chol", "ns_k1", "ns_k2", "ns_x_trial", "ns_lam_mid", "ns_rk4",
-           "ns_dt"),
+           "ns_C", "ns_qdd", "ns_chol", "ns_k1", "ns_k2", "ns_k3", "ns_k4", "ns_x_trial",
+           "ns_lam_mid", "ns_rk4", "ns_dt"),
     "cords": ("cords_params", "cords_jacobian", "cords_tension", "cords_gain"),
     "interlock": ("interlock_leg_qpos", "interlock_work"),
     "energy": ("energy_on", "energy_state", "energy_power_ns", "energy_power_ps",
@@ -91,7 +91,7 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None,
                 log.qd_ns, log.lam_ns, log.u_ps, log.u_ns, log.controller_time_us),
         "plant": (plant.q_true, plant.lam_true),
         "ns": (ns.p, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K, ns.C, ns.a, ns.chol, ns.k1,
-               ns.k2, ns.xt, ns.lam_mid, ns.integrator == "rk4", float(dt)),
+               ns.k2, ns.k3, ns.k4, ns.xt, ns.lam_mid, ns.integrator == "rk4", float(dt)),
         "cords": (cords.pc, cords.J, cords.tension, cords.G),
         "interlock": (guard.qpos, guard.work),
         "energy": (energy is not None, monitor.state, monitor.power_ns, monitor.power_ps,
@@ -203,7 +203,8 @@ def ns_step_rk2(b, k, u_ns):
 def ns_step_rk4(b, k, u_ns):
     """Step 4 of the NS with RK4 (reference runs); as :func:`ns_step_rk2`."""
     step_rk4(b.ns_params, b.ns_load_params, b.ns_state, b.ns_lam, u_ns, k * b.ns_dt, b.ns_dt,
-             b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_x_trial, b.ns_chol, b.ns_lam_mid)
+             b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_k3, b.ns_k4, b.ns_x_trial,
+             b.ns_chol, b.ns_lam_mid)
     for i in range(4):
         b.ns_lam[i] = u_ns[i]
 

@@ -96,37 +96,42 @@ def step_rk2(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt, chol=None):
 
 
 @njit(cache=True, nogil=True)
-def step_rk4(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, xt, chol=None, lam_mid=None):
+def rk4_trial(x, k, h, out):
+    """out = x + h k: the state at which classical RK4 evaluates its next stage."""
+    for i in range(x.shape[0]):
+        out[i] = x[i] + h * k[i]
+
+
+@njit(cache=True, nogil=True)
+def rk4_update(x, dt, k1, k2, k3, k4):
+    """x += dt/6 (k1 + 2 k2 + 2 k3 + k4), in place: the weights of classical RK4, the one
+    combination of the NS's RK4 and both reference systems (bench/ns/reference.py)."""
+    sixth = dt / 6.0
+    for i in range(x.shape[0]):
+        x[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True, nogil=True)
+def step_rk4(p, lp, x, lam0, lam1, t0, dt, M, f, J, k1, k2, k3, k4, xt, chol, lam_mid):
     """Classical RK4 over [t0, t0 + dt], lam linear from lam0 to lam1; x updated in place.
 
-    ``k1`` accumulates the weighted stages; ``chol`` (6, 6) and ``lam_mid`` (4,) are scratch.
+    ``k1`` .. ``k4`` (12,) hold the stages, ``xt`` (12,) the trial state; ``chol`` (6, 6) and
+    ``lam_mid`` (4,) are scratch.
     """
-    if chol is None:
-        chol = np.empty((6, 6))
-    if lam_mid is None:
-        lam_mid = np.empty(lam0.shape[0])
     for i in range(lam0.shape[0]):
         lam_mid[i] = 0.5 * (lam0[i] + lam1[i])
     half = 0.5 * dt
     fx, fy = external_load(lp, t0)
     _derivative(p, x, lam0, fx, fy, M, f, J, k1, chol)
-    for i in range(12):
-        xt[i] = x[i] + half * k1[i]
+    rk4_trial(x, k1, half, xt)
     fx, fy = external_load(lp, t0 + half)
     _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2, chol)
-    for i in range(12):
-        k1[i] += 2.0 * k2[i]
-        xt[i] = x[i] + half * k2[i]
-    _derivative(p, xt, lam_mid, fx, fy, M, f, J, k2, chol)
-    for i in range(12):
-        k1[i] += 2.0 * k2[i]
-        xt[i] = x[i] + dt * k2[i]
+    rk4_trial(x, k2, half, xt)
+    _derivative(p, xt, lam_mid, fx, fy, M, f, J, k3, chol)
+    rk4_trial(x, k3, dt, xt)
     fx, fy = external_load(lp, t0 + dt)
-    _derivative(p, xt, lam1, fx, fy, M, f, J, k2, chol)
-    sixth = dt / 6.0
-    for i in range(12):
-        k1[i] += k2[i]
-        x[i] += sixth * k1[i]
+    _derivative(p, xt, lam1, fx, fy, M, f, J, k4, chol)
+    rk4_update(x, dt, k1, k2, k3, k4)
 
 
 @njit(cache=True, nogil=True)
@@ -149,8 +154,8 @@ class NumericalSubstructure:
     Attributes updated in place: ``x`` (12,) = [q, qd], views ``q`` and ``qd``, ``lam`` (4,)
     the current interface force (paper sign), and the prediction terms ``M``, ``f``, ``J``,
     ``K``, ``C``, ``a`` after :meth:`linearize`. Scratch of the integrators, public because
-    the loop's compiled step works on the same arrays (bench/loop/kernels.py): ``k1``, ``k2``,
-    ``xt`` (12,), ``lam_mid`` (4,), ``chol`` (6, 6).
+    the loop's compiled step works on the same arrays (bench/loop/kernels.py): ``k1`` ..
+    ``k4``, ``xt`` (12,), ``lam_mid`` (4,), ``chol`` (6, 6).
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -169,6 +174,8 @@ class NumericalSubstructure:
         self.a = np.zeros(6)
         self.k1 = np.zeros(12)
         self.k2 = np.zeros(12)
+        self.k3 = np.zeros(12)
+        self.k4 = np.zeros(12)
         self.xt = np.zeros(12)
         self.lam_mid = np.zeros(4)
         self.chol = np.zeros((6, 6))
@@ -183,7 +190,7 @@ class NumericalSubstructure:
         """Advance from t_k to t_{k+1}, interface force from ``lam`` to ``u_ns`` (4,)."""
         if self.integrator == "rk4":
             step_rk4(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT, self.M, self.f,
-                     self.J, self.k1, self.k2, self.xt, self.chol, self.lam_mid)
+                     self.J, self.k1, self.k2, self.k3, self.k4, self.xt, self.chol, self.lam_mid)
         else:
             step_rk2(self.p, self.lp, self.x, self.lam, u_ns, k * DT, DT, self.M, self.f,
                      self.J, self.k1, self.k2, self.xt, self.chol)

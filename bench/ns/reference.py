@@ -16,7 +16,8 @@ from numba import njit
 
 from bench.ns import generated as gen
 from bench.config import DT, Scenario
-from bench.ns.model import acceleration, cord_parameters, external_load, load_parameters, ns_parameters
+from bench.ns.model import (acceleration, cord_parameters, external_load, load_parameters,
+                            ns_parameters, rk4_trial, rk4_update)
 
 
 @njit(cache=True, nogil=True)
@@ -55,13 +56,13 @@ def simulate_nonlinear(p, pc, lp, steps, dt, q_out, qd_out, lam_out):
         gen.cord_state(pc, x[:6], Jc, T)
         lam_out[k] = -T
         _monolithic_derivative(p, pc, lp, x, t, M, f, J, Jc, T, lam, chol, k1)
-        xt[:] = x + half * k1
+        rk4_trial(x, k1, half, xt)
         _monolithic_derivative(p, pc, lp, xt, t + half, M, f, J, Jc, T, lam, chol, k2)
-        xt[:] = x + half * k2
+        rk4_trial(x, k2, half, xt)
         _monolithic_derivative(p, pc, lp, xt, t + half, M, f, J, Jc, T, lam, chol, k3)
-        xt[:] = x + dt * k3
+        rk4_trial(x, k3, dt, xt)
         _monolithic_derivative(p, pc, lp, xt, t + dt, M, f, J, Jc, T, lam, chol, k4)
-        x += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        rk4_update(x, dt, k1, k2, k3, k4)
 
 
 @dataclass(frozen=True)
@@ -125,15 +126,20 @@ def simulate_linear(scenario: Scenario, steps: int) -> dict[str, np.ndarray]:
         fx, fy = external_load(lp, t)
         return A @ x + B @ np.array([fx, fy]) + c
 
+    xt = np.zeros(12)
+    half = 0.5 * DT
     for k in range(steps):
         t = k * DT
         out_q[k] = x[:6]
         out_qd[k] = x[6:]
         k1 = rhs(x, t)
-        k2 = rhs(x + 0.5 * DT * k1, t + 0.5 * DT)
-        k3 = rhs(x + 0.5 * DT * k2, t + 0.5 * DT)
-        k4 = rhs(x + DT * k3, t + DT)
-        x = x + DT / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        rk4_trial(x, k1, half, xt)
+        k2 = rhs(xt, t + half)
+        rk4_trial(x, k2, half, xt)
+        k3 = rhs(xt, t + half)
+        rk4_trial(x, k3, DT, xt)
+        k4 = rhs(xt, t + DT)
+        rk4_update(x, DT, k1, k2, k3, k4)
     # Linearized interface force: lam = -(f0 - D0 q), D0 = d tension / dq at q = 0.
     Jc, T, D, Kc = np.zeros((4, 6)), np.zeros(4), np.zeros((4, 6)), np.zeros((6, 6))
     gen.cord_terms(pc, np.zeros(6), Jc, T, D, Kc)
