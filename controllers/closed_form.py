@@ -27,15 +27,16 @@ from controllers.base import CoordinatorBase
 from controllers.condensing import NU, NU_PS
 from controllers.params import RegulationParams
 from controllers.linalg import cholesky_inplace, cholesky_solve_vec
-from controllers.regulation import (HESSIAN_NOT_PD, OK, PAR_SCALE, assemble, parameters,
-                                    workspace)
+from controllers.regulation import (HESSIAN_NOT_PD, OK, RegulationParameters,
+                                    RegulationWorkspace, assemble, parameters, workspace)
 
 
 @njit(cache=True)
 def closed_form_step(q_ps: np.ndarray, qd_ps: np.ndarray, lam_ps: np.ndarray, q_ns: np.ndarray,
                      qd_ns: np.ndarray, lam_ns: np.ndarray, m: np.ndarray, f: np.ndarray,
                      j: np.ndarray, k_ns: np.ndarray, c_ns: np.ndarray, g_ps: np.ndarray,
-                     par: np.ndarray, ws: np.ndarray, h: np.ndarray, v: np.ndarray,
+                     par: RegulationParameters, ws: RegulationWorkspace, h: np.ndarray,
+                     v: np.ndarray,
                      u_ps: np.ndarray, u_ns: np.ndarray) -> int:
     """One closed-form step: assemble, then v = -H^-1 g (scaled, time-major, (10N,)).
 
@@ -52,10 +53,11 @@ def closed_form_step(q_ps: np.ndarray, qd_ps: np.ndarray, lam_ps: np.ndarray, q_
     for i in range(v.shape[0]):
         v[i] = -v[i]
     cholesky_solve_vec(h, v)
+    scale = par.input_scale
     for i in range(NU_PS):
-        u_ps[i] = v[i] * par[PAR_SCALE + i]
+        u_ps[i] = v[i] * scale[i]
     for i in range(NU - NU_PS):
-        u_ns[i] = v[NU_PS + i] * par[PAR_SCALE + NU_PS + i]
+        u_ns[i] = v[NU_PS + i] * scale[NU_PS + i]
     return OK
 
 
@@ -109,10 +111,11 @@ class ClosedFormCoordinator(CoordinatorBase):
             self.last_status = _STATUS_TEXT[status]
 
     @property
-    def kernel_state(self) -> tuple[np.ndarray, ...]:
-        """(par, ws, h, v, u_ps, u_ns): the arrays :func:`closed_form_step` works on, for a
-        caller that fuses the step into its own compiled code (the loop does); call
-        :meth:`record` with the returned status."""
+    def kernel_state(self) -> tuple:
+        """(par, ws, h, v, u_ps, u_ns): what :func:`closed_form_step` works on (the
+        parameters and workspace structrefs of regulation.py, then arrays), for a caller that
+        fuses the step into its own compiled code (the loop does); call :meth:`record` with
+        the returned status."""
         return self._par, self._ws, self._h, self._v, self.u_ps, self.u_ns
 
     @property

@@ -3,8 +3,9 @@
 At every control step the coordinator (Sec. 3.4, steps 2-3) builds the PS-TS model
 (eqs (29)-(30) or the delay model), the NS model linearized at the current NS state
 (eqs (33)-(35)) and the condensed dense QP of eq. (42) (condensing.py). This module packs
-the controller configuration into one parameter vector and all scratch into one
-workspace, so that the whole assembly is a single ``@njit`` call on preallocated arrays.
+the controller configuration into one structref of named fields
+(:class:`RegulationParameters`) and all scratch into another (:class:`RegulationWorkspace`),
+so that the whole assembly is a single ``@njit`` call on preallocated arrays.
 
 Weights (RegulationParams): Q = weight_state diag(1 (q, 6), weight_velocity (qdot, 6),
 weight_force (lam, 4)) on y_j, paper Sec. 4.2 (Q = 1e6 I); W = weight_increment I (10) on
@@ -16,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.core import types
+from numba.experimental import structref
 
 from controllers.base import NSTerms
 from controllers.condensing import NU, NU_NS, NU_PS, regulation_qp_into
@@ -23,31 +26,76 @@ from controllers.params import RegulationParams
 from controllers.prediction import (NLAM, NQ, NX, NZ, fill_ns_continuous, fill_ns_rk2,
                                     fill_ps_delay, fill_ps_lag)
 
-#: Layout of the parameter vector.
-PAR_DTP = 0          # prediction step dtp = n DT, s
-PAR_TAU = 1          # lag-model time constant, s
-PAR_MODEL = 2        # 0 = delay model, 1 = first-order lag
-PAR_Q = 3            # diagonal of Q (16,)
-PAR_W = PAR_Q + NZ   # diagonal of W (10,)
-PAR_SCALE = PAR_W + NU   # input scaling = box bounds (10,)
-PAR_SIZE = PAR_SCALE + NU
+#: Codes of ``RegulationParameters.ts_model``: the n-step delay model (Sec. 5.1) or the
+#: first-order lag of eqs (29)-(30).
+TS_DELAY = 0
+TS_LAG = 1
+TS_MODELS = {"delay": TS_DELAY, "lag": TS_LAG}
 
-TS_MODELS = {"delay": 0, "lag": 1}
 
-#: Layout of the fixed part of the workspace (offsets into a 1-D float64 array).
-_SIZES = (("a_ps", NZ * NZ), ("b_ps", NZ * NU_PS), ("c_ps", NZ), ("a_ns", NZ * NZ),
-          ("b_ns", NZ * NU_NS), ("c_ns", NZ), ("at", NX * NX), ("bt", NX * NLAM), ("ct", NX),
-          ("ns_work", NQ * (3 * NQ + NLAM + 1)), ("z_ps", NZ), ("z_ns", NZ), ("tmp", 4 * NZ))
-_OFFSETS: dict[str, int] = {}
-_o = 0
-for _name, _n in _SIZES:
-    _OFFSETS[_name] = _o
-    _o += _n
-FIXED_SIZE = _o
-O_A_PS, O_B_PS, O_C_PS = _OFFSETS["a_ps"], _OFFSETS["b_ps"], _OFFSETS["c_ps"]
-O_A_NS, O_B_NS, O_C_NS = _OFFSETS["a_ns"], _OFFSETS["b_ns"], _OFFSETS["c_ns"]
-O_AT, O_BT, O_CT, O_NSW = _OFFSETS["at"], _OFFSETS["bt"], _OFFSETS["ct"], _OFFSETS["ns_work"]
-O_Z_PS, O_Z_NS, O_TMP = _OFFSETS["z_ps"], _OFFSETS["z_ns"], _OFFSETS["tmp"]
+@structref.register
+class _RegulationParametersType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class RegulationParameters(structref.StructRefProxy):
+    """The kernels' parameters by name (:data:`PARAMETER_FIELDS`, from :func:`parameters`):
+    ``prediction_step`` dtp = n DT (s), ``lag_time_constant`` tau of the lag model (s),
+    ``ts_model`` TS_DELAY or TS_LAG (int), ``state_weight`` (16,) the diagonal of Q,
+    ``increment_weight`` (10,) the diagonal of W, ``input_scale`` (10,) the input scaling
+    (the box bounds, :func:`input_scale`)."""
+
+
+PARAMETER_FIELDS = ("prediction_step", "lag_time_constant", "ts_model", "state_weight",
+                    "increment_weight", "input_scale")
+structref.define_proxy(RegulationParameters, _RegulationParametersType, list(PARAMETER_FIELDS))
+
+
+@structref.register
+class _RegulationWorkspaceType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class RegulationWorkspace(structref.StructRefProxy):
+    """The scratch of :func:`assemble` by name (:func:`workspace_shapes`): the PS and NS
+    models ``a_ps``, ``b_ps``, ``c_ps``, ``a_ns``, ``b_ns``, ``c_ns``, the continuous NS
+    model ``at``, ``bt``, ``ct`` and its scratch ``ns_work``, the initial states ``z_ps``,
+    ``z_ns`` and the condensing scratch ``tmp``, ``p_blk``, ``r0``."""
+
+
+def workspace_shapes(horizon: int) -> dict[str, tuple[int, ...]]:
+    """Name -> shape of every workspace array for horizon N (the one table of its layout)."""
+    return {"a_ps": (NZ, NZ), "b_ps": (NZ, NU_PS), "c_ps": (NZ,), "a_ns": (NZ, NZ),
+            "b_ns": (NZ, NU_NS), "c_ns": (NZ,), "at": (NX, NX), "bt": (NX, NLAM), "ct": (NX,),
+            "ns_work": (NQ, 3 * NQ + NLAM + 1), "z_ps": (NZ,), "z_ns": (NZ,), "tmp": (4, NZ),
+            "p_blk": (horizon, NU, NZ), "r0": (horizon, NZ)}
+
+
+WORKSPACE_FIELDS = tuple(workspace_shapes(1))
+structref.define_proxy(RegulationWorkspace, _RegulationWorkspaceType, list(WORKSPACE_FIELDS))
+
+#: The model matrices and initial states of a workspace, as :func:`model_views` names them.
+MODEL_FIELDS = ("a_ps", "b_ps", "c_ps", "a_ns", "b_ns", "c_ns", "at", "bt", "ct", "z_ps",
+                "z_ns")
+
+
+@njit(cache=True)
+def _new_parameters(*fields):
+    return RegulationParameters(*fields)
+
+
+@njit(cache=True)
+def _new_workspace(*fields):
+    return RegulationWorkspace(*fields)
+
+
+@njit(cache=True)
+def _model_arrays(ws):
+    return (ws.a_ps, ws.b_ps, ws.c_ps, ws.a_ns, ws.b_ns, ws.c_ns, ws.at, ws.bt, ws.ct,
+            ws.z_ps, ws.z_ns)
+
 
 #: Status codes of the compiled kernels.
 OK = 0
@@ -61,74 +109,53 @@ def input_scale(cfg: RegulationParams) -> np.ndarray:
                     + [cfg.bound_force] * NU_NS)
 
 
-def parameters(cfg: RegulationParams) -> np.ndarray:
-    """Pack the parameters into the kernels' parameter vector (PAR_SIZE,)."""
-    par = np.zeros(PAR_SIZE)
-    par[PAR_DTP] = cfg.prediction_steps * cfg.dt
-    par[PAR_TAU] = cfg.tau_model
-    par[PAR_MODEL] = TS_MODELS[cfg.ts_model]
+def parameter_fields(cfg: RegulationParams) -> dict[str, object]:
+    """The kernels' parameters by name (:data:`PARAMETER_FIELDS`, in order)."""
     q = np.concatenate([np.ones(NQ), np.full(NQ, cfg.weight_velocity),
                         np.full(NLAM, cfg.weight_force)])
-    par[PAR_Q:PAR_Q + NZ] = cfg.weight_state * q
-    par[PAR_W:PAR_W + NU] = cfg.weight_increment
-    par[PAR_SCALE:PAR_SCALE + NU] = input_scale(cfg)
-    return par
+    return {"prediction_step": float(cfg.prediction_steps * cfg.dt),
+            "lag_time_constant": float(cfg.tau_model), "ts_model": TS_MODELS[cfg.ts_model],
+            "state_weight": cfg.weight_state * q,
+            "increment_weight": np.full(NU, cfg.weight_increment), "input_scale": input_scale(cfg)}
 
 
-def workspace(horizon: int) -> np.ndarray:
-    """A zeroed workspace for horizon N (1-D float64)."""
-    return np.zeros(FIXED_SIZE + horizon * NZ * NU + horizon * NZ)
+def parameters(cfg: RegulationParams) -> RegulationParameters:
+    """The kernels' parameters (:class:`RegulationParameters`) of ``cfg``."""
+    return _new_parameters(*parameter_fields(cfg).values())
 
 
-def model_views(ws: np.ndarray) -> dict[str, np.ndarray]:
-    """Named views of the model matrices held in a workspace after :func:`assemble`."""
-    shapes = {"a_ps": (NZ, NZ), "b_ps": (NZ, NU_PS), "c_ps": (NZ,), "a_ns": (NZ, NZ),
-              "b_ns": (NZ, NU_NS), "c_ns": (NZ,), "at": (NX, NX), "bt": (NX, NLAM), "ct": (NX,),
-              "z_ps": (NZ,), "z_ns": (NZ,)}
-    out = {}
-    for name, shape in shapes.items():
-        o = _OFFSETS[name]
-        out[name] = ws[o:o + int(np.prod(shape))].reshape(shape)
-    return out
+def workspace(horizon: int) -> RegulationWorkspace:
+    """A zeroed workspace for horizon N (:class:`RegulationWorkspace`)."""
+    return _new_workspace(*(np.zeros(shape) for shape in workspace_shapes(horizon).values()))
+
+
+def model_views(ws: RegulationWorkspace) -> dict[str, np.ndarray]:
+    """The model matrices and initial states held in a workspace after :func:`assemble`
+    (:data:`MODEL_FIELDS`; the arrays themselves, not copies)."""
+    return dict(zip(MODEL_FIELDS, _model_arrays(ws)))
 
 
 @njit(cache=True)
 def assemble(q_ps: np.ndarray, qd_ps: np.ndarray, lam_ps: np.ndarray, q_ns: np.ndarray,
              qd_ns: np.ndarray, lam_ns: np.ndarray, m: np.ndarray, f: np.ndarray, j: np.ndarray,
-             k_ns: np.ndarray, c_ns: np.ndarray, g_ps: np.ndarray, par: np.ndarray,
-             ws: np.ndarray, h: np.ndarray, g: np.ndarray) -> int:
+             k_ns: np.ndarray, c_ns: np.ndarray, g_ps: np.ndarray, par: RegulationParameters,
+             ws: RegulationWorkspace, h: np.ndarray, g: np.ndarray) -> int:
     """Models and the scaled dense QP (h (10N, 10N), g (10N,)) from the measurements.
 
-    States (6,) and forces (4,) of both substructures, the NS terms, ``g_ps`` (4, 6) and the
-    packed parameters; returns OK or MASS_NOT_PD.
+    States (6,) and forces (4,) of both substructures, the NS terms, ``g_ps`` (4, 6), the
+    parameters ``par`` (:class:`RegulationParameters`) and the workspace ``ws``
+    (:class:`RegulationWorkspace`, for a horizon of at least N); returns OK or MASS_NOT_PD.
     """
-    n_h = g.shape[0] // NU
-    a_ps = ws[O_A_PS:O_A_PS + NZ * NZ].reshape((NZ, NZ))
-    b_ps = ws[O_B_PS:O_B_PS + NZ * NU_PS].reshape((NZ, NU_PS))
-    c_ps = ws[O_C_PS:O_C_PS + NZ]
-    a_ns = ws[O_A_NS:O_A_NS + NZ * NZ].reshape((NZ, NZ))
-    b_ns = ws[O_B_NS:O_B_NS + NZ * NU_NS].reshape((NZ, NU_NS))
-    c_ns_v = ws[O_C_NS:O_C_NS + NZ]
-    at = ws[O_AT:O_AT + NX * NX].reshape((NX, NX))
-    bt = ws[O_BT:O_BT + NX * NLAM].reshape((NX, NLAM))
-    ct = ws[O_CT:O_CT + NX]
-    nsw = ws[O_NSW:O_NSW + NQ * (3 * NQ + NLAM + 1)].reshape((NQ, 3 * NQ + NLAM + 1))
-    z_ps = ws[O_Z_PS:O_Z_PS + NZ]
-    z_ns = ws[O_Z_NS:O_Z_NS + NZ]
-    tmp = ws[O_TMP:O_TMP + 4 * NZ].reshape((4, NZ))
-    o = FIXED_SIZE
-    p_blk = ws[o:o + n_h * NZ * NU].reshape((n_h, NU, NZ))
-    o += n_h * NZ * NU
-    r0 = ws[o:o + n_h * NZ].reshape((n_h, NZ))
-
-    dtp = par[PAR_DTP]
-    if par[PAR_MODEL] == 0.0:
-        fill_ps_delay(g_ps, dtp, a_ps, b_ps, c_ps)
+    dtp = par.prediction_step
+    if par.ts_model == TS_DELAY:
+        fill_ps_delay(g_ps, dtp, ws.a_ps, ws.b_ps, ws.c_ps)
     else:
-        fill_ps_lag(g_ps, dtp, par[PAR_TAU], a_ps, b_ps, c_ps)
-    if not fill_ns_continuous(m, f, j, k_ns, c_ns, q_ns, qd_ns, at, bt, ct, nsw):
+        fill_ps_lag(g_ps, dtp, par.lag_time_constant, ws.a_ps, ws.b_ps, ws.c_ps)
+    if not fill_ns_continuous(m, f, j, k_ns, c_ns, q_ns, qd_ns, ws.at, ws.bt, ws.ct, ws.ns_work):
         return MASS_NOT_PD
-    fill_ns_rk2(at, bt, ct, dtp, a_ns, b_ns, c_ns_v)
+    fill_ns_rk2(ws.at, ws.bt, ws.ct, dtp, ws.a_ns, ws.b_ns, ws.c_ns)
+    z_ps = ws.z_ps
+    z_ns = ws.z_ns
     for i in range(NQ):
         z_ps[i] = q_ps[i]
         z_ps[NQ + i] = qd_ps[i]
@@ -137,7 +164,7 @@ def assemble(q_ps: np.ndarray, qd_ps: np.ndarray, lam_ps: np.ndarray, q_ns: np.n
     for i in range(NLAM):
         z_ps[NX + i] = lam_ps[i]
         z_ns[NX + i] = lam_ns[i]
-    regulation_qp_into(a_ps, b_ps, c_ps, z_ps, a_ns, b_ns, c_ns_v, z_ns,
-                       par[PAR_Q:PAR_Q + NZ], par[PAR_W:PAR_W + NU],
-                       par[PAR_SCALE:PAR_SCALE + NU], h, g, p_blk, r0, tmp)
+    regulation_qp_into(ws.a_ps, ws.b_ps, ws.c_ps, z_ps, ws.a_ns, ws.b_ns, ws.c_ns, z_ns,
+                       par.state_weight, par.increment_weight, par.input_scale, h, g,
+                       ws.p_blk, ws.r0, ws.tmp)
     return OK

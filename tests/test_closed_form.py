@@ -11,7 +11,7 @@ from controllers.closed_form import ClosedFormCoordinator
 from controllers.condensing import regulation_qp_reference
 from controllers.mpc import RegulationMPC, make_regulation as make_coordinator
 from controllers.base import NSTerms
-from controllers.regulation import PAR_Q, model_views
+from controllers.regulation import model_views, parameter_fields
 
 
 PAPER = regulation_params(ControllerConfig())       # N = 1, n = 92, delay model, W = 0 (paper Sec. 5.2)
@@ -28,7 +28,7 @@ def test_closed_form_equals_eq46(cfg, coordinator_inputs):
     assert coord.last_status == "solved"
     v = model_views(coord._ws)
     h, g = regulation_qp_reference(v["a_ps"], v["b_ps"], v["c_ps"], v["z_ps"], v["a_ns"], v["b_ns"],
-                                   v["c_ns"], v["z_ns"], np.diag(coord._par[PAR_Q:PAR_Q + 16]),
+                                   v["c_ns"], v["z_ns"], np.diag(parameter_fields(cfg)["state_weight"]),
                                    cfg.weight_increment, cfg.horizon)
     u = -np.linalg.solve(h, g)                     # eq. (46) literally, paper order
     n = cfg.horizon

@@ -9,7 +9,7 @@ from bench.coordinators import regulation_params
 from bench.config import ControllerConfig
 from controllers.condensing import (NU, condense, regulation_qp, regulation_qp_reference,
                                     time_major_to_paper)
-from controllers.regulation import assemble, model_views, parameters, workspace, PAR_Q, PAR_SCALE
+from controllers.regulation import model_views, parameter_fields
 
 
 @pytest.mark.parametrize("horizon", [1, 2, 7])
@@ -37,15 +37,16 @@ def test_structured_qp_equals_the_literal_eq42(horizon, model, w, assembled_qp):
                            weight_force=2.0))
     par, ws, h, g = assembled_qp(cfg, horizon)
     v = model_views(ws)
-    q = np.diag(par[PAR_Q:PAR_Q + 16])
+    fields = parameter_fields(cfg)
+    q = np.diag(fields["state_weight"])
     h_ref, g_ref = regulation_qp_reference(v["a_ps"], v["b_ps"], v["c_ps"], v["z_ps"], v["a_ns"],
                                            v["b_ns"], v["c_ns"], v["z_ns"], q, w, horizon)
     # undo the scaling: H_u = sigma D^-1 H D^-1 in the paper's order
     h2, g2, sigma = regulation_qp(v["a_ps"], v["b_ps"], v["c_ps"], v["z_ps"], v["a_ns"], v["b_ns"],
-                                  v["c_ns"], v["z_ns"], par[PAR_Q:PAR_Q + 16], np.full(NU, w),
-                                  par[PAR_SCALE:PAR_SCALE + NU], horizon)
+                                  v["c_ns"], v["z_ns"], fields["state_weight"], np.full(NU, w),
+                                  fields["input_scale"], horizon)
     np.testing.assert_array_equal(h2, h)
-    d = np.tile(par[PAR_SCALE:PAR_SCALE + NU], horizon)
+    d = np.tile(fields["input_scale"], horizon)
     p = time_major_to_paper(horizon)
     h_u = (sigma * h / np.outer(d, d))[np.ix_(p, p)]
     g_u = (sigma * g / d)[p]
