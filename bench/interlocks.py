@@ -41,6 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from numba.core import types
+from numba.experimental import structref
 
 from bench.config import CELL_NAMES, DOF_NAMES, DT, InterlocksConfig, Scenario
 from bench.errors import ConfigError
@@ -83,121 +85,159 @@ _PS_CHANNELS = (tuple(f"q_{n}" for n in DOF_NAMES) + tuple(f"qd_{n}" for n in DO
 _CMD_CHANNELS = tuple(f"u_ps_{n}" for n in DOF_NAMES) + tuple(f"u_ns_{n}" for n in CELL_NAMES)
 _LEG_NAMES = ("1", "2", "3", "4", "5", "6")
 
-# Layout of the work vector handed to the kernel: limits, settings, detector state, the
-# trip record and the velocity history of the acceleration estimate (one array, one argument).
-_L_POSE, _L_VEL, _L_ACC, _L_NS = 0, 6, 12, 18          # (6,), (6,), (6,), (12,)
-_L_RES = 30                                            # (6,) residual limits
-_L_LEG, _L_TMIN, _L_TMAX = 36, 37, 38
-_L_FLOOR, _L_RATIO, _L_NS_FORCE = 39, 40, 41
-_S_ENABLED, _S_GROWTH_STEPS, _S_GROWTH_WINDOWS, _S_N_LEGS = 42, 43, 44, 45
-_S_LEG_IDX = 46                                        # (6,) qpos addresses of the legs
-_G_PEAK, _G_LAST, _G_COUNT = 52, 53, 54                # window peak, last peak, growing windows
-_OUT = 55                                              # (3,) channel, value, limit of a trip
-_RING = 58                                             # (ACCEL_SPAN, 6) velocity history
-_N_WORK = _RING + ACCEL_SPAN * 6
+
+@structref.register
+class _GuardStateType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class GuardState(structref.StructRefProxy):
+    """What :func:`check_step` works on, by name (:data:`STATE_FIELDS`; built by
+    :func:`state_fields`, whose arrays the :class:`Interlocks` shares).
+
+    Limits (SI units): ``pose_limit``, ``velocity_limit``, ``acceleration_limit`` (6,) per
+    DOF, ``ns_limit`` (12,) on the NS state, ``residual_limit`` (6,), ``leg_stroke_limit``,
+    ``min_tension``, ``max_tension``, ``ns_force_limit`` (float), ``growth_floor`` and
+    ``growth_ratio`` of the residual-growth detector (float). Settings: ``enabled`` (bool),
+    ``growth_steps`` control steps per window and ``growth_windows`` (int), ``leg_index``
+    (n_legs,) int64, the qpos addresses of the leg strokes. Detector state, updated in place:
+    ``velocity_history`` (ACCEL_SPAN, 6) of the acceleration estimate, ``growth_peak``,
+    ``growth_last`` (1,) the current and the previous window's peak, ``growth_count`` (1,)
+    int64 growing windows in a row. The record of a trip, written by :func:`check_step`:
+    ``trip_channel`` (1,) int64, ``trip_value`` and ``trip_limit`` (1,)."""
+
+
+STATE_FIELDS = ("pose_limit", "velocity_limit", "acceleration_limit", "ns_limit",
+                "residual_limit", "leg_stroke_limit", "min_tension", "max_tension",
+                "ns_force_limit", "growth_floor", "growth_ratio", "enabled", "growth_steps",
+                "growth_windows", "leg_index", "velocity_history", "growth_peak", "growth_last",
+                "growth_count", "trip_channel", "trip_value", "trip_limit")
+structref.define_proxy(GuardState, _GuardStateType, list(STATE_FIELDS))
+
+#: The limit fields of a :class:`GuardState` (:attr:`Interlocks.limits`).
+LIMIT_FIELDS = ("pose_limit", "velocity_limit", "acceleration_limit", "ns_limit",
+                "residual_limit", "leg_stroke_limit", "min_tension", "max_tension",
+                "ns_force_limit")
+#: The fields of a :class:`GuardState` that :meth:`Interlocks.reset` zeroes.
+DETECTOR_FIELDS = ("velocity_history", "growth_peak", "growth_last", "growth_count",
+                   "trip_channel", "trip_value", "trip_limit")
+
+
+@njit(cache=True)
+def _new_state(*fields):
+    return GuardState(*fields)
 
 
 @njit(cache=True, nogil=True)
-def check_step(k, q, qd, lam, x_ns, u_ps, u_ns, qpos, w):
-    """One step of every check; returns a trip code (OK = 0) and writes (channel, value,
-    limit) of a trip into ``w[_OUT:_OUT + 3]``. ``w`` is the work vector (limits, settings,
-    detector state, velocity history; updated in place). Shapes: q, qd, u_ps (6,); lam, u_ns
-    (4,); x_ns (12,); qpos: MuJoCo's qpos holding the leg strokes (any length if no legs)."""
+def _record(s, channel, value, limit):
+    """Write a trip's channel, value and limit into the record fields of ``s``."""
+    s.trip_channel[0] = channel
+    s.trip_value[0] = value
+    s.trip_limit[0] = limit
+
+
+@njit(cache=True, nogil=True)
+def check_step(k, q, qd, lam, x_ns, u_ps, u_ns, qpos, s):
+    """One step of every check; returns a trip code (OK = 0) and writes the channel, value
+    and limit of a trip into ``s.trip_channel``, ``s.trip_value``, ``s.trip_limit``. ``s`` is
+    the :class:`GuardState` (limits, settings, detector state; updated in place). Shapes: q,
+    qd, u_ps (6,); lam, u_ns (4,); x_ns (12,); qpos: MuJoCo's qpos holding the leg strokes
+    (any length if no legs)."""
     for i in range(6):
         if not math.isfinite(q[i]):
-            w[_OUT], w[_OUT + 1] = i, q[i]
+            _record(s, i, q[i], math.nan)
             return NON_FINITE_PS
         if not math.isfinite(qd[i]):
-            w[_OUT], w[_OUT + 1] = 6 + i, qd[i]
+            _record(s, 6 + i, qd[i], math.nan)
             return NON_FINITE_PS
     for i in range(4):
         if not math.isfinite(lam[i]):
-            w[_OUT], w[_OUT + 1] = 12 + i, lam[i]
+            _record(s, 12 + i, lam[i], math.nan)
             return NON_FINITE_PS
     for i in range(12):
         if not math.isfinite(x_ns[i]):
-            w[_OUT], w[_OUT + 1] = i, x_ns[i]
+            _record(s, i, x_ns[i], math.nan)
             return NON_FINITE_NS
     for i in range(6):
         if not math.isfinite(u_ps[i]):
-            w[_OUT], w[_OUT + 1] = i, u_ps[i]
+            _record(s, i, u_ps[i], math.nan)
             return NON_FINITE_COMMAND
     for i in range(4):
         if not math.isfinite(u_ns[i]):
-            w[_OUT], w[_OUT + 1] = 6 + i, u_ns[i]
+            _record(s, 6 + i, u_ns[i], math.nan)
             return NON_FINITE_COMMAND
     # The acceleration estimate's history is kept even when the limits are off.
-    row = _RING + (k % ACCEL_SPAN) * 6
+    history = s.velocity_history[k % ACCEL_SPAN]
     full = k >= ACCEL_SPAN
-    enabled = w[_S_ENABLED] != 0.0
+    enabled = s.enabled
     code = OK
     for i in range(6):
-        acc = (qd[i] - w[row + i]) / (ACCEL_SPAN * DT)
-        w[row + i] = qd[i]
-        if code == OK and enabled and full and abs(acc) > w[_L_ACC + i]:
+        acc = (qd[i] - history[i]) / (ACCEL_SPAN * DT)
+        history[i] = qd[i]
+        if code == OK and enabled and full and abs(acc) > s.acceleration_limit[i]:
             code = ACCELERATION
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, acc, w[_L_ACC + i]
+            _record(s, i, acc, s.acceleration_limit[i])
     if not enabled:
         return OK
     for i in range(6):
-        if abs(q[i]) > w[_L_POSE + i]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, q[i], w[_L_POSE + i]
+        if abs(q[i]) > s.pose_limit[i]:
+            _record(s, i, q[i], s.pose_limit[i])
             return DISPLACEMENT
     for i in range(6):
-        if abs(qd[i]) > w[_L_VEL + i]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, qd[i], w[_L_VEL + i]
+        if abs(qd[i]) > s.velocity_limit[i]:
+            _record(s, i, qd[i], s.velocity_limit[i])
             return VELOCITY
     if code != OK:
         return code
-    for i in range(int(w[_S_N_LEGS])):
-        stroke = qpos[int(w[_S_LEG_IDX + i])]
-        if abs(stroke) > w[_L_LEG]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, stroke, w[_L_LEG]
+    for i in range(s.leg_index.shape[0]):
+        stroke = qpos[s.leg_index[i]]
+        if abs(stroke) > s.leg_stroke_limit:
+            _record(s, i, stroke, s.leg_stroke_limit)
             return LEG_STROKE
     for i in range(4):
-        if lam[i] < w[_L_TMIN]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, lam[i], w[_L_TMIN]
+        if lam[i] < s.min_tension:
+            _record(s, i, lam[i], s.min_tension)
             return MIN_TENSION
     for i in range(4):
-        if lam[i] > w[_L_TMAX]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, lam[i], w[_L_TMAX]
+        if lam[i] > s.max_tension:
+            _record(s, i, lam[i], s.max_tension)
             return MAX_TENSION
     for i in range(6):
-        if abs(u_ps[i]) > w[_L_POSE + i]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, u_ps[i], w[_L_POSE + i]
+        if abs(u_ps[i]) > s.pose_limit[i]:
+            _record(s, i, u_ps[i], s.pose_limit[i])
             return COMMAND
     for i in range(12):
-        if abs(x_ns[i]) > w[_L_NS + i]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, x_ns[i], w[_L_NS + i]
+        if abs(x_ns[i]) > s.ns_limit[i]:
+            _record(s, i, x_ns[i], s.ns_limit[i])
             return NS_RANGE
     for i in range(4):
-        if -u_ns[i] < 0.0 or -u_ns[i] > w[_L_NS_FORCE]:
-            w[_OUT], w[_OUT + 1], w[_OUT + 2] = i, -u_ns[i], w[_L_NS_FORCE]
+        if -u_ns[i] < 0.0 or -u_ns[i] > s.ns_force_limit:
+            _record(s, i, -u_ns[i], s.ns_force_limit)
             return NS_FORCE
     worst = 0.0
     worst_i = 0
     for i in range(6):
-        e = abs(q[i] - x_ns[i]) / w[_L_RES + i]
+        e = abs(q[i] - x_ns[i]) / s.residual_limit[i]
         if e > worst:
             worst = e
             worst_i = i
     if worst > 1.0:
-        w[_OUT], w[_OUT + 1], w[_OUT + 2] = worst_i, q[worst_i] - x_ns[worst_i], w[_L_RES + worst_i]
+        _record(s, worst_i, q[worst_i] - x_ns[worst_i], s.residual_limit[worst_i])
         return RESIDUAL
-    if worst > w[_G_PEAK]:
-        w[_G_PEAK] = worst
-    if (k + 1) % int(w[_S_GROWTH_STEPS]) == 0:
-        peak = w[_G_PEAK]
-        last = w[_G_LAST]
-        if peak > w[_L_FLOOR] and peak > w[_L_RATIO] * last:
-            w[_G_COUNT] += 1.0
+    if worst > s.growth_peak[0]:
+        s.growth_peak[0] = worst
+    if (k + 1) % s.growth_steps == 0:
+        peak = s.growth_peak[0]
+        last = s.growth_last[0]
+        if peak > s.growth_floor and peak > s.growth_ratio * last:
+            s.growth_count[0] += 1
         else:
-            w[_G_COUNT] = 0.0
-        w[_G_LAST] = peak
-        w[_G_PEAK] = 0.0
-        if w[_G_COUNT] >= w[_S_GROWTH_WINDOWS]:
-            w[_OUT], w[_OUT + 1] = worst_i, peak
-            w[_OUT + 2] = peak / last if last > 0.0 else math.inf
+            s.growth_count[0] = 0
+        s.growth_last[0] = peak
+        s.growth_peak[0] = 0.0
+        if s.growth_count[0] >= s.growth_windows:
+            _record(s, worst_i, peak, peak / last if last > 0.0 else math.inf)
             return RESIDUAL_GROWTH
     return OK
 
@@ -259,27 +299,37 @@ def check_scenario(scenario: Scenario) -> None:
                           f"interlocks.max_tension ({lim.max_tension:g} N)")
 
 
-def _work_vector(cfg: InterlocksConfig, ns_max_force: float, leg_idx: np.ndarray) -> np.ndarray:
-    w = np.zeros(_N_WORK)
+def state_fields(cfg: InterlocksConfig, ns_max_force: float,
+                 leg_index: np.ndarray) -> dict[str, object]:
+    """The fields of a :class:`GuardState` (:data:`STATE_FIELDS`, in order) for the limits
+    ``cfg``, the NS cord force bound ``ns_max_force`` (N) and the legs' qpos addresses."""
     pose = np.array([cfg.max_displacement] * 3 + [cfg.max_rotation] * 3)
-    w[_L_POSE:_L_POSE + 6] = pose
-    w[_L_VEL:_L_VEL + 6] = [cfg.max_velocity] * 3 + [cfg.max_angular_velocity] * 3
-    w[_L_ACC:_L_ACC + 6] = [cfg.max_acceleration] * 3 + [cfg.max_angular_acceleration] * 3
-    w[_L_NS:_L_NS + 12] = ([cfg.ns_max_displacement] * 3 + [cfg.ns_max_rotation] * 3
-                           + [cfg.ns_max_velocity] * 3 + [cfg.ns_max_angular_velocity] * 3)
-    w[_L_RES:_L_RES + 6] = cfg.residual_fraction * pose
-    w[_L_LEG] = cfg.max_leg_stroke
-    w[_L_TMIN] = cfg.min_tension
-    w[_L_TMAX] = cfg.max_tension
-    w[_L_FLOOR] = cfg.growth_floor
-    w[_L_RATIO] = cfg.growth_ratio
-    w[_L_NS_FORCE] = ns_max_force
-    w[_S_ENABLED] = 1.0 if cfg.enabled else 0.0
-    w[_S_GROWTH_STEPS] = max(1, round(cfg.growth_window / DT))
-    w[_S_GROWTH_WINDOWS] = cfg.growth_windows
-    w[_S_N_LEGS] = len(leg_idx)
-    w[_S_LEG_IDX:_S_LEG_IDX + len(leg_idx)] = leg_idx
-    return w
+    return {
+        "pose_limit": pose,
+        "velocity_limit": np.array([cfg.max_velocity] * 3 + [cfg.max_angular_velocity] * 3),
+        "acceleration_limit": np.array([cfg.max_acceleration] * 3
+                                       + [cfg.max_angular_acceleration] * 3),
+        "ns_limit": np.array([cfg.ns_max_displacement] * 3 + [cfg.ns_max_rotation] * 3
+                             + [cfg.ns_max_velocity] * 3 + [cfg.ns_max_angular_velocity] * 3),
+        "residual_limit": cfg.residual_fraction * pose,
+        "leg_stroke_limit": float(cfg.max_leg_stroke),
+        "min_tension": float(cfg.min_tension),
+        "max_tension": float(cfg.max_tension),
+        "ns_force_limit": float(ns_max_force),
+        "growth_floor": float(cfg.growth_floor),
+        "growth_ratio": float(cfg.growth_ratio),
+        "enabled": bool(cfg.enabled),
+        "growth_steps": int(max(1, round(cfg.growth_window / DT))),
+        "growth_windows": int(cfg.growth_windows),
+        "leg_index": np.ascontiguousarray(leg_index, dtype=np.int64),
+        "velocity_history": np.zeros((ACCEL_SPAN, 6)),
+        "growth_peak": np.zeros(1),
+        "growth_last": np.zeros(1),
+        "growth_count": np.zeros(1, dtype=np.int64),
+        "trip_channel": np.zeros(1, dtype=np.int64),
+        "trip_value": np.zeros(1),
+        "trip_limit": np.zeros(1),
+    }
 
 
 def _leg_addresses(plant) -> tuple[np.ndarray, np.ndarray]:
@@ -307,29 +357,37 @@ class Interlocks:
         self.cfg = cfg
         self.qpos, leg_idx = _leg_addresses(plant)
         # The NS cord force is bounded like the coordinator's u_NS (controller.bound_force).
-        self.work = _work_vector(cfg, scenario.controller.bound_force, leg_idx)
+        self._fields = state_fields(cfg, scenario.controller.bound_force, leg_idx)
+        #: The compiled checks' state (:class:`GuardState`), sharing the arrays of ``_fields``.
+        self.state = _new_state(*self._fields.values())
         #: Control steps per window of the residual-growth detector.
-        self.growth_steps = int(self.work[_S_GROWTH_STEPS])
-        self._initial = self.work.copy()
+        self.growth_steps = self._fields["growth_steps"]
         self._failures = 0
         self.failure_streak = 0
         self.max_failure_streak = 0
 
     @property
-    def limits(self) -> np.ndarray:
-        """Pose (6,), velocity (6,), acceleration (6,), NS range (12,), residual (6,) limits,
-        then leg stroke, min and max tension."""
-        return self.work[:_L_TMAX + 1]
+    def limits(self) -> dict[str, object]:
+        """The limits the checks compare against, by field name (pose, velocity,
+        acceleration (6,), NS range (12,), residual (6,), leg stroke, min and max tension,
+        NS cord force), SI units; the arrays are the state's own (do not write them)."""
+        return {name: self._fields[name] for name in LIMIT_FIELDS}
+
+    @property
+    def work(self) -> GuardState:
+        """The name bench/loop_kernels.py reads the compiled checks' state by: ``state``."""
+        return self.state
 
     def reset(self) -> None:
-        self.work[:] = self._initial
+        for name in DETECTOR_FIELDS:
+            self._fields[name][...] = 0
         self._failures = 0
         self.failure_streak = 0
         self.max_failure_streak = 0
 
     def check(self, k: int, q, qd, lam, x_ns, u_ps, u_ns) -> Trip | None:
         """The checks of step k on the measurement, the NS state x_ns (12,) and the commands."""
-        code = check_step(k, q, qd, lam, x_ns, u_ps, u_ns, self.qpos, self.work)
+        code = check_step(k, q, qd, lam, x_ns, u_ps, u_ns, self.qpos, self.state)
         if code == OK:
             return None
         return self.trip(code, k)
@@ -357,8 +415,9 @@ class Interlocks:
     def trip(self, code: int, k: int) -> Trip:
         """The Trip of a non-zero code returned by :func:`check_step` at step k."""
         kind, limit = LIMITS[code]
-        ch = int(self.work[_OUT])
-        value, threshold = float(self.work[_OUT + 1]), float(self.work[_OUT + 2])
+        fields = self._fields
+        ch = int(fields["trip_channel"][0])
+        value, threshold = float(fields["trip_value"][0]), float(fields["trip_limit"][0])
         if code == NON_FINITE_PS:
             return Trip(kind, limit, _PS_CHANNELS[ch], k, value, None, "")
         if code == NON_FINITE_NS:
@@ -383,7 +442,7 @@ class Interlocks:
                         f"-u_ns = {value:.4g} N outside [0, {threshold:.4g}] N")
         # RESIDUAL_GROWTH: value = the window peak (share of the limit), threshold = its ratio
         # to the previous window's peak.
-        res = self.work[_L_RES + ch]
+        res = float(self._fields["residual_limit"][ch])
         return Trip(kind, limit, DOF_NAMES[ch], k, value * res, res, _POSE_UNITS[ch],
                     f"peak |q_PS - q_NS| {value * res:.3g} {_POSE_UNITS[ch]}, x{threshold:.3g} on "
                     f"the previous {self.cfg.growth_window:g} s window, growing in "

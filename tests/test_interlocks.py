@@ -141,6 +141,20 @@ def test_residual_growth_trips_before_the_residual_limit(guard):
     assert "x1.6 on the previous 0.125 s window" in trip.status
 
 
+def test_reset_clears_the_growth_detector(guard):
+    """Three growing windows, then the fourth fed after a reset: one growing window up from
+    nothing, no trip; without the reset the same fourth window trips (the fourth in a row)."""
+    peaks = 0.11 * 1.6 ** np.arange(4)
+    assert _window_peaks(guard, peaks[:3])[0] is None
+    guard.reset()
+    assert _window_peaks(guard, peaks[3:])[0] is None
+    scenario = scenarios.load("ideal", ["run.duration=1"])
+    fresh = Interlocks(scenario, IdealPlant(scenario))
+    assert _window_peaks(fresh, peaks[:3])[0] is None
+    trip, _ = _window_peaks(fresh, peaks[3:])
+    assert trip is not None and trip.limit == "residual growing"
+
+
 @pytest.mark.parametrize("peaks", [
     np.full(12, 0.9),                         # large but steady
     0.11 * 1.6 ** np.arange(3),               # three growing windows only, then steady
