@@ -332,6 +332,12 @@ def state_fields(cfg: InterlocksConfig, ns_max_force: float,
     }
 
 
+def new_state(cfg: InterlocksConfig, ns_max_force: float, leg_index: np.ndarray) -> GuardState:
+    """A :class:`GuardState` of :func:`state_fields` (e.g. a placeholder of the loop's type
+    where no checks run)."""
+    return _new_state(*state_fields(cfg, ns_max_force, leg_index).values())
+
+
 def _leg_addresses(plant) -> tuple[np.ndarray, np.ndarray]:
     """(qpos, addresses of the six leg stroke joints in it) of a plant with legs, else an
     empty pair. Resolved by name once; checked against the plant's ``leg_extensions()``."""
@@ -372,11 +378,6 @@ class Interlocks:
         acceleration (6,), NS range (12,), residual (6,), leg stroke, min and max tension,
         NS cord force), SI units; the arrays are the state's own (do not write them)."""
         return {name: self._fields[name] for name in LIMIT_FIELDS}
-
-    @property
-    def work(self) -> GuardState:
-        """The name bench/loop_kernels.py reads the compiled checks' state by: ``state``."""
-        return self.state
 
     def reset(self) -> None:
         for name in DETECTOR_FIELDS:

@@ -1,7 +1,7 @@
 """The loop's per-step bookkeeping as a few compiled calls on one structref.
 
 Every array the loop touches per step (the RunLog rows, the NS state and its model, the
-predictive cords, the interlock work vector, the energy monitor and, for the closed form, the
+predictive cords, the interlocks' state, the energy monitor and, for the closed form, the
 coordinator's workspace) is held by one :class:`LoopBuffers`, so that each compiled call
 unboxes one object instead of tens of arrays (about 0.16 us each). Its fields are named by
 the block they come from (:data:`BLOCKS`: ``log_*``, ``plant_*``, ``ns_*``, ``cords_*``,
@@ -22,10 +22,13 @@ from numba.core import types
 from numba.experimental import structref
 
 from bench.loop.energy import update as energy_update
-from bench.loop.interlocks import check_step
+from bench.config import DT, InterlocksConfig
+from bench.loop.interlocks import check_step, new_state
 from bench.ns.model import prediction_terms, step_rk2, step_rk4
 from bench.ps.model import equilibrium_gain
 from controllers.closed_form import closed_form_step
+from controllers.params import RegulationParams
+from controllers.regulation import parameters, workspace
 
 
 @structref.register
@@ -51,7 +54,7 @@ BLOCKS = {
            "ns_C", "ns_qdd", "ns_chol", "ns_k1", "ns_k2", "ns_k3", "ns_k4", "ns_x_trial",
            "ns_lam_mid", "ns_rk4", "ns_dt"),
     "cords": ("cords_params", "cords_jacobian", "cords_tension", "cords_gain"),
-    "interlock": ("interlock_leg_qpos", "interlock_work"),
+    "interlock": ("interlock_leg_qpos", "interlock_state"),
     "energy": ("energy_on", "energy_state", "energy_power_ns", "energy_power_ps",
                "energy_spurious"),
     "coordinator": ("coordinator_params", "coordinator_workspace", "coordinator_hessian",
@@ -70,8 +73,11 @@ def _new(*fields):
     return LoopBuffers(*fields)
 
 
-_NO_KERNEL_STATE = (np.zeros(1), np.zeros(1), np.zeros((1, 1)), np.zeros(1), np.zeros(6),
-                    np.zeros(4))
+def _no_kernel_state() -> tuple:
+    """Placeholders of a closed-form coordinator's kernel state, of its types (so that a run
+    with another coordinator shares the compiled loop kernels of a closed-form run)."""
+    return (parameters(RegulationParams(dt=DT)), workspace(1), np.zeros((1, 1)), np.zeros(1),
+            np.zeros(6), np.zeros(4))
 
 
 def _no_energy():
@@ -84,7 +90,7 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None,
     """Bundle the arrays of a run; ``kernel_state`` is a closed-form coordinator's, or None;
     ``energy`` the run's :class:`bench.loop.energy.EnergyMonitor` (updated by :func:`log_step`),
     or None (not updated)."""
-    par, ws, h, v, u_ps, u_ns = kernel_state if kernel_state is not None else _NO_KERNEL_STATE
+    par, ws, h, v, u_ps, u_ns = kernel_state if kernel_state is not None else _no_kernel_state()
     monitor = energy if energy is not None else _no_energy()
     fields = {
         "log": (log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
@@ -93,7 +99,7 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None,
         "ns": (ns.p, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K, ns.C, ns.a, ns.chol, ns.k1,
                ns.k2, ns.k3, ns.k4, ns.xt, ns.lam_mid, ns.integrator == "rk4", float(dt)),
         "cords": (cords.pc, cords.J, cords.tension, cords.G),
-        "interlock": (guard.qpos, guard.work),
+        "interlock": (guard.qpos, guard.state),
         "energy": (energy is not None, monitor.state, monitor.power_ns, monitor.power_ps,
                    monitor.spurious),
         "coordinator": (par, ws, h, v, u_ps, u_ns),
@@ -113,7 +119,8 @@ def make_models(ns, cords, dt: float, kernel_state) -> LoopBuffers:
         ("q_ns", 6), ("qd_ns", 6), ("lam_ns", 4), ("u_ps", 6), ("u_ns", 4))},
         controller_time_us=np.zeros(1))
     plant = SimpleNamespace(q_true=np.zeros(6), lam_true=np.zeros(4))
-    guard = SimpleNamespace(qpos=np.zeros(1), work=np.zeros(1))
+    guard = SimpleNamespace(qpos=np.zeros(1),
+                            state=new_state(InterlocksConfig(), 0.0, np.zeros(0, dtype=np.int64)))
     return make(log, plant, ns, cords, dt, guard, kernel_state)
 
 
@@ -162,7 +169,7 @@ def log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
     for i in range(4):
         b.log_u_ns[k, i] = u_ns[i]
     return check_step(k, q, qd, lam, b.ns_state, u_ps, u_ns, b.interlock_leg_qpos,
-                      b.interlock_work)
+                      b.interlock_state)
 
 
 @numba.njit(cache=True, nogil=True)
