@@ -152,7 +152,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             interrupts: Interrupts | None = None,
             truth_cache: str | os.PathLike | None = None,
             log: Callable[[str], None] | None = None,
-            plot_format: str = "png") -> dict[str, Any]:
+            plot_format: str = "png", parallel_truth: bool | None = None) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     This is the one public call for a whole run, with the same metrics as ``rtht run``:
@@ -183,6 +183,13 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
 
     ``plot_format``: the figures' file format, png, svg or pdf (:data:`bench.plots.FORMATS`).
 
+    ``parallel_truth``: simulate the monolithic truth of a hybrid run in a forked child
+    process beside the loop (it depends only on what :func:`truth_key` hashes), collected
+    after the loop; False simulates it after the loop in this process (the same series, bit
+    for bit). None (default) chooses the child where it can help: ``fork`` available, more
+    than one core allowed, no ``pacer`` (a paced run keeps the machine to itself), and this
+    process not itself a worker of a process pool (a sweep's cases are already parallel).
+
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
     say = log if log is not None else (lambda line: None)
@@ -199,22 +206,32 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     else:
         if pacer is not None:
             pacer.reset()
-        say("building the plant and the coordinator, loading the compiled kernels (the first "
-            "run compiles them: about half a minute)")
-        result = run_hybrid(scenario, progress=_watching(progress, interrupts),
-                            on_step=realtime.chain(on_step, pacer), coordinator=coordinator)
-        status, steps, wall = result.status, result.completed_steps, result.wall_s
-        series = result.series()
-        loop_state = "interrupted" if result.interrupted else "completed"
-        base = {"status": status if status != "completed" else
-                "incomplete: the run stopped after its loop, before scoring",
-                "scenario": scenario.to_dict(), "wall_s": wall,
-                "stages": {"loop": loop_state, "truth": "pending", "scoring": "pending"}}
-        if out_dir is not None:  # the loop's results first: nothing after the loop loses them
-            with interrupts.deferred():
-                results.write_run(out_dir, base, series)
-        status, series, scores = _after_loop(scenario, result, interrupts, stages, pacer,
-                                             truth_cache, say)
+        job = None
+        if scenario.run.compare_reference and _parallel_truth_wanted(parallel_truth, pacer):
+            job = TruthJob.start(scenario, truth_cache)
+            if job is not None:
+                say(f"simulating the monolithic truth ({_truth_name(scenario)}) beside the "
+                    "loop, in a second process")
+        try:
+            say("building the plant and the coordinator, loading the compiled kernels (the "
+                "first run compiles them: about half a minute)")
+            result = run_hybrid(scenario, progress=_watching(progress, interrupts),
+                                on_step=realtime.chain(on_step, pacer), coordinator=coordinator)
+            status, steps, wall = result.status, result.completed_steps, result.wall_s
+            series = result.series()
+            loop_state = "interrupted" if result.interrupted else "completed"
+            base = {"status": status if status != "completed" else
+                    "incomplete: the run stopped after its loop, before scoring",
+                    "scenario": scenario.to_dict(), "wall_s": wall,
+                    "stages": {"loop": loop_state, "truth": "pending", "scoring": "pending"}}
+            if out_dir is not None:  # the loop's results first: nothing after the loop loses them
+                with interrupts.deferred():
+                    results.write_run(out_dir, base, series)
+            status, series, scores = _after_loop(scenario, result, interrupts, stages, pacer,
+                                                 truth_cache, say, job)
+        finally:
+            if job is not None:
+                job.stop()
     simulated = steps * DT
     out: dict[str, Any] = {"status": status, "scenario": scenario.to_dict(), **scores,
                            "wall_s": wall,
@@ -267,10 +284,11 @@ def _record(out: dict, stages: dict, stage: str, what: str, failed: str | None) 
 
 
 def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict,
-                pacer, truth_cache=None, say=lambda line: None
+                pacer, truth_cache=None, say=lambda line: None, job: "TruthJob | None" = None
                 ) -> tuple[str, dict[str, np.ndarray], dict[str, Any]]:
     """Truth and scoring of a finished loop. A failure or an interrupt here is recorded in
-    ``stages`` and the status; it never loses the loop's series."""
+    ``stages`` and the status; it never loses the loop's series. ``job``: the truth already
+    being simulated in a child process (:class:`TruthJob`), else it is simulated here."""
     status = result.status
     stages["loop"] = "interrupted" if result.interrupted else "completed"
     truth = None
@@ -280,18 +298,23 @@ def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict
         stages["truth"] = "skipped (interrupted)"
     else:
         try:
-            truth_name = "twin" if scenario.run.plant == "mujoco" else "reference"
-            say(f"simulating the monolithic truth ({truth_name}) for the reference error")
-            truth = cached_truth(scenario, truth_cache)
+            if job is not None:
+                say(f"waiting for the monolithic truth ({_truth_name(scenario)})")
+                truth = job.result()
+            else:
+                say(f"simulating the monolithic truth ({_truth_name(scenario)}) for the "
+                    "reference error")
+                truth = cached_truth(scenario, truth_cache)
             stages["truth"] = "completed"
         except KeyboardInterrupt:
             stages["truth"] = "skipped (interrupted)"
             if status == "completed":
                 status = "aborted: interrupted by the user during the truth simulation"
         except Exception as exc:
-            stages["truth"] = f"failed: {_one_line(exc)}"
+            line = exc.line if isinstance(exc, TruthFailed) else _one_line(exc)
+            stages["truth"] = f"failed: {line}"
             if status == "completed":
-                status = f"failed after the loop: truth simulation {_one_line(exc)}"
+                status = f"failed after the loop: truth simulation {line}"
     try:
         say("scoring")
         series, scores = score(scenario, result, truth)
@@ -316,3 +339,97 @@ def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict
 def default_out_dir(scenario: Scenario) -> Path:
     """``runs/<scenario name>`` under the working directory."""
     return Path("runs") / scenario.name
+
+
+# -- the truth beside the loop ------------------------------------------------------------------
+def _truth_name(scenario: Scenario) -> str:
+    return "twin" if scenario.run.plant == "mujoco" else "reference"
+
+
+def _parallel_truth_wanted(asked: bool | None, pacer: realtime.Pacer | None) -> bool:
+    """``execute(parallel_truth=)``: True or False as asked; None: where a child can help."""
+    import multiprocessing
+
+    if asked is not None:
+        return asked and "fork" in multiprocessing.get_all_start_methods()
+    if pacer is not None or multiprocessing.parent_process() is not None:
+        return False  # a paced run, or a pool worker (a sweep's cases are already parallel)
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return (cores or 1) > 1
+
+
+class TruthFailed(RuntimeError):
+    """The truth simulation failed in the child; ``line`` is its exception in one line."""
+
+    def __init__(self, line: str) -> None:
+        super().__init__(line)
+        self.line = line
+
+
+def _truth_child(scenario: Scenario, truth_cache, conn) -> None:
+    """The child of :class:`TruthJob`: :func:`cached_truth`, sent back through ``conn``. It
+    ignores SIGINT and SIGHUP (the parent decides whether the truth is still wanted) and dies
+    of SIGTERM (the parent's :meth:`TruthJob.stop`)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        message = ("truth", cached_truth(scenario, truth_cache))
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which records it
+        message = ("failed", _one_line(exc))
+    conn.send(message)
+    conn.close()
+
+
+class TruthJob:
+    """The monolithic truth (:func:`cached_truth`) simulated in a forked child process while
+    the parent runs the loop; the fork shares the parent's loaded modules, so the child
+    starts in a few milliseconds."""
+
+    def __init__(self, process, conn) -> None:
+        self._process = process
+        self._conn = conn
+
+    @classmethod
+    def start(cls, scenario: Scenario,
+              truth_cache: str | os.PathLike | None) -> "TruthJob | None":
+        """Fork the child; None when there is nothing to simulate (no truth for this plant,
+        or a cached one: :func:`cached_truth` reads it after the loop)."""
+        import multiprocessing
+
+        if scenario.run.plant not in ("ideal", "mujoco"):
+            return None
+        if truth_cache is not None and (Path(truth_cache) / f"{truth_key(scenario)}.npz").is_file():
+            return None
+        context = multiprocessing.get_context("fork")
+        receive, send = context.Pipe(duplex=False)
+        process = context.Process(target=_truth_child, args=(scenario, truth_cache, send),
+                                  name="rtht-truth", daemon=True)
+        process.start()
+        send.close()  # the child holds the sending end: its exit ends the pipe
+        return cls(process, receive)
+
+    def result(self) -> dict[str, np.ndarray] | None:
+        """Wait for the child's truth; raises :class:`TruthFailed` for its failure, and
+        KeyboardInterrupt from a signal to this process while waiting."""
+        try:
+            kind, value = self._conn.recv()
+        except EOFError:
+            self._process.join()
+            raise TruthFailed(f"the truth process ended with exit code "
+                              f"{self._process.exitcode} before sending its result") from None
+        self._process.join()
+        if kind == "failed":
+            raise TruthFailed(value)
+        return value
+
+    def stop(self) -> None:
+        """End the child if it still runs (interrupted or unwanted) and close the pipe."""
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join()
+        self._conn.close()
