@@ -71,36 +71,63 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
     q = np.empty((steps, 6))
     qd = np.empty((steps, 6))
     lam = np.empty((steps, 4))
+    omegas = np.empty((steps, 3))
     rot = np.empty(9)
     delta = np.empty(4)
     xfrc = data.xfrc_applied[body]
+    qpos, qvel = data.qpos, data.qvel
+    ten_length, ten_velocity, ctrl = data.ten_length, data.ten_velocity, data.ctrl
+    top_x, top_y, top_z = (float(v) for v in top)
+    arm = float(arm_local[2])
+    load_x, load_y = ns.load_x, ns.load_y
+    # Scalar arithmetic in the order numpy's elementwise operations round (each product and
+    # sum rounded once), so the twin is the same bit for bit as with 3-vector temporaries.
+    # r @ arm_local is r[:, 2] * arm exactly (the other two products are zeros).
     for k in range(steps):
         mujoco.mj_forward(model, data)
-        pos = data.qpos[adr:adr + 3]
-        mujoco.mju_quat2Mat(rot, data.qpos[adr + 3:adr + 7])
+        mujoco.mju_quat2Mat(rot, qpos[adr + 3:adr + 7])
         r = rot.reshape(3, 3)
-        angles = euler_xyz(rot)
-        omega = r @ data.qvel[vadr + 3:vadr + 6]          # free joint: body-frame angular velocity
-        v_top = data.qvel[vadr:vadr + 3]                   # velocity of the body origin T
-        q[k, :3] = pos - top
-        q[k, 3:] = angles
-        qd[k, :3] = v_top
-        qd[k, 3:] = np.linalg.solve(euler_rate_matrix(np.asarray(angles)), omega)
-        np.subtract(data.ten_length[ten], l0, out=delta)
-        law.step(delta, data.ten_velocity[ten])
+        roll, pitch, yaw = euler_xyz(rot)
+        omega = r @ qvel[vadr + 3:vadr + 6]               # free joint: body-frame angular velocity
+        omegas[k] = omega
+        wx, wy, wz = omega.tolist()
+        vx, vy, vz = qvel[vadr:vadr + 3].tolist()          # velocity of the body origin T
+        px, py, pz = qpos[adr:adr + 3].tolist()
+        row = q[k]
+        row[0], row[1], row[2] = px - top_x, py - top_y, pz - top_z
+        row[3], row[4], row[5] = roll, pitch, yaw
+        row = qd[k]
+        row[0], row[1], row[2] = vx, vy, vz
+        np.subtract(ten_length[ten], l0, out=delta)
+        law.step(delta, ten_velocity[ten])
         lam[k] = law.tension
-        data.ctrl[act] = -law.offset
-        # Loads at C, held over the control step (xfrc_applied acts at the body's centre of mass).
-        v_c = v_top + np.cross(omega, r @ arm_local)
+        ctrl[act] = -law.offset
+        # Loads at C, held over the control step (xfrc_applied acts at the body's centre of mass):
+        # v_c = v_top + omega x (r arm_local).
+        r02, r12, r22 = rot[2], rot[5], rot[8]
+        ax, ay, az = r02 * arm, r12 * arm, r22 * arm
+        vcx = vx + (wy * az - wz * ay)
+        vcy = vy + (wz * ax - wx * az)
+        vcz = vz + (wx * ay - wy * ax)
         if lp is None:
             gamma = pulse(scenario, (k + 0.5) * DT)
-            fx, fy = ns.load_x * gamma, ns.load_y * gamma
+            fx, fy = load_x * gamma, load_y * gamma
         else:
             fx, fy = external_load(lp, (k + 0.5) * DT)
-        xfrc[0] = fx - c_t * v_c[0]
-        xfrc[1] = fy - c_t * v_c[1]
-        xfrc[2] = -c_t * v_c[2]
-        xfrc[3:6] = -c_r * omega - k_psi * angles[2] * r[:, 2]
+        spring = k_psi * yaw
+        xfrc[0] = fx - c_t * vcx
+        xfrc[1] = fy - c_t * vcy
+        xfrc[2] = -c_t * vcz
+        xfrc[3] = -c_r * wx - spring * r02
+        xfrc[4] = -c_r * wy - spring * r12
+        xfrc[5] = -c_r * wz - spring * r22
         mujoco.mj_step(model, data, TWIN_SUBSTEPS)
+    # The Euler-angle rates, solved for every step at once: omega = E(angles) d(angles)/dt
+    # (the same LAPACK solve per step as one call per step; the rates do not feed back).
+    rates = np.empty((steps, 3, 3))
+    for k, (pitch, yaw) in enumerate(q[:, 4:6].tolist()):
+        rates[k] = euler_rate_matrix((0.0, pitch, yaw))
+    if steps:
+        qd[:, 3:] = np.linalg.solve(rates, omegas[:, :, None])[:, :, 0]
     warnings = int(sum(w.number for w in data.warning))
     return {"t": t, "q": q, "qd": qd, "lam": lam, "warnings": np.array(warnings)}
