@@ -127,18 +127,16 @@ def plot(out_dir, series: dict, limit: float | None = None, fmt: str = "png") ->
     energy (bottom)."""
     if "energy_spurious" not in series or not len(series["energy_spurious"]):
         return None
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from bench.plots import figure_path, fixed_figure, plot_line, save_figure
 
     t = series["t"][: len(series["energy_spurious"])]
-    fig = Figure(figsize=(8, 5), layout="constrained")
-    FigureCanvasAgg(fig)
-    top, bottom = fig.subplots(2, 1, sharex=True)
-    top.plot(t, series["energy_power_ns"], lw=0.8, label="P_NS (into the NS)")
-    top.plot(t, series["energy_power_ps"], lw=0.8, label="P_PS (from the PS cords)")
+    fig, (top, bottom) = fixed_figure(8, 5, 2, 1, sharex=True, top=0.15, hspace=0.2)
+    top, bottom = top[0], bottom[0]
+    plot_line(top, t, series["energy_power_ns"], lw=0.8, label="P_NS (into the NS)")
+    plot_line(top, t, series["energy_power_ps"], lw=0.8, label="P_PS (from the PS cords)")
     top.set_ylabel("power [W]")
     top.legend(fontsize=8)
-    bottom.plot(t, series["energy_spurious"], color="tab:red", lw=1.0)
+    plot_line(bottom, t, series["energy_spurious"], color="tab:red", lw=1.0)
     if limit is not None:
         bottom.axhline(limit, color="k", ls="--", lw=0.8, label="max_spurious_energy")
         bottom.legend(fontsize=8)
@@ -146,6 +144,4 @@ def plot(out_dir, series: dict, limit: float | None = None, fmt: str = "png") ->
     bottom.set_xlabel("t [s]")
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
-    from bench.plots import figure_path, save_figure
-
     return save_figure(fig, figure_path(out_dir, "energy.png", fmt))

@@ -7,6 +7,11 @@ in degrees (the data stay SI / radians). Every function takes the run's series (
 ``timeseries.npz``, see :mod:`bench.results`) and returns the path written, or None when
 the series it needs are missing.
 
+Lines against time are drawn through :func:`envelope` (each of :data:`COLUMNS` bins keeps
+the samples of its minimum and maximum: every peak stays visible, a 20480-sample record
+draws about 3200 points), and the panels sit at fixed margins (:func:`fixed_figure`) rather
+than under constrained layout, which measured every tick label again on each draw.
+
 Optional series: ``q_ref`` (T, 6) reference motion; ``lam_ref`` (T, 4) reference interface
 force; ``elongation`` (T, 4) m, cord elongation for the hysteresis loops (otherwise lam_PS
 is drawn against the table's z); ``controller_time_us`` (T,) for the timing histogram.
@@ -24,8 +29,13 @@ import numpy as np
 from bench.config import CELL_NAMES, DOF_NAMES, DT
 from bench.metrics import DEADLINE_US
 
-#: Most points drawn per line; longer records are thinned by a constant stride.
+#: Most points drawn per line of a parametric (x-y) plot, the hysteresis loops; longer
+#: records are thinned by a constant stride.
 MAX_POINTS = 6000
+#: Time bins of a line against time: more than the pixel columns of the widest figure (11 in
+#: at :data:`DPI` is 1210 px). A longer series is drawn as its min/max envelope over these
+#: bins (:func:`envelope`), a shorter one whole.
+COLUMNS = 1600
 DPI = 110
 #: File formats of the figures (``--plot-format``); the first is the default.
 FORMATS = ("png", "svg", "pdf")
@@ -37,13 +47,50 @@ _MM = 1e3
 _DEG = 180.0 / np.pi
 
 
-def _figure(width: float, height: float):
+def _figure(width: float, height: float, layout: str | None = "constrained"):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height), layout="constrained")
+    fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasAgg(fig)
     return fig
+
+
+def fixed_figure(width: float, height: float, rows: int, cols: int, sharex: bool = False,
+                  left: float = 0.8, right: float = 0.2, top: float = 0.35, bottom: float = 0.5,
+                  wspace: float = 0.9, hspace: float = 0.4):
+    """A figure of ``rows`` x ``cols`` panels with fixed margins and gaps (inches): the
+    layout is set once, where constrained layout measures every tick label on each draw.
+    Returns (fig, axes (rows, cols) array, or one Axes)."""
+    fig = _figure(width, height, layout=None)
+    axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False)
+    panel_w = (width - left - right - (cols - 1) * wspace) / cols
+    panel_h = (height - top - bottom - (rows - 1) * hspace) / rows
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
+                        top=1 - top / height, wspace=wspace / panel_w, hspace=hspace / panel_h)
+    return fig, (axes[0, 0] if rows == cols == 1 else axes)
+
+
+def envelope(t: np.ndarray, y: np.ndarray, columns: int = COLUMNS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of ``y`` (n,) against ``t`` (n,) that a plot ``columns`` pixels wide can
+    show: in each of ``columns`` consecutive bins of samples, the ones where the bin's minimum
+    and maximum occur, in time order (every peak stays); the whole series when n <= 2 columns.
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    n = len(y)
+    if n <= 2 * columns:
+        return t[:n], y
+    edges = np.linspace(0, n, columns + 1).astype(np.intp)
+    ids = np.repeat(np.arange(columns), np.diff(edges))
+    order = np.lexsort((y, ids))  # by bin, then by value: each bin's min first, max last
+    keep = np.union1d(order[edges[:-1]], order[edges[1:] - 1])
+    return t[keep], y[keep]
+
+
+def plot_line(ax, t: np.ndarray, y: np.ndarray, **style):
+    """``ax.plot`` of y against t through :func:`envelope`."""
+    return ax.plot(*envelope(t, y), **style)
 
 
 def figure_path(out_dir: str | os.PathLike, name: str, fmt: str | None = None) -> Path:
@@ -104,9 +151,8 @@ def plot_coordinates(out_dir: str | os.PathLike, series: Mapping[str, Any],
              ("q_ps", "$q_{PS}$", dict(color="C1", ls="--", lw=1.0))]
     n = len(q_ns)
     t = _time(series, n)
-    s = _stride(n)
-    fig = _figure(11, 8)
-    axes = fig.subplots(3, 2, sharex=True).T.ravel()
+    fig, axes = fixed_figure(11, 8, 3, 2, sharex=True, top=0.6 if title else 0.35)
+    axes = axes.T.ravel()
     for dof, ax in enumerate(axes):
         scale, unit = _dof_scale(dof)
         for key, label, style in lines:
@@ -114,15 +160,15 @@ def plot_coordinates(out_dir: str | os.PathLike, series: Mapping[str, Any],
             if values is None:
                 continue
             m = min(n, len(values))
-            ax.plot(t[:m:s], scale * values[:m:s, dof], label=label, **style)
-        ax.set_title(_DOF_TITLES[dof], loc="left", fontsize=10)
+            plot_line(ax, t[:m], scale * values[:m, dof], label=label, **style)
+        ax.set_title(_DOF_TITLES[dof], loc="left", fontsize=10, y=1.0)
         ax.set_ylabel(f"{DOF_NAMES[dof]} [{unit}]")
         ax.grid(alpha=0.3)
     for ax in (axes[2], axes[5]):
         ax.set_xlabel("t [s]")
     axes[0].legend(fontsize=8, loc="upper right")
     if title:
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(title, fontsize=10, y=1 - 0.12 / fig.get_figheight())
     return _save(fig, out_dir, name)
 
 
@@ -136,27 +182,27 @@ def plot_forces(out_dir: str | os.PathLike, series: Mapping[str, Any],
         return None
     n = len(lam_ns if lam_ns is not None else lam_ps)
     t = _time(series, n)
-    s = _stride(n)
-    fig = _figure(11, 6)
-    axes = fig.subplots(2, 2, sharex=True).ravel()
+    fig, axes = fixed_figure(11, 6, 2, 2, sharex=True, top=0.6 if title else 0.35)
+    axes = axes.ravel()
     for cell, ax in enumerate(axes):
         if lam_ref is not None:
             m = min(n, len(lam_ref))
-            ax.plot(t[:m:s], lam_ref[:m:s, cell], color="0.2", ls=(0, (4, 2)), lw=1.0,
-                    label="reference")
+            plot_line(ax, t[:m], lam_ref[:m, cell], color="0.2", ls=(0, (4, 2)), lw=1.0,
+                  label="reference")
         if lam_ns is not None:
-            ax.plot(t[::s], lam_ns[::s, cell], color="C0", lw=1.2, label=r"$\lambda_{NS}$")
+            plot_line(ax, t, lam_ns[:, cell], color="C0", lw=1.2, label=r"$\lambda_{NS}$")
         if lam_ps is not None:
-            ax.plot(t[::s], -lam_ps[::s, cell], color="C1", ls="--", lw=1.0,
-                    label=r"$-\lambda_{PS}$")
-        ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left", fontsize=10)
+            plot_line(ax, t, -lam_ps[:, cell], color="C1", ls="--", lw=1.0,
+                  label=r"$-\lambda_{PS}$")
+        ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left",
+                     fontsize=10, y=1.0)
         ax.set_ylabel("force [N]")
         ax.grid(alpha=0.3)
     for ax in axes[2:]:
         ax.set_xlabel("t [s]")
     axes[0].legend(fontsize=8, loc="upper right")
     if title:
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(title, fontsize=10, y=1 - 0.12 / fig.get_figheight())
     return _save(fig, out_dir, name)
 
 
@@ -170,26 +216,26 @@ def plot_residuals(out_dir: str | os.PathLike, series: Mapping[str, Any],
     have_lam = lam_ns is not None and lam_ps is not None
     if not (have_q or have_lam):
         return None
-    fig = _figure(10, 8)
-    axes = fig.subplots(3, 1, sharex=True)
+    fig, axes = fixed_figure(10, 8, 3, 1, sharex=True)
+    axes = axes[:, 0]
     if have_q:
         n = min(len(q_ns), len(q_ps))
-        t, s = _time(series, n), _stride(n)
+        t = _time(series, n)
         eps = q_ps[:n] - q_ns[:n]
         for dof in range(6):
             ax = axes[0] if dof < _TRANSLATIONS else axes[1]
             scale, _ = _dof_scale(dof)
-            ax.plot(t[::s], scale * eps[::s, dof], lw=1.0, label=DOF_NAMES[dof])
+            plot_line(ax, t, scale * eps[:, dof], lw=1.0, label=DOF_NAMES[dof])
     if have_lam:
         n = min(len(lam_ns), len(lam_ps))
-        t, s = _time(series, n), _stride(n)
+        t = _time(series, n)
         eps = lam_ps[:n] + lam_ns[:n]
         for cell in range(4):
-            axes[2].plot(t[::s], eps[::s, cell], lw=1.0, label=f"cell {CELL_NAMES[cell]}")
+            plot_line(axes[2], t, eps[:, cell], lw=1.0, label=f"cell {CELL_NAMES[cell]}")
     labels = (r"a) $\varepsilon_q$ translational [mm]", r"b) $\varepsilon_q$ rotational [deg]",
               r"c) $\varepsilon_\lambda$ [N]")
     for ax, label in zip(axes, labels):
-        ax.set_title(label, loc="left", fontsize=10)
+        ax.set_title(label, loc="left", fontsize=10, y=1.0)
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(fontsize=8, loc="upper right", ncol=4)
@@ -213,11 +259,12 @@ def plot_hysteresis(out_dir: str | os.PathLike, series: Mapping[str, Any],
         x, xlabel = np.repeat(q_ps[:, 2:3], 4, axis=1), "table z [mm]"
     n = min(len(lam_ps), len(x))
     s = _stride(n)
-    fig = _figure(9, 7)
-    axes = fig.subplots(2, 2).ravel()
+    fig, axes = fixed_figure(9, 7, 2, 2, hspace=0.85)
+    axes = axes.ravel()
     for cell, ax in enumerate(axes):
         ax.plot(_MM * x[:n:s, cell], lam_ps[:n:s, cell], color="C3", lw=0.8)
-        ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left", fontsize=10)
+        ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left",
+                     fontsize=10, y=1.0)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(r"$\lambda_{PS}$ [N]")
         ax.grid(alpha=0.3)
@@ -233,8 +280,7 @@ def plot_timing(out_dir: str | os.PathLike, series: Mapping[str, Any],
     times = times[np.isfinite(times)]
     if times.size == 0:
         return None
-    fig = _figure(7, 4)
-    ax = fig.subplots()
+    fig, ax = fixed_figure(7, 4, 1, 1)
     # Log-spaced bins on a log axis: the bulk (microseconds) and the tail (up to and past the
     # deadline) are both visible, whatever a single outlier does.
     lower = max(float(times.min()), 1e-3) / 1.1
@@ -244,7 +290,7 @@ def plot_timing(out_dir: str | os.PathLike, series: Mapping[str, Any],
     ax.axvline(DEADLINE_US, color="C3", ls="--", label=f"deadline {DEADLINE_US:.1f} µs")
     ax.set_title(f"controller time: median {np.median(times):.1f} µs, "
                  f"p99 {np.percentile(times, 99):.1f} µs, max {times.max():.1f} µs",
-                 loc="left", fontsize=10)
+                 loc="left", fontsize=10, y=1.0)
     ax.set_xlabel("controller evaluation time [µs]")
     ax.set_ylabel("steps")
     ax.legend(fontsize=8, loc="upper right")

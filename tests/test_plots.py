@@ -97,3 +97,49 @@ def test_run_with_plot_format_svg_and_a_bad_format(tmp_path):
     lines = bad.stderr.strip().splitlines()
     assert len(lines) == 1 and "--plot-format" in lines[0], bad.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_envelope_keeps_the_min_and_max_of_every_column_bin():
+    """Oracle: numpy's reduceat over the same bins of the raw series."""
+    from bench.plots import COLUMNS, envelope
+
+    rng = np.random.default_rng(3)
+    n = 20480
+    y = np.cumsum(rng.normal(size=n))
+    y[rng.integers(0, n, 40)] += rng.normal(scale=50.0, size=40)  # one-sample spikes
+    t = np.arange(n) * DT
+    te, ye = envelope(t, y)
+    idx = np.rint(te / DT).astype(int)
+    assert np.array_equal(ye, y[idx])              # real samples, in time order
+    assert np.all(np.diff(idx) > 0) and len(ye) <= 2 * COLUMNS
+    edges = np.linspace(0, n, COLUMNS + 1).astype(int)
+    bins = np.searchsorted(edges, idx, side="right") - 1
+    kept_min = np.full(COLUMNS, np.inf)
+    kept_max = np.full(COLUMNS, -np.inf)
+    np.minimum.at(kept_min, bins, ye)
+    np.maximum.at(kept_max, bins, ye)
+    assert np.array_equal(kept_min, np.minimum.reduceat(y, edges[:-1]))
+    assert np.array_equal(kept_max, np.maximum.reduceat(y, edges[:-1]))
+
+
+def test_envelope_keeps_a_short_series_whole():
+    from bench.plots import COLUMNS, envelope
+
+    t = np.arange(2 * COLUMNS) * DT
+    y = np.sin(t)
+    te, ye = envelope(t, y)
+    assert np.array_equal(te, t) and np.array_equal(ye, y)
+
+
+def test_long_runs_are_drawn_as_envelopes_with_every_peak():
+    from matplotlib.figure import Figure
+
+    from bench.plots import COLUMNS, plot_line
+
+    n = 20480
+    t = np.arange(n) * DT
+    y = np.zeros(n)
+    y[12345] = 1.0  # one sample: a constant stride of 4 would keep it only by luck
+    ax = Figure().subplots()
+    (line,) = plot_line(ax, t, y)
+    assert len(line.get_ydata()) <= 2 * COLUMNS and line.get_ydata().max() == 1.0
