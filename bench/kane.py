@@ -31,9 +31,10 @@ import time of the bench: the generated module is committed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import sympy as sm
-import sympy.physics.mechanics as me
+if TYPE_CHECKING:  # derive() imports sympy: only regenerating the model needs it (~0.8 s)
+    import sympy as sm
 
 #: Order of the numeric parameter vector ``p`` of the generated NS code.
 NS_PARAMETERS = ("mass", "gravity", "damping_translational", "damping_rotational",
@@ -75,6 +76,9 @@ class NSSymbolic:
 
 def derive() -> NSSymbolic:
     """Derive the NS equations of motion with :class:`sympy.physics.mechanics.KanesMethod`."""
+    import sympy as sm
+    import sympy.physics.mechanics as me
+
     qs = me.dynamicsymbols("q_x q_y q_z q_phi q_theta q_psi")
     us = me.dynamicsymbols("u_x u_y u_z u_phi u_theta u_psi")
     m, g, c_t, c_r, k_psi, w, b, h, l = sm.symbols(
