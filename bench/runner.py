@@ -347,9 +347,12 @@ def _truth_name(scenario: Scenario) -> str:
 
 
 def _parallel_truth_wanted(asked: bool | None, pacer: realtime.Pacer | None) -> bool:
-    """``execute(parallel_truth=)``: True or False as asked; None: where a child can help."""
+    """``execute(parallel_truth=)``: as asked where a forked child is possible (``fork``
+    exists, this process is not daemonic); None: where a child can help."""
     import multiprocessing
 
+    if multiprocessing.current_process().daemon:
+        return False  # a daemonic process may not have children
     if asked is not None:
         return asked and "fork" in multiprocessing.get_all_start_methods()
     if pacer is not None or multiprocessing.parent_process() is not None:
