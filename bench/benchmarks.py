@@ -545,17 +545,20 @@ def run(settings: Settings = FULL, log: Callable[[str], None] | None = None
     return [best[name] for name in order]
 
 
-#: ``rtht bench --sweep``: the stiffness scales of the 4 ideal cases of the timed sweep.
-SWEEP_SCALES = (0.5, 0.8, 1.25, 2.0)
+#: ``rtht bench --sweep``: the stiffness scales of the 12 ideal cases of the timed sweep, 0.5
+#: to 2 in geometric steps (assumed: 6 cases per worker of 2, so that the rows measure the
+#: steady throughput of the cases more than the sweep's start-up and its last, unpaired case).
+SWEEP_SCALES = (0.5, 0.567, 0.644, 0.73, 0.828, 0.94, 1.07, 1.21, 1.37, 1.56, 1.76, 2.0)
 
 
-def bench_sweep(duration: float):
-    """The timed sweep: 4 cases of the ideal scenario, k_model / k in :data:`SWEEP_SCALES`
-    (one plant, so the truth is computed once and shared, as in any sweep)."""
+def bench_sweep(duration: float, scales: Sequence[float] = SWEEP_SCALES):
+    """The timed sweep: a case of the ideal scenario for each k_model / k in ``scales``
+    (:data:`SWEEP_SCALES`; one plant, so the truth is computed once and shared, as in any
+    sweep)."""
     from bench import sweeps
 
     cases = [sweeps.Case(f"k{scale:g}", f"k_model = {scale:g} k",
-                         {"controller.stiffness_scale": scale}) for scale in SWEEP_SCALES]
+                         {"controller.stiffness_scale": scale}) for scale in scales]
     return sweeps.build("bench", "rtht bench --sweep", "ideal", cases,
                         ("controller.stiffness_scale",), duration)
 
@@ -576,9 +579,11 @@ def _timed_sweep(sweep, out_dir: str, workers: int, scheduler: str | None = None
 
 def sweep_rows(settings: Settings, log: Callable[[str], None] | None = None
                ) -> list[dict[str, Any]]:
-    """``sweep.workers1`` / ``sweep.workers2``: the whole :func:`bench_sweep` (worker start-up,
-    cases, summary; no per-case figures, as ``rtht sweep``) on a process pool of 1 and 2
-    workers; ``cases_per_minute``, and ``speedup`` (2 workers over 1) on the second.
+    """``sweep.workers1`` / ``sweep.workers2``: the whole :func:`bench_sweep` (the parent's
+    loading of the kernels and the shared truth, worker start-up, 12 cases, summary; no
+    per-case figures, as ``rtht sweep``) on a process pool of 1 and 2 workers: with 6 cases
+    per worker the figure is dominated by the steady throughput of the cases, the start-up
+    is in it once. ``cases_per_minute``, and ``speedup`` (2 workers over 1) on the second.
     ``sweep.dask_local``: the same sweep on a Dask LocalCluster of 2 workers on 127.0.0.1;
     ``overhead_per_case_s`` is its wall time less the 2-worker pool's, per case (cluster
     start-up included). The median of a row is its wall time per case. Not pinned to a core:
@@ -591,7 +596,7 @@ def sweep_rows(settings: Settings, log: Callable[[str], None] | None = None
     rows = []
     with tempfile.TemporaryDirectory(prefix="rtht-bench-sweep-") as tmp:
         say("sweep: warming the compiled kernels")
-        _timed_sweep(bench_sweep(settings.sweep_duration), f"{tmp}/warm", 1)
+        _timed_sweep(bench_sweep(settings.sweep_duration, SWEEP_SCALES[:1]), f"{tmp}/warm", 1)
         walls = {}
         for workers in (1, 2):
             say(f"sweep: {cases} cases on {workers} worker process(es)")

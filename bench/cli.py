@@ -263,7 +263,7 @@ def _realtime_line(rt: dict) -> str:
 def cmd_run(args) -> int:
     import time
 
-    from bench import limits, realtime, results, runner
+    from bench import limits, realtime, results, runner, workers
 
     started = time.perf_counter()
     scenario = _load(args)
@@ -289,10 +289,12 @@ def cmd_run(args) -> int:
             print(f"rtht run {scenario.name}: plant {scenario.run.plant}, "
                   f"{scenario.run.duration:g} s, controller {_controller_name(scenario)} -> {out}",
                   file=sys.stderr)
+        ahead = workers.compile_ahead(scenario)  # a cold cache: two cores compile
         metrics = runner.execute(scenario, folder.stage, progress=_progress_printer(args.quiet),
                                  on_step=recorder, pacer=pacer, interrupts=interrupts,
                                  log=_phase_printer(args.quiet),
                                  plot_format=args.plot_format)
+        workers.reap(ahead)
         if recorder is not None and not interrupts.interrupted:
             try:
                 info = render.render_recording(scenario, recorder, folder.stage, args.camera,

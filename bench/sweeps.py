@@ -525,7 +525,10 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
     """Run ``jobs`` (index, scenario, out_dir) in a process pool; a case whose worker dies
     is retried alone in a fresh pool, and recorded as failed if its worker dies again.
 
-    Workers never outlive this process (bench/workers.py). On a signal (KeyboardInterrupt
+    The pool forks where the system can (bench/workers.py start_method), after this process
+    has loaded the cases' kernels and computed the truths they share (warm_kernels): a worker
+    starts with nothing to import, load or compile. Workers never outlive this process
+    (bench/workers.py). On a signal (KeyboardInterrupt
     here) nothing more is dispatched: queued cases are cancelled, running ones are told to
     stop (they end "aborted: interrupted" and are recorded as such), and the interrupt is
     raised again once every case that ended is recorded.
@@ -538,7 +541,13 @@ def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
     from bench.signals import NoInterrupts
 
     interrupts = interrupts if interrupts is not None else NoInterrupts()
-    context = multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context(workers_mod.start_method())
+    # Kernels and shared truths once, here: forked workers inherit them, spawned ones load
+    # them from the cache (bench/workers.py warm_kernels).
+    from bench import realtime
+
+    realtime.limit_blas_threads(1)  # as every case does; and no BLAS pool across a fork
+    workers_mod.warm_kernels([scenario for _, scenario, _ in jobs], truth_dir)
     pending = list(jobs)
     alone = False
     while pending:
@@ -606,6 +615,10 @@ def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: in
     run directories; remote workers send them back and they are written here."""
     from distributed import as_completed
 
+    from bench import workers as workers_mod
+
+    if scheduler == "local":  # one compilation into the cache the local workers load from
+        workers_mod.warm_kernels([scenario for _, scenario, _ in jobs], truth_dir)
     client, cluster = _dask_client(scheduler, workers)
     local = cluster is not None
     try:

@@ -96,3 +96,153 @@ def stop_pool(pool, futures: dict, collect: Callable[[object], None],
             process.kill()
     pool.shutdown(wait=False, cancel_futures=True)
     return lost
+
+
+# -- compiled kernels: one compilation, shared by the processes of a run or a sweep ----------
+#: Control steps of the short run by which a sweep's parent loads (or compiles) the kernels
+#: of its cases before its workers fork (assumed: every per-step kernel is called in the
+#: first steps).
+WARM_STEPS = 8
+
+
+def start_method() -> str:
+    """The start method of a sweep's pool: "fork" where the system has it (a worker inherits
+    the parent's imported modules and loaded kernels, so it starts at once), else "spawn"
+    (a worker imports the bench and loads the kernels from the cache itself)."""
+    import multiprocessing
+
+    return "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+
+
+def _cache_is_empty() -> bool:
+    from pathlib import Path
+
+    import numba
+
+    folder = Path(numba.config.CACHE_DIR)
+    return not any(folder.glob("*.nbi")) if folder.is_dir() else False
+
+
+def compile_ahead(scenario) -> int | None:
+    """On a cold start (numba's cache folder, controllers/numba_cache.py, holds no kernel
+    yet): fork a child that compiles the kernels of ``scenario``'s coordinator into the cache
+    on the second core while this process builds the plant and the NS and compiles theirs;
+    the loop reaches the coordinator later and loads its kernels from the cache. Returns the
+    child's pid for :func:`reap`, or None when nothing was forked (a warm cache, no
+    ``os.fork``, a monolithic plant, a plug-in coordinator, whose code may have effects).
+    The child writes nothing but cache files and never outlives this process."""
+    from bench.coordinators import BUILDERS
+    from bench.runner import MONOLITHIC
+
+    if (not hasattr(os, "fork") or scenario.run.plant in MONOLITHIC
+            or scenario.controller.kind not in BUILDERS or not _cache_is_empty()):
+        return None
+    pid = os.fork()
+    if pid:
+        return pid
+    code = 1
+    try:  # the child: silent, stopped by the parent's end, never back into the caller
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+        null = os.open(os.devnull, os.O_RDWR)
+        for fd in (0, 1, 2):  # releases the parent's pipes (rtht run | tee)
+            os.dup2(null, fd)
+        _compile_coordinator(scenario)
+        code = 0
+    finally:
+        os._exit(code)
+
+
+def _compile_coordinator(scenario) -> None:
+    """Compile (into the cache) what the loop's first coordinator step compiles: the
+    coordinator's kernels, and the predictive cords' gain, called with arrays of the types
+    the loop passes (float64, C-contiguous). Their values do not matter; a step that fails on
+    them has compiled its kernels before it failed."""
+    import contextlib
+
+    import numpy as np
+
+    from bench.coordinators import as_coordinator, make_coordinator, run_info
+    from bench.ns import NumericalSubstructure
+    from bench.ps_model import PredictiveCords
+    from controllers.base import NSTerms
+
+    coordinator = as_coordinator(make_coordinator(scenario))
+    ns = NumericalSubstructure(scenario)
+    cords = PredictiveCords(scenario)
+    info = run_info(scenario)
+    info.clock.qdd_ns = ns.a
+    terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
+    q, qd, lam = np.zeros(6), np.zeros(6), np.zeros(ns.lam.shape)
+    with contextlib.suppress(Exception):
+        coordinator.bind(info)
+        coordinator.reset()
+        coordinator.step(q, qd, lam, ns.q, ns.qd, ns.lam, terms, cords.G)
+    with contextlib.suppress(Exception):
+        cords.update(q)
+
+
+def reap(pid: int | None) -> None:
+    """End the child of :func:`compile_ahead` (it has nothing left to give once the run that
+    needed its kernels is over) and collect its exit status."""
+    if pid is None:
+        return
+    try:
+        if os.waitpid(pid, os.WNOHANG) == (0, 0):
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+    except (ChildProcessError, ProcessLookupError):
+        pass
+
+
+def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
+    """Load (or, in a cold cache, compile) in this process the kernels that ``scenarios``
+    run, before a pool of workers forks from it: each worker then inherits them, none loads
+    or compiles them again, and two workers never compile the same kernel at once.
+
+    One run of :data:`WARM_STEPS` steps of the first scenario of each distinct (plant,
+    coordinator kind, QP backend, integrator), its coordinator's kernels compiled ahead on
+    the second core when the cache is cold (:func:`compile_ahead`); and the monolithic truth
+    of every plant that more than one scenario shares, written to ``truth_dir``
+    (:func:`bench.runner.cached_truth`), which the cases read instead of computing it each
+    (two workers starting on cases of the same plant would both compute it). A warm-up that
+    fails is skipped: the case that needs it fails, or loads its kernels, by itself."""
+    import collections
+    import dataclasses
+
+    from bench.config import DT
+    from bench.loop import run_hybrid
+    from bench.runner import MONOLITHIC, cached_truth, truth_key
+
+    seen: set[tuple] = set()
+    for scenario in scenarios:
+        key = (scenario.run.plant, scenario.controller.kind, scenario.controller.backend,
+               scenario.ns.integrator)
+        if key in seen or scenario.run.plant in MONOLITHIC:
+            continue
+        seen.add(key)
+        ahead = compile_ahead(scenario)
+        try:
+            run_hybrid(dataclasses.replace(
+                scenario, run=dataclasses.replace(scenario.run, duration=WARM_STEPS * DT)))
+        except Exception:
+            pass
+        finally:
+            reap(ahead)
+    if truth_dir is None:
+        return
+    shared = collections.Counter(truth_key(s) for s in scenarios if s.run.compare_reference)
+    done: set[str] = set()
+    for scenario in scenarios:
+        key = truth_key(scenario)
+        if shared.get(key, 0) > 1 and key not in done and scenario.run.plant not in MONOLITHIC:
+            done.add(key)
+            try:
+                cached_truth(scenario, truth_dir)
+            except Exception:
+                pass

@@ -121,6 +121,7 @@ def test_sweep_smoke_rows(tmp_path):
     one, two, dask = rows
     assert two["speedup"] == pytest.approx(one["wall_s"] / two["wall_s"])
     assert _positive(two["speedup"])
-    assert dask["overhead_per_case_s"] == pytest.approx((dask["wall_s"] - two["wall_s"]) / 4)
+    assert dask["overhead_per_case_s"] == pytest.approx(
+        (dask["wall_s"] - two["wall_s"]) / two["cases"])
     for name in ("sweep.workers1", "sweep.workers2", "sweep.dask_local"):
         assert any(line.startswith(name + " ") for line in proc.stdout.splitlines()), name

@@ -227,3 +227,48 @@ def test_sweep_summary_in_svg(tmp_path):
     assert (out / "summary.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
     assert not (out / sweeps.SUMMARY_PNG).exists()
     assert (out / sweeps.CASES_DIR / "000" / "coordinates.svg").is_file()
+
+
+def _series(case_dir: Path) -> dict:
+    import numpy as np
+
+    with np.load(case_dir / "timeseries.npz") as data:
+        return {k: data[k] for k in data.files if k != "controller_time_us"}
+
+
+def test_a_two_worker_sweep_gives_every_case_of_a_serial_run_exactly(tmp_path):
+    """Forked workers (bench/workers.py: the parent's kernels and shared truth inherited)
+    compute what one worker computes, and what run_case computes in this process, to the
+    bit: every series of timeseries.npz (controller_time_us, a wall clock, aside) and every
+    metric but the wall times."""
+    import numpy as np
+
+    sweep = sweeps.build("t", "test", "ideal",
+                         [sweeps.Case(f"k{s:g}", f"k {s:g}", {"controller.stiffness_scale": s})
+                          for s in (0.5, 1.0, 2.0)], ("controller.stiffness_scale",), 0.5)
+    for workers in (1, 2):
+        rows = sweeps.run_sweep(sweep, tmp_path / f"w{workers}", workers=workers)
+        assert [r["status"] for r in rows] == ["completed"] * 3
+    for case, scenario in zip(sweep.cases, sweep.scenarios):
+        serial = tmp_path / "serial" / case.id
+        assert sweeps.run_case(scenario, str(serial))["status"] == "completed"
+        ref = _series(serial)
+        ref_metrics = json.loads((serial / "metrics.json").read_text())
+        for workers in (1, 2):
+            folder = tmp_path / f"w{workers}" / sweeps.CASES_DIR / case.id
+            got = _series(folder)
+            assert sorted(got) == sorted(ref)
+            for key in ref:
+                assert np.array_equal(got[key], ref[key], equal_nan=True), (workers, case.id, key)
+            metrics = json.loads((folder / "metrics.json").read_text())
+            for key in ("J1", "J2", "J3", "J3_dynamic", "reference_error"):
+                assert metrics[key] == ref_metrics[key], (workers, case.id, key)
+
+
+def test_the_pool_forks_where_the_system_can():
+    import multiprocessing
+
+    from bench import workers
+
+    expected = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    assert workers.start_method() == expected
