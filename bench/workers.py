@@ -119,15 +119,16 @@ def _cache_is_empty() -> bool:
 
     import numba
 
-    folder = Path(numba.config.CACHE_DIR)
-    return not any(folder.glob("*.nbi")) if folder.is_dir() else False
+    folder = Path(numba.config.CACHE_DIR)  # numba keeps one subfolder per source folder
+    return not any(folder.rglob("*.nbi")) if folder.is_dir() else False
 
 
 def compile_ahead(scenario) -> int | None:
     """On a cold start (numba's cache folder, controllers/numba_cache.py, holds no kernel
-    yet): fork a child that compiles the kernels of ``scenario``'s coordinator into the cache
-    on the second core while this process builds the plant and the NS and compiles theirs;
-    the loop reaches the coordinator later and loads its kernels from the cache. Returns the
+    yet): fork a child that compiles the kernels of ``scenario``'s coordinator (and of its
+    truth) into the cache on the second core while this process builds the plant and the NS
+    and compiles theirs; the loop reaches the coordinator later (the truth last) and loads
+    their kernels from the cache. Returns the
     child's pid for :func:`reap`, or None when nothing was forked (a warm cache, no
     ``os.fork``, a monolithic plant, a plug-in coordinator, whose code may have effects).
     The child writes nothing but cache files and never outlives this process."""
@@ -161,8 +162,9 @@ def compile_ahead(scenario) -> int | None:
 def _compile_coordinator(scenario) -> None:
     """Compile (into the cache) what the loop's first coordinator step compiles: the
     coordinator's kernels, and the predictive cords' gain, called with arrays of the types
-    the loop passes (float64, C-contiguous). Their values do not matter; a step that fails on
-    them has compiled its kernels before it failed."""
+    the loop passes (float64, C-contiguous; a step that fails on them has compiled the
+    kernels it reached before it failed); then the kernels of the monolithic truth
+    (a truth of WARM_STEPS steps), which the run needs after its loop."""
     import contextlib
 
     import numpy as np
@@ -177,6 +179,10 @@ def _compile_coordinator(scenario) -> None:
     cords = PredictiveCords(scenario)
     info = run_info(scenario)
     info.clock.qdd_ns = ns.a
+    # A positive-definite mass matrix and a full-rank interface Jacobian (not the NS's, whose
+    # kernel this process leaves to the parent), so that the step runs its solver's path.
+    np.fill_diagonal(ns.M, 1.0)
+    np.fill_diagonal(ns.J, 1.0)
     terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
     q, qd, lam = np.zeros(6), np.zeros(6), np.zeros(ns.lam.shape)
     with contextlib.suppress(Exception):
@@ -185,6 +191,21 @@ def _compile_coordinator(scenario) -> None:
         coordinator.step(q, qd, lam, ns.q, ns.qd, ns.lam, terms, cords.G)
     with contextlib.suppress(Exception):
         cords.update(q)
+    if scenario.run.compare_reference:  # the truth's kernels, needed only after the loop
+        from bench.runner import truth_of
+
+        with contextlib.suppress(Exception):
+            truth_of(_short(scenario))
+
+
+def _short(scenario):
+    """``scenario`` cut to :data:`WARM_STEPS` control steps."""
+    import dataclasses
+
+    from bench.config import DT
+
+    return dataclasses.replace(scenario, run=dataclasses.replace(scenario.run,
+                                                                 duration=WARM_STEPS * DT))
 
 
 def reap(pid: int | None) -> None:
@@ -213,9 +234,7 @@ def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
     (two workers starting on cases of the same plant would both compute it). A warm-up that
     fails is skipped: the case that needs it fails, or loads its kernels, by itself."""
     import collections
-    import dataclasses
 
-    from bench.config import DT
     from bench.loop import run_hybrid
     from bench.runner import MONOLITHIC, cached_truth, truth_key
 
@@ -228,8 +247,7 @@ def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
         seen.add(key)
         ahead = compile_ahead(scenario)
         try:
-            run_hybrid(dataclasses.replace(
-                scenario, run=dataclasses.replace(scenario.run, duration=WARM_STEPS * DT)))
+            run_hybrid(_short(scenario))
         except Exception:
             pass
         finally:

@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import numba
+import pytest
 
 from controllers import numba_cache
 
@@ -38,3 +39,44 @@ def test_the_package_points_numba_at_the_versioned_folder(tmp_path, monkeypatch)
     folder = numba_cache.use_versioned_cache()
     assert folder == tmp_path / numba_cache.source_digest() and folder.is_dir()
     assert numba.config.CACHE_DIR == str(folder)
+
+
+def test_compile_ahead_forks_only_into_a_cold_cache(tmp_path, monkeypatch):
+    """bench/workers.py compile_ahead: no child for a monolithic plant, nor when the cache
+    folder already holds a kernel (a warm or partly warm cache loads, it does not compile)."""
+    from bench import scenarios, workers
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+    assert workers._cache_is_empty()
+    (tmp_path / "bench_0123").mkdir()
+    (tmp_path / "bench_0123" / "ns.prediction_terms-132.py311.nbi").write_bytes(b"")
+    assert not workers._cache_is_empty()
+    assert workers.compile_ahead(scenarios.load("ideal")) is None
+    assert workers.compile_ahead(scenarios.load("reference")) is None
+    workers.reap(None)  # nothing to reap
+
+
+@pytest.mark.slow
+def test_a_cold_run_equals_a_warm_run_to_the_bit(tmp_path):
+    """A first run in an empty cache (its coordinator's kernels compiled by a forked child,
+    bench/workers.py compile_ahead) and a second run that loads everything from that cache:
+    every series of timeseries.npz but the controller's wall-clock time is identical."""
+    import os
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(ROOT)}
+    for name in ("cold", "warm"):
+        proc = subprocess.run([sys.executable, "-m", "bench.cli", "run", "mujoco", "--quiet",
+                               "--set", "run.duration=1", "--out", str(tmp_path / name)],
+                              cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
+        assert proc.returncode == 0, proc.stderr
+    assert any((tmp_path / "cache").rglob("closed_form.closed_form_step-*.nbi"))
+    with np.load(tmp_path / "cold" / "timeseries.npz") as cold, \
+            np.load(tmp_path / "warm" / "timeseries.npz") as warm:
+        assert sorted(cold.files) == sorted(warm.files)
+        for key in cold.files:
+            if key != "controller_time_us":
+                assert np.array_equal(cold[key], warm[key], equal_nan=True), key
