@@ -28,26 +28,33 @@ def test_loop_logs_the_contract_series_at_every_step():
     # Eq. (32): the NS interface force at step k+1 is the u_NS chosen at step k.
     assert np.array_equal(series["lam_ns"][1:], series["u_ns"][:-1])
     # At rest the interface is in equilibrium: lam_ps + lam_ns = 0 (eq. (18)), f0 per cord.
-    assert np.allclose(series["lam_ps"][0], -series["lam_ns"][0])
+    # measured: |lam_ps + lam_ns| = 0.0 N exactly at step 0 (both are the pretension f0).
+    np.testing.assert_allclose(series["lam_ps"][0], -series["lam_ns"][0], rtol=1e-12, atol=0)
 
 
-@pytest.mark.parametrize("override", [
-    "controller.stiffness_scale=0.5", "controller.stiffness_scale=2.0",
-    "controller.tau_model=0.0225", "controller.tau_model=0.09"])
-def test_mismatched_model_still_converges_on_the_ideal_plant(override):
+@pytest.mark.parametrize("override, j2_bound, j3_bound, tail_bound", [
+    ("controller.stiffness_scale=0.5", 1.5e-4, 2e-3, 2.5e-6),  # measured 6.65e-5, 8.18e-4, 1.01e-6
+    ("controller.stiffness_scale=2.0", 6e-4, 4e-3, 1e-5),  # measured 2.68e-4, 1.61e-3, 3.99e-6
+    ("controller.tau_model=0.0225", 0.25, 4e-3, 3.5e-3),  # measured 0.123, 1.61e-3, 1.58e-3
+    ("controller.tau_model=0.09", 0.13, 2e-3, 1.6e-3)])  # measured 0.0620, 9.34e-4, 7.97e-4
+def test_mismatched_model_still_converges_on_the_ideal_plant(override, j2_bound, j3_bound,
+                                                            tail_bound):
     """Paper Sec. 4.3 / Table 3: with k or tau off by a factor 2 the coupling stays stable.
 
-    Bounds: the paper's worst case is J2 = 2.3 % (tau_model = tau/2); we allow 5 % for J2 and
-    1 % for J3, and require that the residual over the last second stays below 5 % of the
-    motion then (the coupling does not drift away as the response decays).
+    Bounds are about 2x what this seeded 6 s run gives (measured values beside each case):
+    J2 in %, J3 in %, and the residual over the last second relative to the motion then
+    (the coupling does not drift away as the response decays). The paper's Table 3 is the
+    ceiling they stay under (J2 0.319 / 0.207 / 2.321 / 1.353 %, J3 0.020 / 0.006 / 0.018 /
+    0.010 % in the same order); like the paper, a delay mismatch costs more J2 than a
+    stiffness mismatch.
     """
     result, series, scores = _run("ideal", "run.duration=6", override)
     assert result.status == "completed"
-    assert scores["J2"]["overall"] < 5.0
-    assert scores["J3"]["overall"] < 1.0
+    assert scores["J2"]["overall"] < j2_bound
+    assert scores["J3"]["overall"] < j3_bound
     tail = slice(-2048, None)
     eps = np.linalg.norm(series["q_ps"][tail] - series["q_ns"][tail])
-    assert eps < 0.05 * np.linalg.norm(series["q_ns"][tail])
+    assert eps < tail_bound * np.linalg.norm(series["q_ns"][tail])
 
 
 def test_same_seed_gives_bit_identical_mujoco_runs():
@@ -62,14 +69,15 @@ def test_same_seed_gives_bit_identical_mujoco_runs():
 def test_short_mujoco_run_is_stable_and_coupled():
     """The reduced controller of Sec. 5 on the MuJoCo plant through the load pulse (t = 2 s).
 
-    Bounds are loose on purpose (a 3.5 s run): stable, residual force within 5 % of the
-    pretension, kinematic compatibility within 10 % (the 10 s figures are in the README).
+    Bounds are about 2x what this seeded 3.5 s run gives (the 10 s figures are in the
+    README); the table's translation stays within the pulse response of the NS.
     """
     result, series, scores = _run("mujoco", "run.duration=3.5")
     assert result.status == "completed"
-    assert np.all(np.isfinite(series["q_ps"])) and np.abs(series["q_ps"][:, :3]).max() < 0.1
-    assert scores["J2"]["overall"] < 10.0
-    assert scores["J3"]["overall"] < 5.0
+    # measured: 0.0595 m peak translation
+    assert np.all(np.isfinite(series["q_ps"])) and np.abs(series["q_ps"][:, :3]).max() < 0.09
+    assert scores["J2"]["overall"] < 1.7  # measured: 0.840 %
+    assert scores["J3"]["overall"] < 0.2  # measured: 0.0970 %
 
 
 class _Naive:
@@ -97,7 +105,9 @@ def test_a_coordinator_of_ones_own_runs_and_the_mpc_beats_it():
     j2_naive = metrics.compute_metrics(series["t"], series["q_ns"], series["q_ps"],
                                        series["lam_ns"], series["lam_ps"])["J2"]["overall"]
     j2_mpc = _run("ideal", "run.duration=4")[2]["J2"]["overall"]
-    assert j2_naive > 100 * j2_mpc
+    assert j2_naive > 6.0  # measured: 12.4 %
+    assert j2_mpc < 2.5e-4  # measured: 1.21e-4 %
+    assert j2_naive > 3e4 * j2_mpc  # measured ratio: 1.03e5
 
 
 def test_compiled_steps_are_called_before_the_timed_loop_and_change_no_result(monkeypatch):
