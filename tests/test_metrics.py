@@ -73,7 +73,8 @@ def test_cross_correlation_equals_the_sum_by_hand():
     assert list(lags) == list(range(-7, 8))
     for k, value in zip(lags, r):
         by_hand = sum(a[i] * b[i + k] for i in range(40) if 0 <= i + k < 40)
-        assert value == pytest.approx(by_hand, abs=1e-12)
+        # measured: 1.8e-15 at |R| ~ 6; allows an FFT path (eps log2(n) sum|a||b| ~ 6e-14).
+        assert value == pytest.approx(by_hand, abs=1e-13)
 
 
 def test_j1_small_case_by_hand():
@@ -82,7 +83,7 @@ def test_j1_small_case_by_hand():
     ns = np.array([0, 0, 1, 2, 0, 0, 0, 0], float)
     ps = np.array([0, 0, 0, 0, 1, 2, 0, 0], float)
     lags, r = cross_correlation(ns, ps, 3)
-    np.testing.assert_allclose(r, [0, 0, 0, 0, 2, 5, 2], atol=1e-12)
+    np.testing.assert_allclose(r, [0, 0, 0, 0, 2, 5, 2], rtol=0, atol=1e-14)  # measured: 0.0
     assert lag_steps(ns, ps, 3) == 2
     assert lag_steps(ps, ns, 3) == -2
 
@@ -128,7 +129,7 @@ def test_overall_j1_weighs_channels_alike_whatever_their_units(seed):
     q_ps[:, 0] *= 1e3
     q_ns[:, 0] *= 1e3
     assert lag_steps(q_ns[:, 0], q_ps[:, 0]) == 10
-    assert 4 <= overall_lag_steps(q_ns, q_ps) <= 6
+    assert 4 <= overall_lag_steps(q_ns, q_ps) <= 6  # measured: 4 (seed 2), 6 (seed 4)
     assert overall_lag_steps(q_ns, q_ps, normalise=False) == 10
     m = compute_metrics(np.arange(T) * DT, q_ns, q_ps, *_lam(), normalise_overall_j1=False)
     assert m["J1"]["overall"] == 10
@@ -145,17 +146,20 @@ def test_j2_j3_hand_computed():
     lam_ps = -lam_ns
     lam_ps[1, 0] += 3.0  # cell 1: residual 3 over 100 + 144 + 196 + 256 = 696
     m = compute_metrics(t, q_ns, q_ps, lam_ns, lam_ps)
-    assert m["J2"]["x"] == pytest.approx(100 * math.sqrt(1 / 30))
-    assert m["J2"]["y"] == pytest.approx(50.0)
+    # Oracle: the sums by hand in the comments; each measured relative error is 0.0 (four
+    # samples: a few ulps is all rounding can add).
+    exact = dict(rel=1e-14)
+    assert m["J2"]["x"] == pytest.approx(100 * math.sqrt(1 / 30), **exact)
+    assert m["J2"]["y"] == pytest.approx(50.0, **exact)
     assert m["J2"]["z"] == 0.0
     # overall stacks the channels: (1 + 7.5) / (6 * 30)
-    assert m["J2"]["overall"] == pytest.approx(100 * math.sqrt((1 + 0.25 * 30) / 180))
-    assert m["J3"]["1"] == pytest.approx(100 * math.sqrt(9 / 696))
+    assert m["J2"]["overall"] == pytest.approx(100 * math.sqrt((1 + 0.25 * 30) / 180), **exact)
+    assert m["J3"]["1"] == pytest.approx(100 * math.sqrt(9 / 696), **exact)
     assert m["J3"]["2"] == 0.0
-    assert m["J3"]["overall"] == pytest.approx(100 * math.sqrt(9 / (4 * 696)))
+    assert m["J3"]["overall"] == pytest.approx(100 * math.sqrt(9 / (4 * 696)), **exact)
     # dynamic: lam - lam[0] -> NS (0, -2, -4, -6), PS (0, 5, 4, 6) for cell 1
-    assert m["J3_dynamic"]["1"] == pytest.approx(100 * math.sqrt(9 / 56))
-    assert m["J3_dynamic"]["overall"] == pytest.approx(100 * math.sqrt(9 / (4 * 56)))
+    assert m["J3_dynamic"]["1"] == pytest.approx(100 * math.sqrt(9 / 56), **exact)
+    assert m["J3_dynamic"]["overall"] == pytest.approx(100 * math.sqrt(9 / (4 * 56)), **exact)
 
 
 def test_degenerate_channels_are_none_and_left_out_of_overall():
@@ -167,7 +171,9 @@ def test_degenerate_channels_are_none_and_left_out_of_overall():
     lam_ns[:, 2] = 0.0
     m = compute_metrics(np.arange(T) * DT, q_ns, q_ps, lam_ns, lam_ps, q_ref=np.zeros((T, 6)))
     assert m["J2"]["pitch"] is None and m["J2"]["yaw"] is None
-    assert m["J2"]["overall"] == pytest.approx(1.0)  # the other four, each 1 %
+    # The other four, each exactly 1 % (q_ps = 1.01 q_ns); measured relative error 8.9e-16
+    # over sums of 4096 samples.
+    assert m["J2"]["overall"] == pytest.approx(1.0, rel=1e-12)
     assert m["J1"]["yaw"] is None
     assert m["J3"]["3"] is None and m["J3"]["overall"] is not None
     assert all(v is None for v in m["reference_error"].values())
@@ -178,7 +184,9 @@ def test_j3_dynamic_removes_the_pretension():
     lam_ns, lam_ps = _lam()
     lam_ps += 5.0 * _smooth(8, T, 4)  # a dynamic error
     m = compute_metrics(np.arange(T) * DT, _smooth(0), _smooth(0), lam_ns, lam_ps)
-    assert m["J3_dynamic"]["overall"] > 10 * m["J3"]["overall"]
+    # The same 5 N residual against the 100 N dynamic part instead of the 1742 N tension:
+    # measured ratio 53.9 (J3_dynamic 5.58 %, J3 0.104 %).
+    assert m["J3_dynamic"]["overall"] > 25 * m["J3"]["overall"]
 
 
 def test_reference_error_uses_the_common_samples():
@@ -186,7 +194,8 @@ def test_reference_error_uses_the_common_samples():
     q_ref = q_ns[: T // 2] / 1.02
     m = compute_metrics(np.arange(T) * DT, q_ns, q_ns, *_lam(), q_ref=q_ref)
     for name in CHANNELS_Q:
-        assert m["reference_error"][name] == pytest.approx(2.0)
+        # q_ns = 1.02 q_ref exactly: 2 %; measured relative error <= 1.3e-15.
+        assert m["reference_error"][name] == pytest.approx(2.0, rel=1e-12)
 
 
 def test_shapes_are_checked():
@@ -199,5 +208,5 @@ def test_timing_summary():
     summary, misses = timing_summary(times)
     assert summary["median"] == 25.0 and summary["max"] == 500.0
     assert misses == 1
-    assert DEADLINE_US == pytest.approx(488.28125)
+    assert DEADLINE_US == 1e6 / 2048 == 488.28125  # one control step, exact in binary
     assert timing_summary(np.array([]))[0]["median"] is None
