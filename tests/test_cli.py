@@ -90,8 +90,11 @@ def test_reference_run_writes_contract_outputs(tmp_path):
     t, q = run.arrays["t"], run.arrays["q_ns"]
     assert t.shape == (20480,) and q.shape == (20480, 6)
     assert np.array_equal(t, np.arange(20480) / 2048)  # t = k dt, integer steps
-    # The pulse of eq. (5) (300 N in x) moves the box by centimetres, not metres.
-    assert 0.01 < np.abs(q[:, 0]).max() < 0.2
+    # The pulse of eq. (5) (300 N in x) moves the box by centimetres, not metres: measured
+    # peak 0.05945 m; the linearized reference (reference.simulate(linear=True), a second
+    # model) peaks at 0.05956 m.
+    assert 0.04 < np.abs(q[:, 0]).max() < 0.09
+    # A drawn figure, not an empty file (measured: 137,838 bytes; depends on the renderer).
     assert (out / "coordinates.png").stat().st_size > 10_000
     json.loads((out / "metrics.json").read_text())  # strict JSON
 
@@ -102,10 +105,14 @@ def test_ideal_run_end_to_end(tmp_path):
     assert main(["run", "ideal", "--out", str(out), "--quiet"]) == 0
     m = results.load(out).metrics
     assert all(m["J1"][dof] == 0 for dof in ("x", "y", "z", "roll", "pitch", "yaw"))
-    assert m["J2"]["overall"] <= 0.05  # issue 4 acceptance bound
-    assert m["J3"]["overall"] <= 0.05
-    assert m["reference_error"]["overall"] <= 1.0
-    assert m["deadline_misses"] >= 0 and m["controller_time_us"]["median"] > 0
+    # About 2x the measured values; issue 4's acceptance bound (0.05 %) and the paper's
+    # Tables 1-2 (J2 0.017 %, J3 0.011 %) are ceilings far above them.
+    assert m["J2"]["overall"] <= 3.5e-4  # measured: 1.63e-4 %
+    assert m["J3"]["overall"] <= 8e-7  # measured: 3.87e-7 %
+    # Oracle: the monolithic reference (bench/ns/reference.py) of the same scenario.
+    assert m["reference_error"]["overall"] <= 4e-4  # measured: 2.05e-4 %
+    # Timing depends on the machine: only that it was measured for every step.
+    assert 0 <= m["deadline_misses"] <= 20480 and m["controller_time_us"]["median"] > 0
     # Fig. 7c, 7f: in z and yaw (no load there, pure coupling) the NS follows the nonlinear
     # reference, not the linearized one, which stays at zero in those DOFs.
     from bench import scenarios
@@ -115,8 +122,11 @@ def test_ideal_run_end_to_end(tmp_path):
     q_ns = results.load(out).arrays["q_ns"]
     linear = reference.simulate(scenarios.load("ideal"), linear=True)["q"]
     to_linear = metrics.nrms_percent(q_ns - linear, q_ns, ("x", "y", "z", "roll", "pitch", "yaw"))
-    for dof in ("z", "yaw"):
-        assert m["reference_error"][dof] < 1.0 < 50.0 < to_linear[dof]
+    # measured reference_error: z 1.39e-3 %, yaw 3.26e-4 %; the linearized reference is
+    # zero in z and yaw (|q_z| <= 1.8e-18 m), so the NS is 100 % of its motion away from it.
+    for dof, bound in (("z", 3e-3), ("yaw", 7e-4)):
+        assert m["reference_error"][dof] < bound
+        assert abs(to_linear[dof] - 100.0) < 1e-6
 
 
 def test_existing_output_is_not_overwritten_without_force(tmp_path, capsys):
