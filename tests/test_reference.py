@@ -16,7 +16,7 @@ EPS = np.finfo(float).eps
 #: Central-difference step of the linearization checks; truncation h^2/6 |r'''| is negligible,
 #: the rounding error eps |r| / h dominates (|r| the size of the terms differenced).
 H_FD = 1e-6
-FD_ROUNDING_FACTOR = 20.0
+FD_ROUNDING_FACTOR = 2.0  # measured: the error is 0.64x the estimate
 
 
 def _no_load(**ns) -> Scenario:
@@ -28,13 +28,15 @@ def _no_load(**ns) -> Scenario:
 
 def test_reference_without_load_stays_at_rest():
     """q = 0 with lam = -f0 (eq. (8)) is an equilibrium: over 2 s nothing moves. The only
-    driver is the rounding of the force balance, ~eps m g = 1e-12 N, i.e. ~1e-15 m/s^2."""
+    driver is the rounding of the force balance, ~eps m g = 1e-12 N, i.e. ~1e-15 m/s^2, which
+    moves the box by at most a t^2 / 2 ~ 2e-15 m in 2 s (measured: q, qd and the tension
+    error all exactly 0.0)."""
     scenario = scenarios.replace(_no_load(), {"run": {"duration": 2.0}})
     run = reference.simulate(scenario)
     assert run["q"].shape == (scenario.steps, 6)
-    assert np.abs(run["q"]).max() < 1e-9
-    assert np.abs(run["qd"]).max() < 1e-9
-    np.testing.assert_allclose(run["lam"], -scenario.pretension, rtol=1e-12)
+    assert np.abs(run["q"]).max() < 1e-13
+    assert np.abs(run["qd"]).max() < 1e-13
+    np.testing.assert_allclose(run["lam"], -scenario.pretension, rtol=1e-14)
 
 
 # ------------------------------------------------------------------ energy
@@ -83,35 +85,45 @@ def _energy_drift(dt: float, yaw_stiffness: float = 0.0) -> tuple[float, float]:
 def test_energy_is_conserved_to_the_order_of_rk4():
     """Measured drift over 4.2 s: 1.5e-9 J at 2 DT, 4.3e-11 J at DT (ratio 35; dt^4 predicts 16,
     the leading term happens to be smaller), against 84 J of kinetic energy. Bound at DT: RK4's
-    relative error t w (w dt)^4 / 120 with w = 2 pi 2.2 Hz (highest mode), t = 4.2 s is 1e-9.
-    The floor is the rounding of E ~ 6e3 J, eps E ~ 1e-12 J, well below both."""
+    relative error t w (w dt)^4 / 120 with w = 2 pi 2.2 Hz (highest mode), t = 4.2 s is 1e-9,
+    a ceiling; the bound is 3x the measured 5.2e-13 of the kinetic energy. The floor is the
+    rounding of E ~ 6e3 J, eps E ~ 1e-12 J, well below both. The ratio must exceed the
+    2^4 = 16 of a fourth-order method (measured 34.5)."""
     drift_coarse, kinetic = _energy_drift(2 * DT)
     drift_fine, _ = _energy_drift(DT)
-    assert kinetic > 10.0  # a real motion
-    assert drift_fine < 1e-9 * kinetic
-    assert drift_coarse / drift_fine > 10.0, (drift_coarse, drift_fine)
+    assert kinetic > 40.0  # a real motion; measured: 84.3 J
+    assert drift_fine < 1.5e-12 * kinetic  # measured: 4.37e-11 J = 5.2e-13 x 84.3 J
+    assert drift_coarse / drift_fine > 16.0, (drift_coarse, drift_fine)  # measured: 34.5
 
 
 def test_yaw_spring_of_eq_5_does_not_conserve_energy():
     """With k_psi = 800 N m/rad (eq. (5)) and k_psi q_psi^2 / 2 as its would-be potential, E
-    varies by 0.019 J whatever dt (measured at 2 DT and DT, equal to 1e-6): the exchange is
-    physical (non-zero curl), not integration error, which is why the test above sets k_psi = 0."""
+    varies by 0.019 J whatever dt (measured at 2 DT and DT, equal to 1.6e-7, and 4.4e8 times
+    the drift without the spring): the exchange is physical (non-zero curl), not integration
+    error, which is why the test above sets k_psi = 0."""
     yaw = Scenario().ns.yaw_stiffness
     drift_coarse, _ = _energy_drift(2 * DT, yaw)
     drift_fine, _ = _energy_drift(DT, yaw)
-    assert drift_fine > 1e6 * _energy_drift(DT)[0]
-    assert drift_coarse == pytest.approx(drift_fine, rel=1e-3)
+    assert drift_fine > 2e8 * _energy_drift(DT)[0]  # measured: 4.4e8
+    assert drift_coarse == pytest.approx(drift_fine, rel=5e-7)  # measured: 1.6e-7
 
 
 # ------------------------------------------------------------------ linearized reference
 
 
 def test_modal_frequencies_with_the_defaults():
-    """Six modes in 0.40-2.5 Hz (issue 2: around 0.44-2.4 Hz)."""
-    freqs = reference.linearize(Scenario()).modal_frequencies()
+    """Six modes in 0.43-2.25 Hz (issue 2: around 0.44-2.4 Hz; measured 0.4424 ... 2.2078 Hz).
+    Oracle of the swing modes: the simple pendulum of length l + h / 2 = 1.16 m from the
+    support to C, sqrt(g / 1.16 m) / 2 pi = 0.463 Hz; the box's rotation makes the compound
+    pendulum a little slower (measured 0.442 Hz, -4.5 %)."""
+    scenario = Scenario()
+    freqs = reference.linearize(scenario).modal_frequencies()
     assert freqs.shape == (6,)
     assert np.all(np.diff(freqs) >= 0)
-    assert freqs.min() > 0.40 and freqs.max() < 2.5, freqs
+    assert freqs.min() > 0.43 and freqs.max() < 2.25, freqs
+    ns = scenario.ns
+    pendulum = np.sqrt(ns.gravity / (ns.support_height + ns.height / 2)) / (2 * np.pi)
+    assert 0.9 * pendulum < freqs.min() < pendulum
 
 
 def test_linear_model_matches_central_differences_of_the_nonlinear_reference():
@@ -141,31 +153,38 @@ def test_linear_model_matches_central_differences_of_the_nonlinear_reference():
     M0inv = np.linalg.inv(model.M0)
     size = 2 * scenario.ns.mass * scenario.ns.gravity
     tol = FD_ROUNDING_FACTOR * EPS * np.abs(M0inv).max() * size / H_FD
-    np.testing.assert_allclose(A, A_fd, rtol=0, atol=tol)
-    np.testing.assert_allclose(c, xdot(x0), rtol=0, atol=1e-12)
-    assert np.abs(model.r0).max() < 1e-9  # the equilibrium balance, to rounding of m g
+    np.testing.assert_allclose(A, A_fd, rtol=0, atol=tol)  # measured: 2.7e-8, tol 8.4e-8
+    # One rounding of the force balance (eps 2 m g) through M^-1: 4.2e-14 m/s^2.
+    rounding = EPS * np.abs(M0inv).max() * size
+    np.testing.assert_allclose(c, xdot(x0), rtol=0, atol=rounding)  # measured: 1.3e-15
+    assert np.abs(model.r0).max() < EPS * size  # the balance, to rounding of m g; measured 6.3e-14 N
     # loads: xdot is affine in (f_x, f_y); a unit load at the pulse peak (Gamma = 1)
     for column in range(2):
         unit = lp.copy()
         unit[1:3] = 0.0
         unit[1 + column] = 1.0
         response = xdot(x0, unit, t=lp[3]) - xdot(x0)
-        np.testing.assert_allclose(B[:, column], response, rtol=0, atol=1e-12)
+        # measured: 8.8e-19 (the rest terms cancel exactly on this machine; the bound allows
+        # them one rounding each, as for c)
+        np.testing.assert_allclose(B[:, column], response, rtol=0, atol=rounding)
 
 
 def test_linear_and_nonlinear_reference_agree_for_the_default_pulse():
     """The default pulse swings the box by |q| <= 0.07 m / rad; the geometric nonlinearity of
     the swing is of relative size (|q| / l)^2 ~ 0.6 % (measured 0.5-0.6 % in x, y, roll,
-    pitch), so 2 %. Heave and yaw are second-order effects of the swing (z ~ x^2 / 2 l; the load
-    acts at C, on the yaw axis): the linear model leaves them at rest, the nonlinear one not."""
+    pitch), so 1.2 %. Heave and yaw are second-order effects of the swing (z ~ x^2 / 2 l =
+    1.5 mm; the load acts at C, on the yaw axis): the linear model leaves them at rest (to the
+    rounding of the balance, c / w^2 < 1e-14 m), the nonlinear one not (measured 3.6 mm in z,
+    1.4 mrad in yaw)."""
     scenario = Scenario()
     nonlinear = reference.simulate(scenario)["q"]
     linear = reference.simulate(scenario, linear=True)["q"]
     swing = [0, 1, 3, 4]  # x, y, roll, pitch
     amplitude = np.abs(nonlinear[:, swing]).max(axis=0)
     err = np.abs(linear[:, swing] - nonlinear[:, swing]).max(axis=0)
-    assert np.all(err < 0.02 * amplitude), (err, amplitude)
-    assert err.min() > 1e-4 * amplitude.max()  # the two code paths really differ
+    assert np.all(err < 0.012 * amplitude), (err, amplitude)  # measured: 0.53-0.59 %
+    assert err.min() > 1e-3 * amplitude.max()  # the two code paths differ; measured 2.3e-3
     second_order = [2, 5]  # z, yaw
-    assert np.abs(linear[:, second_order]).max() < 1e-12
-    assert np.all(np.abs(nonlinear[:, second_order]).max(axis=0) > 1e-3)
+    assert np.abs(linear[:, second_order]).max() < 1e-14  # measured: 1.8e-18
+    second = np.abs(nonlinear[:, second_order]).max(axis=0)
+    assert second[0] > 1.8e-3 and second[1] > 7e-4, second  # measured: 3.6e-3 m, 1.4e-3 rad
