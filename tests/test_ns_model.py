@@ -29,14 +29,15 @@ from bench.ps.model import PredictiveCords
 N_STATES = 20
 SEED = 20260
 #: Generated vs symbolic: the same expressions evaluated by two routes (cse'd straight-line
-#: code vs lambdify) differ by rounding only, ~1e-15 of the matrix scale; 1e-9 relative.
-TOL_GENERATED = 1e-9
+#: code vs lambdify) differ by rounding only, ~1e-15 of the matrix scale (measured: 1.6e-15
+#: for the cord terms, 3e-16 for the others); 1e-13 relative.
+TOL_GENERATED = 1e-13
 #: Central-difference step: truncation h^2/6 |r'''| ~ 2e-13 |r'''| is negligible; the rounding
 #: error eps |r| / h (|r| the size of the terms differenced) dominates.
 H_FD = 1e-6
 #: Factor on that rounding bound (eps |r| / h) allowed in the FD comparisons: the differenced
-#: quantities are sums of a few dozen rounded terms.
-FD_ROUNDING_FACTOR = 20.0
+#: quantities are sums of a few dozen rounded terms (measured: at most 1.2x the estimate).
+FD_ROUNDING_FACTOR = 3.0
 EPS = np.finfo(float).eps
 
 
@@ -165,8 +166,8 @@ def _paper_a1(phi: float, theta: float, psi: float) -> np.ndarray:
 
 
 #: The generated R, scipy and (A.1) evaluate the same trigonometric products; they differ by
-#: a few ulp.
-TOL_ROTATION = 1e-14
+#: a few ulp (measured: 4.4e-16, 2 ulp of 1).
+TOL_ROTATION = 2e-15
 
 
 def test_rotation_matrix_is_the_space_fixed_xyz_sequence(p):
@@ -187,12 +188,13 @@ def test_rotation_matrix_is_the_space_fixed_xyz_sequence(p):
         np.testing.assert_allclose(R, scipy_rot.T, rtol=0, atol=TOL_ROTATION)
         np.testing.assert_allclose(R, _paper_a1(*q[3:]), rtol=0, atol=TOL_ROTATION)
         # scipy's inverse recovers the coordinates (|angles| < pi/2: no gimbal ambiguity)
-        np.testing.assert_allclose(Rotation.from_matrix(R.T).as_euler("xyz"), q[3:], atol=1e-13)
+        np.testing.assert_allclose(Rotation.from_matrix(R.T).as_euler("xyz"), q[3:], rtol=0,
+                                   atol=3e-15)  # measured: 2.8e-16 rad
         # corners P_i = T + (+-w/2) a_x + (+-b/2) a_y, eqs (A.2)-(A.4) (p^OC + p^CP_i)
         top = np.array([q[0], q[1], q[2] - l])
         for i, (sx, sy) in enumerate(((-1, 1), (1, 1), (1, -1), (-1, -1))):
             np.testing.assert_allclose(P[i], top + sx * w / 2 * R[0] + sy * b / 2 * R[1],
-                                       rtol=0, atol=1e-14)
+                                       rtol=0, atol=2e-15)  # measured: 2.2e-16 m
     # the convention is pinned: intrinsic 'XYZ' (body-fixed) differs at second order in the
     # angles, by 0.07 here
     q = np.array([0.0, 0.0, 0.0, 0.3, -0.25, 0.2])
@@ -256,7 +258,7 @@ def test_prediction_terms_are_consistent_with_the_acceleration(p, scenario):
             acceleration(p, qq, uu, lam, fx, fy, Mw, fw, Jw, out)
             return out.copy()
 
-        np.testing.assert_allclose(a, acc(q, u), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a, acc(q, u), rtol=0, atol=1e-13)  # measured: 0.0
         Minv = np.linalg.inv(M)
         # rounding: eps |M^-1| |r| / h, |r| the size of the force terms f and J^T lam
         size = np.abs(f).max() + 4 * np.abs(J).max() * np.abs(lam).max()
@@ -285,8 +287,9 @@ def test_yaw_spring_generalized_forces(p):
         expected = np.zeros(6)
         expected[5] = k_psi * psi * math.cos(phi) * math.cos(theta)
         expected[4] = -k_psi * psi * math.sin(phi)
-        # f is O(m g) ~ 5e3 N: differencing two evaluations leaves ~1e-12 N of rounding
-        np.testing.assert_allclose(df, expected, rtol=0, atol=1e-9)
+        # f is O(m g) ~ 5e3 N: differencing two evaluations leaves ~1e-12 N of rounding, a few
+        # ulps of |f| <= 5.5e3 N (measured: 5.7e-14 N)
+        np.testing.assert_allclose(df, expected, rtol=0, atol=5e-12)
     # non-conservative: the work around a small closed square in (theta, psi) at phi = 0.2 rad
     # (Green's theorem) is the curl times the area, not zero
     phi, side = 0.2, 0.01
@@ -304,9 +307,10 @@ def test_yaw_spring_generalized_forces(p):
     # curl dF_psi/dtheta - dF_theta/dpsi = k_psi q_psi c_phi s_theta - k_psi s_phi at the centre
     th, ps = 0.1 + side / 2, 0.1 + side / 2
     curl = k_psi * ps * math.cos(phi) * math.sin(th) - k_psi * math.sin(phi)
-    # the square's mean curl equals its centre value to O(side^2) = 1e-4 relative
-    assert work == pytest.approx(curl * side**2, rel=1e-3)
-    assert abs(work) > 1e-3  # -0.016 J: a potential would give 0 to rounding (~1e-13 J)
+    # the square's mean curl equals its centre value to O(side^2) = 1e-4 relative (measured:
+    # 2.4e-7, the O(side^2) term has a small coefficient here)
+    assert work == pytest.approx(curl * side**2, rel=1e-6)
+    assert abs(work) > 7e-3  # -0.015 J: a potential would give 0 to rounding (~1e-13 J)
 
 
 def test_pretension_balances_gravity_at_rest(p, pc, scenario):
@@ -319,7 +323,7 @@ def test_pretension_balances_gravity_at_rest(p, pc, scenario):
     np.testing.assert_allclose(T, scenario.pretension, rtol=1e-15)  # delta = 0 at q = 0
     M, f, J, out = np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6)), np.zeros(6)
     acceleration(p, z6, z6, np.full(4, -scenario.pretension), 0.0, 0.0, M, f, J, out)
-    assert np.abs(out).max() < 1e-9  # rounding of m g ~ 5e3 N over m: ~1e-15 m/s^2
+    assert np.abs(out).max() < 1e-14  # rounding of m g ~ 5e3 N over m: ~1e-15 m/s^2; measured 0.0
 
 
 # ------------------------------------------------------------------ MuJoCo oracle
@@ -329,9 +333,12 @@ MJ_SUBSTEPS = 4
 #: Kane reference (RK4 at 1/2048 s) vs MuJoCo (RK4 at 1/8192 s, every load evaluated at each
 #: RK4 stage): both integrate the same ODE; RK4's global phase error t w (w dt)^4 / 120 with
 #: w = 2 pi 2.2 Hz (highest mode), dt = 1/2048 s, t = 10 s is 2.4e-9 rad, times a modal
-#: amplitude <= 0.07 gives <= 2e-10 m or rad. Measured: 3e-14. Any model difference (e.g. the
-#: inertia of eq. (4) as printed, w and b swapped) shows at the 1e-3 level.
-TOL_MUJOCO = 1e-9
+#: amplitude <= 0.07 gives <= 2e-10 m or rad, a ceiling: the 2.2 Hz modes are hardly excited by
+#: the slow pulse; the 0.44 Hz swing modes (amplitude 0.07) give 7.9e-13 rad x 0.07 = 5.5e-14.
+#: Measured: 2.5e-14 over 3 s, 3.1e-14 over 10 s (MuJoCo's own error at DT/4 is 256x smaller).
+#: Any model difference (e.g. the inertia of eq. (4) as printed, w and b swapped) shows at the
+#: 1e-3 level.
+TOL_MUJOCO = 1e-13
 
 
 def _box_mjcf(scenario: Scenario, timestep: float) -> str:
@@ -429,7 +436,7 @@ def _simulate_mujoco(scenario: Scenario, steps: int) -> np.ndarray:
     rot = Rotation.from_quat(qpos[:, 3:7], scalar_first=True)
     matrices = rot.as_matrix()
     np.testing.assert_allclose(np.arctan2(matrices[:, 1, 0], matrices[:, 0, 0]),
-                               rot.as_euler("xyz")[:, 2], rtol=0, atol=1e-14)
+                               rot.as_euler("xyz")[:, 2], rtol=0, atol=1e-16)  # measured 7.6e-18
     return _top_face_pose(qpos, scenario)
 
 
@@ -462,8 +469,8 @@ def test_kane_model_follows_mujoco_free_body_over_10_s():
 
 #: Heun's RK2 at DT driven by the reference's interface force: global error O(DT^2), measured
 #: 1.3e-7 m / rad over 10 s (amplitudes up to 0.07); the order check (error ratio ~4 at DT/2)
-#: shows that this is truncation, not a model difference. 1e-6 leaves a margin of ~8.
-TOL_RK2 = 1e-6
+#: shows that this is truncation, not a model difference. 3e-7 leaves a margin of ~2.3.
+TOL_RK2 = 3e-7
 
 
 def _driven_ns_error(scenario: Scenario) -> np.ndarray:
@@ -471,7 +478,7 @@ def _driven_ns_error(scenario: Scenario) -> np.ndarray:
     ref = reference.simulate(scenario)
     ns = NumericalSubstructure(scenario)
     ns.reset()
-    np.testing.assert_allclose(ns.lam, ref["lam"][0], rtol=1e-12)  # -f0 at rest
+    np.testing.assert_allclose(ns.lam, ref["lam"][0], rtol=1e-14)  # -f0 at rest; measured: 0.0
     err = np.zeros(6)
     for k in range(scenario.steps - 1):
         ns.step(k, ref["lam"][k + 1])
@@ -501,21 +508,22 @@ def test_ns_rk2_driven_by_the_reference_force_reproduces_the_reference():
     scenario = scenarios.replace(Scenario(), {"ns": {"integrator": "rk2"}})
     err = _driven_ns_error(scenario)
     assert err.max() < TOL_RK2, err
-    # second order: halving dt divides the error by ~4
+    # second order: halving dt divides the error by 2^2 = 4 (measured: 3.99995)
     coarse = _rk2_error_at(scenario, DT)
     fine = _rk2_error_at(scenario, DT / 2)
-    assert coarse == pytest.approx(err.max(), rel=1e-6)  # the same integration, by hand
-    assert 3.0 < coarse / fine < 5.0, (coarse, fine)
+    # the same integration, by hand (measured: equal to the last bit)
+    assert coarse == pytest.approx(err.max(), rel=1e-12)
+    assert 3.9 < coarse / fine < 4.1, (coarse, fine)
 
 
 def test_ns_rk4_option_is_more_accurate_than_rk2():
     """RK4 with the interface force linear over the step (its midpoint value is interpolated,
     which keeps the scheme O(DT^2) in lam but with a much smaller constant): measured 1.5e-8,
-    ~9x below RK2."""
+    8.5x below RK2."""
     rk2 = _driven_ns_error(scenarios.replace(Scenario(), {"ns": {"integrator": "rk2"}}))
     rk4 = _driven_ns_error(scenarios.replace(Scenario(), {"ns": {"integrator": "rk4"}}))
-    assert rk4.max() < TOL_RK2 / 10
-    assert rk4.max() < rk2.max() / 3
+    assert rk4.max() < TOL_RK2 / 10  # measured: 1.54e-8
+    assert rk4.max() < rk2.max() / 4  # measured: 8.5x
 
 
 # ------------------------------------------------------------------ predictive cords
@@ -527,7 +535,8 @@ def test_cord_jacobian_has_rank_3_everywhere(pc):
     for q, *_ in _states():
         J = _cord_terms(pc, q)[0]
         sv = np.linalg.svd(J, compute_uv=False)
-        assert sv[3] < 1e-12 * sv[0] and sv[2] > 0.5 * sv[0], sv
+        # rank 3 to rounding (measured sv[3] / sv[0] <= 1.7e-16, sv[2] / sv[0] >= 0.696)
+        assert sv[3] < 1e-14 * sv[0] and sv[2] > 0.6 * sv[0], sv
 
 
 def test_predictive_gain_is_the_exact_tension_derivative(scenario):
@@ -538,10 +547,12 @@ def test_predictive_gain_is_the_exact_tension_derivative(scenario):
     for q in states:
         G = cords.update(q).copy()
         J = cords.J.copy()
-        np.testing.assert_allclose(G, k * J, rtol=0, atol=1e-12 * k)
+        np.testing.assert_allclose(G, k * J, rtol=0, atol=1e-14 * k)  # measured: 0.0
         T = cords.tensions(q).copy()
         D_fd = _central_jacobian(lambda qq: cords.tensions(qq).copy(), q)
-        tol = FD_ROUNDING_FACTOR * EPS * np.abs(T).max() / H_FD
+        # the differenced terms are k |P O| ~ k l0 and f0 (measured: 0.8x this estimate)
+        size = np.abs(T).max() + k * scenario.cord_rest_length
+        tol = FD_ROUNDING_FACTOR * EPS * size / H_FD
         np.testing.assert_allclose(-G, D_fd, rtol=0, atol=tol)
         # first order: the remainder of the prediction shrinks with |dq|^2
         rng = np.random.default_rng(SEED + 3)
@@ -550,7 +561,7 @@ def test_predictive_gain_is_the_exact_tension_derivative(scenario):
         for size in (1e-3, 5e-4):
             dq = size * direction
             rem.append(np.abs(cords.tensions(q + dq) - T + G @ dq).max())
-        assert 3.0 < rem[0] / rem[1] < 5.0, rem
+        assert 3.9 < rem[0] / rem[1] < 4.1, rem  # 2^2 = 4; measured: 3.997 ... 4.0005
 
 
 def test_cord_stiffness_splits_into_material_and_geometric_parts(pc, scenario):
@@ -566,12 +577,13 @@ def test_cord_stiffness_splits_into_material_and_geometric_parts(pc, scenario):
         tol = FD_ROUNDING_FACTOR * EPS * 4 * np.abs(J).max() * np.abs(T).max() / H_FD
         np.testing.assert_allclose(K_ps, k * J.T @ J + K_geo, rtol=0, atol=tol)
         G = cords.update(q)
-        np.testing.assert_allclose(J.T @ G, k * J.T @ J, rtol=0, atol=1e-9 * k)
+        np.testing.assert_allclose(J.T @ G, k * J.T @ J, rtol=0, atol=1e-12 * k)  # measured 3.6e-12
     J, T, D, K_ps = _cord_terms(pc, np.zeros(6))
     pinv_gain = np.linalg.pinv(J.T) @ K_ps
     relative = np.linalg.norm(pinv_gain + D) / np.linalg.norm(D)
-    # Source: this computation with the defaults (w 1.0, b 1.1, l 0.91 m, k 1e4 N/m, f0 eq. (8))
-    assert relative == pytest.approx(0.1737, abs=5e-4)
+    # Source: this computation with the defaults (w 1.0, b 1.1, l 0.91 m, k 1e4 N/m, f0 eq. (8));
+    # measured: 0.173715938602409 (an SVD, so 1e-9 relative across LAPACK builds)
+    assert relative == pytest.approx(0.1737159386, rel=1e-9)
 
 
 def test_cord_state_is_the_cheap_part_of_cord_terms():
@@ -586,6 +598,7 @@ def test_cord_state_is_the_cheap_part_of_cord_terms():
         Js, Ts = np.zeros((4, 6)), np.zeros(4)
         gen.cord_state(pc, q, Js, Ts)
         # tensions k (|P O| - l0) + f0: rounding of a 1 m length times k = 1e4 N/m, ~1e-12 N
-        assert np.allclose(Js, J, rtol=0, atol=1e-14) and np.allclose(Ts, T, rtol=0, atol=1e-9)
-        # 1e-9 N/m on entries of 1e4 N/m: rounding of the two expressions only
-        assert np.allclose(D, -scenario.cords.stiffness * Js, rtol=0, atol=1e-9)
+        # (measured: J 2.2e-16, T 2.7e-12 N)
+        assert np.allclose(Js, J, rtol=0, atol=2e-15) and np.allclose(Ts, T, rtol=0, atol=1e-11)
+        # rounding of the two expressions only, on entries of 1e4 N/m (measured: 2.7e-12 N/m)
+        assert np.allclose(D, -scenario.cords.stiffness * Js, rtol=0, atol=1e-11)
