@@ -106,9 +106,10 @@ def test_a_plugin_object_through_the_public_call_and_copies_of_its_inputs(plugin
     scenario = scenarios.load("ideal", SHORT + [f"controller.kind={spec}"])
     coordinator = coordinators.make_coordinator(scenario)
     metrics = runner.execute(scenario, coordinator=coordinator)
-    assert metrics["status"] in ("completed",) or metrics["status"].startswith("aborted")
+    # measured: completed, one kept input per step (614 in 0.3 s)
+    assert metrics["status"] == "completed", metrics["status"]
     kept = coordinator.kept
-    assert len(kept) > 100
+    assert len(kept) == scenario.steps
     q_first, q_later = kept[0][0], kept[-1][0]
     # Stored inputs are copies: the first one is still the NS pose at rest, later ones moved.
     assert np.all(q_first == 0.0) and np.any(q_later != 0.0)
@@ -167,5 +168,5 @@ def test_run_info_carries_the_known_load_and_the_delays():
     assert info.load.shape == (scenario.steps + 1, 3) and not info.load.flags.writeable
     peak = int(np.argmax(info.load[:, 0]))
     # Source: the pulse of eq. (5), f_x = 300 Gamma(t), centred at 2 s.
-    assert peak == round(2.0 / info.dt) and info.load[peak, 0] == pytest.approx(300.0)
+    assert peak == round(2.0 / info.dt) and info.load[peak, 0] == pytest.approx(300.0, rel=1e-15)
     assert info.delay_steps == (103, 97, 92, 84, 89, 90)     # paper Table 4
