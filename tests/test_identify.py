@@ -14,7 +14,10 @@ from bench.scenarios import load
 
 # Source: paper Table 4, identified lags (control steps), commanded -> filtered.
 TABLE_4 = {"x": 103, "y": 97, "z": 92, "roll": 84, "pitch": 89, "yaw": 90}
-TOLERANCE = 3
+#: Lags are whole control steps; measured: every DOF exactly on its value (0 steps off), on
+#: the servo and the hydraulic plants and with the delays shifted by 20 steps. One step
+#: allows a near-tie of the correlation peak to fall the other way on another build.
+TOLERANCE = 1
 
 
 def test_estimate_lag_of_a_shifted_signal():
@@ -27,8 +30,8 @@ def test_estimate_lag_of_a_shifted_signal():
 def test_command_signal_is_seeded_and_small():
     a, b, c = command_signal(3, 1, 4096), command_signal(3, 1, 4096), command_signal(4, 1, 4096)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
-    assert np.max(np.abs(a)) < 0.01
-    assert np.max(np.abs(command_signal(3, 4, 4096))) < np.radians(1.0)
+    assert np.max(np.abs(a)) < 0.01  # measured: 5.1e-3 m
+    assert np.max(np.abs(command_signal(3, 4, 4096))) < np.radians(1.0)  # measured: 0.56 deg
 
 
 def test_default_plant_gives_table_4(tmp_path):
@@ -40,7 +43,7 @@ def test_default_plant_gives_table_4(tmp_path):
     written = json.loads((tmp_path / "delay.json").read_text())
     assert set(written) == {"lag_steps", "tau_ms"}
     assert set(written["lag_steps"]) == set(DOF_NAMES) | {"average"}
-    assert written["tau_ms"]["x"] == pytest.approx(lags["x"] * 1000 / 2048)
+    assert written["tau_ms"]["x"] == pytest.approx(lags["x"] * 1000 / 2048, rel=1e-12)
     assert (tmp_path / "identification.png").stat().st_size > 10_000
 
 
@@ -79,21 +82,22 @@ def test_hydraulic_plant_gives_table_4_and_its_frequency_response(tmp_path):
     loop = hx.gain_displacement * v0
     for i, name in enumerate(DOF_NAMES):
         low = [by[(name, round(f, 3))] for f in frf_lines() if f <= 1.0]
-        assert all(abs(float(r["gain"]) - 1) < 0.01 for r in low), name
+        assert all(abs(float(r["gain"]) - 1) < 0.01 for r in low), name  # measured: <= 0.0058
         expected = 1e3 * (scenario.transfer.delay_steps[i] / 2048 + 1 / loop)
         lag_1hz = float(by[(name, 1.0)]["lag_ms"])
         print(f"{name}: lag at 1 Hz {lag_1hz:.2f} ms, delay + 1/K = {expected:.2f} ms")
-        assert abs(lag_1hz - expected) < 1.0, name
+        assert abs(lag_1hz - expected) < 1.0, name  # measured: <= 0.52 ms (y)
     # The oil column: the horizontal modes of the table on the legs' oil columns peak
     # (+6 dB at 12.9 Hz in x); nothing above 1 dB in z, whose oil-column mode is far higher.
     peak_x = max(float(r["gain_db"]) for r in rows if r["dof"] == "x")
     peak_z = max(float(r["gain_db"]) for r in rows if r["dof"] == "z")
     print(f"largest gain: x {peak_x:.2f} dB, z {peak_z:.2f} dB")
-    assert peak_x > 3.0 and peak_z < 1.0
+    assert peak_x > 3.0 and peak_z < 1.0  # measured: 6.39 dB, 0.46 dB
     # The lag grows with amplitude once the valves saturate.
     lag = _csv(tmp_path / "amplitude_lag.csv")
     print("lag by amplitude:", [(r["amplitude"], r["lag_ms"]) for r in lag])
     small, large = float(lag[0]["lag_ms"]), float(lag[-1]["lag_ms"])
+    # measured: 24.2 -> 35.3 ms, gain 0.79 at the largest amplitude
     assert large > small + 5.0 and float(lag[-1]["gain"]) < 0.9
 
 
@@ -102,4 +106,5 @@ def test_servo_lag_does_not_depend_on_amplitude():
     the contrast to the hydraulic legs."""
     result = amplitude_lag(load("mujoco"))
     print("servo plant, lag by amplitude (ms):", result["lag_ms"])
-    assert np.ptp(result["lag_ms"]) < 0.1 and np.ptp(result["gain"]) < 0.002
+    # measured: 0.013 ms and 8.5e-4 across the amplitudes
+    assert np.ptp(result["lag_ms"]) < 0.03 and np.ptp(result["gain"]) < 0.002
