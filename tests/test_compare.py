@@ -234,7 +234,7 @@ def test_league_markdown_ranks_by_reference_error():
     sweep = sweeps.coordinators_sweep(1.0, variants=["default", "noise_off"])
     rows = []
     for case, value in zip(sweep.cases, (3.0, None, 1.0, 2.0)):
-        row = sweeps._failed("x") if value is None else {
+        row = sweeps.failed_row("x") if value is None else {
             "status": "completed", "stable": True, "error": "", "reference_error_null": "",
             **{c: 0.5 for _, _, c, _, _ in sweeps.METRIC_COLUMNS}, "reference_error": value}
         rows.append({"id": case.id, "label": case.label, "controller.kind": "regulation",
@@ -318,9 +318,10 @@ def test_the_truth_is_computed_once_per_distinct_plant(tmp_path, monkeypatch):
     truth_of = runner.truth_of
     monkeypatch.setattr(runner, "truth_of", lambda s, *a: calls.append(s) or truth_of(s, *a))
     base = ["run.duration=0.6", "ns.pulse_center=0.3", "ns.pulse_width=0.05"]
-    plain = runner.execute(scenarios.load("ideal", base), plots=False)
+    # In this process (the truth beside the loop runs in a child, tests/test_runner_parallel.py).
+    plain = runner.execute(scenarios.load("ideal", base), plots=False, parallel_truth=False)
     cached = [runner.execute(scenarios.load("ideal", [*base, *extra]), plots=False,
-                             truth_cache=tmp_path)
+                             truth_cache=tmp_path, parallel_truth=False)
               for extra in ([], ["controller.horizon=3"], ["cords.stiffness=12000"])]
     assert len(calls) == 1 + 2  # uncached; then one per distinct plant (the cords differ)
     assert cached[0]["reference_error"] == plain["reference_error"]

@@ -115,7 +115,7 @@ def test_hostile_sweeps_are_refused_before_any_case(capsys, tmp_path, monkeypatc
     def never(*args):
         raise AssertionError("the grid was enumerated")
 
-    monkeypatch.setattr(sweeps.itertools, "product", never)   # refused from the list lengths
+    monkeypatch.setattr(sweeps.spec.itertools, "product", never)   # refused from the list lengths
     line = _refused(capsys, ["sweep", str(path), "--out", str(out)], "sweep.grid")
     assert "1e+09 cases" in line
     monkeypatch.undo()

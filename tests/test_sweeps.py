@@ -188,7 +188,7 @@ def test_summary_marks_aborted_and_non_finite_cases(tmp_path):
     rows = [sweeps.summary_row(good),
             sweeps.summary_row({**good, "status": "aborted: interlock x"}),
             sweeps.summary_row({**good, "J2": {"overall": float("nan")}}),
-            sweeps._failed("worker died")]
+            sweeps.failed_row("worker died")]
     assert [r["stable"] for r in rows] == [True, False, False, False]
     full = [{"id": c.id, "label": c.label, "ns.mass": s.ns.mass, **r}
             for c, s, r in zip(sweep.cases, sweep.scenarios, rows)]

@@ -1,0 +1,374 @@
+"""A sweep's definition: its cases (field overrides of a base scenario), the built-in sweeps
+and sweep files (TOML), validated before anything runs (bench/app/sweeps/__init__.py has the
+file format). The names of a sweep folder's files are defined here too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import typing
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench import limits, scenarios
+from bench.config import SECTIONS, Scenario
+from bench.analysis.paper import TABLE_3
+from bench.errors import ConfigError
+
+SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, SWEEP_JSON = ("summary.csv", "summary.md", "summary.png",
+                                                    "sweep.json")
+CASES_DIR = "cases"
+#: Columns of every summary naming the coordinator of a case.
+COORDINATOR_KEYS = ("controller.kind", "controller.backend")
+KINDS = ("grid", "monte_carlo")
+
+@dataclass(frozen=True)
+class Case:
+    """One run of a sweep: ``overrides`` {"section.field": value} on the sweep's base."""
+
+    id: str
+    label: str
+    overrides: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep: ``scenarios[i]`` is the resolved scenario of ``cases[i]``.
+
+    ``keys`` are the swept fields (the summary's value columns and the plot's panels);
+    ``one_at_a_time`` says each case changes at most one of them (a panel then shows the cases
+    that change its key and the unchanged ones); ``paper`` optional {case id: (J2, J3)}.
+    """
+
+    name: str
+    description: str
+    base: str
+    cases: tuple[Case, ...]
+    keys: tuple[str, ...]
+    scenarios: tuple[Scenario, ...]
+    one_at_a_time: bool = False
+    paper: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: A league table: summary.md ranked by reference error, summary.png per coordinator
+    #: across the plant variants (``variants`` {case id: variant label}).
+    league: bool = False
+    variants: dict[str, str] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "description": self.description, "base": self.base,
+                "keys": list(self.keys),
+                "cases": [{"id": c.id, "label": c.label, "overrides": c.overrides}
+                          for c in self.cases],
+                "league": self.league, "variants": dict(self.variants)}
+
+
+# -- keys and values -------------------------------------------------------------------------
+def split_key(key: str) -> tuple[str, str]:
+    """"section.field" -> (section, field); ConfigError naming the key if it is not a field."""
+    section, dot, name = str(key).partition(".")
+    if not dot or not name or "." in name:
+        raise ConfigError(str(key), "a sweep key takes the form section.field")
+    if section not in SECTIONS:
+        raise ConfigError(key, f"unknown section {section!r}; known: {', '.join(SECTIONS)}")
+    names = [f.name for f in dataclasses.fields(SECTIONS[section])]
+    if name not in names:
+        raise ConfigError(key, f"unknown field; {section} has: {', '.join(sorted(names))}")
+    return section, name
+
+
+def _field_type(key: str) -> Any:
+    section, name = split_key(key)
+    return typing.get_type_hints(SECTIONS[section])[name]
+
+
+def value_of(scenario: Scenario, key: str) -> Any:
+    section, name = split_key(key)
+    return getattr(getattr(scenario, section), name)
+
+
+def _tables(overrides: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for key, value in overrides.items():
+        section, name = split_key(key)
+        out.setdefault(section, {})[name] = list(value) if isinstance(value, tuple) else value
+    return out
+
+
+def format_value(value: Any) -> str:
+    if isinstance(value, (tuple, list)):
+        return " ".join(format_value(v) for v in value)
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def build(name: str, description: str, base: str, cases: Sequence[Case], keys: Sequence[str],
+          duration: float | None = None, fixed: dict[str, Any] | None = None,
+          one_at_a_time: bool = False, paper: dict | None = None, league: bool = False,
+          variants: dict[str, str] | None = None) -> Sweep:
+    """Validate every case (keys and values) by resolving its scenario; nothing runs."""
+    if not cases:
+        raise ConfigError("sweep", f"sweep {name!r} has no cases")
+    for key in keys:
+        split_key(key)
+    ids = [c.id for c in cases]
+    if len(set(ids)) != len(ids):
+        raise ConfigError("sweep", f"case ids must be unique in sweep {name!r}")
+    common = dict(fixed or {})
+    if duration is not None:
+        common["run.duration"] = duration
+    resolved = []
+    for case in cases:
+        overrides = {**common, **case.overrides}
+        resolved.append(scenarios.load(base, extra=_tables(overrides)))
+    return Sweep(name=name, description=description, base=base, cases=tuple(cases),
+                 keys=tuple(keys), scenarios=tuple(resolved), one_at_a_time=one_at_a_time,
+                 paper=dict(paper or {}), league=league, variants=dict(variants or {}))
+
+
+# -- built-in sweeps -------------------------------------------------------------------------
+def _paper_table3(duration: float | None) -> Sweep:
+    base = scenarios.load("ideal")
+    tau = base.transfer.tau
+    cases = [
+        Case("baseline", "k_model = k, tau_model = tau", {"controller.tau_model": tau}),
+        Case("k_half", "k_model = k / 2", {"controller.tau_model": tau,
+                                            "controller.stiffness_scale": 0.5}),
+        Case("k_double", "k_model = 2 k", {"controller.tau_model": tau,
+                                            "controller.stiffness_scale": 2.0}),
+        Case("tau_half", "tau_model = tau / 2", {"controller.tau_model": tau / 2}),
+        Case("tau_double", "tau_model = 2 tau", {"controller.tau_model": 2 * tau}),
+    ]
+    # paper Table 3 (J2 overall %, J3 overall %), bench/analysis/paper.py.
+    paper = {case: values[1:] for case, values in TABLE_3.items()}
+    return build("paper-table3", BUILTIN["paper-table3"][0], "ideal", cases,
+                 ("controller.stiffness_scale", "controller.tau_model"), duration,
+                 one_at_a_time=True, paper=paper)
+
+
+def _robustness(duration: float | None) -> Sweep:
+    base = scenarios.load("mujoco")
+    delays = np.array(base.transfer.delay_steps)
+    mean = int(round(delays.mean()))
+    no_spread = tuple([mean] * len(delays))
+    double_spread = tuple(int(v) for v in np.maximum(0, mean + 2 * (delays - mean)))
+    h, n = base.cords.hysteresis, base.controller.prediction_steps
+    cases = [Case("baseline", "the mujoco scenario", {})]
+    one = [("cords.hysteresis", "hysteresis", (0.0, min(1.0, 2 * h))),
+           ("controller.stiffness_scale", "k_model/k", (0.8, 1.25)),
+           ("controller.prediction_steps", "n", (n - 12, n + 12)),
+           ("transfer.delay_steps", "delays", (no_spread, double_spread)),
+           ("sensors.force_noise", "noise", (0.0, 5 * base.sensors.force_noise)),
+           ("ns.mass", "mass", (0.8 * base.ns.mass, 1.2 * base.ns.mass))]
+    for key, short, values in one:
+        for i, value in enumerate(values):
+            tag = ("no_spread", "double_spread")[i] if key == "transfer.delay_steps" else \
+                format_value(value).replace(" ", "_")
+            cases.append(Case(f"{key.split('.')[1]}-{tag}", f"{short} = {format_value(value)}",
+                              {key: value}))
+    return build("robustness", BUILTIN["robustness"][0], "mujoco", cases,
+                 [key for key, _, _ in one], duration, one_at_a_time=True)
+
+
+def coordinator_variants(base: Scenario) -> list[tuple[str, str, dict[str, Any]]]:
+    """(id, label, overrides) of the plant variants of the ``coordinators`` sweep: the mujoco
+    scenario, its cords linear, tension-only and fully hysteretic, the plant's transport delays
+    15 steps shorter (clipped at 0) and longer than the calibration (the coordinator keeps
+    controller.delay_steps), sensors off and their noise doubled, and a band-limited random
+    load (RMS 100 N / 50 N, a third of the pulse's peak, assumed) instead of the pulse."""
+    delays = np.array(base.transfer.delay_steps)
+    sensors = base.sensors
+    return [
+        ("default", "the mujoco scenario", {}),
+        ("cords_linear", "linear cords", {"cords.law": "linear"}),
+        ("cords_tension_only", "tension-only cords", {"cords.law": "tension_only"}),
+        ("cords_hysteretic", "fully hysteretic cords",
+         {"cords.law": "hysteretic", "cords.hysteresis": 1.0}),
+        ("delay_minus15", "plant delays -15 steps",
+         {"transfer.delay_steps": tuple(int(v) for v in np.maximum(0, delays - 15))}),
+        ("delay_plus15", "plant delays +15 steps",
+         {"transfer.delay_steps": tuple(int(v) for v in delays + 15)}),
+        ("noise_off", "sensors off", {"sensors.enabled": False}),
+        ("noise_double", "noise x2", {"sensors.force_noise": 2 * sensors.force_noise,
+                                      "sensors.hum_amplitude": 2 * sensors.hum_amplitude,
+                                      "sensors.pose_noise": 2 * sensors.pose_noise}),
+        ("load_random", "random load", {"ns.load_kind": "random", "ns.load_x": 100.0,
+                                        "ns.load_y": 50.0}),
+    ]
+
+
+def coordinator_entries() -> list[tuple[str, str, dict[str, Any]]]:
+    """(id, label, overrides) of every built-in coordinator, read from the registry
+    (:data:`bench.coordinators.BUILDERS`) when called; ``regulation`` twice, with its closed
+    form (eq. (46)) and the constrained MPC on DAQP (eq. (27))."""
+    from bench.coordinators import BUILDERS
+
+    entries = []
+    for kind in BUILDERS:
+        if kind == "regulation":
+            entries.append(("regulation", "regulation/closed_form",
+                            {"controller.kind": kind, "controller.backend": "closed_form"}))
+            entries.append(("regulation_daqp", "regulation/daqp",
+                            {"controller.kind": kind, "controller.backend": "daqp"}))
+        else:
+            entries.append((kind, kind, {"controller.kind": kind}))
+    return entries
+
+
+def coordinators_sweep(duration: float | None, variants: Sequence[str] | None = None,
+                       kinds: Sequence[str] | None = None,
+                       fixed: dict[str, Any] | None = None) -> Sweep:
+    """The league of coordinators: every built-in coordinator on every plant variant.
+
+    ``variants`` / ``kinds`` keep only those variant ids / coordinator ids (e.g. a smoke
+    run); by default all of :func:`coordinator_variants` x :func:`coordinator_entries`.
+    ``fixed`` overrides of every case (e.g. an earlier pulse for a short run).
+    """
+    base = scenarios.load("mujoco")
+    plants = [v for v in coordinator_variants(base) if variants is None or v[0] in variants]
+    entries = [e for e in coordinator_entries() if kinds is None or e[0] in kinds]
+    cases, labels = [], {}
+    for variant, variant_label, plant in plants:
+        for entry, entry_label, overrides in entries:
+            case_id = f"{variant}-{entry}"
+            cases.append(Case(case_id, f"{entry_label} on {variant_label}", {**plant, **overrides}))
+            labels[case_id] = variant_label
+    return build("coordinators", BUILTIN["coordinators"][0], "mujoco", cases,
+                 COORDINATOR_KEYS, duration, fixed=fixed, league=True, variants=labels)
+
+
+#: name -> (one-line description, factory(duration) -> Sweep).
+BUILTIN: dict[str, tuple[str, Callable[[float | None], Sweep]]] = {
+    "paper-table3": ("model mismatch on the ideal plant: k_model = k/2, 2k; tau_model = tau/2, "
+                     "2 tau (paper Table 3)", _paper_table3),
+    "robustness": ("mujoco plant, one factor at a time: cord hysteresis, stiffness and delay "
+                   "mismatch, per-DOF delay spread, load-cell noise, NS mass", _robustness),
+    "coordinators": ("a league table: every built-in coordinator (controller.kind) on the "
+                     "mujoco plant and 8 variants (cord laws, delays +-15 steps, noise off / "
+                     "x2, a random load), ranked by the error against the monolithic truth",
+                     coordinators_sweep),
+}
+
+
+def builtin_descriptions() -> dict[str, str]:
+    return {name: description for name, (description, _) in BUILTIN.items()}
+
+
+# -- sweep files -----------------------------------------------------------------------------
+_FILE_KEYS = ("name", "description", "base", "kind", "samples", "seed", "duration", "set",
+              "grid", "uniform", "choice")
+
+
+def _table(spec: dict, name: str, path: Path) -> dict[str, Any]:
+    value = spec.get(name, {})
+    if not isinstance(value, dict):
+        raise ConfigError(f"sweep.{name}", f"must be a table of \"section.field\" keys in {path}")
+    for key in value:
+        split_key(key)
+    return value
+
+
+def _int(spec: dict, name: str, default: int, low: int) -> int:
+    value = spec.get(name, default)
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(f"sweep.{name}", f"must be an integer >= {low}, got {value!r}")
+    return value
+
+
+def _draw(key: str, rng: np.random.Generator, low_high: Any) -> Any:
+    if (not isinstance(low_high, list) or len(low_high) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in low_high)
+            or not low_high[0] <= low_high[1]):
+        raise ConfigError(key, f"a uniform range takes [low, high] with low <= high, got "
+                               f"{low_high!r:.60}")
+    limits.check_uniform_range(key, *low_high)
+    value = float(rng.uniform(low_high[0], low_high[1]))
+    return int(round(value)) if _field_type(key) is int else value
+
+
+def load_file(path: Path, duration: float | None = None, allow_large: bool = False) -> Sweep:
+    """A sweep from a TOML file (see the module docstring); more than
+    :data:`bench.limits.MAX_SWEEP_CASES` cases are refused unless ``allow_large``."""
+    data = scenarios.loads_toml(limits.read_text_file(path, "sweep"), path, "sweep")
+    for key in data:
+        if key != "sweep":
+            raise ConfigError(key, f"unknown key in {path}; a sweep file holds one [sweep] table")
+    spec = data.get("sweep")
+    if not isinstance(spec, dict):
+        raise ConfigError("sweep", f"{path} has no [sweep] table")
+    for key in spec:
+        if key not in _FILE_KEYS:
+            raise ConfigError(f"sweep.{key}", f"unknown key in {path}; [sweep] takes "
+                                              f"{', '.join(_FILE_KEYS)}")
+    base = spec.get("base", scenarios.DEFAULT_SCENARIO)
+    if not isinstance(base, str):
+        raise ConfigError("sweep.base", f"must be a scenario name or path, got {base!r}")
+    if base not in scenarios.BUILTIN:
+        base = str((path.parent / base).resolve())
+    kind = spec.get("kind", "grid")
+    if kind not in KINDS:
+        raise ConfigError("sweep.kind", f"must be one of {', '.join(KINDS)}, got {kind!r}")
+    fixed = _table(spec, "set", path)
+    grid, uniform, choice = (_table(spec, n, path) for n in ("grid", "uniform", "choice"))
+    if spec.get("duration") is not None and duration is None:
+        duration = spec["duration"]
+    cases: list[Case] = []
+    if kind == "grid":
+        if uniform or choice:
+            raise ConfigError("sweep.kind", "a grid sweep takes [sweep.grid]; uniform and choice "
+                                            "are for kind = \"monte_carlo\"")
+        if not grid:
+            raise ConfigError("sweep.grid", f"a grid sweep needs at least one key in {path}")
+        for key, values in grid.items():
+            if not isinstance(values, list) or not values:
+                raise ConfigError(key, f"grid values must be a non-empty list, got {values!r}")
+        keys = list(grid)
+        limits.check_case_count(math.prod(len(v) for v in grid.values()), allow_large)
+        for i, combo in enumerate(itertools.product(*(grid[k] for k in keys))):
+            overrides = dict(zip(keys, combo))
+            label = ", ".join(f"{k.split('.')[1]} = {format_value(v)}" for k, v in overrides.items())
+            cases.append(Case(f"{i:03d}", label, overrides))
+    else:
+        if grid:
+            raise ConfigError("sweep.grid", "a monte_carlo sweep draws from [sweep.uniform] and "
+                                            "[sweep.choice]; [sweep.grid] is for kind = \"grid\"")
+        if not uniform and not choice:
+            raise ConfigError("sweep.uniform", f"a monte_carlo sweep needs [sweep.uniform] or "
+                                               f"[sweep.choice] keys in {path}")
+        for key, values in choice.items():
+            if not isinstance(values, list) or not values:
+                raise ConfigError(key, f"choice values must be a non-empty list, got {values!r}")
+        samples = _int(spec, "samples", 8, 1)
+        limits.check_case_count(samples, allow_large, "sweep.samples")
+        rng = np.random.default_rng(_int(spec, "seed", 0, 0))
+        keys = list(uniform) + [k for k in choice if k not in uniform]
+        for i in range(samples):
+            overrides = {key: _draw(key, rng, low_high) for key, low_high in uniform.items()}
+            for key, values in choice.items():
+                overrides[key] = values[int(rng.integers(len(values)))]
+            label = ", ".join(f"{k.split('.')[1]} = {format_value(v)}" for k, v in overrides.items())
+            cases.append(Case(f"{i:03d}", label, overrides))
+    name = spec.get("name", path.stem)
+    description = spec.get("description", f"{kind} sweep over {', '.join(keys)} on {spec.get('base', base)}")
+    for key, value in (("sweep.name", name), ("sweep.description", description)):
+        if not isinstance(value, str):
+            raise ConfigError(key, f"must be a string, got {value!r}")
+    if duration is not None and (isinstance(duration, bool) or not isinstance(duration, (int, float))):
+        raise ConfigError("sweep.duration", f"must be a number of seconds, got {duration!r}")
+    return build(name, description, base, cases, keys, duration, fixed)
+
+
+def load(name_or_path: str, duration: float | None = None, allow_large: bool = False) -> Sweep:
+    """A built-in sweep by name, or a sweep file; every case validated, nothing run."""
+    if name_or_path in BUILTIN:
+        return BUILTIN[name_or_path][1](duration)
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        raise ConfigError("sweep", f"unknown sweep {name_or_path!r}; built-in: "
+                                   f"{', '.join(BUILTIN)} (or give the path of a .toml file)")
+    return load_file(path, duration, allow_large)

@@ -1,0 +1,390 @@
+"""A sweep's summary: one row of metrics per case (stable or not), ``summary.csv``,
+``summary.md`` (a table like the paper's Table 3, or a league table ranking coordinators) and
+``summary.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench import scenarios
+from bench.config import SECTIONS, Scenario
+from bench.app.sweeps.spec import (COORDINATOR_KEYS, SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, Case,
+                                   Sweep, format_value, split_key, value_of)
+
+#: A completed case counts as stable when every metric is finite and J2 overall (the NRMS
+#: synchronization error, %) stays below this (assumed: a coupling that does not keep the
+#: substructures within the size of the motion itself has lost them).
+STABLE_J2_LIMIT = 100.0
+#: The metrics of a summary row: (metrics.json key, entry, column name in summary.csv (SI
+#: units, named in it), label in summary.md, display scale of summary.md).
+METRIC_COLUMNS = (
+    ("J1", "overall", "J1", "J1 overall [steps]", 1.0),
+    ("J2", "overall", "J2", "J2 overall [%]", 1.0),
+    ("J2_true", "overall", "J2_true", "J2 true pose overall [%]", 1.0),
+    ("J3", "overall", "J3", "J3 overall [%]", 1.0),
+    ("J3_dynamic", "overall", "J3_dynamic", "J3 dynamic [%]", 1.0),
+    ("reference_error", "overall", "reference_error", "ref. error [%]", 1.0),
+    ("reference_error_rms", "translation", "reference_error_rms_translation_m",
+     "ref. RMS transl. [mm]", 1e3),
+    ("reference_error_rms", "rotation", "reference_error_rms_rotation_rad",
+     "ref. RMS rot. [mrad]", 1e3),
+    ("reference_error_peak", "translation", "reference_error_peak_translation_m",
+     "ref. peak transl. [mm]", 1e3),
+    ("reference_error_peak", "rotation", "reference_error_peak_rotation_rad",
+     "ref. peak rot. [mrad]", 1e3),
+)
+#: summary.png: panels per row; a log axis when the values span more than LOG_SPAN.
+PLOT_COLUMNS = 3
+LOG_SPAN = 20.0
+
+
+def _finite(value: Any) -> float | None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def summary_row(metrics: dict[str, Any]) -> dict[str, Any]:
+    """Overall metrics, status and stability of one case from its metrics dict."""
+    row: dict[str, Any] = {"status": metrics.get("status", "failed: no status")}
+    for key, entry, column, _, _ in METRIC_COLUMNS:
+        row[column] = _finite((metrics.get(key) or {}).get(entry))
+    reasons = (metrics.get("null_reasons") or {}).get("reference_error") or {}
+    row["reference_error_null"] = reasons.get("overall", "")
+    row["wall_s"] = _finite(metrics.get("wall_s"))
+    j2, j3 = row["J2"], row["J3"]
+    row["stable"] = bool(row["status"] == "completed" and j2 is not None and j3 is not None
+                         and j2 < STABLE_J2_LIMIT)
+    row["error"] = ""
+    return row
+
+
+def jsonable(value: Any) -> Any:
+    from bench.analysis.results import to_json_data
+
+    return to_json_data(value)
+
+
+def format_cell(value: Any, digits: int = 3) -> str:
+    """A table cell: "-" for a missing value, else ``digits`` decimals, or three significant
+    digits for values too small for them (the ideal plant's errors are ~1e-4 %)."""
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if digits and value != 0 and abs(value) < 10.0 ** (1 - digits):
+            return f"{value:.3g}"
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def row_keys(sweep: Sweep) -> list[str]:
+    """The scenario fields of a summary row: the swept keys, then the coordinator's."""
+    return list(dict.fromkeys((*sweep.keys, *COORDINATOR_KEYS)))
+
+
+def _variant(sweep: Sweep, row: dict[str, Any]) -> str:
+    return sweep.variants.get(row["id"], row.get("label", row["id"]))
+
+
+def coordinator_name(row: dict[str, Any]) -> str:
+    """controller.kind, with its backend for the regulation MPC (closed form or a QP)."""
+    kind = str(row.get("controller.kind", "?"))
+    return f"{kind}/{row['controller.backend']}" if kind == "regulation" else kind
+
+
+def ranked(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows sorted by reference error overall (ascending); cases without one go last."""
+    return sorted(rows, key=lambda r: (r.get("reference_error") is None,
+                                       r.get("reference_error") or 0.0))
+
+
+def _rank(row: dict[str, Any], rows: list[dict[str, Any]]) -> int:
+    """1 + the number of rows with a smaller reference error (ties share a rank)."""
+    value = row["reference_error"]
+    return 1 + sum(r.get("reference_error") is not None and r["reference_error"] < value
+                   for r in rows)
+
+
+def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike,
+                  plot_format: str = "png") -> None:
+    """summary.csv (SI units, named in the columns), summary.md and summary.png of ``rows``
+    (summary.svg or summary.pdf with that ``plot_format``)."""
+    from bench.app.plots import figure_path
+
+    out = Path(out_dir)
+    keys = row_keys(sweep)
+    columns = ["id", "label", *(["variant"] if sweep.league else []), *keys, "status", "stable",
+               *(c for _, _, c, _, _ in METRIC_COLUMNS), "reference_error_null", "wall_s",
+               "error"]
+    order = ranked(rows) if sweep.league else rows
+    with open(out / SUMMARY_CSV, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(columns)
+        for row in order:
+            full = {**row, "variant": _variant(sweep, row)}
+            writer.writerow(["" if full.get(c) is None else
+                             format_value(full[c]) if c in keys else full[c]
+                             for c in columns])
+    (out / SUMMARY_MD).write_text(format_markdown(sweep, rows) + "\n")
+    if sweep.league:
+        plot_league(sweep, rows, figure_path(out, SUMMARY_PNG, plot_format))
+    else:
+        plot_summary(sweep, rows, figure_path(out, SUMMARY_PNG, plot_format))
+
+
+def _metric_cells(row: dict[str, Any]) -> list[str]:
+    cells = []
+    for _, _, column, _, scale in METRIC_COLUMNS:
+        value = row.get(column)
+        if column == "J1":
+            cells.append(format_cell(value, 0))
+        else:
+            cells.append(format_cell(None if value is None else scale * value, 3))
+    return cells
+
+
+def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
+    """A Markdown table of the cases: the coordinator (controller.kind, backend), overall J1,
+    J2 (measured and true pose), J3, J3 dynamic, the reference error (%, RMS and peak in mm
+    and mrad), stability and status; a league sweep ranks the cases by reference error and
+    adds a table per coordinator (and the paper's J2 and J3 where the sweep reproduces it)."""
+    head = ["case", "coordinator", *(label for _, _, _, label, _ in METRIC_COLUMNS)]
+    if sweep.league:
+        head = ["rank", "coordinator", "plant variant",
+                *(label for _, _, _, label, _ in METRIC_COLUMNS)]
+    if sweep.paper:
+        # The paper's J3 fits an index on the dynamic force: compare it with J3 dynamic
+        # (bench/analysis/paper.py).
+        head += ["paper J2 [%]", "paper J3 [%] (cf. J3 dynamic)"]
+    head += ["stable", "status"]
+    lines = [f"### Sweep `{sweep.name}`: {sweep.description}", "",
+             f"Base scenario `{Path(sweep.base).name}`; {len(rows)} cases"
+             + (", ranked by the reference error" if sweep.league else "") + ". "
+             "J1 in control steps; J2, J3 on the measured signals (paper eqs (36)-(38)); "
+             "J2 true pose on the noise- and filter-free table pose; ref. error: q_NS against "
+             "the monolithic truth (twin for mujoco, reference for ideal), NRMS in percent, "
+             "RMS and peak of the error vector in mm (translation) and mrad (rotation).", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    order = ranked(rows) if sweep.league else rows
+    for row in order:
+        if sweep.league:
+            cells = [str(_rank(row, rows)) if row.get("reference_error") is not None else "-",
+                     coordinator_name(row), _variant(sweep, row)]
+        else:
+            cells = [f"{row['id']} ({row['label']})", coordinator_name(row)]
+        cells += _metric_cells(row)
+        if sweep.paper:
+            j2, j3 = sweep.paper.get(row["id"], (None, None))
+            cells += [format_cell(j2), format_cell(j3)]
+        status = str(row["status"]).replace("|", "/")
+        if row.get("reference_error_null"):
+            status += f" (ref. error null: {row['reference_error_null']})"
+        cells += ["yes" if row.get("stable") else "**no**", status]
+        lines.append("| " + " | ".join(cells) + " |")
+    if sweep.league:
+        lines += ["", *format_coordinator_table(sweep, rows)]
+    return "\n".join(lines)
+
+
+def format_coordinator_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
+    """Markdown lines: per coordinator, the median and worst reference error over the plant
+    variants, its mean rank among the coordinators on each variant, and its stable cases."""
+    by_name: dict[str, list[dict[str, Any]]] = {}
+    for row in rows:
+        by_name.setdefault(coordinator_name(row), []).append(row)
+    variants: dict[str, list[dict[str, Any]]] = {}
+    for row in rows:
+        variants.setdefault(_variant(sweep, row), []).append(row)
+    ranks: dict[str, list[int]] = {name: [] for name in by_name}
+    for members in variants.values():
+        for row in members:
+            if row.get("reference_error") is not None:
+                ranks[coordinator_name(row)].append(_rank(row, members))
+    table = []
+    for name, members in by_name.items():
+        errors = [r["reference_error"] for r in members if r.get("reference_error") is not None]
+        table.append((float(np.median(errors)) if errors else math.inf, name, errors, members))
+    table.sort(key=lambda item: item[0])
+    lines = ["| coordinator | median ref. error [%] | worst ref. error [%] | mean rank per "
+             "variant | stable cases |", "|---|---|---|---|---|"]
+    for median, name, errors, members in table:
+        mean_rank = f"{np.mean(ranks[name]):.2f}" if ranks[name] else "-"
+        lines.append(f"| {name} | {format_cell(median if errors else None)} | "
+                     f"{format_cell(max(errors) if errors else None)} | {mean_rank} | "
+                     f"{sum(bool(r.get('stable')) for r in members)}/{len(members)} |")
+    return lines
+
+
+def _numeric(values: list[Any]) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
+def axis_label(key: str) -> str:
+    """A swept key with its unit from the configuration, e.g. "ns.mass [kg]"."""
+    if key == "case":
+        return "case"
+    section, name = split_key(key)
+    unit = next(f.metadata["unit"] for f in dataclasses.fields(SECTIONS[section])
+                if f.name == name)
+    return f"{key} [{unit or '-'}]"  # "-": dimensionless
+
+
+#: summary.png of a plain sweep: (row metric, colour, label).
+PLOT_METRICS = (("J2", "tab:blue", "J2 overall [%]"),
+                ("J3_dynamic", "tab:orange", "J3 dynamic overall [%]"))
+#: summary.png of a league: (column, scale, axis label).
+LEAGUE_PANELS = (("reference_error", 1.0, "ref. error overall [%]"),
+                 ("reference_error_rms_translation_m", 1e3, "ref. RMS translation [mm]"),
+                 ("reference_error_rms_rotation_rad", 1e3, "ref. RMS rotation [mrad]"),
+                 ("J2_true", 1.0, "J2 true pose overall [%]"),
+                 ("J2", 1.0, "J2 measured overall [%]"),
+                 ("J3_dynamic", 1.0, "J3 dynamic overall [%]"))
+MARKERS = "osD^vP*Xh<>"
+
+
+def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
+    """J2 (top) and J3 dynamic (bottom) overall against each swept key; unstable cases as red
+    crosses (drawn at the top edge when their metric is not finite)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    keys = list(sweep.keys) or ["case"]
+    ncols = min(len(keys), PLOT_COLUMNS)
+    nrows = -(-len(keys) // ncols)
+    fig = Figure(figsize=(max(4.0, 3.4 * ncols), 2.6 * 2 * nrows + 0.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    grid = fig.subplots(2 * nrows, ncols, squeeze=False)
+    for extra in range(len(keys), nrows * ncols):
+        grid[2 * (extra // ncols)][extra % ncols].set_visible(False)
+        grid[2 * (extra // ncols) + 1][extra % ncols].set_visible(False)
+    fig.suptitle(f"sweep {sweep.name}: {len(rows)} cases", fontsize=10)
+    base_scenario = scenarios.load(sweep.base) if sweep.one_at_a_time else None
+    for col, key in enumerate(keys):
+        if key == "case":
+            members = list(range(len(rows)))
+        elif sweep.one_at_a_time:
+            members = [i for i, c in enumerate(sweep.cases)
+                       if set(c.overrides) - {key} <= _unchanged(c, base_scenario, key)]
+        else:
+            members = list(range(len(rows)))
+        raw = [rows[i].get(key, rows[i]["id"]) if key != "case" else rows[i]["id"]
+               for i in members]
+        if _numeric(raw):
+            xs = [float(v) for v in raw]
+            ticks = None
+        else:
+            labels = list(dict.fromkeys(format_value(v) for v in raw))
+            xs = [float(labels.index(format_value(v))) for v in raw]
+            ticks = labels
+        for row_ax, (metric, colour, label) in enumerate(PLOT_METRICS):
+            ax = grid[2 * (col // ncols) + row_ax][col % ncols]
+            values = [rows[i].get(metric) for i in members]
+            finite = [v for v in values if v is not None and v > 0]
+            top = max(finite) * 3 if finite else 1.0
+            for x, v, i in zip(xs, values, members):
+                if rows[i].get("stable"):
+                    ax.plot(x, v, "o", color=colour, ms=6)
+                else:
+                    ax.plot(x, v if v is not None else top, "x", color="tab:red", ms=9, mew=2)
+            if (finite and len(finite) == len([v for v in values if v is not None])
+                    and max(finite) > LOG_SPAN * min(finite)):
+                ax.set_yscale("log")
+            else:
+                ax.ticklabel_format(axis="y", useOffset=False)
+            if ticks is not None:
+                ax.set_xticks(range(len(ticks)), ticks, rotation=20, fontsize=7)
+            ax.set_ylabel(label, fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(True, alpha=0.3)
+            if row_ax == 1:
+                ax.set_xlabel(axis_label(key), fontsize=8)
+    for metric, colour, label in PLOT_METRICS:
+        grid[0][0].plot([], [], "o", color=colour, label=f"{label.split(' overall')[0]}, stable")
+    grid[0][0].plot([], [], "x", color="tab:red", mew=2, label="unstable / failed")
+    grid[0][0].legend(fontsize=7, loc="best")
+    from bench.app.plots import save_figure
+
+    return save_figure(fig, Path(path), dpi=110)
+
+
+def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
+    """One panel per index (reference error in %, mm and mrad; J2 on the true and the
+    measured pose; J3 dynamic), the plant variants along x, one colour and marker per
+    coordinator (legend); a failed or unstable case is a hollow marker at its value (at the
+    panel's top edge when it has none)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    variants = list(dict.fromkeys(_variant(sweep, r) for r in rows))
+    names = list(dict.fromkeys(coordinator_name(r) for r in rows))
+    colours = [f"C{i % 10}" for i in range(len(names))]
+    ncols = 3
+    nrows = -(-len(LEAGUE_PANELS) // ncols)
+    fig = Figure(figsize=(max(9.0, 0.9 * len(variants) * ncols), 3.2 * nrows + 0.8),
+                 layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    fig.suptitle(f"sweep {sweep.name}: {len(names)} coordinators x {len(variants)} plant "
+                 "variants", fontsize=10)
+    width = 0.6 / max(1, len(names))
+    for ax, (column, scale, label) in zip(axes, LEAGUE_PANELS):
+        values = [r.get(column) for r in rows]
+        finite = [scale * v for v in values if v is not None and v > 0]
+        top = max(finite) * 2 if finite else 1.0
+        for j, name in enumerate(names):
+            for r in rows:
+                if coordinator_name(r) != name:
+                    continue
+                x = variants.index(_variant(sweep, r)) + (j - (len(names) - 1) / 2) * width
+                v = r.get(column)
+                y = scale * v if v is not None else top
+                filled = bool(r.get("stable")) and v is not None
+                ax.plot(x, y, MARKERS[j % len(MARKERS)], color=colours[j], ms=6,
+                        mfc=colours[j] if filled else "none")
+        if finite and max(finite) > LOG_SPAN * min(finite):
+            ax.set_yscale("log")
+        ax.set_xticks(range(len(variants)), variants, rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel(label, fontsize=8)
+        ax.set_xlabel("plant variant", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(True, alpha=0.3)
+    for extra in axes[len(LEAGUE_PANELS):]:
+        extra.set_visible(False)
+    for j, name in enumerate(names):
+        axes[0].plot([], [], MARKERS[j % len(MARKERS)], color=colours[j], label=name)
+    axes[0].plot([], [], "o", color="grey", mfc="none", label="unstable / failed")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center",
+               ncols=min(6, len(names) + 1), fontsize=8, title="coordinator (controller.kind)",
+               title_fontsize=8)
+    from bench.app.plots import save_figure
+
+    return save_figure(fig, Path(path), dpi=110)
+
+
+
+
+def _unchanged(case: Case, base: Scenario | None, key: str) -> set[str]:
+    """Keys of ``case.overrides`` (other than ``key``) that only restate the base value."""
+    if base is None:
+        return set()
+    same = set()
+    for other, value in case.overrides.items():
+        if other == key:
+            continue
+        current = value_of(base, other)
+        if isinstance(current, tuple):
+            value = tuple(value)
+        if current == value or (isinstance(value, float) and isinstance(current, float)
+                                and math.isclose(current, value)):
+            same.add(other)
+    return same
