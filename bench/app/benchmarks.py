@@ -33,7 +33,8 @@ maximum over many calls (the timer's own cost, ~0.1 us, is included). Rows:
   and a breakdown of its step into ``.plant_step``, ``.controller`` and ``.other``;
 - ``run.end_to_end``: a whole warm ``rtht run`` of the default scenario as a subprocess, with
   its loop's wall time beside it (``ratio_to_loop``); ``startup.cold``: a first run in an
-  empty numba cache (``wall_s``), see :func:`command_rows`.
+  empty numba cache (``wall_s``), see :func:`command_rows`. These two run on every allowed
+  core, as a user's command does; every other row is pinned to one core.
 
 BLAS is limited to one thread (:func:`bench.loop.realtime.limit_blas_threads`): its worker pool
 only adds wake-up latency at these sizes. The controllers are timed on realistic inputs:
@@ -524,6 +525,15 @@ def run(settings: Settings = FULL, log: Callable[[str], None] | None = None
     say = log or (lambda line: None)
     best: dict[str, dict[str, Any]] = {}
     order: list[str] = []
+
+    def keep(rows: list[dict[str, Any]]) -> None:
+        for r in rows:
+            name = r["name"]
+            if name not in best:
+                order.append(name)
+            if name not in best or r["median_us"] < best[name]["median_us"]:
+                best[name] = r
+
     with one_core() as core:
         say(f"pinned to core {core}" if core is not None else "not pinned (no sched_setaffinity)")
         say(f"BLAS limited to one thread in {realtime.limit_blas_threads(1)} libraries")
@@ -533,15 +543,14 @@ def run(settings: Settings = FULL, log: Callable[[str], None] | None = None
             for label, make in (("ns", lambda: ns_rows(settings, rec)),
                                 ("plants", lambda: plant_rows(settings, rec)),
                                 ("controllers", lambda: controller_rows(settings, rec)),
-                                ("loops", lambda: loop_rows(settings)),
-                                ("whole commands", lambda: command_rows(settings))):
+                                ("loops", lambda: loop_rows(settings))):
                 say(f"[{rep + 1}/{settings.repeat}] {label}")
-                for r in make():
-                    name = r["name"]
-                    if name not in best:
-                        order.append(name)
-                    if name not in best or r["median_us"] < best[name]["median_us"]:
-                        best[name] = r
+                keep(make())
+    # Whole commands unpinned, as a user runs them: `rtht run` uses the second core for the
+    # truth beside the loop, and a cold start for compiling ahead.
+    for rep in range(settings.repeat):
+        say(f"[{rep + 1}/{settings.repeat}] whole commands (not pinned)")
+        keep(command_rows(settings))
     return [best[name] for name in order]
 
 
