@@ -111,11 +111,15 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from numba.core import types
+from numba.experimental import structref
 
 from controllers.base import CoordinatorBase, RunInfo
 from controllers.prediction import NLAM, NQ, NX, fill_ns_continuous
 
-__all__ = ["AdaptiveParams", "RegulationAdaptive", "stacked_problem"]
+__all__ = ["AdaptiveConfiguration", "AdaptiveParams", "AdaptiveState", "RegulationAdaptive",
+           "configuration", "configuration_fields", "state_scalars", "state_shapes",
+           "stacked_problem"]
 
 #: Span of the stiffness estimate's increments, control steps (assumed: 8 ms, long against
 #: the sensor noise, short against the 0.4-2.2 Hz motion).
@@ -172,10 +176,147 @@ class AdaptiveParams:
     weight_increment: float = 0.0
 
 
-#: Layout of the scalar state vector.
-S_STIFF, S_NUM, S_DEN, S_K, S_LAM2 = 0, 1, 2, 3, 4
-S_Y = 5              # (6,) sum b^(k-j) dy(j)^2 per DOF
-STATE_SIZE = S_Y + NQ
+# -- the compiled kernels' configuration and state, by name ----------------------------------
+@structref.register
+class _AdaptiveConfigurationType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class AdaptiveConfiguration(structref.StructRefProxy):
+    """The kernels' settings by name (:data:`CONFIGURATION_FIELDS`, from
+    :func:`configuration`): ``time_step`` DT (s), ``adapt`` (bool), ``adapt_start`` (s),
+    ``memory`` T (s), ``delay_range`` (int, control steps), ``delay_rate`` (control steps/s),
+    ``stiffness_rate``, ``gain_rate`` (1/s), ``bound_displacement`` (m), ``bound_rotation``
+    (rad), ``bound_force`` (N), ``horizon`` N (int), ``initial_delay`` (6,) D_i(0) (control
+    steps), ``lag`` (6,) tau_i (s) and ``lag_decay`` (6,) e_i = exp(-DT / tau_i) of (A2)."""
+
+
+CONFIGURATION_FIELDS = ("time_step", "adapt", "adapt_start", "memory", "delay_range",
+                        "delay_rate", "stiffness_rate", "gain_rate", "bound_displacement",
+                        "bound_rotation", "bound_force", "horizon", "initial_delay", "lag",
+                        "lag_decay")
+structref.define_proxy(AdaptiveConfiguration, _AdaptiveConfigurationType,
+                       list(CONFIGURATION_FIELDS))
+
+
+@structref.register
+class _AdaptiveStateType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class AdaptiveState(structref.StructRefProxy):
+    """The kernels' state by name: the scalars of :func:`state_scalars` (the step ``step``
+    (int), the stiffness factor ``stiffness`` s and the sums of its fit), then the arrays of
+    :func:`state_shapes` (estimates, ring buffers, fits, work, outputs and logs)."""
+
+    def scalars(self) -> dict[str, object]:
+        """The scalars' current values by name (the names of :func:`state_scalars`)."""
+        return dict(zip(state_scalars(), _scalar_values(self)))
+
+
+def state_scalars() -> dict[str, object]:
+    """Name -> initial value of every scalar of the state: ``step`` k (int), ``stiffness`` s,
+    and the stiffness fit's exponentially weighted sums ``stiffness_numerator``
+    -sum G dq . dlam, ``stiffness_denominator`` sum |G dq|^2 and ``force_increment_power``
+    sum |dlam|^2 (N^2)."""
+    return {"step": 0, "stiffness": 1.0, "stiffness_numerator": 0.0,
+            "stiffness_denominator": 0.0, "force_increment_power": 0.0}
+
+
+def state_shapes(history_rows: int, lags: int, horizon: int, log_steps: int
+                 ) -> dict[str, tuple[int, ...]]:
+    """Name -> shape of every state array (the one table of its layout) for ring buffers of
+    ``history_rows``, ``lags`` = 2 delay_range + 1 candidate delays, horizon N and logs of
+    ``log_steps`` rows.
+
+    Estimates ``delay`` D_i, ``gain`` a_i and ``pose_increment_power`` sum b^(k-j) dy(j)^2
+    (6,); ring buffers ``command_output_history`` w (A2), ``pose_history`` y,
+    ``force_history`` lam_PS; the delay fit's ``correlation`` C_L and ``power`` P_L (6, lags);
+    work: the continuous NS model ``at``, ``bt``, ``ct`` and its scratch ``ns_work``, the
+    coupled model ``ac``, ``cc`` and the ``series`` of its derivatives; outputs ``u_ps``,
+    ``u_ns``, the stacked predictions ``target_ps`` (N, 6) p_i(j) of (A4) and ``target_ns``
+    (N, 4) lam_PS(k+1+j) of (A5); logs ``log_delay``, ``log_gain``, ``log_stiffness``.
+    """
+    return {"delay": (NQ,), "gain": (NQ,), "pose_increment_power": (NQ,),
+            "command_output_history": (history_rows, NQ), "pose_history": (history_rows, NQ),
+            "force_history": (history_rows, NLAM), "correlation": (NQ, lags),
+            "power": (NQ, lags), "at": (NX, NX), "bt": (NX, NLAM), "ct": (NX,),
+            "ns_work": (NQ, 3 * NQ + NLAM + 1), "ac": (NX, NX), "cc": (NX,),
+            "series": (SERIES_ORDER + 1, NX), "u_ps": (NQ,), "u_ns": (NLAM,),
+            "target_ps": (horizon, NQ), "target_ns": (horizon, NLAM),
+            "log_delay": (log_steps, NQ), "log_gain": (log_steps, NQ),
+            "log_stiffness": (log_steps,)}
+
+
+STATE_FIELDS = tuple(state_scalars()) + tuple(state_shapes(1, 1, 1, 0))
+structref.define_proxy(AdaptiveState, _AdaptiveStateType, list(STATE_FIELDS))
+
+@njit(cache=True)
+def _new_configuration(*fields):
+    return AdaptiveConfiguration(*fields)
+
+
+@njit(cache=True)
+def _new_state(*fields):
+    return AdaptiveState(*fields)
+
+
+@njit(cache=True)
+def _scalar_values(st):
+    return (st.step, st.stiffness, st.stiffness_numerator, st.stiffness_denominator,
+            st.force_increment_power)
+
+
+def configuration_fields(p: AdaptiveParams) -> dict[str, object]:
+    """The kernels' settings of ``p`` by name (:data:`CONFIGURATION_FIELDS`)."""
+    return {"time_step": float(p.dt), "adapt": bool(p.adapt),
+            "adapt_start": float(p.adapt_start), "memory": float(p.memory),
+            "delay_range": int(p.delay_range), "delay_rate": float(p.delay_rate),
+            "stiffness_rate": float(p.stiffness_rate), "gain_rate": float(p.gain_rate),
+            "bound_displacement": float(p.bound_displacement),
+            "bound_rotation": float(p.bound_rotation), "bound_force": float(p.bound_force),
+            "horizon": int(p.horizon), "initial_delay": np.array(p.delay_steps, dtype=float),
+            "lag": np.array(p.lag, dtype=float),
+            "lag_decay": np.array([math.exp(-p.dt / t) if t > 0 else 0.0 for t in p.lag])}
+
+
+def configuration(p: AdaptiveParams) -> AdaptiveConfiguration:
+    """The kernels' settings (:class:`AdaptiveConfiguration`) of ``p``."""
+    fields = configuration_fields(p)
+    return _new_configuration(*(fields[name] for name in CONFIGURATION_FIELDS))
+
+
+def _state(scalars: dict[str, object], arrays: dict[str, np.ndarray]) -> AdaptiveState:
+    """The state structref of ``scalars`` and ``arrays`` (shared, not copied), by name."""
+    fields = {**scalars, **arrays}
+    return _new_state(*(fields[name] for name in STATE_FIELDS))
+
+
+@njit(cache=True)
+def reset_state(par, st) -> None:
+    """The estimates of ``st`` to the initial model of ``par`` (D_i(0), a_i = 1, s = 1), the
+    step and the fits' sums to 0, the ring buffers, outputs and logs to zero (the work
+    arrays and the predictions are written before they are read)."""
+    st.step = 0
+    st.stiffness = 1.0
+    st.stiffness_numerator = 0.0
+    st.stiffness_denominator = 0.0
+    st.force_increment_power = 0.0
+    st.delay[:] = par.initial_delay
+    st.gain.fill(1.0)
+    st.pose_increment_power.fill(0.0)
+    st.command_output_history.fill(0.0)
+    st.pose_history.fill(0.0)
+    st.force_history.fill(0.0)
+    st.correlation.fill(0.0)
+    st.power.fill(0.0)
+    st.u_ps.fill(0.0)
+    st.u_ns.fill(0.0)
+    st.log_delay.fill(0.0)
+    st.log_gain.fill(0.0)
+    st.log_stiffness.fill(0.0)
 
 
 @njit(cache=True, nogil=True)
@@ -199,7 +340,7 @@ def _interp(hist: np.ndarray, col: int, pos: float, size: int) -> float:
 
 
 @njit(cache=True)
-def record_command(u_ps, lag_e, hist_w, row) -> None:
+def _record_row(u_ps, lag_e, hist_w, row) -> None:
     """The TS model output (A2) of the command ``u_ps`` into row ``row`` of ``hist_w``."""
     size = hist_w.shape[0]
     for i in range(NQ):
@@ -208,40 +349,64 @@ def record_command(u_ps, lag_e, hist_w, row) -> None:
 
 
 @njit(cache=True)
-def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, delay0,
-                  lag_e, lag, cfg, state, delay, gain, hist_w, hist_y, hist_lam, corr, power,
-                  at, bt, ct, ac, cc, series, nsw, u_ps, u_ns, log_delay, log_gain,
-                  log_stiff, target_ps, target_ns, record) -> bool:
+def record_command(par, st) -> None:
+    """The TS model output (A2) of the command ``st.u_ps`` of the last completed step,
+    ``st.step - 1``, into ``st.command_output_history`` (N > 1: the command is the QP's)."""
+    hist_w = st.command_output_history
+    _record_row(st.u_ps, par.lag_decay, hist_w, (st.step - 1) % hist_w.shape[0])
+
+
+@njit(cache=True)
+def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, par,
+                  st) -> bool:
     """One control step (equations in the module docstring); False if M is not SPD.
 
-    ``cfg`` = [dt, adapt, adapt_start, memory, delay_range, delay_rate, stiffness_rate,
-    bound_displacement, bound_rotation, bound_force, gain_rate]; ``state`` (STATE_SIZE,);
-    ``delay``, ``gain`` (6,) the current D_i, a_i; ring buffers ``hist_*`` (H, 6|4);
-    ``corr``, ``power`` (6, 2 range + 1); work ``at`` (12, 12), ``bt`` (12, 4), ``ct``, ``cc``
-    (12,), ``ac`` (12, 12), ``series`` (SERIES_ORDER + 1, 12), ``nsw`` (6, 23); outputs
-    ``u_ps``, ``u_ns`` and row k of ``log_delay``, ``log_gain`` (steps, 6), ``log_stiff``;
-    the stacked predictions ``target_ps`` (N, 6) p_i(j) of (A4) and ``target_ns`` (N, 4)
-    lam_PS(k+1+j) of (A5), j = 0..N-1. ``record`` False leaves the TS model output of this
-    command, (A2), to :func:`record_command` (N > 1: the command is the QP's).
+    Measurements and NS terms as :meth:`RegulationAdaptive.step`, ``g_ps`` (4, 6) G; the
+    settings ``par`` (:class:`AdaptiveConfiguration`) and the state ``st``
+    (:class:`AdaptiveState`), updated in place: the estimates, the ring buffers at row k, the
+    outputs ``u_ps``, ``u_ns``, ``target_ps``, ``target_ns`` and row k of the logs. With
+    ``par.horizon`` > 1 the TS model output of this command, (A2), is left to
+    :func:`record_command` (the command is the QP's).
     """
-    dt = cfg[0]
-    k = int(state[S_K])
+    dt = par.time_step
+    delay0 = par.initial_delay
+    lag = par.lag
+    delay = st.delay
+    gain = st.gain
+    pose_power = st.pose_increment_power
+    hist_w = st.command_output_history
+    hist_y = st.pose_history
+    hist_lam = st.force_history
+    corr = st.correlation
+    power = st.power
+    at = st.at
+    bt = st.bt
+    ct = st.ct
+    ac = st.ac
+    cc = st.cc
+    series = st.series
+    u_ps = st.u_ps
+    u_ns = st.u_ns
+    target_ps = st.target_ps
+    target_ns = st.target_ns
+    log_stiff = st.log_stiffness
+    k = st.step
     size = hist_w.shape[0]
     row = k % size
     for i in range(NQ):
         hist_y[row, i] = q_ps[i]
     for r in range(NLAM):
         hist_lam[row, r] = lam_ps[r]
-    s = state[S_STIFF]
+    s = st.stiffness
     # -- online estimates ----------------------------------------------------------------
-    if cfg[1] != 0.0 and k >= 1:
-        beta = math.exp(-dt / cfg[3])
+    if par.adapt and k >= 1:
+        beta = math.exp(-dt / par.memory)
         n_l = corr.shape[1]
-        rng = int(cfg[4])
-        active = k * dt >= cfg[2]
+        rng = par.delay_range
+        active = k * dt >= par.adapt_start
         for i in range(NQ):
             dy = q_ps[i] - hist_y[(row - 1) % size, i]
-            state[S_Y + i] = beta * state[S_Y + i] + dy * dy
+            pose_power[i] = beta * pose_power[i] + dy * dy
             base = int(delay0[i]) - rng
             best = -1
             best_v = -1e300
@@ -260,7 +425,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                     best = li
             if (active and best >= PEAK_HALF_WIDTH and best < n_l - PEAK_HALF_WIDTH
                     and corr[i, best] > MIN_CORRELATION * math.sqrt(power[i, best]
-                                                                    * state[S_Y + i])):
+                                                                    * pose_power[i])):
                 # least-squares parabola through the score at best +- PEAK_HALF_WIDTH
                 s0 = 0.0
                 s1 = 0.0
@@ -280,12 +445,13 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                     off = min(float(PEAK_HALF_WIDTH), max(-float(PEAK_HALF_WIDTH),
                                                           -0.5 * slope / curv))
                 target = base + best + off
-                delay[i] = max(MIN_DELAY, _toward(delay[i], target, cfg[5] * dt))
+                delay[i] = max(MIN_DELAY, _toward(delay[i], target, par.delay_rate * dt))
                 # gain: least-squares dy = a dw(L) at the estimated delay (the nearer lag)
                 li = int(round(delay[i])) - base
-                if 0 <= li < n_l and power[i, li] > 0.0 and k * dt >= cfg[2] + cfg[3]:
+                if (0 <= li < n_l and power[i, li] > 0.0
+                        and k * dt >= par.adapt_start + par.memory):
                     target = min(GAIN_MAX, max(GAIN_MIN, corr[i, li] / power[i, li]))
-                    gain[i] = _toward(gain[i], target, cfg[10] * dt)
+                    gain[i] = _toward(gain[i], target, par.gain_rate * dt)
         if k >= STIFFNESS_SPAN:
             old = (k - STIFFNESS_SPAN) % size
             num = 0.0
@@ -299,17 +465,19 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                 num -= gq * dl
                 den += gq * gq
                 lam2 += dl * dl
-            state[S_NUM] = beta * state[S_NUM] + num
-            state[S_DEN] = beta * state[S_DEN] + den
-            state[S_LAM2] = beta * state[S_LAM2] + lam2
-            if active and state[S_NUM] > MIN_CORRELATION * math.sqrt(state[S_DEN]
-                                                                     * state[S_LAM2]):
-                target = state[S_NUM] / state[S_DEN]
+            num_sum = beta * st.stiffness_numerator + num
+            den_sum = beta * st.stiffness_denominator + den
+            lam2_sum = beta * st.force_increment_power + lam2
+            st.stiffness_numerator = num_sum
+            st.stiffness_denominator = den_sum
+            st.force_increment_power = lam2_sum
+            if active and num_sum > MIN_CORRELATION * math.sqrt(den_sum * lam2_sum):
+                target = num_sum / den_sum
                 target = min(STIFFNESS_MAX, max(STIFFNESS_MIN, target))
-                s = _toward(s, target, cfg[6] * dt)
-                state[S_STIFF] = s
+                s = _toward(s, target, par.stiffness_rate * dt)
+                st.stiffness = s
     # -- NS predicted over each DOF's delay, coupled to the predictive cords --------------
-    if not fill_ns_continuous(m, f, j, k_ns, c_ns, q_ns, qd_ns, at, bt, ct, nsw):
+    if not fill_ns_continuous(m, f, j, k_ns, c_ns, q_ns, qd_ns, at, bt, ct, st.ns_work):
         return False
     x = series[0]
     for i in range(NQ):
@@ -337,8 +505,9 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
             for c in range(NX):
                 v += ac[r, c] * prev[c]
             cur[r] = v
-    lim_d = cfg[7]
-    lim_r = cfg[8]
+    lim_d = par.bound_displacement
+    lim_r = par.bound_rotation
+    lim_f = par.bound_force
     n_h = target_ps.shape[0]
     for i in range(NQ):
         for jj in range(n_h):
@@ -369,16 +538,18 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                 v -= s * g_ps[r, c] * gain[c] * inc
             target_ns[jj, r] = v
             if jj == 0:
-                u_ns[r] = min(cfg[9], max(-cfg[9], -v))
+                u_ns[r] = min(lim_f, max(-lim_f, -v))
     # -- the TS model's output of this command, (A2), and the logs -----------------------
-    if record:
-        record_command(u_ps, lag_e, hist_w, row)
+    if par.horizon == 1:
+        _record_row(u_ps, par.lag_decay, hist_w, row)
     if k < log_stiff.shape[0]:
+        log_delay = st.log_delay
+        log_gain = st.log_gain
         for i in range(NQ):
             log_delay[k, i] = delay[i]
             log_gain[k, i] = gain[i]
         log_stiff[k] = s
-    state[S_K] = k + 1
+    st.step = k + 1
     return True
 
 
@@ -430,7 +601,10 @@ class RegulationAdaptive(CoordinatorBase):
 
     ``step`` returns internal buffers (u_ps (6,) m / rad, u_ns (4,) N). ``delay`` (6,) and
     ``stiffness`` are the current estimates; ``solution`` the last input scaled by the box
-    bounds (|v| = 1 on a bound). :meth:`diagnostics` returns their histories.
+    bounds (|v| = 1 on a bound). :meth:`diagnostics` returns their histories. The compiled
+    kernels read the settings from ``configuration`` (:class:`AdaptiveConfiguration`) and
+    keep their state in ``state`` (:class:`AdaptiveState`, whose arrays ``arrays`` holds
+    by name).
     """
 
     def __init__(self, params: AdaptiveParams) -> None:
@@ -438,43 +612,25 @@ class RegulationAdaptive(CoordinatorBase):
             raise ValueError("delay_steps and lag need one value per DOF")
         if min(params.delay_steps) < MIN_DELAY:
             raise ValueError(f"every delay must be at least {MIN_DELAY:g} control steps")
+        if params.horizon < 1:
+            raise ValueError("horizon must be at least 1")
         self.params = params
         p = params
+        self.configuration = configuration(p)
         self._delay0 = np.array(p.delay_steps, dtype=float)
         self._lag = np.array(p.lag, dtype=float)
-        self._lag_e = np.array([math.exp(-p.dt / t) if t > 0 else 0.0 for t in p.lag])
-        self._cfg = np.array([p.dt, float(p.adapt), p.adapt_start, p.memory, p.delay_range,
-                              p.delay_rate, p.stiffness_rate, p.bound_displacement,
-                              p.bound_rotation, p.bound_force, p.gain_rate])
         self._scale = np.array([p.bound_displacement] * 3 + [p.bound_rotation] * 3
                                + [p.bound_force] * NLAM)
-        size = _history_size(p)
-        n_l = 2 * p.delay_range + 1
-        self._state = np.zeros(STATE_SIZE)
-        self.delay = np.zeros(NQ)
-        self.gain = np.ones(NQ)
-        self._hist_w = np.zeros((size, NQ))
-        self._hist_y = np.zeros((size, NQ))
-        self._hist_lam = np.zeros((size, NLAM))
-        self._corr = np.zeros((NQ, n_l))
-        self._power = np.zeros((NQ, n_l))
-        self._at = np.zeros((NX, NX))
-        self._bt = np.zeros((NX, NLAM))
-        self._ct = np.zeros(NX)
-        self._ac = np.zeros((NX, NX))
-        self._cc = np.zeros(NX)
-        self._series = np.zeros((SERIES_ORDER + 1, NX))
-        self._nsw = np.zeros((NQ, 3 * NQ + NLAM + 1))
-        self.u_ps = np.zeros(NQ)
-        self.u_ns = np.zeros(NLAM)
+        shapes = state_shapes(_history_size(p), 2 * p.delay_range + 1, p.horizon, 0)
+        self.arrays = {name: np.zeros(shape) for name, shape in shapes.items()}
+        self.state = _state(state_scalars(), self.arrays)
+        self.delay = self.arrays["delay"]
+        self.gain = self.arrays["gain"]
+        self.u_ps = self.arrays["u_ps"]
+        self.u_ns = self.arrays["u_ns"]
+        self._target_ps = self.arrays["target_ps"]
+        self._target_ns = self.arrays["target_ns"]
         self.solution = np.zeros(NQ + NLAM)
-        self._log_delay = np.zeros((0, NQ))
-        self._log_gain = np.zeros((0, NQ))
-        self._log_stiff = np.zeros(0)
-        if p.horizon < 1:
-            raise ValueError("horizon must be at least 1")
-        self._target_ps = np.zeros((p.horizon, NQ))
-        self._target_ns = np.zeros((p.horizon, NLAM))
         self._u_prev = np.zeros(NQ + NLAM)
         self._has_prev = False
         # N > 1: the QP in scaled inputs v = z / bound (|v| <= 1 on the box, as qp.py expects)
@@ -489,24 +645,19 @@ class RegulationAdaptive(CoordinatorBase):
 
     def bind(self, info: RunInfo) -> None:
         self.info = info
-        self._log_delay = np.zeros((info.steps + 1, NQ))
-        self._log_gain = np.zeros((info.steps + 1, NQ))
-        self._log_stiff = np.zeros(info.steps + 1)
+        for name, shape in state_shapes(1, 1, 1, info.steps + 1).items():
+            if name.startswith("log_"):
+                self.arrays[name] = np.zeros(shape)
+        self.state = _state(self.state.scalars(), self.arrays)
 
     @property
     def stiffness(self) -> float:
         """Current estimate of k seen at the load cells / k of the predictive model."""
-        return float(self._state[S_STIFF])
+        return float(self.state.scalars()["stiffness"])
 
     def reset(self) -> None:
-        self._state[:] = 0.0
-        self._state[S_STIFF] = 1.0
-        self.delay[:] = self._delay0
-        self.gain[:] = 1.0
-        for arr in (self._hist_w, self._hist_y, self._hist_lam, self._corr, self._power,
-                    self._log_delay, self._log_gain, self._log_stiff, self.u_ps, self.u_ns,
-                    self.solution):
-            arr[...] = 0.0
+        reset_state(self.configuration, self.state)
+        self.solution[:] = 0.0
         self._has_prev = False
         self.solver_failures = 0
         self.last_status = "solved"
@@ -514,14 +665,8 @@ class RegulationAdaptive(CoordinatorBase):
     def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
         """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
         m, f, j, k_ns, c_ns = ns_terms
-        row = int(self._state[S_K]) % self._hist_w.shape[0]
         ok = adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, G,
-                           self._delay0, self._lag_e, self._lag, self._cfg, self._state,
-                           self.delay, self.gain, self._hist_w, self._hist_y, self._hist_lam,
-                           self._corr, self._power, self._at, self._bt, self._ct, self._ac,
-                           self._cc, self._series, self._nsw, self.u_ps, self.u_ns, self._log_delay,
-                           self._log_gain, self._log_stiff, self._target_ps,
-                           self._target_ns, self.params.horizon == 1)
+                           self.configuration, self.state)
         if not ok:
             self.solver_failures += 1
             self.last_status = "NS mass matrix not positive definite"
@@ -529,7 +674,7 @@ class RegulationAdaptive(CoordinatorBase):
         self.last_status = "solved"
         if self.params.horizon > 1:
             self._solve_horizon()
-            record_command(self.u_ps, self._lag_e, self._hist_w, row)
+            record_command(self.configuration, self.state)
             self._u_prev[:NQ] = self.u_ps
             self._u_prev[NQ:] = self.u_ns
             self._has_prev = True
@@ -570,10 +715,11 @@ class RegulationAdaptive(CoordinatorBase):
     def diagnostics(self, steps: int) -> tuple[dict[str, np.ndarray], dict]:
         """Series ``delay_steps`` (steps, 6) and ``stiffness_factor`` (steps,); a summary with
         the initial and final estimates and the adaptation settings."""
-        n = min(steps, self._log_stiff.shape[0])
-        delay = self._log_delay[:n].copy()
-        gain = self._log_gain[:n].copy()
-        stiff = self._log_stiff[:n].copy()
+        logs = self.arrays
+        n = min(steps, logs["log_stiffness"].shape[0])
+        delay = logs["log_delay"][:n].copy()
+        gain = logs["log_gain"][:n].copy()
+        stiff = logs["log_stiffness"][:n].copy()
         names = ("x", "y", "z", "roll", "pitch", "yaw")
         summary = {
             "adapt": bool(self.params.adapt),
