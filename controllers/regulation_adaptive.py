@@ -102,6 +102,12 @@ pure delay n = 92;
 (iii) the NS predicted coupled to its cords, by the exact (series) solution instead of one
 Heun step; (iv) online estimates of D_i, a_i and k; (v) the horizon's residuals at
 the multi-rate instants (A4)-(A5), not at multiples of dtp.
+
+The compiled kernels read their settings by name from one numba structref
+(:class:`AdaptiveConfiguration`, built from :func:`configuration_fields`) and keep the
+estimates, ring buffers, work arrays, outputs and logs in another (:class:`AdaptiveState`:
+the scalars of :func:`state_scalars` and the arrays of the one shape table
+:func:`state_shapes`, shared with :attr:`RegulationAdaptive.arrays`).
 """
 
 from __future__ import annotations
