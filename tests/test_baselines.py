@@ -4,7 +4,12 @@ tracking_mpc.py), each against an independent oracle, and each end to end on the
 Oracles: numpy's polynomial fit for the Lagrange extrapolation weights; the generated NS
 code (finite differences in the load) for the load map; scipy's matrix exponential and
 solve_ivp for the model-based prediction; numpy's least squares and quadprog for the
-tracking QP.
+tracking QP; the monolithic truth (the twin) and the uncompensated naive coupling for the
+end-to-end runs.
+
+Floating-point identities are bounded by a few ulps (EPS) of the sum of the magnitudes of
+the terms that are added; results from another LAPACK or QP-solver code path by 1e-9 of
+their size.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ KINDS = ("naive", "horiuchi", "model_based", "tracking_mpc")
 DELAYS = (103, 97, 92, 84, 89, 90)
 ZERO4 = np.zeros(4)
 ZERO6 = np.zeros(6)
+EPS = np.finfo(float).eps
 
 
 def _info(delays=DELAYS, load=None, steps=4096) -> RunInfo:
@@ -64,10 +70,21 @@ def test_lagrange_weights_match_numpy_polyfit(order, spacing):
         y = rng.normal(size=order + 1)
         coef = npoly.polyfit(nodes, y, order)
         want = npoly.polyval(ahead, coef)
+        # polyfit goes through LAPACK's least squares: 1e-9 of the size.
         # measured: max |diff| / max |want| 8.6e-15
         np.testing.assert_allclose(w @ y, want, rtol=1e-9, atol=1e-9 * np.max(np.abs(want)))
-    # weights of a polynomial through its nodes sum to one (it reproduces constants)
-    np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=0, atol=1e-9)
+    # weights of a polynomial through its nodes sum to one (it reproduces constants), to the
+    # rounding of the sum. measured: at most 0.20 EPS sum |w| (0 for order 1; 9.1e-13 for
+    # order 4, whose weights reach 1.2e4)
+    rounding = EPS * np.abs(w).sum(axis=1)
+    excess = np.abs(w.sum(axis=1) - 1.0)
+    assert np.all(excess <= rounding), excess / rounding
+
+
+def _extrapolation_rounding(weights, sample, head: int, spacing: int) -> np.ndarray:
+    """(6,) sum_m |w_im| |q_i(head - m s)|: the size of the terms the extrapolation adds."""
+    h = np.array([sample(head - m * spacing) for m in range(weights.shape[1])])
+    return EPS * (np.abs(weights) * np.abs(h.T)).sum(axis=1)
 
 
 def test_horiuchi_is_exact_on_polynomials_up_to_its_order():
@@ -79,23 +96,32 @@ def test_horiuchi_is_exact_on_polynomials_up_to_its_order():
     coef = rng.normal(size=(p + 1, 6)) * np.array([1e-3, 1e-5, 1e-8, 1e-11]).reshape(-1, 1)
     d = np.array(DELAYS)
     u = None
+
+    def cubic(k):
+        return sum(coef[m] * float(k) ** m for m in range(p + 1))
+
     for k in range(p * s + 40):
-        q = sum(coef[m] * float(k) ** m for m in range(p + 1))
-        u, _ = c.step(ZERO6, ZERO6, ZERO4, q, ZERO6, ZERO4, None, None)
+        u, _ = c.step(ZERO6, ZERO6, ZERO4, cubic(k), ZERO6, ZERO4, None, None)
     k_last = p * s + 39
     want = sum(coef[m] * (k_last + d.astype(float)) ** m for m in range(p + 1))
-    # measured: max relative error 3.3e-15
-    np.testing.assert_allclose(u, want, rtol=1e-9)
+    # exact to rounding: measured max |diff| 0.45 of EPS sum_m |w_m q_m| (3.3e-15 of |want|)
+    rounding = _extrapolation_rounding(c.weights, cubic, k_last, s)
+    assert np.all(np.abs(u - want) <= 2 * rounding), np.abs(u - want) / rounding
     # order p + 1: the error is the Lagrange remainder, c prod_m (d + m s) for c tau^(p+1)
     c.reset()
     scale = 1e-12
+
+    def quartic(k):
+        return np.full(6, scale * float(k - k_last) ** (p + 1))
+
     for k in range(p * s + 40):
-        q = np.full(6, scale * float(k - k_last) ** (p + 1))
-        u, _ = c.step(ZERO6, ZERO6, ZERO4, q, ZERO6, ZERO4, None, None)
+        u, _ = c.step(ZERO6, ZERO6, ZERO4, quartic(k), ZERO6, ZERO4, None, None)
     true = scale * d.astype(float) ** (p + 1)
     remainder = scale * np.prod([d + m * s for m in range(p + 1)], axis=0).astype(float)
-    # measured: max relative error 6.5e-16
-    np.testing.assert_allclose(true - u, remainder, rtol=1e-8)
+    # measured: max |diff| 0.70 of EPS sum_m |w_m q_m| (6.5e-16 of the remainder)
+    rounding = _extrapolation_rounding(c.weights, quartic, k_last, s)
+    excess = np.abs(true - u - remainder)
+    assert np.all(excess <= 2 * rounding), excess / rounding
 
 
 def test_horiuchi_starts_from_a_constant_history():
@@ -104,7 +130,9 @@ def test_horiuchi_starts_from_a_constant_history():
     c.reset()
     q0 = np.full(6, 0.01)
     u, _ = c.step(ZERO6, ZERO6, ZERO4, q0, ZERO6, ZERO4, None, None)
-    np.testing.assert_allclose(u, q0, rtol=1e-12)
+    # sum_m w_m q0 = q0 to rounding: measured 0.24 of EPS sum_m |w_m| q0 (7.5e-15 of q0)
+    rounding = _extrapolation_rounding(c.weights, lambda k: q0, 0, 31)
+    assert np.all(np.abs(u - q0) <= 2 * rounding), np.abs(u - q0) / rounding
 
 
 # ---------------------------------------------------------------- model_based
@@ -119,13 +147,16 @@ def test_load_map_matches_the_generated_ns_code():
         q, qd = rng.normal(0, 0.3, 6), rng.normal(0, 0.2, 6)
         gen.ns_terms(p, q, qd, 0.0, 0.0, m, f, j)
         f0 = f.copy()
-        cols = []
+        cols, sizes = [], []
         for fx, fy in ((1.0, 0.0), (0.0, 1.0)):
             gen.ns_terms(p, q, qd, fx, fy, m, f, j)
             cols.append(f0 - f)            # linear in the load: exact differences
-        # measured: max |diff| 6.6e-14
-        np.testing.assert_allclose(load_map(q, NSConfig().height)[:, :2], np.array(cols).T,
-                                   atol=1e-12)
+            sizes.append(np.maximum(np.abs(f0), np.abs(f)))
+        lmap = load_map(q, NSConfig().height)[:, :2]
+        # exact but for the rounding of the differenced terms (|f| up to 5.5e3 N) and of L:
+        # measured: max |diff| 1.31 EPS (|f| + |L|) elementwise (6.6e-14 overall)
+        rounding = EPS * (np.array(sizes).T + np.abs(lmap))
+        assert np.all(np.abs(lmap - np.array(cols).T) <= 4 * rounding)
 
 
 def _linear_ns(seed: int):
@@ -162,8 +193,8 @@ def test_model_based_matches_the_matrix_exponential_of_a_linear_ns():
         x = scipy.linalg.expm(aug * d * DT) @ np.concatenate([q0, qd0, [1.0]])
         want[i] = x[i]
     # Heun at DT against the exact flow over 41-50 ms: measured max |diff| 5.1e-9 on
-    # max |want| 7.6e-3 (6.7e-7 of it)
-    np.testing.assert_allclose(u_ps, want, rtol=0, atol=1e-5 * np.max(np.abs(want)))
+    # max |want| 7.6e-3 (6.8e-7 of it), Heun's truncation error
+    np.testing.assert_allclose(u_ps, want, rtol=0, atol=1.5e-6 * np.max(np.abs(want)))
 
 
 def test_model_based_uses_the_known_future_load():
@@ -204,9 +235,9 @@ def test_model_based_uses_the_known_future_load():
     # measured: max |diff| 5.2e-7 on max |want| 1.3e-2 (4e-5 of it), Heun's O(dt^2) error
     # (1.3e-7 at DT/2, 3.2e-8 at DT/4); holding the load instead is far worse
     np.testing.assert_allclose(results[True], want, rtol=0, atol=1e-4 * scale)
-    # measured: holding the load at F(t_k) instead errs 1.6e4 times more
+    # measured: holding the load at F(t_k) instead errs 1.63e4 times more
     err_held = np.max(np.abs(results[False] - want))
-    assert err_held > 100 * np.max(np.abs(results[True] - want))
+    assert err_held > 8000 * np.max(np.abs(results[True] - want))
 
 
 # ---------------------------------------------------------------- tracking_mpc
@@ -251,8 +282,9 @@ def test_tracking_qp_equals_least_squares_with_inactive_bounds(ts_model):
         coord = TrackingMPC(TrackingParams(**{**params.__dict__, "backend": backend}))
         u, ok = coord.plan(q_ps, ZERO6, np.full(4, 1742.0), ref, u_prev)
         assert ok
-        # measured: max |diff| 1.4e-17 .. 2.3e-17 m on 1e-2 m, every backend
-        np.testing.assert_allclose(u, want, rtol=0, atol=1e-9)
+        # another solver's code path: 1e-9 of the size (max |want| 2.1e-2 / 2.4e-2 m).
+        # measured: max |diff| 1.4e-17 .. 2.3e-17 m, every backend
+        np.testing.assert_allclose(u, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
 
 
 def test_tracking_qp_respects_an_active_bound_like_quadprog():
@@ -268,15 +300,18 @@ def test_tracking_qp_respects_an_active_bound_like_quadprog():
     qp = make_backend("quadprog")
     want, _ = qp.solve(a.T @ a, -a.T @ b, -bound, bound)
     unconstrained = np.linalg.lstsq(a, b, rcond=None)[0]
-    assert np.max(np.abs(unconstrained) - bound) > 0.005        # the bound matters (0.038)
+    assert np.max(np.abs(unconstrained) - bound) > 0.02   # the bound matters; measured 0.0376
     for backend in ("daqp", "osqp"):
         coord = TrackingMPC(TrackingParams(**{**params.__dict__, "backend": backend}))
         u, ok = coord.plan(q_ps, ZERO6, np.full(4, 1742.0), ref, u_prev)
         assert ok
+        # measured: max |u| / bound - 1 = 2.2e-16 (daqp), 0 (osqp)
         assert np.all(np.abs(u.ravel()) <= bound * (1 + 1e-9))
-        assert np.max(np.abs(u.ravel()) - bound) > -1e-12        # it sits on the bound
+        # it sits on the bound; measured max |u| - bound 3.5e-18 (daqp), 0 (osqp)
+        assert np.max(np.abs(u.ravel()) - bound) > -1e-12
+        # another solver's code path: 1e-9 of the size (max |want| 0.05).
         # measured: max |diff| 3.5e-18 (daqp), 6.9e-18 (osqp); 3 bounds active
-        np.testing.assert_allclose(u.ravel(), want, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(u.ravel(), want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
 
 
 # ---------------------------------------------------------------- registry and end to end
@@ -315,6 +350,7 @@ def test_compensation_beats_no_compensation(mujoco_runs):
         # measured on these 3 s runs: J2 naive 9.94 %, horiuchi 0.418 %, model_based 0.420 %,
         # tracking_mpc 0.463 % (21-24x below naive)
         assert mujoco_runs[kind]["J2"]["overall"] < naive / 10, kind
-        # and the NS follows the monolithic truth: reference error 0.15-0.19 % against 13.7 %
+        # and the NS follows the monolithic truth: measured reference error 0.190 % (horiuchi),
+        # 0.160 % (model_based), 0.152 % (tracking_mpc) against naive's 13.7 % (72-90x below)
         assert (mujoco_runs[kind]["reference_error"]["overall"]
-                < mujoco_runs["naive"]["reference_error"]["overall"] / 10), kind
+                < mujoco_runs["naive"]["reference_error"]["overall"] / 30), kind
