@@ -1,4 +1,14 @@
-"""Comparing coordinators: the indices against the truth, the load cases, the league sweep."""
+"""Comparing coordinators: the indices against the truth, the load cases, the league sweep.
+
+Oracles: the indices' formulas written out in numpy; the load shapes' closed forms (Schroeder
+multisine, Gaussian pulses, linear interpolation of a table); numpy's FFT for the random
+load's band; the naive (uncompensated) coupling for the plug-in sweep.
+
+Floating-point identities are bounded by a few ulps (EPS) of the size of what is rounded;
+sums computed once by BLAS (np.linalg.norm) and once by numpy's own reduction by 1e-12
+(measured: under one ulp). pytest.approx is given abs=0: its default absolute 1e-12 would
+otherwise dominate values of 1e-4 m.
+"""
 
 from __future__ import annotations
 
@@ -21,6 +31,9 @@ from bench.config import DOF_NAMES, DT
 
 ROOT = Path(__file__).resolve().parents[1]
 T = 4096
+EPS = np.finfo(float).eps
+#: Rounding of a pairwise numpy sum of T squares computed in another order: log2(T) = 12 ulps.
+SUM_ULPS = 16 * EPS
 
 
 def _signals(seed: int = 0):
@@ -39,20 +52,24 @@ def test_indices_against_the_truth_match_numpy_by_hand():
     m = metrics.compute_metrics(t, q_ns, q_ps, lam_ns, lam_ps, q_ref=q_ref, q_ps_true=q_true,
                                 load_onset=0.5)
     e = q_ns - q_ref
+    # RMS and peaks: measured identical to these formulas (0 ulp). Through np.linalg.norm's
+    # BLAS dot: measured at most 0.73 ulp (J2_true, overall)
     for c, name in enumerate(DOF_NAMES):
         assert m["reference_error_rms"][name] == pytest.approx(np.sqrt(np.mean(e[:, c] ** 2)),
-                                                               rel=1e-12)
-        assert m["reference_error_peak"][name] == pytest.approx(np.abs(e[:, c]).max(), rel=1e-12)
+                                                               rel=SUM_ULPS, abs=0)
+        assert m["reference_error_peak"][name] == pytest.approx(np.abs(e[:, c]).max(),
+                                                                rel=EPS, abs=0)
         j2t = 100 * np.linalg.norm(q_ns[:, c] - q_true[:, c]) / np.linalg.norm(q_ns[:, c])
-        assert m["J2_true"][name] == pytest.approx(j2t, rel=1e-12)
+        assert m["J2_true"][name] == pytest.approx(j2t, rel=1e-12, abs=0)
     for key, part in (("translation", e[:, :3]), ("rotation", e[:, 3:])):
         norms = np.linalg.norm(part, axis=1)
         assert m["reference_error_rms"][key] == pytest.approx(np.sqrt(np.mean(norms ** 2)),
-                                                              rel=1e-12)
-        assert m["reference_error_peak"][key] == pytest.approx(norms.max(), rel=1e-12)
+                                                              rel=SUM_ULPS, abs=0)
+        assert m["reference_error_peak"][key] == pytest.approx(norms.max(), rel=4 * EPS, abs=0)
     overall = 100 * np.linalg.norm(e) / np.linalg.norm(q_ref)
-    assert m["reference_error"]["overall"] == pytest.approx(overall, rel=1e-12)
-    # J2 on the true pose sees the coupling, not the 1e-3 sensor noise of the measured one
+    assert m["reference_error"]["overall"] == pytest.approx(overall, rel=1e-12, abs=0)
+    # J2 on the true pose sees the coupling, not the 1e-3 sensor noise of the measured one:
+    # measured J2_true 2.83 % = 0.198 of J2 14.3 %
     assert m["J2_true"]["overall"] < m["J2"]["overall"] / 3
     assert m["null_reasons"] == {}
     assert "q_ps_true" in m["signals"]["J2_true"] and "q_ref" in m["signals"]["reference_error"]
@@ -74,8 +91,9 @@ def test_percentages_are_null_before_the_load_acts_and_below_the_floor():
     assert "below the floor" in m["null_reasons"]["reference_error"]["z"]
     kept = [c for c in range(6) if c != 2]
     e = (q_ns - q_ref)[:, kept]
+    # BLAS dot against numpy's sum: measured 0.72 ulp
     assert m["reference_error"]["overall"] == pytest.approx(
-        100 * np.linalg.norm(e) / np.linalg.norm(q_ref[:, kept]), rel=1e-12)
+        100 * np.linalg.norm(e) / np.linalg.norm(q_ref[:, kept]), rel=1e-12, abs=0)
 
 
 def test_a_run_that_stops_before_the_pulse_reports_null_with_the_reason(tmp_path):
@@ -105,13 +123,15 @@ def test_multisine_and_pulse_train_match_their_formulas():
     n = len(freqs)
     gamma = sum(np.sin(2 * np.pi * fi * t - np.pi * i * (i - 1) / n)
                 for i, fi in enumerate(freqs, start=1)) / n
-    np.testing.assert_allclose(f[:, 0], 300.0 * gamma, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(f[:, 1], 150.0 * gamma, rtol=0, atol=1e-9)
+    # to the rounding of the sines' phases (up to 2 pi 2.2 Hz 6 s = 83 rad); measured: identical
+    phase = 2 * np.pi * max(freqs) * t[-1]
+    np.testing.assert_allclose(f[:, 0], 300.0 * gamma, rtol=0, atol=2 * EPS * phase * 300.0)
+    np.testing.assert_allclose(f[:, 1], 150.0 * gamma, rtol=0, atol=2 * EPS * phase * 150.0)
     s = _load("pulse_train", "ns.load_count=3", "ns.load_period=1.5")
     centres = np.array([2.0, 3.5, 5.0])
     f = loads.history(s, centres)
     own = np.exp(-0.5 * ((centres[:, None] - centres[None, :]) / 0.25) ** 2).sum(axis=1)
-    np.testing.assert_allclose(f[:, 0], 300.0 * own, rtol=1e-12)
+    np.testing.assert_allclose(f[:, 0], 300.0 * own, rtol=4 * EPS)  # measured: identical
     assert f.shape == (3, 2)
 
 
@@ -121,7 +141,9 @@ def test_table_lookup_is_exact_on_the_grid_and_linear_between():
     for j in range(10):
         assert loads.external_load(lp, j * loads.TABLE_STEP) == (force[j, 0], force[j, 1])
     fx, fy = loads.external_load(lp, 2.25 * loads.TABLE_STEP)
-    assert fx == pytest.approx(4 + 0.25 * 5, rel=1e-12) and fy == pytest.approx(-2.25, rel=1e-12)
+    # one rounding of the interpolation at most; measured: exact (dyadic values)
+    assert fx == pytest.approx(4 + 0.25 * 5, rel=EPS, abs=0)
+    assert fy == pytest.approx(-2.25, rel=EPS, abs=0)
     assert loads.external_load(lp, 100.0) == (81.0, -9.0)  # held after the end
 
 
@@ -135,7 +157,8 @@ def test_pulse_stays_analytic_and_equals_its_table_on_the_grid():
     k = np.arange(0, s.steps, 97)
     analytic = np.array([loads.external_load(lp, kk * DT) for kk in k])
     table = np.array([loads.external_load(tabulated, kk * DT) for kk in k])
-    np.testing.assert_allclose(table, analytic, rtol=1e-14, atol=1e-300)  # rounding of exp
+    # numpy's exp against math.exp: measured at most 1.35 ulp (3.0e-16)
+    np.testing.assert_allclose(table, analytic, rtol=8 * EPS, atol=1e-300)
 
 
 def test_random_load_is_seeded_and_band_limited():
@@ -151,18 +174,20 @@ def test_random_load_is_seeded_and_band_limited():
     assert not np.allclose(f, other)
     np.testing.assert_array_equal(own_seed, other)  # ns.load_seed = 1 is run.seed = 1's stream
     steady = f[t >= s.ns.load_ramp]
-    assert np.sqrt(np.mean(steady ** 2)) == pytest.approx(300.0, rel=0.1)  # unit RMS x load_x
+    # unit RMS x load_x; measured 301.07 N (0.36 % off, the draw's RMS after the fade-in)
+    assert np.sqrt(np.mean(steady ** 2)) == pytest.approx(300.0, rel=0.01)
     # the run's record, Hann-windowed (it is not periodic over the run): power above 3 Hz
     power = np.abs(np.fft.rfft(f * np.hanning(len(f)))) ** 2
     freq = np.fft.rfftfreq(len(f), DT)
-    assert power[freq > 3.0].sum() / power.sum() < 1e-6  # measured 1.4e-9
-    # the table itself (no fade-in) holds nothing above the band: measured 1.6e-31
+    assert power[freq > 3.0].sum() / power.sum() < 3e-9  # measured 1.45e-9
+    # the table itself (no fade-in) holds nothing above the band but the rounding of its three
+    # FFTs: measured power 1.6e-31, an amplitude of 1.8 ulp of the RMS
     table = loads.load_vector(_load("random", "ns.load_band=[0.5, 2.0]", "ns.load_ramp=0",
                                     duration=20.0))
     g = table[loads.TABLE_HEADER:loads.TABLE_HEADER + int(table[2])]
     power = np.abs(np.fft.rfft(g)) ** 2
     freq = np.fft.rfftfreq(len(g), loads.TABLE_STEP)
-    assert power[freq > 2.0 + 1e-6].sum() / power.sum() < 1e-20
+    assert np.sqrt(power[freq > 2.0 + 1e-6].sum() / power.sum()) < 6 * EPS
 
 
 @pytest.mark.parametrize("content, message", [
@@ -200,9 +225,13 @@ def test_load_file_is_interpolated(tmp_path):
     path.write_text("# t [s], f_x [N], f_y [N]\nt,fx,fy\n0,0,0\n1,100,-50\n3,100,50\n")
     s = _load("file", f"ns.load_file={path}", duration=4.0)
     times = np.array([0.0, 0.5, 1.0, 2.0, 3.5])
+    # two roundings of 100 N at most; measured: exact
     np.testing.assert_allclose(loads.history(s, times),
-                               [[0, 0], [50, -25], [100, -50], [100, 0], [100, 50]], atol=1e-9)
-    assert loads.onset(s) == pytest.approx(0.5, abs=DT)
+                               [[0, 0], [50, -25], [100, -50], [100, 0], [100, 50]],
+                               rtol=0, atol=4 * EPS * 100.0)
+    # |f| reaches half its peak (hypot(100, 50) / 2) at t = 0.5 s, to one step of the table;
+    # measured: exactly 0.5 s
+    assert loads.onset(s) == pytest.approx(0.5, rel=0, abs=loads.TABLE_STEP)
 
 
 # -- the league sweep ------------------------------------------------------------------------
@@ -219,7 +248,9 @@ def test_coordinators_sweep_takes_its_kinds_from_the_registry(monkeypatch):
     assert by_id["delay_minus15-regulation"].transfer.delay_steps == (8, 2, 0, 0, 0, 0)
     assert by_id["cords_hysteretic-regulation"].cords.hysteresis == 1.0
     assert by_id["noise_off-regulation_daqp"].sensors.enabled is False
-    assert by_id["noise_double-regulation"].sensors.pose_noise == pytest.approx(4e-5)
+    # 2 x the default 2e-5; measured: exactly 4e-5
+    assert by_id["noise_double-regulation"].sensors.pose_noise == pytest.approx(4e-5, rel=EPS,
+                                                                                abs=0)
     assert by_id["load_random-regulation"].ns.load_kind == "random"
     assert by_id["default-regulation_daqp"].controller.backend == "daqp"
     # a kind registered later (another branch's baseline) joins without touching the sweep
@@ -288,8 +319,9 @@ def test_a_sweep_file_grids_over_controller_kind_with_a_plugin(tmp_path):
     for r in rows:
         assert r["status"] == "completed" and float(r["reference_error"]) > 0
         assert float(r["reference_error_rms_translation_m"]) > 0 and r["J2_true"]
-    # the naive coupling, without delay compensation, is further from the truth
-    assert float(rows[1]["J2_true"]) > float(rows[0]["J2_true"])
+    # the naive coupling, without delay compensation, is further from the truth: measured
+    # J2_true 27.3 % against 6.3e-4 % (4.3e4 times)
+    assert float(rows[1]["J2_true"]) > 2e4 * float(rows[0]["J2_true"])
     assert (out / "summary.png").stat().st_size > 0
 
 
@@ -365,4 +397,5 @@ def test_the_truth_key_follows_exactly_what_the_truth_depends_on():
             checked["in" if depends else "out"] += 1
     for table in ({"run": {"duration": 5.0}}, {"run": {"seed": 3}}, {"run": {"plant": "ideal"}}):
         assert runner.truth_key(scenarios.replace(base, table)) != key, table
-    assert checked["in"] >= 15 and checked["out"] >= 40, checked
+    # measured: 20 fields in, 73 out (21 that _perturbed cannot change, 10 rejected as invalid)
+    assert checked["in"] >= 18 and checked["out"] >= 65, checked
