@@ -427,3 +427,30 @@ def test_no_worker_survives_a_sigkilled_sweep(tmp_path):
     assert [p for p in children if _alive(p)] == []
     proc.stdout.close()
     proc.stderr.close()
+
+
+def test_only_one_signal_of_a_burst_raises():
+    """The first signal outside a deferred span raises KeyboardInterrupt; every later one, and
+    one inside a span, is only counted (a burst cannot cut the clean-up after the first)."""
+    from bench.app.signals import Interrupts
+
+    raised = 0
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    with Interrupts() as interrupts:
+        for deferred, sig in ((True, signal.SIGTERM), (False, signal.SIGINT),
+                              (False, signal.SIGINT), (False, signal.SIGTERM),
+                              (False, signal.SIGHUP)):
+            try:
+                if deferred:
+                    with interrupts.deferred():
+                        os.kill(os.getpid(), sig)
+                        time.sleep(0.01)          # delivered here, inside the span
+                else:
+                    os.kill(os.getpid(), sig)
+                    time.sleep(0.01)
+            except KeyboardInterrupt:
+                raised += 1
+    for sig, handler in before.items():   # the handler leaves them ignored after an interrupt
+        signal.signal(sig, handler)
+    assert raised == 1
+    assert interrupts.names == ["SIGTERM", "SIGINT", "SIGINT", "SIGTERM", "SIGHUP"]

@@ -234,7 +234,8 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                                                  truth_cache, say, job)
         finally:
             if job is not None:
-                job.stop()
+                with interrupts.deferred():  # a signal while the child is reaped only counts
+                    job.stop()
     simulated = steps * DT
     out: dict[str, Any] = {"status": status, "scenario": scenario.to_dict(), **scores,
                            "wall_s": wall,
@@ -244,7 +245,11 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
         say("writing metrics.json and timeseries.npz")
         with interrupts.deferred():
             results.write_run(out_dir, out, series)
-        if plots:
+        if plots and interrupts.interrupted:
+            _record(out, stages, "plots", "skipped (interrupted)", None)
+            with interrupts.deferred():
+                results.write_metrics(out_dir, out)
+        elif plots:
             say("drawing the plots")
             try:
                 from bench.app import plots as plots_mod

@@ -1,10 +1,11 @@
 """SIGINT, SIGTERM and SIGHUP as one "interrupt", and spans of work no interrupt may cut.
 
 :class:`Interrupts` installs one handler for the three signals: outside a
-:meth:`Interrupts.deferred` span a signal raises KeyboardInterrupt in the main thread (the
-loop turns it into "aborted: interrupted", :mod:`bench.app.runner` then skips the long truth
-simulation); inside one (writing the results, swapping the folder in) it is only counted, so
-a second Ctrl-C or a SIGTERM while the results are written cannot lose them.
+:meth:`Interrupts.deferred` span the first signal raises KeyboardInterrupt in the main thread
+(the loop turns it into "aborted: interrupted", :mod:`bench.app.runner` then skips the long
+truth simulation and the plots); inside one (writing the results, swapping the folder in),
+and for every later signal, it is only counted, so a second Ctrl-C or a SIGTERM while the
+results are written cannot lose them.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ class Interrupts:
         self.count = 0
         self.names: list[str] = []
         self._depth = 0
+        self._raised = False
         self._old: dict[int, object] = {}
 
     @property
@@ -48,7 +50,11 @@ class Interrupts:
     def _handle(self, signum, frame) -> None:
         self.count += 1
         self.names.append(signal.Signals(signum).name)
-        if self._depth == 0:
+        # Only one signal raises (the first outside a deferred span): the command is winding
+        # down after it, and a burst (Ctrl-C held, a SIGTERM after it) must not cut the
+        # clean-up that keeps the results, wherever it lands.
+        if self._depth == 0 and not self._raised:
+            self._raised = True
             raise KeyboardInterrupt(signal.Signals(signum).name)
 
     @contextlib.contextmanager
