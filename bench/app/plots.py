@@ -12,6 +12,10 @@ the samples of its minimum and maximum: every peak stays visible, a 20480-sample
 draws about 3200 points), and the panels sit at fixed margins (:func:`fixed_figure`) rather
 than under constrained layout, which measured every tick label again on each draw.
 
+:func:`draw_figures` is the figure stage of a run (``rtht run``): every figure of
+:data:`RUN_FIGURES`, one figure's failure never losing the others, optionally drawn by two
+processes (a forked child draws :data:`CHILD_FIGURES`; the files are the same, byte for byte).
+
 Optional series: ``q_ref`` (T, 6) reference motion; ``lam_ref`` (T, 4) reference interface
 force; ``elongation`` (T, 4) m, cord elongation for the hysteresis loops (otherwise lam_PS
 is drawn against the table's z); ``controller_time_us`` (T,) for the timing histogram.
@@ -285,7 +289,9 @@ def plot_timing(out_dir: str | os.PathLike, series: Mapping[str, Any],
     # deadline) are both visible, whatever a single outlier does.
     lower = max(float(times.min()), 1e-3) / 1.1
     upper = max(float(times.max()), DEADLINE_US) * 1.1
-    ax.hist(times, bins=np.geomspace(lower, upper, 120), color="C0", log=True)
+    # One filled outline, not 119 bar patches: the same pixels at half the figure's cost.
+    ax.hist(times, bins=np.geomspace(lower, upper, 120), color="C0", log=True,
+            histtype="stepfilled")
     ax.set_xscale("log")
     ax.axvline(DEADLINE_US, color="C3", ls="--", label=f"deadline {DEADLINE_US:.1f} µs")
     ax.set_title(f"controller time: median {np.median(times):.1f} µs, "
@@ -373,18 +379,176 @@ def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
 
     ``metrics`` (the docs/design.md §3 dict, optional) titles the coordinate and force figures
     with the run's status and overall J1, J2 and J3. ``fmt``: one of :data:`FORMATS`
-    (coordinates.png, or coordinates.svg, ...).
+    (coordinates.png, or coordinates.svg, ...). The energy figure is :func:`plot_energy`.
     """
+    _check_format(fmt)
+    title = summary_title(metrics) if metrics else None
+    written = [plot_figure(name, out_dir, series, title=title, fmt=fmt)
+               for name in RUN_FIGURES if name != "energy"]
+    return [path for path in written if path is not None]
+
+
+#: The figures of a run in the order a serial figure stage draws them: the name of each
+#: file (``<name>.<fmt>``) and of its function ``plot_<name>``.
+RUN_FIGURES = ("coordinates", "forces", "residuals", "hysteresis", "timing", "adaptation",
+               "energy")
+#: The figures the forked child of a parallel figure stage draws (:func:`draw_figures`):
+#: about half of the stage's time, measured on the default run (the coordinates, the
+#: costliest figure, with the residuals and the adaptive coordinator's estimates).
+CHILD_FIGURES = ("coordinates", "residuals", "adaptation")
+
+
+def plot_figure(name: str, out_dir: str | os.PathLike, series: Mapping[str, Any],
+                title: str | None = None, fmt: str = "png",
+                energy_limit: float | None = None) -> Path | None:
+    """The figure ``name`` of :data:`RUN_FIGURES` as ``out_dir/<name>.<fmt>`` (``title`` on
+    the coordinate and force figures, ``energy_limit`` on the energy one); None when the
+    series it needs are missing."""
+    file = f"{name}.{fmt}"
+    if name == "coordinates":
+        return plot_coordinates(out_dir, series, file, title=title)
+    if name == "forces":
+        return plot_forces(out_dir, series, file, title=title)
+    if name == "energy":
+        return plot_energy(out_dir, series, energy_limit, fmt)
+    draw = {"residuals": plot_residuals, "hysteresis": plot_hysteresis,
+            "timing": plot_timing, "adaptation": plot_adaptation}.get(name)
+    if draw is None:
+        raise ValueError(f"figure {name!r}; known: {', '.join(RUN_FIGURES)}")
+    return draw(out_dir, series, file)
+
+
+class FigureFailed(RuntimeError):
+    """A figure of :func:`draw_figures` failed: ``figure`` (its file name) and ``line`` (its
+    exception in one line); the message is ``"<figure>: <line>"``."""
+
+    def __init__(self, figure: str, line: str) -> None:
+        super().__init__(f"{figure}: {line}")
+        self.figure = figure
+        self.line = line
+
+
+def draw_figures(out_dir: str | os.PathLike, series: Mapping[str, Any],
+                 metrics: Mapping[str, Any] | None = None, fmt: str = "png",
+                 energy_limit: float | None = None, parallel: bool = False) -> list[Path]:
+    """The figure stage of a run: :func:`plot_run` and :func:`plot_energy` (every figure of
+    :data:`RUN_FIGURES`); the paths written, in that order.
+
+    Each figure is drawn even when another one fails; the first failure in that order is
+    then raised as :class:`FigureFailed` naming its file. ``parallel``: a child forked from
+    this process (``fork`` start method; the caller checks that it exists) draws
+    :data:`CHILD_FIGURES` while this process draws the others, and is waited for; the files,
+    the paths and the failure raised are those of the serial stage. A KeyboardInterrupt here
+    (a signal) ends the child before it is raised.
+    """
+    _check_format(fmt)
+    title = summary_title(metrics) if metrics else None
+    args = (out_dir, series, title, fmt, energy_limit)
+    job = None
+    if parallel:
+        _import_matplotlib()  # once, before the fork: the child inherits the loaded modules
+        job = FigureJob.start([name for name in RUN_FIGURES if name in CHILD_FIGURES], args)
+    try:
+        mine = [name for name in RUN_FIGURES if job is None or name not in CHILD_FIGURES]
+        written, failed = _draw_each(mine, *args)
+        if job is not None:
+            theirs, their_failures = job.result()
+            written.update(theirs)
+            failed.update(their_failures)
+    finally:
+        if job is not None:
+            job.stop()
+    for name in RUN_FIGURES:
+        if name in failed:
+            raise FigureFailed(f"{name}.{fmt}", failed[name])
+    return [written[name] for name in RUN_FIGURES if written.get(name) is not None]
+
+
+def _check_format(fmt: str) -> None:
     if fmt not in FORMATS:
         raise ValueError(f"figure format {fmt!r}; known: {', '.join(FORMATS)}")
-    title = summary_title(metrics) if metrics else None
-    written = [plot_coordinates(out_dir, series, f"coordinates.{fmt}", title=title),
-               plot_forces(out_dir, series, f"forces.{fmt}", title=title),
-               plot_residuals(out_dir, series, f"residuals.{fmt}"),
-               plot_hysteresis(out_dir, series, f"hysteresis.{fmt}"),
-               plot_timing(out_dir, series, f"timing.{fmt}"),
-               plot_adaptation(out_dir, series, f"adaptation.{fmt}")]
-    return [path for path in written if path is not None]
+
+
+def _import_matplotlib() -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401
+    from matplotlib.figure import Figure  # noqa: F401
+
+
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+
+
+def _draw_each(names, out_dir, series, title, fmt, energy_limit
+               ) -> tuple[dict[str, Path | None], dict[str, str]]:
+    """:func:`plot_figure` of each name: ({name: path or None}, {name: failure in one line})."""
+    written: dict[str, Path | None] = {}
+    failed: dict[str, str] = {}
+    for name in names:
+        try:
+            written[name] = plot_figure(name, out_dir, series, title, fmt, energy_limit)
+        except Exception as exc:  # noqa: BLE001 - recorded; the other figures are still drawn
+            failed[name] = _one_line(exc)
+    return written, failed
+
+
+def _figure_child(names, args, conn) -> None:
+    """The child of :class:`FigureJob`: :func:`_draw_each`, its result sent back through
+    ``conn``. It ignores SIGINT and SIGHUP (the parent decides whether the figures are still
+    wanted) and dies of SIGTERM (the parent's :meth:`FigureJob.stop`)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        message = _draw_each(names, *args)
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which records it
+        message = ({}, {names[0]: _one_line(exc)})
+    conn.send(message)
+    conn.close()
+
+
+class FigureJob:
+    """Figures drawn by a forked child process while the parent draws the others; the fork
+    shares the parent's series and loaded modules (nothing is copied or imported again)."""
+
+    def __init__(self, process, conn, names: list[str]) -> None:
+        self._process = process
+        self._conn = conn
+        self._names = names
+
+    @classmethod
+    def start(cls, names: list[str], args: tuple) -> "FigureJob":
+        """Fork the child drawing ``names`` with :func:`plot_figure` arguments ``args``."""
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        receive, send = context.Pipe(duplex=False)
+        process = context.Process(target=_figure_child, args=(names, args, send),
+                                  name="rtht-plots", daemon=True)
+        process.start()
+        send.close()  # the child holds the sending end: its exit ends the pipe
+        return cls(process, receive, names)
+
+    def result(self) -> tuple[dict[str, Path | None], dict[str, str]]:
+        """Wait for the child: ({name: path or None}, {name: failure}); a child that died
+        before answering fails its first figure. KeyboardInterrupt from a signal to this
+        process while waiting."""
+        try:
+            message = self._conn.recv()
+        except EOFError:
+            self._process.join()
+            return {}, {self._names[0]: f"the figure process ended with exit code "
+                                        f"{self._process.exitcode} before sending its result"}
+        self._process.join()
+        return message
+
+    def stop(self) -> None:
+        """End the child if it still runs (interrupted or unwanted) and close the pipe."""
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join()
+        self._conn.close()
 
 
 def summary_title(metrics: Mapping[str, Any]) -> str:

@@ -155,7 +155,8 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             interrupts: Interrupts | None = None,
             truth_cache: str | os.PathLike | None = None,
             log: Callable[[str], None] | None = None,
-            plot_format: str = "png", parallel_truth: bool | None = None) -> dict[str, Any]:
+            plot_format: str = "png", parallel_truth: bool | None = None,
+            parallel_plots: bool | None = None) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     This is the one public call for a whole run, with the same metrics as ``rtht run``:
@@ -192,6 +193,12 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     for bit). None (default) chooses the child where it can help: ``fork`` available, more
     than one core allowed, no ``pacer`` (a paced run keeps the machine to itself), and this
     process not itself a worker of a process pool (a sweep's cases are already parallel).
+
+    ``parallel_plots``: draw about half of the figures in a forked child process while this
+    one draws the others (:func:`bench.app.plots.draw_figures`: the same files, byte for
+    byte); False draws them all here. None (default) chooses as for ``parallel_truth`` (the
+    loop is over: a ``pacer`` does not matter). A failing figure is recorded in
+    ``stages["plots"]`` by its file name, from either process.
 
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
@@ -246,16 +253,17 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             results.write_run(out_dir, out, series)
         if plots:
             say("drawing the plots")
-            try:
-                from bench.app import plots as plots_mod
+            from bench.app import plots as plots_mod
 
-                plots_mod.plot_run(out_dir, series, out, plot_format)
-                plots_mod.plot_energy(out_dir, series, scenario.interlocks.max_spurious_energy,
-                                      plot_format)
+            try:
+                plots_mod.draw_figures(out_dir, series, out, plot_format,
+                                       scenario.interlocks.max_spurious_energy,
+                                       parallel=_parallel_truth_wanted(parallel_plots, None))
             except KeyboardInterrupt:
                 _record(out, stages, "plots", "skipped (interrupted)", None)
             except Exception as exc:  # the results are on disk; say what is missing
-                _record(out, stages, "plots", f"failed: {_one_line(exc)}", "plots")
+                line = str(exc) if isinstance(exc, plots_mod.FigureFailed) else _one_line(exc)
+                _record(out, stages, "plots", f"failed: {line}", "plots")
             if "plots" in stages:  # only a failed or skipped plot stage is recorded
                 with interrupts.deferred():
                     results.write_metrics(out_dir, out)
