@@ -393,9 +393,10 @@ def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
 RUN_FIGURES = ("coordinates", "forces", "residuals", "hysteresis", "timing", "adaptation",
                "energy")
 #: The figures the forked child of a parallel figure stage draws (:func:`draw_figures`):
-#: about half of the stage's time, measured on the default run (the coordinates, the
-#: costliest figure, with the residuals and the adaptive coordinator's estimates).
-CHILD_FIGURES = ("coordinates", "residuals", "adaptation")
+#: about half of the stage's CPU time, measured on the default run (coordinates 0.28 s,
+#: residuals 0.19 s, energy 0.11 s; in the parent forces 0.20 s, hysteresis 0.18 s, timing
+#: 0.15 s; each process's first figure also pays about 0.1 s of first text and font use).
+CHILD_FIGURES = ("coordinates", "residuals", "energy")
 
 
 def plot_figure(name: str, out_dir: str | os.PathLike, series: Mapping[str, Any],
