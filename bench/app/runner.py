@@ -252,11 +252,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
         say("writing metrics.json and timeseries.npz")
         with interrupts.deferred():
             results.write_run(out_dir, out, series)
-        if plots and interrupts.interrupted:
-            _record(out, stages, "plots", "skipped (interrupted)", None)
-            with interrupts.deferred():
-                results.write_metrics(out_dir, out)
-        elif plots:
+        if plots:
             say("drawing the plots")
             from bench.app import plots as plots_mod
 

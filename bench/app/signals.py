@@ -3,7 +3,7 @@
 :class:`Interrupts` installs one handler for the three signals: outside a
 :meth:`Interrupts.deferred` span the first signal raises KeyboardInterrupt in the main thread
 (the loop turns it into "aborted: interrupted", :mod:`bench.app.runner` then skips the long
-truth simulation and the plots); inside one (writing the results, swapping the folder in),
+truth simulation); inside one (writing the results, swapping the folder in),
 and for every later signal, it is only counted, so a second Ctrl-C or a SIGTERM while the
 results are written cannot lose them.
 """
