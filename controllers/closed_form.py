@@ -25,10 +25,10 @@ from numba import njit
 
 from controllers.base import CoordinatorBase
 from controllers.condensing import NU, NU_PS
-from controllers.params import RegulationParams
 from controllers.linalg import cholesky_inplace, cholesky_solve_vec
-from controllers.regulation import (HESSIAN_NOT_PD, OK, RegulationParameters,
-                                    RegulationWorkspace, assemble, parameters, workspace)
+from controllers.params import RegulationParams
+from controllers.regulation import (HESSIAN_NOT_PD, OK, RegulationParameters, RegulationWorkspace,
+                                    assemble, parameters, workspace)
 
 
 @njit(cache=True)

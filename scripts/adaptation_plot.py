@@ -26,11 +26,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from bench import scenarios
-    from bench.app import plots
-    from bench.app import runner
-    from bench.config import DT
     from bench.analysis.identify import identify
     from bench.analysis.results import load
+    from bench.app import plots, runner
+    from bench.config import DT
     from bench.ps.ts_model import fit_ts_model
 
     overrides = ["run.duration=1.0"] if args.smoke else []

@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bench.ns import codegen
-from bench.ns import kane
+from bench.ns import codegen, kane
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,8 +20,7 @@ import tempfile
 from pathlib import Path
 
 from bench import scenarios
-from bench.app import render
-from bench.app import runner
+from bench.app import render, runner
 from bench.config import DT
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"

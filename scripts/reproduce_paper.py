@@ -17,11 +17,10 @@ from pathlib import Path
 
 from bench import scenarios
 from bench.analysis import identify
-from bench.app import runner
-from bench.app import sweeps
-from bench.config import CELL_NAMES, DOF_NAMES
 from bench.analysis.paper import (TABLE_1_J1, TABLE_1_J2, TABLE_2_J3, TABLE_3, TABLE_4, TABLE_5_J1,
-                         TABLE_5_J2, TABLE_6_J3)
+                                  TABLE_5_J2, TABLE_6_J3)
+from bench.app import runner, sweeps
+from bench.config import CELL_NAMES, DOF_NAMES
 
 DOFS = (*DOF_NAMES, "overall")
 CELLS = (*CELL_NAMES, "overall")

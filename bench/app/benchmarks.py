@@ -59,8 +59,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.loop import realtime
 from bench.config import DT, Scenario
+from bench.loop import realtime
 
 #: The control period, microseconds (2048 Hz, paper Sec. 5.2: 488.3 us).
 PERIOD_US = DT * 1e6
@@ -279,8 +279,8 @@ def _controller_timer(scenario: Scenario, rec: Recording, start: int = 0):
     loop runs it: the three fused into one compiled call
     (:func:`bench.loop.kernels.models_closed_form`, called as an entry point), then
     ``record`` of its status."""
-    from bench.loop import kernels as loop_kernels
     from bench.coordinators import make_coordinator, run_info
+    from bench.loop import kernels as loop_kernels
     from bench.ns.model import NumericalSubstructure
     from bench.ps.model import PredictiveCords
     from controllers.base import NSTerms

@@ -266,10 +266,9 @@ def cmd_run(args) -> int:
     import time
 
     from bench import limits
-    from bench.loop import realtime
     from bench.analysis import results
-    from bench.app import runner
-    from bench.app import workers
+    from bench.app import runner, workers
+    from bench.loop import realtime
 
     started = time.perf_counter()
     scenario = _load(args)
@@ -353,8 +352,7 @@ def cmd_render(args) -> int:
 
 def cmd_sweep(args) -> int:
     from bench import limits
-    from bench.app import outdir
-    from bench.app import sweeps
+    from bench.app import outdir, sweeps
 
     limits.check_scheduler(args.scheduler)
     if args.scheduler is not None:

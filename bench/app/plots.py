@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.config import CELL_NAMES, DOF_NAMES, DT
 from bench.analysis.metrics import DEADLINE_US
+from bench.config import CELL_NAMES, DOF_NAMES, DT
 
 #: Most points drawn per line of a parametric (x-y) plot, the hysteresis loops; longer
 #: records are thinned by a constant stride.

@@ -17,14 +17,13 @@ from typing import Any
 import numpy as np
 
 from bench.analysis import metrics as metrics_mod
-from bench.ns import loads
-from bench.loop import realtime
-from bench.ns import reference
 from bench.analysis import results
+from bench.app.signals import Interrupts, NoInterrupts
 from bench.config import DOF_NAMES, DT, Scenario
 from bench.errors import BenchError
+from bench.loop import realtime
 from bench.loop.hybrid import LoopResult, StepHook, run_hybrid
-from bench.app.signals import Interrupts, NoInterrupts
+from bench.ns import loads, reference
 
 Progress = Callable[[int, int, float], None]
 

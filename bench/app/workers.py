@@ -132,8 +132,8 @@ def compile_ahead(scenario) -> int | None:
     child's pid for :func:`reap`, or None when nothing was forked (a warm cache, no
     ``os.fork``, a monolithic plant, a plug-in coordinator, whose code may have effects).
     The child writes nothing but cache files and never outlives this process."""
-    from bench.coordinators import BUILDERS
     from bench.app.runner import MONOLITHIC
+    from bench.coordinators import BUILDERS
 
     if (not hasattr(os, "fork") or scenario.run.plant in MONOLITHIC
             or scenario.controller.kind not in BUILDERS or not _cache_is_empty()):
@@ -235,8 +235,8 @@ def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
     fails is skipped: the case that needs it fails, or loads its kernels, by itself."""
     import collections
 
-    from bench.loop.hybrid import run_hybrid
     from bench.app.runner import MONOLITHIC, cached_truth, truth_key
+    from bench.loop.hybrid import run_hybrid
 
     seen: set[tuple] = set()
     for scenario in scenarios:

@@ -32,15 +32,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bench.config import DT, Scenario
+from bench.coordinators import as_coordinator, make_coordinator, run_info
 from bench.errors import BenchError
+from bench.loop import kernels as loop_kernels
 from bench.loop.energy import EnergyMonitor
-from bench.ps.faults import SensorFault, make_fault
 from bench.loop.interlocks import Interlocks, SafeStop, StopLog, Trip, check_scenario
 from bench.ns.model import NumericalSubstructure
 from bench.plants.base import Plant
+from bench.ps.faults import SensorFault, make_fault
 from bench.ps.model import PredictiveCords
-from bench.loop import kernels as loop_kernels
-from bench.coordinators import as_coordinator, make_coordinator, run_info
 from controllers.base import NSTerms
 
 #: The control period in microseconds, the deadline of one controller evaluation.

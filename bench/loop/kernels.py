@@ -21,8 +21,8 @@ import numpy as np
 from numba.core import types
 from numba.experimental import structref
 
-from bench.loop.energy import update as energy_update
 from bench.config import DT, InterlocksConfig
+from bench.loop.energy import update as energy_update
 from bench.loop.interlocks import check_step, new_state
 from bench.ns.model import prediction_terms, step_rk2, step_rk4
 from bench.ps.model import equilibrium_gain

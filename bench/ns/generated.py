@@ -13,6 +13,7 @@ import math
 
 from numba import njit
 
+
 @njit(cache=True, fastmath=False, nogil=True)
 def ns_terms(p, q, u, f_x, f_y, M, f, J):
     """M (6,6), f (6,) and J (4,6) of eq. (14) at (q, u) under loads f_x, f_y (N)."""

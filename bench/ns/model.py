@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from bench.ns import loads
-from bench.ns import generated as gen
 from bench.config import DT, NSConfig, Scenario
+from bench.ns import generated as gen
+from bench.ns import loads
 from bench.ns.kane import CORD_PARAMETERS, NS_PARAMETERS
 from bench.ns.loads import external_load
 from controllers.linalg import cholesky_inplace, cholesky_solve_vec

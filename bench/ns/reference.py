@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from bench.ns import generated as gen
 from bench.config import DT, Scenario
+from bench.ns import generated as gen
 from bench.ns.model import (acceleration, cord_parameters, external_load, load_parameters,
                             ns_parameters, rk4_trial, rk4_update)
 

@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 
-from bench.ns import generated as gen
 from bench.config import DT, Scenario
+from bench.ns import generated as gen
 from bench.ns.model import cord_parameters
 
 

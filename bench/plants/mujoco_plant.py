@@ -49,14 +49,14 @@ from numba.core import types
 from numba.experimental import structref
 
 from bench.config import CELL_NAMES, DT, Scenario
-from bench.ps.cordlaw import CordLaw, cord_step_into
 from bench.plants import hydraulics, nonlinearities
 from bench.plants.hydraulics import step_legs
 from bench.plants.nonlinearities import current_delays, leg_setpoints
+from bench.ps.cordlaw import CordLaw, cord_step_into
 from bench.ps.sensors import (NOISE_BLOCK_STEPS, LoadCells, PoseSensor, read_forces_into,
-                           read_pose_into)
-from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz,
-                            hexapod_geometry, rotation_entries)
+                              read_pose_into)
+from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz, hexapod_geometry,
+                            rotation_entries)
 
 #: Simulated time the rig settles at construction, from the home keyframe to the rest state
 #: (the leg servos' integrators take up the table weight), s (assumed; leaves < 1 um of sag).

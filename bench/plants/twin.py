@@ -22,8 +22,8 @@ import mujoco
 import numpy as np
 
 from bench.config import CELL_NAMES, DT, Scenario
-from bench.ps.cordlaw import CordLaw
 from bench.ns.loads import external_load, load_vector
+from bench.ps.cordlaw import CordLaw
 from models.hexapod import euler_rate_matrix, euler_xyz
 from models.twin import TOP_FACE_HEIGHT, TWIN_SUBSTEPS, build_twin
 

@@ -25,8 +25,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from bench.ns import generated as gen
 from bench.config import Scenario
+from bench.ns import generated as gen
 from bench.ns.kane import CORD_PARAMETERS
 from bench.ns.model import cord_parameters
 

@@ -40,8 +40,8 @@ from bench.app.sweeps.spec import (BUILTIN, CASES_DIR, COORDINATOR_KEYS, KINDS, 
                                    builtin_descriptions, coordinator_entries, coordinator_variants,
                                    coordinators_sweep, load, load_file, split_key, value_of)
 from bench.app.sweeps.summary import (METRIC_COLUMNS, STABLE_J2_LIMIT, coordinator_name,
-                                      format_markdown, plot_league, plot_summary, ranked,
-                                      row_keys, summary_row, write_summary)
+                                      format_markdown, plot_league, plot_summary, ranked, row_keys,
+                                      summary_row, write_summary)
 
 __all__ = ["BUILTIN", "CASES_DIR", "COORDINATOR_KEYS", "KINDS", "METRIC_COLUMNS",
            "STABLE_J2_LIMIT", "SUMMARY_CSV", "SUMMARY_MD", "SUMMARY_PNG", "SWEEP_JSON", "Case",

@@ -14,12 +14,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from bench.config import Scenario
-from bench.errors import ConfigError
 from bench.app.sweeps.spec import CASES_DIR, SWEEP_JSON, Case, Sweep, value_of
 from bench.app.sweeps.summary import (METRIC_COLUMNS, format_cell, jsonable, row_keys, summary_row,
                                       write_summary)
-
+from bench.config import Scenario
+from bench.errors import ConfigError
 
 Log = Callable[[str], None]
 
@@ -56,8 +55,8 @@ def run_case(scenario: Scenario, out_dir: str | None,
     if told_to_stop():  # a stopped worker handed a queued case
         return failed_row("not run (the sweep was interrupted)")
     try:
-        from bench.loop import realtime
         from bench.app import runner
+        from bench.loop import realtime
 
         realtime.limit_blas_threads(1)  # as rtht run: tiny matrices, and workers share cores
         target = out_dir

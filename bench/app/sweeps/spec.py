@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from bench import limits, scenarios
-from bench.config import SECTIONS, Scenario
 from bench.analysis.paper import TABLE_3
+from bench.config import SECTIONS, Scenario
 from bench.errors import ConfigError
 
 SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, SWEEP_JSON = ("summary.csv", "summary.md", "summary.png",

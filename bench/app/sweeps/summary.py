@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from bench import scenarios
-from bench.config import SECTIONS, Scenario
 from bench.app.sweeps.spec import (COORDINATOR_KEYS, SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, Case,
                                    Sweep, format_value, split_key, value_of)
+from bench.config import SECTIONS, Scenario
 
 #: A completed case counts as stable when every metric is finite and J2 overall (the NRMS
 #: synchronization error, %) stays below this (assumed: a coupling that does not keep the
