@@ -1,4 +1,4 @@
-"""The figure stage in two processes (bench/app/plots.py draw_figures, FigureJob).
+"""The figure stage in two processes (bench/app/plots.py draw_figures, a bench.app.workers.ForkedCall).
 
 Oracle: the serial stage (``parallel=False``, every figure drawn in this process) on the
 same series; the files must be equal byte for byte, and a failing figure must be reported

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from bench.analysis.metrics import DEADLINE_US
+from bench.app.workers import ForkedCall, ForkedCallFailed
 from bench.config import CELL_NAMES, DOF_NAMES, DT
 
 #: Most points drawn per line of a parametric (x-y) plot, the hysteresis loops; longer
@@ -448,13 +449,17 @@ def draw_figures(out_dir: str | os.PathLike, series: Mapping[str, Any],
     job = None
     if parallel:
         _import_matplotlib()  # once, before the fork: the child inherits the loaded modules
-        job = FigureJob.start([name for name in RUN_FIGURES if name in CHILD_FIGURES], args)
+        theirs = [name for name in RUN_FIGURES if name in CHILD_FIGURES]
+        job = ForkedCall.start(_draw_each, (theirs, *args), "figures")
     try:
         mine = [name for name in RUN_FIGURES if job is None or name not in CHILD_FIGURES]
         written, failed = _draw_each(mine, *args)
         if job is not None:
-            theirs, their_failures = job.result()
-            written.update(theirs)
+            try:
+                their_written, their_failures = job.result()
+            except ForkedCallFailed as exc:  # the child died: its first figure names it
+                their_written, their_failures = {}, {theirs[0]: exc.line}
+            written.update(their_written)
             failed.update(their_failures)
     finally:
         if job is not None:
@@ -490,66 +495,6 @@ def _draw_each(names, out_dir, series, title, fmt, energy_limit
         except Exception as exc:  # noqa: BLE001 - recorded; the other figures are still drawn
             failed[name] = _one_line(exc)
     return written, failed
-
-
-def _figure_child(names, args, conn) -> None:
-    """The child of :class:`FigureJob`: :func:`_draw_each`, its result sent back through
-    ``conn``. It ignores SIGINT and SIGHUP (the parent decides whether the figures are still
-    wanted) and dies of SIGTERM (the parent's :meth:`FigureJob.stop`)."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGHUP, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    try:
-        message = _draw_each(names, *args)
-    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which records it
-        message = ({}, {names[0]: _one_line(exc)})
-    conn.send(message)
-    conn.close()
-
-
-class FigureJob:
-    """Figures drawn by a forked child process while the parent draws the others; the fork
-    shares the parent's series and loaded modules (nothing is copied or imported again)."""
-
-    def __init__(self, process, conn, names: list[str]) -> None:
-        self._process = process
-        self._conn = conn
-        self._names = names
-
-    @classmethod
-    def start(cls, names: list[str], args: tuple) -> "FigureJob":
-        """Fork the child drawing ``names`` with :func:`plot_figure` arguments ``args``."""
-        import multiprocessing
-
-        context = multiprocessing.get_context("fork")
-        receive, send = context.Pipe(duplex=False)
-        process = context.Process(target=_figure_child, args=(names, args, send),
-                                  name="rtht-plots", daemon=True)
-        process.start()
-        send.close()  # the child holds the sending end: its exit ends the pipe
-        return cls(process, receive, names)
-
-    def result(self) -> tuple[dict[str, Path | None], dict[str, str]]:
-        """Wait for the child: ({name: path or None}, {name: failure}); a child that died
-        before answering fails its first figure. KeyboardInterrupt from a signal to this
-        process while waiting."""
-        try:
-            message = self._conn.recv()
-        except EOFError:
-            self._process.join()
-            return {}, {self._names[0]: f"the figure process ended with exit code "
-                                        f"{self._process.exitcode} before sending its result"}
-        self._process.join()
-        return message
-
-    def stop(self) -> None:
-        """End the child if it still runs (interrupted or unwanted) and close the pipe."""
-        if self._process.is_alive():
-            self._process.terminate()
-        self._process.join()
-        self._conn.close()
 
 
 def summary_title(metrics: Mapping[str, Any]) -> str:

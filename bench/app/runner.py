@@ -19,6 +19,7 @@ import numpy as np
 from bench.analysis import metrics as metrics_mod
 from bench.analysis import results
 from bench.app.signals import Interrupts, NoInterrupts
+from bench.app.workers import ForkedCall, ForkedCallFailed
 from bench.config import DOF_NAMES, DT, Scenario
 from bench.errors import BenchError
 from bench.loop import realtime
@@ -322,7 +323,7 @@ def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict
             if status == "completed":
                 status = "aborted: interrupted by the user during the truth simulation"
         except Exception as exc:
-            line = exc.line if isinstance(exc, TruthFailed) else _one_line(exc)
+            line = exc.line if isinstance(exc, ForkedCallFailed) else _one_line(exc)
             stages["truth"] = f"failed: {line}"
             if status == "completed":
                 status = f"failed after the loop: truth simulation {line}"
@@ -374,76 +375,17 @@ def _parallel_truth_wanted(asked: bool | None, pacer: realtime.Pacer | None) -> 
     return (cores or 1) > 1
 
 
-class TruthFailed(RuntimeError):
-    """The truth simulation failed in the child; ``line`` is its exception in one line."""
-
-    def __init__(self, line: str) -> None:
-        super().__init__(line)
-        self.line = line
-
-
-def _truth_child(scenario: Scenario, truth_cache, conn) -> None:
-    """The child of :class:`TruthJob`: :func:`cached_truth`, sent back through ``conn``. It
-    ignores SIGINT and SIGHUP (the parent decides whether the truth is still wanted) and dies
-    of SIGTERM (the parent's :meth:`TruthJob.stop`)."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGHUP, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    try:
-        message = ("truth", cached_truth(scenario, truth_cache))
-    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which records it
-        message = ("failed", _one_line(exc))
-    conn.send(message)
-    conn.close()
-
-
-class TruthJob:
-    """The monolithic truth (:func:`cached_truth`) simulated in a forked child process while
-    the parent runs the loop; the fork shares the parent's loaded modules, so the child
-    starts in a few milliseconds."""
-
-    def __init__(self, process, conn) -> None:
-        self._process = process
-        self._conn = conn
+class TruthJob(ForkedCall):
+    """The monolithic truth (:func:`cached_truth`) simulated in a forked child process
+    (:class:`bench.app.workers.ForkedCall`) while the parent runs the loop."""
 
     @classmethod
     def start(cls, scenario: Scenario,
               truth_cache: str | os.PathLike | None) -> "TruthJob | None":
         """Fork the child; None when there is nothing to simulate (no truth for this plant,
         or a cached one: :func:`cached_truth` reads it after the loop)."""
-        import multiprocessing
-
         if scenario.run.plant not in ("ideal", "mujoco"):
             return None
         if truth_cache is not None and (Path(truth_cache) / f"{truth_key(scenario)}.npz").is_file():
             return None
-        context = multiprocessing.get_context("fork")
-        receive, send = context.Pipe(duplex=False)
-        process = context.Process(target=_truth_child, args=(scenario, truth_cache, send),
-                                  name="rtht-truth", daemon=True)
-        process.start()
-        send.close()  # the child holds the sending end: its exit ends the pipe
-        return cls(process, receive)
-
-    def result(self) -> dict[str, np.ndarray] | None:
-        """Wait for the child's truth; raises :class:`TruthFailed` for its failure, and
-        KeyboardInterrupt from a signal to this process while waiting."""
-        try:
-            kind, value = self._conn.recv()
-        except EOFError:
-            self._process.join()
-            raise TruthFailed(f"the truth process ended with exit code "
-                              f"{self._process.exitcode} before sending its result") from None
-        self._process.join()
-        if kind == "failed":
-            raise TruthFailed(value)
-        return value
-
-    def stop(self) -> None:
-        """End the child if it still runs (interrupted or unwanted) and close the pipe."""
-        if self._process.is_alive():
-            self._process.terminate()
-        self._process.join()
-        self._conn.close()
+        return super().start(cached_truth, (scenario, truth_cache), "truth")

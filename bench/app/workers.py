@@ -264,3 +264,76 @@ def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
                 cached_truth(scenario, truth_dir)
             except Exception:
                 pass
+
+
+class ForkedCallFailed(RuntimeError):
+    """A :class:`ForkedCall` did not give its result: ``line`` says why in one line (the
+    child's exception, or its exit without an answer)."""
+
+    def __init__(self, line: str) -> None:
+        super().__init__(line)
+        self.line = line
+
+
+def _forked_child(target: Callable, args: tuple, conn) -> None:
+    """The child of a :class:`ForkedCall`: ``target(*args)`` sent back through ``conn``. It
+    ignores SIGINT and SIGHUP (the parent decides whether the result is still wanted) and dies
+    of SIGTERM (:meth:`ForkedCall.stop`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        message = ("result", target(*args))
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which records it
+        message = ("failed", f"{type(exc).__name__}: {exc}".splitlines()[0][:300])
+    conn.send(message)
+    conn.close()
+
+
+class ForkedCall:
+    """``target(*args)`` in a forked child process while this one goes on: the fork shares the
+    parent's loaded modules and data, so it starts in milliseconds and nothing is imported or
+    copied again (the ``fork`` start method; the caller checks that it is available). Used for
+    the truth beside the loop (bench/app/runner.py) and half of the figures
+    (bench/app/plots.py)."""
+
+    def __init__(self, process, conn, what: str) -> None:
+        self._process = process
+        self._conn = conn
+        self.what = what
+
+    @classmethod
+    def start(cls, target: Callable, args: tuple, what: str) -> "ForkedCall":
+        """Fork the child; ``what`` names it (in its process name and its failures)."""
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        receive, send = context.Pipe(duplex=False)
+        process = context.Process(target=_forked_child, args=(target, args, send),
+                                  name=f"rtht-{what}", daemon=True)
+        process.start()
+        send.close()  # the child holds the sending end: its exit ends the pipe
+        return cls(process, receive, what)
+
+    def result(self) -> object:
+        """Wait for the child's return value; :class:`ForkedCallFailed` for its exception or
+        its exit without an answer, KeyboardInterrupt from a signal to this process while
+        waiting."""
+        try:
+            kind, value = self._conn.recv()
+        except EOFError:
+            self._process.join()
+            raise ForkedCallFailed(f"the {self.what} process ended with exit code "
+                                   f"{self._process.exitcode} before sending its result"
+                                   ) from None
+        self._process.join()
+        if kind == "failed":
+            raise ForkedCallFailed(value)
+        return value
+
+    def stop(self) -> None:
+        """End the child if it still runs (interrupted or unwanted) and close the pipe."""
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join()
+        self._conn.close()
