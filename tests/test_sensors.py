@@ -81,18 +81,22 @@ def test_noise_is_a_function_of_the_step_and_the_streams_are_independent():
 def test_force_noise_std_is_right():
     cfg = _cfg(filter=False, hum_amplitude=0.0, force_resolution=0.0, force_noise=2.5)
     noise = _forces(LoadCells(cfg, 11), STEPS) - F0
-    # 40960 samples: the relative std error of the std estimate is 1/sqrt(2 n) = 0.35 %
-    assert noise.std() == pytest.approx(2.5, rel=0.02)
+    # 40960 samples: the relative std error of the std estimate is 1/sqrt(2 n) = 0.35 %, so
+    # 1.5 % is 4.3 of those (a seeded draw: bounds of a few sampling errors, not of the draw)
+    assert noise.std() == pytest.approx(2.5, rel=0.015, abs=0)  # measured: 0.13 %
     assert abs(noise.mean()) < 5 * 2.5 / np.sqrt(noise.size)
     for c in range(4):
-        assert noise[:, c].std() == pytest.approx(2.5, rel=0.03)
+        # 10240 samples a cell: std error 0.70 %, 3 % is 4.3 of them
+        assert noise[:, c].std() == pytest.approx(2.5, rel=0.03, abs=0)  # measured: <= 1.27 %
 
 
 def test_pose_noise_std_is_right():
     cfg = _cfg(filter=False, pose_noise=3e-5)
     sensor = PoseSensor(cfg, 2)
     pose, _ = _poses(sensor, np.zeros((STEPS, 6)))
-    assert pose.std() == pytest.approx(3e-5, rel=0.02)
+    # 61440 samples: std error 1/sqrt(2 n) = 0.29 %, 1.5 % is 5.3 of them; abs=0, as the
+    # default absolute 1e-12 m would be 3e-8 relative here
+    assert pose.std() == pytest.approx(3e-5, rel=0.015, abs=0)  # measured: 0.23 %
 
 
 def test_hum_amplitude_and_frequency_before_filtering():
@@ -103,7 +107,8 @@ def test_hum_amplitude_and_frequency_before_filtering():
     for c in range(4):
         # projection on e^{-i w t} over whole periods: |sum| = N A / 2
         amplitude = 2 * np.abs(np.sum(hum[:, c] * np.exp(-2j * np.pi * 50.0 * t))) / len(t)
-        assert amplitude == pytest.approx(5.0, abs=1e-9)
+        # rounding of a 2048-term sum, a few ulps of 5 N
+        assert amplitude == pytest.approx(5.0, rel=4e-15, abs=0)  # measured: 7.1e-16 relative
         expected = 5.0 * np.sin(2 * np.pi * 50.0 * t + cells.hum_phase[c])
         np.testing.assert_allclose(hum[:, c], expected, rtol=0, atol=1e-9)
     assert len(np.unique(np.round(cells.hum_phase, 6))) == 4  # a phase per cell
