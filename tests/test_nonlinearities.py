@@ -49,7 +49,9 @@ def test_backlash_loop():
     out = shape(s, backlash=1e-3)
     rising = (np.gradient(s) > 0) & (s > -3e-3 + 1e-9)
     falling = (np.gradient(s) < 0) & (s < 3e-3 - 1e-9)
-    assert out.max() == pytest.approx(4e-3) and out.min() == pytest.approx(-4e-3)
+    # s -+ 1 mm at |s| = 5 mm: a few ulps (abs=0: the default 1e-12 would be 2.5e-10 relative)
+    assert out.max() == pytest.approx(4e-3, rel=1e-15, abs=0)   # measured: 0
+    assert out.min() == pytest.approx(-4e-3, rel=1e-15, abs=0)  # measured: 0
     np.testing.assert_allclose(out[500:900][s[500:900] > 3e-3], 4e-3)     # held after the top
     np.testing.assert_allclose(out[rising & (np.arange(len(s)) > 1200)],
                                s[rising & (np.arange(len(s)) > 1200)] - 1e-3, atol=1e-15)
@@ -64,7 +66,9 @@ def test_rate_limit():
     out = shape(step, rate_step=limit * DT)
     assert np.max(np.abs(np.diff(out))) <= limit * DT * (1 + 1e-12)
     # 10 mm at 0.1 m/s takes 0.1 s = 204.8 steps: the setpoint is reached at step 10 + 205.
-    assert out[-1] < 0.01 and out[-1] == pytest.approx(200 * limit * DT)
+    # 200 rate steps summed: a few ulps of the 10 mm setpoint
+    assert out[-1] < 0.01
+    assert out[-1] == pytest.approx(200 * limit * DT, rel=4e-15, abs=0)  # measured: 7.1e-16
     slow = 0.005 * np.sin(2 * np.pi * 1.0 * np.arange(2048) * DT)   # 0.031 m/s peak < limit
     assert np.array_equal(shape(slow, rate_step=limit * DT), slow)
 
