@@ -105,7 +105,7 @@ def test_yaw_spring_of_eq_5_does_not_conserve_energy():
     drift_coarse, _ = _energy_drift(2 * DT, yaw)
     drift_fine, _ = _energy_drift(DT, yaw)
     assert drift_fine > 2e8 * _energy_drift(DT)[0]  # measured: 4.4e8
-    assert drift_coarse == pytest.approx(drift_fine, rel=5e-7)  # measured: 1.6e-7
+    assert drift_coarse == pytest.approx(drift_fine, rel=3e-7, abs=0)  # measured: 1.65e-7
 
 
 # ------------------------------------------------------------------ linearized reference
