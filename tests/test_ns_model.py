@@ -307,9 +307,9 @@ def test_yaw_spring_generalized_forces(p):
     # curl dF_psi/dtheta - dF_theta/dpsi = k_psi q_psi c_phi s_theta - k_psi s_phi at the centre
     th, ps = 0.1 + side / 2, 0.1 + side / 2
     curl = k_psi * ps * math.cos(phi) * math.sin(th) - k_psi * math.sin(phi)
-    # the square's mean curl equals its centre value to O(side^2) = 1e-4 relative (measured:
-    # 2.4e-7, the O(side^2) term has a small coefficient here)
-    assert work == pytest.approx(curl * side**2, rel=1e-6)
+    # the square's mean curl equals its centre value to O(side^2) = 1e-4 relative (the
+    # O(side^2) term has a small coefficient here)
+    assert work == pytest.approx(curl * side**2, rel=4e-7, abs=0)  # measured: 2.39e-7
     assert abs(work) > 7e-3  # -0.015 J: a potential would give 0 to rounding (~1e-13 J)
 
 
@@ -317,7 +317,8 @@ def test_pretension_balances_gravity_at_rest(p, pc, scenario):
     """At q = 0, qd = 0, no load, lam = -f0 with f0 = m g l0 / (4 l) (eq. (8)): qdd = 0."""
     ns = scenario.ns
     assert scenario.pretension == pytest.approx(
-        ns.mass * ns.gravity * scenario.cord_rest_length / (4 * ns.support_height), rel=1e-15)
+        ns.mass * ns.gravity * scenario.cord_rest_length / (4 * ns.support_height),
+        rel=1e-15, abs=0)  # measured: 0
     z6 = np.zeros(6)
     _, T, _, _ = _cord_terms(pc, z6)
     np.testing.assert_allclose(T, scenario.pretension, rtol=1e-15)  # delta = 0 at q = 0
@@ -511,8 +512,8 @@ def test_ns_rk2_driven_by_the_reference_force_reproduces_the_reference():
     # second order: halving dt divides the error by 2^2 = 4 (measured: 3.99995)
     coarse = _rk2_error_at(scenario, DT)
     fine = _rk2_error_at(scenario, DT / 2)
-    # the same integration, by hand (measured: equal to the last bit)
-    assert coarse == pytest.approx(err.max(), rel=1e-12)
+    # the same integration, by hand; abs=0: the default 1e-12 was 7.6e-6 of this 1.3e-7 m
+    assert coarse == pytest.approx(err.max(), rel=1e-15, abs=0)  # measured: 0 (the last bit)
     assert 3.9 < coarse / fine < 4.1, (coarse, fine)
 
 
@@ -583,7 +584,7 @@ def test_cord_stiffness_splits_into_material_and_geometric_parts(pc, scenario):
     relative = np.linalg.norm(pinv_gain + D) / np.linalg.norm(D)
     # Source: this computation with the defaults (w 1.0, b 1.1, l 0.91 m, k 1e4 N/m, f0 eq. (8));
     # measured: 0.173715938602409 (an SVD, so 1e-9 relative across LAPACK builds)
-    assert relative == pytest.approx(0.1737159386, rel=1e-9)
+    assert relative == pytest.approx(0.1737159386, rel=1e-9, abs=0)  # measured: 1.4e-11
 
 
 def test_cord_state_is_the_cheap_part_of_cord_terms():
