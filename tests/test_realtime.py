@@ -70,7 +70,8 @@ def test_pacer_counts_overruns_and_late_starts_and_catches_up():
     assert late[6] < 2 * clock.tick_ns          # caught up
     summary = pacer.summary()
     assert summary["overruns"] == 3 and summary["late_starts"] == 2
-    assert summary["lateness_us"]["max"] == pytest.approx(late[3] * 1e-3)
+    # ns to us: a few ulps (the bare approx allowed 1e-6 relative, 1 ns here); measured: 0
+    assert summary["lateness_us"]["max"] == pytest.approx(late[3] * 1e-3, rel=1e-15, abs=0)
     assert summary["controller_deadline_misses"] is None
 
 
