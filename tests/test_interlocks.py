@@ -111,7 +111,8 @@ def test_acceleration_is_the_velocity_difference_over_16_steps(guard):
     for k in range(ACCEL_SPAN + 1, 2 * ACCEL_SPAN):  # ...the old samples are still 0
         trip = guard.check(k, q, qd, lam, x, u_ps, u_ns)
         assert trip is not None and trip.limit == "max_acceleration" and trip.channel == "x"
-        assert trip.value == pytest.approx(20.2) and trip.unit == "m/s^2"
+        # a velocity difference over 16 steps: a few ulps (measured: 0)
+        assert trip.value == pytest.approx(20.2, rel=1e-15, abs=0) and trip.unit == "m/s^2"
         guard.reset()
         break
 
@@ -139,7 +140,8 @@ def test_residual_growth_trips_before_the_residual_limit(guard):
     peaks = 0.11 * 1.6 ** np.arange(6)
     trip, k = _window_peaks(guard, peaks)
     assert trip is not None and trip.limit == "residual growing" and trip.channel == "x"
-    assert k == 4 * 256 and trip.value == pytest.approx(peaks[3] * 0.0375)
+    assert k == 4 * 256
+    assert trip.value == pytest.approx(peaks[3] * 0.0375, rel=1e-15, abs=0)  # measured: 0
     assert "x1.6 on the previous 0.125 s window" in trip.status
 
 
@@ -175,7 +177,8 @@ def test_residual_over_its_limit_trips(guard):
     q[4] = 0.05 - 0.0751        # pitch residual 75.1 mrad > 0.25 x 0.3 rad
     trip = guard.check(0, q, qd, lam, x, u_ps, u_ns)
     assert (trip.limit, trip.channel) == ("residual", "pitch")
-    assert trip.value == pytest.approx(-0.0751)
+    # q - x = (0.05 - 0.0751) - 0.05: a few ulps of 0.05 m
+    assert trip.value == pytest.approx(-0.0751, rel=1e-15, abs=0)  # measured: 0
 
 
 def test_disabled_interlocks_still_catch_non_finite_values():
