@@ -73,8 +73,8 @@ def test_cross_correlation_equals_the_sum_by_hand():
     assert list(lags) == list(range(-7, 8))
     for k, value in zip(lags, r):
         by_hand = sum(a[i] * b[i + k] for i in range(40) if 0 <= i + k < 40)
-        # measured: 1.8e-15 at |R| ~ 6; allows an FFT path (eps log2(n) sum|a||b| ~ 6e-14).
-        assert value == pytest.approx(by_hand, abs=1e-13)
+        # a few ulps of the |R| ~ 6 scale (R itself can be near 0, so an absolute bound)
+        assert value == pytest.approx(by_hand, rel=0, abs=8e-15)  # measured: 1.8e-15
 
 
 def test_j1_small_case_by_hand():
@@ -148,7 +148,8 @@ def test_j2_j3_hand_computed():
     m = compute_metrics(t, q_ns, q_ps, lam_ns, lam_ps)
     # Oracle: the sums by hand in the comments; each measured relative error is 0.0 (four
     # samples: a few ulps is all rounding can add).
-    exact = dict(rel=1e-14)
+    # abs=0: the default absolute 1e-12 dominated rel 1e-14 on these 5..50 % values
+    exact = dict(rel=1e-15, abs=0)
     assert m["J2"]["x"] == pytest.approx(100 * math.sqrt(1 / 30), **exact)
     assert m["J2"]["y"] == pytest.approx(50.0, **exact)
     assert m["J2"]["z"] == 0.0
@@ -173,7 +174,7 @@ def test_degenerate_channels_are_none_and_left_out_of_overall():
     assert m["J2"]["pitch"] is None and m["J2"]["yaw"] is None
     # The other four, each exactly 1 % (q_ps = 1.01 q_ns); measured relative error 8.9e-16
     # over sums of 4096 samples.
-    assert m["J2"]["overall"] == pytest.approx(1.0, rel=1e-12)
+    assert m["J2"]["overall"] == pytest.approx(1.0, rel=4e-15, abs=0)  # measured: 8.9e-16
     assert m["J1"]["yaw"] is None
     assert m["J3"]["3"] is None and m["J3"]["overall"] is not None
     assert all(v is None for v in m["reference_error"].values())
@@ -195,7 +196,7 @@ def test_reference_error_uses_the_common_samples():
     m = compute_metrics(np.arange(T) * DT, q_ns, q_ns, *_lam(), q_ref=q_ref)
     for name in CHANNELS_Q:
         # q_ns = 1.02 q_ref exactly: 2 %; measured relative error <= 1.3e-15.
-        assert m["reference_error"][name] == pytest.approx(2.0, rel=1e-12)
+        assert m["reference_error"][name] == pytest.approx(2.0, rel=4e-15, abs=0)
 
 
 def test_shapes_are_checked():
