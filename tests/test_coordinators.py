@@ -168,5 +168,7 @@ def test_run_info_carries_the_known_load_and_the_delays():
     assert info.load.shape == (scenario.steps + 1, 3) and not info.load.flags.writeable
     peak = int(np.argmax(info.load[:, 0]))
     # Source: the pulse of eq. (5), f_x = 300 Gamma(t), centred at 2 s.
-    assert peak == round(2.0 / info.dt) and info.load[peak, 0] == pytest.approx(300.0, rel=1e-15)
+    # abs=0: the default absolute 1e-12 N dominated rel 1e-15 (3e-13 N)
+    assert peak == round(2.0 / info.dt)
+    assert info.load[peak, 0] == pytest.approx(300.0, rel=1e-15, abs=0)  # measured: 0
     assert info.delay_steps == (103, 97, 92, 84, 89, 90)     # paper Table 4
