@@ -93,7 +93,7 @@ def test_oil_column_resonance():
     per_chamber = math.sqrt(4 * cfg.bulk_modulus * cfg.area ** 2 / (total / 2 * MASS)) / (2 * math.pi)
     print(f"oil column: measured {measured:.2f} Hz, sqrt(4 beta A^2 / (V_t m)) {expected:.2f} Hz "
           f"(V per chamber would give {per_chamber:.2f} Hz)")
-    assert measured == pytest.approx(expected, rel=0.10)
+    assert measured == pytest.approx(expected, rel=0.01, abs=0)  # measured: 0.41 %
     assert abs(measured / per_chamber - 1) > 0.10
 
 
@@ -109,8 +109,9 @@ def test_static_stiffness_of_the_locked_oil_column():
     k_h = cfg.bulk_modulus * cfg.area ** 2 * 2 / v0
     print(f"static deflection {1e6 * out[-1, 0]:.2f} um under {force:g} N; F / k_h = "
           f"{1e6 * force / k_h:.2f} um (k_h = {k_h / 1e6:.3f} MN/m)")
-    assert out[-1, 0] == pytest.approx(force / k_h, rel=0.01)
-    assert abs(out[-1, 1]) < 1e-6 and out[-1, 3] == pytest.approx(-force, rel=1e-3)
+    assert out[-1, 0] == pytest.approx(force / k_h, rel=2e-6, abs=0)  # measured: 7.7e-7
+    assert abs(out[-1, 1]) < 1e-6
+    assert out[-1, 3] == pytest.approx(-force, rel=1e-13, abs=0)  # measured: 2.4e-14
 
 
 def test_no_load_velocity_at_full_opening():
@@ -124,13 +125,14 @@ def test_no_load_velocity_at_full_opening():
     k = cfg.valve_rated_flow / math.sqrt(cfg.valve_rated_drop / 2)
     expected = k * math.sqrt((cfg.supply_pressure - cfg.return_pressure) / 2) / cfg.area
     print(f"no-load velocity {out[-1, 1]:.4f} m/s; orifice law {expected:.4f} m/s")
-    assert out[-1, 1] == pytest.approx(expected, rel=0.002)
-    assert hy.no_load_velocity(p) == pytest.approx(expected, rel=1e-12)
+    assert out[-1, 1] == pytest.approx(expected, rel=4e-4, abs=0)  # measured: 1.57e-4
+    # the same law in closed form: a few ulps (abs=0: the default 1e-12 dominated rel 1e-12)
+    assert hy.no_load_velocity(p) == pytest.approx(expected, rel=1e-15, abs=0)  # measured: 0
     # A half-open valve passes half the flow (the law is linear in the opening); its flow-
     # pressure coefficient is halved too, so the ringing decays more slowly (0.5 % left).
     model, data = single_leg(mass=5.0)
     half = drive(p, 410, model, data, spool=0.5)
-    assert half[-1, 1] == pytest.approx(expected / 2, rel=0.01)
+    assert half[-1, 1] == pytest.approx(expected / 2, rel=0.0075, abs=0)  # measured: 0.47 %
 
 
 def test_friction_makes_a_hysteresis_loop_of_the_expected_width():
@@ -156,7 +158,7 @@ def test_friction_makes_a_hysteresis_loop_of_the_expected_width():
     print(f"friction loop width at mid-stroke {width:.1f} N at {speed:.3f} m/s; "
           f"2 (F_c + sigma v) = {expected:.1f} N")
     assert speed > 10 * cfg.stribeck_velocity
-    assert width == pytest.approx(expected, rel=0.03)
+    assert width == pytest.approx(expected, rel=1e-3, abs=0)  # measured: 0.040 %
     # Without friction the loop closes.
     model, data = single_leg()
     free = drive(params(friction_coulomb=0.0, friction_static=0.0, friction_viscous=0.0), steps,
