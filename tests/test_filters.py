@@ -105,4 +105,5 @@ def test_group_delay_is_minus_the_phase_slope(cfg):
     # sum of sin(w t - phi) e^{-i w t} over whole periods is (N / 2) e^{-i (phi + pi / 2)}
     phi = -np.angle(np.sum(y * np.exp(-2j * np.pi * f * t[2 * FS:]))) - np.pi / 2
     measured_steps = phi / (2 * np.pi * f) * FS
-    assert measured_steps == pytest.approx(lowpass.group_delay_steps(f), abs=0.2)
+    # measured: 0.048 step
+    assert measured_steps == pytest.approx(lowpass.group_delay_steps(f), rel=0, abs=0.1)
