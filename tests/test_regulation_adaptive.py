@@ -124,7 +124,8 @@ def test_delay_and_stiffness_estimates_converge_and_can_be_frozen():
     assert series["delay_steps"].shape == (8192, 6)
     assert np.all(np.abs(np.diff(series["delay_steps"], axis=0)) <= 20.0 * DT + 1e-12)
     assert np.all(np.abs(np.diff(series["stiffness_factor"])) <= 0.5 * DT + 1e-12)
-    assert summary["delay_final_steps"]["x"] == pytest.approx(true_delay[0], abs=0.3)
+    # the summary's final x delay, within 0.01 step of the true one (measured: 0.0049)
+    assert summary["delay_final_steps"]["x"] == pytest.approx(true_delay[0], rel=0, abs=0.01)
     frozen = _closed_loop(RegulationAdaptive(AdaptiveParams(dt=DT, delay_steps=DELAYS,
                                                             adapt=False)),
                           true_delay, 1.3, 2048, g_ps)
@@ -145,7 +146,9 @@ def test_ts_model_fit_recovers_delay_and_lag(delay, tau):
     y = np.concatenate([np.zeros(delay), w[:-delay]]) + rng.normal(size=8192) * 1e-7
     d, tau_fit, _ = fit_dof(u, y)
     assert d == delay
-    assert tau_fit == pytest.approx(tau, abs=2e-4)       # measured |error| < 5e-5 s
+    # the fit picks from the 0.25 ms grid FIT_LAGS, on which each tau lies: measured |error|
+    # 0 s; 1e-4 s (under half a grid step) holds it to that grid point
+    assert tau_fit == pytest.approx(tau, rel=0, abs=1e-4)
 
 
 def test_ts_model_file_round_trip_and_errors(tmp_path):
