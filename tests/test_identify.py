@@ -43,7 +43,8 @@ def test_default_plant_gives_table_4(tmp_path):
     written = json.loads((tmp_path / "delay.json").read_text())
     assert set(written) == {"lag_steps", "tau_ms"}
     assert set(written["lag_steps"]) == set(DOF_NAMES) | {"average"}
-    assert written["tau_ms"]["x"] == pytest.approx(lags["x"] * 1000 / 2048, rel=1e-12)
+    # the same arithmetic through JSON: a few ulps (measured: 0)
+    assert written["tau_ms"]["x"] == pytest.approx(lags["x"] * 1000 / 2048, rel=1e-15, abs=0)
     assert (tmp_path / "identification.png").stat().st_size > 10_000
 
 
