@@ -195,7 +195,7 @@ def test_hysteretic_cord_loop_on_the_load_cell():
     print(f"hysteretic load-cell loop area {area:.3f} J per cycle "
           f"(cord amplitude {0.5e3 * np.ptp(delta):.1f} mm; the law alone: {expected:.3f} J)")
     assert area > 0.2
-    assert area == pytest.approx(expected, rel=0.1)
+    assert area == pytest.approx(expected, rel=0.1, abs=0)  # measured: 8.1 %
 
 
 def test_same_seed_bit_identical_and_seed_matters():
