@@ -72,7 +72,9 @@ def test_paper_table3_sweep(tmp_path):
     assert all(r["status"] == "completed" and r["stable"] == "True" for r in rows)
     by_id = {r["id"]: r for r in rows}
     assert float(by_id["k_half"]["controller.stiffness_scale"]) == 0.5
-    assert float(by_id["tau_double"]["controller.tau_model"]) == pytest.approx(0.09)
+    # summary.csv writes floats with %.6g: half a unit of the 6th digit of 0.09 (measured: 0)
+    assert float(by_id["tau_double"]["controller.tau_model"]) == pytest.approx(0.09, rel=0,
+                                                                              abs=5e-8)
     # Every case ran the requested duration.
     metrics = json.loads((out / "cases" / "baseline" / "metrics.json").read_text())
     assert metrics["scenario"]["run"]["duration"] == 3.0
@@ -96,7 +98,9 @@ def test_monte_carlo_toml_sweep_is_seeded(tmp_path):
                 cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     rows = check_summary(out, [f"{i:03d}" for i in range(8)])
-    assert [float(r["ns.mass"]) for r in rows] == pytest.approx(masses)
+    # %.6g of 500..600 kg rounds to 1e-3 kg: half of that (the bare approx's rel 1e-6 was
+    # 5.0e-4..6.0e-4 kg; measured: 4.76e-4 kg)
+    assert [float(r["ns.mass"]) for r in rows] == pytest.approx(masses, rel=0, abs=5e-4)
 
 
 def test_dask_local_cluster(tmp_path):
