@@ -59,7 +59,8 @@ def test_loop_rows_carry_realtime_factor_and_mujoco_ratio(smoke_rows):
     assert _positive(mujoco["ratio_to_mj_step_bare"])
     assert mujoco["substeps"] >= 1
     expected = mujoco["median_us"] / (mujoco["substeps"] * mujoco["mj_step_bare_us"])
-    assert mujoco["ratio_to_mj_step_bare"] == pytest.approx(expected)
+    # the same quotient through JSON: a few ulps (measured: 0)
+    assert mujoco["ratio_to_mj_step_bare"] == pytest.approx(expected, rel=1e-15, abs=0)
     assert not any("realtime_factor" in r for r in rows if not r["name"].startswith("loop."))
 
 
@@ -100,7 +101,8 @@ def test_whole_command_rows_carry_their_wall_times(smoke_rows):
     by_name = {r["name"]: r for r in rows}
     end = by_name["run.end_to_end"]
     assert _positive(end["wall_s"]) and _positive(end["loop_wall_s"])
-    assert end["ratio_to_loop"] == pytest.approx(end["wall_s"] / end["loop_wall_s"])
+    assert end["ratio_to_loop"] == pytest.approx(end["wall_s"] / end["loop_wall_s"], rel=1e-15,
+                                                 abs=0)  # measured: 0
     assert end["ratio_to_loop"] > 1.0        # the command includes its loop
     assert _positive(by_name["startup.cold"]["wall_s"])
 
@@ -117,11 +119,15 @@ def test_sweep_smoke_rows(tmp_path):
     for r in rows:
         assert r["cases"] == len(benchmarks.SWEEP_SCALES)
         assert _positive(r["wall_s"]) and _positive(r["cases_per_minute"]), r
-        assert r["cases_per_minute"] == pytest.approx(60.0 * r["cases"] / r["wall_s"])
+        assert r["cases_per_minute"] == pytest.approx(60.0 * r["cases"] / r["wall_s"],
+                                                      rel=1e-15, abs=0)  # measured: 0
     one, two, dask = rows
-    assert two["speedup"] == pytest.approx(one["wall_s"] / two["wall_s"])
+    assert two["speedup"] == pytest.approx(one["wall_s"] / two["wall_s"], rel=1e-15,
+                                           abs=0)  # measured: 0
     assert _positive(two["speedup"])
+    # a difference of walls, possibly near 0 s: a few ulps of the wall times (measured: 0)
     assert dask["overhead_per_case_s"] == pytest.approx(
-        (dask["wall_s"] - two["wall_s"]) / two["cases"])
+        (dask["wall_s"] - two["wall_s"]) / two["cases"], rel=1e-15,
+        abs=1e-15 * dask["wall_s"] / two["cases"])
     for name in ("sweep.workers1", "sweep.workers2", "sweep.dask_local"):
         assert any(line.startswith(name + " ") for line in proc.stdout.splitlines()), name
