@@ -29,8 +29,7 @@ from hypothesis import strategies as st
 
 from bench import scenarios
 from bench.analysis import results
-from bench.app import runner
-from bench.app import sweeps
+from bench.app import runner, sweeps
 from bench.app.cli import main
 from bench.config import SECTIONS
 from bench.scenarios import parse_value

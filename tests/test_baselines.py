@@ -22,8 +22,8 @@ from numpy.polynomial import polynomial as npoly
 
 from bench import coordinators, scenarios
 from bench.app import runner
-from bench.ns import generated as gen
 from bench.config import DT, NSConfig
+from bench.ns import generated as gen
 from bench.ns.model import ns_parameters
 from controllers.base import NSTerms, RunInfo, StepClock
 from controllers.horiuchi import HoriuchiCoordinator, HoriuchiParams, lagrange_weights

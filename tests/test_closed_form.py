@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.coordinators import regulation_params
 from bench.config import ControllerConfig
+from bench.coordinators import regulation_params
+from controllers.base import NSTerms
 from controllers.closed_form import ClosedFormCoordinator
 from controllers.condensing import regulation_qp_reference
-from controllers.mpc import RegulationMPC, make_regulation as make_coordinator
-from controllers.base import NSTerms
+from controllers.mpc import RegulationMPC
+from controllers.mpc import make_regulation as make_coordinator
 from controllers.regulation import model_views, parameter_fields
-
 
 PAPER = regulation_params(ControllerConfig())       # N = 1, n = 92, delay model, W = 0 (paper Sec. 5.2)
 

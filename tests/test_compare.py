@@ -22,12 +22,11 @@ import numpy as np
 import pytest
 
 from bench import scenarios
-from bench.ns import loads
 from bench.analysis import metrics
-from bench.app import runner
-from bench.app import sweeps
+from bench.app import runner, sweeps
 from bench.app.cli import main
 from bench.config import DOF_NAMES, DT
+from bench.ns import loads
 
 ROOT = Path(__file__).resolve().parents[1]
 T = 4096

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.coordinators import regulation_params
 from bench.config import ControllerConfig
+from bench.coordinators import regulation_params
 from controllers.condensing import (NU, condense, regulation_qp, regulation_qp_reference,
                                     time_major_to_paper)
 from controllers.regulation import model_views, parameter_fields

@@ -16,13 +16,13 @@ import math
 import numpy as np
 
 from bench import scenarios
+from bench.analysis import results
+from bench.app.runner import cord_elongations, execute
+from bench.config import DT
 from bench.loop import energy
 from bench.ns import generated as ns_generated
 from bench.ns import reference
-from bench.analysis import results
-from bench.config import DT
 from bench.ns.model import cord_parameters
-from bench.app.runner import cord_elongations, execute
 
 
 def _jacobians(scenario, q: np.ndarray) -> np.ndarray:

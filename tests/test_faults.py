@@ -17,8 +17,8 @@ import pytest
 
 from bench import scenarios
 from bench.config import DT, FaultsConfig
-from bench.ps.faults import SensorFault
 from bench.loop.hybrid import make_plant, run_hybrid
+from bench.ps.faults import SensorFault
 
 BASE = ["run.duration=1.6", "ns.pulse_center=0.8", "faults.start=0.7"]
 ONSET = round(0.7 / DT)

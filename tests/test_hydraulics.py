@@ -233,8 +233,8 @@ def test_same_seed_bit_identical_with_jitter():
 
 
 def test_end_to_end_hybrid_run_is_short_and_clean():
-    from bench.loop.hybrid import run_hybrid
     from bench.analysis.metrics import compute_metrics
+    from bench.loop.hybrid import run_hybrid
 
     scenario = load("mujoco-hydraulic", ["run.duration=2.5", "ns.pulse_center=1.0"])
     plant = MujocoPlant(scenario)

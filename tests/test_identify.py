@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
+from bench.analysis.identify import (amplitude_lag, command_signal, estimate_lag, frf_lines,
+                                     identify, run_identification)
 from bench.config import DOF_NAMES
-from bench.analysis.identify import (amplitude_lag, command_signal, estimate_lag, frf_lines, identify,
-                            run_identification)
 from bench.scenarios import load
 
 # Source: paper Table 4, identified lags (control steps), commanded -> filtered.

@@ -22,8 +22,8 @@ from bench.app import runner
 from bench.app.cli import main
 from bench.config import DT
 from bench.coordinators import regulation_params
-from bench.loop.interlocks import ACCEL_SPAN, Interlocks, SafeStop
 from bench.loop.hybrid import make_plant, run_hybrid
+from bench.loop.interlocks import ACCEL_SPAN, Interlocks, SafeStop
 from bench.plants.ideal import IdealPlant
 from controllers.mpc import RegulationMPC
 from controllers.qp import QPStatus

@@ -114,8 +114,8 @@ def test_compiled_steps_are_called_before_the_timed_loop_and_change_no_result(mo
     """The first call of a compiled kernel loads or compiles it: the loop makes that call
     before its timed steps (so no controller time, wall time or real-time factor includes
     it), and the warm-up leaves no trace in the results (same logs without it)."""
-    from bench.loop import hybrid as loop_mod
     from bench import scenarios
+    from bench.loop import hybrid as loop_mod
 
     scenario = scenarios.load("ideal", ["run.duration=0.3", "ns.pulse_center=0.1",
                                         "ns.pulse_width=0.03"])

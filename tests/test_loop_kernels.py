@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from bench import scenarios
-from bench.loop import kernels as loop_kernels
 from bench.config import DT
+from bench.loop import kernels as loop_kernels
 from bench.loop.hybrid import run_hybrid
 from bench.plants.mujoco_plant import MujocoPlant, _post, _pre
 from bench.ps.sensors import NOISE_BLOCK_STEPS
@@ -34,8 +34,8 @@ def test_entry_points_give_the_dispatchers_results(monkeypatch):
 def test_entry_points_are_dispatchers_when_the_arrays_are_unknown():
     scenario = scenarios.load("mujoco", ["run.duration=0.1"])
     from bench.coordinators import make_coordinator
-    from bench.loop.interlocks import Interlocks
     from bench.loop.hybrid import RunLog, make_plant
+    from bench.loop.interlocks import Interlocks
     from bench.ns.model import NumericalSubstructure
     from bench.ps.model import PredictiveCords
 

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench.config import CELL_NAMES, DOF_NAMES, DT
 from bench.analysis.metrics import (DEADLINE_US, MAX_LAG_STEPS, compute_metrics, cross_correlation,
-                           lag_steps, overall_lag_steps, timing_summary)
+                                    lag_steps, overall_lag_steps, timing_summary)
+from bench.config import CELL_NAMES, DOF_NAMES, DT
 
 T = 4096
 CHANNELS_Q = (*DOF_NAMES, "overall")

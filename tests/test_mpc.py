@@ -6,12 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.coordinators import regulation_params
 from bench.config import DT, ControllerConfig
-from controllers.closed_form import ClosedFormCoordinator
-from controllers.mpc import RegulationMPC, make_regulation as make_coordinator
-from controllers.qp import QPStatus
+from bench.coordinators import regulation_params
 from controllers.base import NSTerms
+from controllers.closed_form import ClosedFormCoordinator
+from controllers.mpc import RegulationMPC
+from controllers.mpc import make_regulation as make_coordinator
+from controllers.qp import QPStatus
 
 IDEAL = dict(horizon=4, prediction_steps=8, ts_model="lag", weight_increment=1.0)
 

@@ -16,12 +16,11 @@ import sympy as sm
 from scipy.spatial.transform import Rotation
 
 from bench import scenarios
-from bench.ns import kane
-from bench.ns import reference
-from bench.ns import generated as gen
 from bench.config import DT, Scenario
+from bench.ns import generated as gen
+from bench.ns import kane, reference
 from bench.ns.model import (NumericalSubstructure, acceleration, cord_parameters, external_load,
-                      load_parameters, ns_parameters, prediction_terms, step_rk2)
+                            load_parameters, ns_parameters, prediction_terms, step_rk2)
 from bench.ps.model import PredictiveCords
 
 #: Random states of the comparisons (brief: >= 20, positions +-0.1 m, angles +-0.3 rad,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.config import DT
 from bench.app.plots import plot_coordinates, plot_run, summary_title
+from bench.config import DT
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 T = 600

@@ -7,8 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from bench.config import DT
-from controllers.prediction import (NX, ns_continuous_model, ns_model, ps_delay_model,
-                                    ps_lag_model)
+from controllers.prediction import NX, ns_continuous_model, ns_model, ps_delay_model, ps_lag_model
 
 DTP = 92 * DT      # paper Sec. 5.1: n = 92
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from bench import scenarios
-from bench.loop import realtime
 from bench.app import runner
 from bench.app.cli import main
+from bench.loop import realtime
 
 
 class FakeClock:

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from bench import scenarios
-from bench.ns import reference
-from bench.ns import generated as gen
 from bench.config import DT, Scenario
+from bench.ns import generated as gen
+from bench.ns import reference
 from bench.ns.model import cord_parameters, load_parameters, ns_parameters
 
 EPS = np.finfo(float).eps

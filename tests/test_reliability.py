@@ -25,9 +25,8 @@ import numpy as np
 import pytest
 
 from bench import limits, scenarios
-from bench.app import outdir
 from bench.analysis import results
-from bench.app import runner
+from bench.app import outdir, runner
 from bench.app.cli import main
 from bench.errors import ConfigError
 

@@ -16,11 +16,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-
 from bench import scenarios
 from bench.app import render
-from bench.errors import ConfigError
 from bench.config import DT
+from bench.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 

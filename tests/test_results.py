@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from bench.analysis import results
+from bench.analysis.results import (OutputExistsError, ResultsNotFound, format_metrics_table, load,
+                                    prepare_out_dir, write_run)
 from bench.config import DT, Scenario
 from bench.errors import BenchError, ConfigError
-from bench.analysis.results import (OutputExistsError, ResultsNotFound, format_metrics_table, load,
-                           prepare_out_dir, write_run)
 
 T = 64
 

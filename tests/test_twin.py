@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.ns import reference
 from bench.config import DT
+from bench.ns import reference
 from bench.plants.twin import simulate_twin
 from bench.scenarios import load
 
