@@ -210,11 +210,12 @@ def test_failing_scoring_and_plots_keep_the_loop_results(tmp_path, monkeypatch):
     monkeypatch.undo()
     from bench.app import plots
 
-    monkeypatch.setattr(plots, "plot_run", boom)
+    monkeypatch.setattr(plots, "plot_figure", boom)   # every figure, in either process
     out = tmp_path / "b"
     assert main(["run", *IDEAL, "--out", str(out)]) == 1
     run = results.load(out)
-    assert run.status.startswith("failed after the loop: plots failed: ValueError")
+    first = plots.RUN_FIGURES[0]
+    assert run.status == f"failed after the loop: plots failed: {first}.png: ValueError: bad scores"
     assert run.metrics["J2"]["overall"] is not None
 
 
