@@ -224,7 +224,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                     "loop, in a second process")
         try:
             say("building the plant and the coordinator, loading the compiled kernels (the "
-                "first run compiles them: about half a minute)")
+                "first run compiles them: 20-30 s)")
             result = run_hybrid(scenario, progress=_watching(progress, interrupts),
                                 on_step=realtime.chain(on_step, pacer), coordinator=coordinator)
             status, steps, wall = result.status, result.completed_steps, result.wall_s
