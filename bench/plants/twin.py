@@ -5,8 +5,9 @@ loads of paper eq. (5): gravity; translational damping -c_t v^C at C; rotational
 -c_r omega; the yaw spring -k_psi q_psi a_z (q_psi the space-fixed X-Y-Z yaw angle, a_z the
 body's z axis); and the external load (f_x, f_y) at C of :mod:`bench.ns.loads` (by default the
 pulse f_x = ns.load_x Gamma(t), f_y = ns.load_y Gamma(t), Gamma(t) = exp(-1/2 ((t -
-ns.pulse_center) / ns.pulse_width)^2), evaluated here as it always was; the other load kinds
-through the run's load table, whose DT/2 grid holds the step midpoints).
+ns.pulse_center) / ns.pulse_width)^2), evaluated analytically; the other load kinds through
+the run's load table, whose DT/2 grid holds the step midpoints), read by the NS's own
+:func:`bench.ns.loads.external_load`.
 
 Per control step k (t = k DT): the state is brought up to date (``mj_forward``), q, qd and
 the cord tensions recorded, the cord law stepped, the loads (evaluated at the midpoint of the
@@ -16,7 +17,6 @@ at C, and ``TWIN_SUBSTEPS`` physics steps taken.
 
 from __future__ import annotations
 
-import math
 
 import mujoco
 import numpy as np
@@ -26,12 +26,6 @@ from bench.ns.loads import external_load, load_vector
 from bench.ps.cordlaw import CordLaw
 from models.hexapod import euler_rate_matrix, euler_xyz
 from models.twin import TOP_FACE_HEIGHT, TWIN_SUBSTEPS, build_twin
-
-
-def pulse(scenario: Scenario, t: float) -> float:
-    """Gamma(t) of the external load, paper eq. (5) (Gaussian shape assumed)."""
-    ns = scenario.ns
-    return math.exp(-0.5 * ((t - ns.pulse_center) / ns.pulse_width) ** 2)
 
 
 def simulate_twin(scenario: Scenario, steps: int | None = None,
@@ -65,7 +59,7 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
     l0 = scenario.cord_rest_length
     c_t, c_r, k_psi = ns.damping_translational, ns.damping_rotational, ns.yaw_stiffness
     arm_local = np.array([0.0, 0.0, -ns.height / 2])
-    lp = None if ns.load_kind == "pulse" else load_vector(scenario)
+    lp = load_vector(scenario)
 
     t = np.arange(steps) * DT
     q = np.empty((steps, 6))
@@ -79,7 +73,6 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
     ten_length, ten_velocity, ctrl = data.ten_length, data.ten_velocity, data.ctrl
     top_x, top_y, top_z = (float(v) for v in top)
     arm = float(arm_local[2])
-    load_x, load_y = ns.load_x, ns.load_y
     # Scalar arithmetic in the order numpy's elementwise operations round (each product and
     # sum rounded once), so the twin is the same bit for bit as with 3-vector temporaries.
     # r @ arm_local is r[:, 2] * arm exactly (the other two products are zeros).
@@ -109,11 +102,7 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
         vcx = vx + (wy * az - wz * ay)
         vcy = vy + (wz * ax - wx * az)
         vcz = vz + (wx * ay - wy * ax)
-        if lp is None:
-            gamma = pulse(scenario, (k + 0.5) * DT)
-            fx, fy = load_x * gamma, load_y * gamma
-        else:
-            fx, fy = external_load(lp, (k + 0.5) * DT)
+        fx, fy = external_load(lp, (k + 0.5) * DT)
         spring = k_psi * yaw
         xfrc[0] = fx - c_t * vcx
         xfrc[1] = fy - c_t * vcy
