@@ -55,7 +55,6 @@ def test_compile_ahead_forks_only_into_a_cold_cache(tmp_path, monkeypatch):
     assert not workers._cache_is_empty()
     assert workers.compile_ahead(scenarios.load("ideal")) is None
     assert workers.compile_ahead(scenarios.load("reference")) is None
-    workers.reap(None)  # nothing to reap
 
 
 @pytest.mark.slow

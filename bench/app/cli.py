@@ -295,11 +295,16 @@ def cmd_run(args) -> int:
                   f"{scenario.run.duration:g} s, controller {_controller_name(scenario)} -> {out}",
                   file=sys.stderr)
         ahead = workers.compile_ahead(scenario)  # a cold cache: two cores compile
-        metrics = runner.execute(scenario, folder.stage, progress=_progress_printer(args.quiet),
-                                 on_step=recorder, pacer=pacer, interrupts=interrupts,
-                                 log=_phase_printer(args.quiet),
-                                 plot_format=args.plot_format)
-        workers.reap(ahead)
+        try:
+            metrics = runner.execute(scenario, folder.stage,
+                                     progress=_progress_printer(args.quiet), on_step=recorder,
+                                     pacer=pacer, interrupts=interrupts,
+                                     log=_phase_printer(args.quiet),
+                                     plot_format=args.plot_format)
+        finally:
+            if ahead is not None:
+                with interrupts.deferred():
+                    ahead.stop()
         if recorder is not None and not interrupts.interrupted:
             try:
                 info = render.render_recording(scenario, recorder, folder.stage, args.camera,

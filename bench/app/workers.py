@@ -34,17 +34,22 @@ STOP_GRACE = 30.0
 _PR_SET_PDEATHSIG = 1
 
 
+def die_with_parent() -> None:
+    """Ask the kernel to SIGKILL this process when its parent dies, however the parent ends
+    (Linux ``prctl(PR_SET_PDEATHSIG)``; elsewhere nothing)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 def init_worker(parent_pid: int) -> None:
     """Signals and parent watch of a pool worker (see the module docstring)."""
     from bench.app.signals import Interrupts
 
     Interrupts().install()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
+    die_with_parent()
     if os.getppid() != parent_pid:  # the parent died before the prctl
         os._exit(1)
     threading.Thread(target=_watch, args=(parent_pid,), daemon=True,
@@ -123,40 +128,26 @@ def _cache_is_empty() -> bool:
     return not any(folder.rglob("*.nbi")) if folder.is_dir() else False
 
 
-def compile_ahead(scenario) -> int | None:
+def compile_ahead(scenario) -> "ForkedCall | None":
     """On a cold start (numba's cache folder, controllers/numba_cache.py, holds no kernel
-    yet): fork a child that compiles the kernels of ``scenario``'s coordinator (and of its
-    truth) into the cache on the second core while this process builds the plant and the NS
-    and compiles theirs; the loop reaches the coordinator later (the truth last) and loads
-    their kernels from the cache. Returns the
-    child's pid for :func:`reap`, or None when nothing was forked (a warm cache, no
-    ``os.fork``, a monolithic plant, a plug-in coordinator, whose code may have effects).
-    The child writes nothing but cache files and never outlives this process."""
+    yet): a forked child (:class:`ForkedCall`) compiles the kernels of ``scenario``'s
+    coordinator (and of its truth) into the cache on the second core while this process
+    builds the plant and the NS and compiles theirs; the loop reaches the coordinator later
+    (the truth last) and loads their kernels from the cache. Returns the child, to
+    :meth:`ForkedCall.stop` once the run is over, or None when nothing was forked (a warm
+    cache, no ``fork``, a monolithic plant, a plug-in coordinator, whose code may have
+    effects). The child writes nothing but cache files."""
+    import multiprocessing
+
     from bench.app.runner import MONOLITHIC
     from bench.coordinators import BUILDERS
 
-    if (not hasattr(os, "fork") or scenario.run.plant in MONOLITHIC
-            or scenario.controller.kind not in BUILDERS or not _cache_is_empty()):
+    if ("fork" not in multiprocessing.get_all_start_methods()
+            or multiprocessing.current_process().daemon  # it may not have children
+            or scenario.run.plant in MONOLITHIC or scenario.controller.kind not in BUILDERS
+            or not _cache_is_empty()):
         return None
-    pid = os.fork()
-    if pid:
-        return pid
-    code = 1
-    try:  # the child: silent, stopped by the parent's end, never back into the caller
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        signal.signal(signal.SIGHUP, signal.SIG_DFL)
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        except (OSError, AttributeError):
-            pass
-        null = os.open(os.devnull, os.O_RDWR)
-        for fd in (0, 1, 2):  # releases the parent's pipes (rtht run | tee)
-            os.dup2(null, fd)
-        _compile_coordinator(scenario)
-        code = 0
-    finally:
-        os._exit(code)
+    return ForkedCall.start(_compile_coordinator, (scenario,), "compile")
 
 
 def _compile_coordinator(scenario) -> None:
@@ -208,19 +199,6 @@ def _short(scenario):
                                                                  duration=WARM_STEPS * DT))
 
 
-def reap(pid: int | None) -> None:
-    """End the child of :func:`compile_ahead` (it has nothing left to give once the run that
-    needed its kernels is over) and collect its exit status."""
-    if pid is None:
-        return
-    try:
-        if os.waitpid(pid, os.WNOHANG) == (0, 0):
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-    except (ChildProcessError, ProcessLookupError):
-        pass
-
-
 def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
     """Load (or, in a cold cache, compile) in this process the kernels that ``scenarios``
     run, before a pool of workers forks from it: each worker then inherits them, none loads
@@ -251,7 +229,8 @@ def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
         except Exception:
             pass
         finally:
-            reap(ahead)
+            if ahead is not None:
+                ahead.stop()
     if truth_dir is None:
         return
     shared = collections.Counter(truth_key(s) for s in scenarios if s.run.compare_reference)
@@ -278,10 +257,11 @@ class ForkedCallFailed(RuntimeError):
 def _forked_child(target: Callable, args: tuple, conn) -> None:
     """The child of a :class:`ForkedCall`: ``target(*args)`` sent back through ``conn``. It
     ignores SIGINT and SIGHUP (the parent decides whether the result is still wanted) and dies
-    of SIGTERM (:meth:`ForkedCall.stop`)."""
+    of SIGTERM (:meth:`ForkedCall.stop`) or with its parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    die_with_parent()
     try:
         message = ("result", target(*args))
     except BaseException as exc:  # noqa: BLE001 - reported to the parent, which records it
@@ -295,7 +275,7 @@ class ForkedCall:
     parent's loaded modules and data, so it starts in milliseconds and nothing is imported or
     copied again (the ``fork`` start method; the caller checks that it is available). Used for
     the truth beside the loop (bench/app/runner.py) and half of the figures
-    (bench/app/plots.py)."""
+    (bench/app/plots.py) and compiling ahead on a cold start (:func:`compile_ahead`)."""
 
     def __init__(self, process, conn, what: str) -> None:
         self._process = process
