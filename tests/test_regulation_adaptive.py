@@ -263,13 +263,9 @@ def _stacked_case(seed, n_h=4):
     return stacked_problem, target_ps, target_ns, gain, u_prev
 
 
-@pytest.mark.parametrize("backend", ["closed_form", "daqp", "osqp"])
-def test_horizon_qp_matches_the_least_squares_oracle(backend):
-    """W > 0, inactive bounds: the first input of the backend's QP equals numpy.linalg.lstsq
-    of the stacked residuals (A6), and the later inputs really differ from N = 1."""
-    stacked_problem, target_ps, target_ns, gain, u_prev = _stacked_case(0)
-    params = AdaptiveParams(dt=DT, delay_steps=SHORT, horizon=4, backend=backend,
-                            weight_increment=1e5)
+def _solved_horizon(params, target_ps, target_ns, gain, u_prev):
+    """A coordinator whose horizon QP (A6) has been solved once for the given targets (A4),
+    (A5), TS gains and previous input."""
     coord = RegulationAdaptive(params)
     coord._target_ps[:] = target_ps
     coord._target_ns[:] = target_ns
@@ -277,6 +273,17 @@ def test_horizon_qp_matches_the_least_squares_oracle(backend):
     coord._u_prev[:] = u_prev
     coord._has_prev = True
     coord._solve_horizon()
+    return coord
+
+
+@pytest.mark.parametrize("backend", ["closed_form", "daqp", "osqp"])
+def test_horizon_qp_matches_the_least_squares_oracle(backend):
+    """W > 0, inactive bounds: the first input of the backend's QP equals numpy.linalg.lstsq
+    of the stacked residuals (A6), and the later inputs really differ from N = 1."""
+    stacked_problem, target_ps, target_ns, gain, u_prev = _stacked_case(0)
+    params = AdaptiveParams(dt=DT, delay_steps=SHORT, horizon=4, backend=backend,
+                            weight_increment=1e5)
+    coord = _solved_horizon(params, target_ps, target_ns, gain, u_prev)
     r, b = stacked_problem(target_ps, target_ns, gain, u_prev, params)
     z = np.linalg.lstsq(r, b, rcond=None)[0]
     assert coord.solver_failures == 0
@@ -298,13 +305,7 @@ def test_horizon_qp_respects_an_active_bound(backend):
     target_ps[:, 4] = -0.5                      # beyond bound_rotation = 0.35 rad
     params = AdaptiveParams(dt=DT, delay_steps=SHORT, horizon=3, backend=backend,
                             weight_increment=1e5)
-    coord = RegulationAdaptive(params)
-    coord._target_ps[:] = target_ps
-    coord._target_ns[:] = target_ns
-    coord.gain[:] = gain
-    coord._u_prev[:] = u_prev
-    coord._has_prev = True
-    coord._solve_horizon()
+    coord = _solved_horizon(params, target_ps, target_ns, gain, u_prev)
     assert coord.solver_failures == 0
     assert abs(coord.u_ps[0]) <= 0.2 * (1 + 1e-9) and abs(coord.u_ps[4]) <= 0.35 * (1 + 1e-9)
     assert abs(coord.u_ps[0]) > 0.19            # the bound is active, not a wide miss
