@@ -171,7 +171,13 @@ def plot_coordinates(out_dir: str | os.PathLike, series: Mapping[str, Any],
         ax.grid(alpha=0.3)
     for ax in (axes[2], axes[5]):
         ax.set_xlabel("t [s]")
-    axes[0].legend(fontsize=8, loc="upper right")
+    return _finish_grid(fig, axes[0], title, out_dir, name)
+
+
+def _finish_grid(fig, legend_ax, title: str | None, out_dir: str | os.PathLike,
+                 name: str) -> Path:
+    """The legend in the first panel, the run's title line on top, the file written."""
+    legend_ax.legend(fontsize=8, loc="upper right")
     if title:
         fig.suptitle(title, fontsize=10, y=1 - 0.12 / fig.get_figheight())
     return _save(fig, out_dir, name)
@@ -193,22 +199,19 @@ def plot_forces(out_dir: str | os.PathLike, series: Mapping[str, Any],
         if lam_ref is not None:
             m = min(n, len(lam_ref))
             plot_line(ax, t[:m], lam_ref[:m, cell], color="0.2", ls=(0, (4, 2)), lw=1.0,
-                  label="reference")
+                      label="reference")
         if lam_ns is not None:
             plot_line(ax, t, lam_ns[:, cell], color="C0", lw=1.2, label=r"$\lambda_{NS}$")
         if lam_ps is not None:
             plot_line(ax, t, -lam_ps[:, cell], color="C1", ls="--", lw=1.0,
-                  label=r"$-\lambda_{PS}$")
+                      label=r"$-\lambda_{PS}$")
         ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left",
                      fontsize=10, y=1.0)
         ax.set_ylabel("force [N]")
         ax.grid(alpha=0.3)
     for ax in axes[2:]:
         ax.set_xlabel("t [s]")
-    axes[0].legend(fontsize=8, loc="upper right")
-    if title:
-        fig.suptitle(title, fontsize=10, y=1 - 0.12 / fig.get_figheight())
-    return _save(fig, out_dir, name)
+    return _finish_grid(fig, axes[0], title, out_dir, name)
 
 
 def plot_residuals(out_dir: str | os.PathLike, series: Mapping[str, Any],
