@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from bench.analysis import results
-from bench.app import plots, runner
+from bench.app import plots, runner, workers
 from bench.config import DT
 from bench.scenarios import load
 
@@ -111,5 +111,5 @@ def test_an_interrupt_ends_the_child(tmp_path, monkeypatch):
 
 def test_one_allowed_core_keeps_the_figures_serial(monkeypatch):
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
-    assert not runner._parallel_truth_wanted(None, None)
-    assert runner._parallel_truth_wanted(True, None)  # asked for: two processes anyway
+    assert not workers.fork_helps(None, paced=False)
+    assert workers.fork_helps(True, paced=False)  # asked for: two processes anyway

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from bench.analysis import results
-from bench.app import runner
+from bench.app import runner, workers
 from bench.scenarios import load
 
 #: Metrics that are measured times (or counted from them), not results.
@@ -63,7 +63,7 @@ def test_no_child_without_compare_reference(monkeypatch):
 
 
 def test_the_default_stays_serial_in_pool_workers_and_paced_runs(monkeypatch):
-    assert not runner._parallel_truth_wanted(None, pacer=object())
+    assert not workers.fork_helps(None, paced=True)
     monkeypatch.setattr(multiprocessing, "parent_process", lambda: object())
-    assert not runner._parallel_truth_wanted(None, pacer=None)
-    assert not runner._parallel_truth_wanted(False, pacer=None)
+    assert not workers.fork_helps(None, paced=False)
+    assert not workers.fork_helps(False, paced=False)

@@ -294,7 +294,9 @@ def cmd_run(args) -> int:
             print(f"rtht run {scenario.name}: plant {scenario.run.plant}, "
                   f"{scenario.run.duration:g} s, controller {_controller_name(scenario)} -> {out}",
                   file=sys.stderr)
-        ahead = workers.compile_ahead(scenario)  # a cold cache: two cores compile
+        # A cold cache: two cores compile (the truth beside the loop compiles its own).
+        beside = workers.fork_helps(None, args.realtime)
+        ahead = workers.compile_ahead(scenario, truth=not beside)
         try:
             metrics = runner.execute(scenario, folder.stage,
                                      progress=_progress_printer(args.quiet), on_step=recorder,

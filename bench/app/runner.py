@@ -19,7 +19,7 @@ import numpy as np
 from bench.analysis import metrics as metrics_mod
 from bench.analysis import results
 from bench.app.signals import Interrupts, NoInterrupts
-from bench.app.workers import ForkedCall, ForkedCallFailed
+from bench.app.workers import ForkedCall, ForkedCallFailed, fork_helps
 from bench.config import DOF_NAMES, DT, Scenario
 from bench.errors import BenchError
 from bench.loop import realtime
@@ -217,7 +217,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
         if pacer is not None:
             pacer.reset()
         job = None
-        if scenario.run.compare_reference and _parallel_truth_wanted(parallel_truth, pacer):
+        if scenario.run.compare_reference and fork_helps(parallel_truth, pacer is not None):
             job = TruthJob.start(scenario, truth_cache)
             if job is not None:
                 say(f"simulating the monolithic truth ({_truth_name(scenario)}) beside the "
@@ -259,7 +259,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             try:
                 plots_mod.draw_figures(out_dir, series, out, plot_format,
                                        scenario.interlocks.max_spurious_energy,
-                                       parallel=_parallel_truth_wanted(parallel_plots, None))
+                                       parallel=fork_helps(parallel_plots, False))
             except KeyboardInterrupt:
                 _record(out, stages, "plots", "skipped (interrupted)", None)
             except Exception as exc:  # the results are on disk; say what is missing
@@ -356,23 +356,6 @@ def default_out_dir(scenario: Scenario) -> Path:
 # -- the truth beside the loop ------------------------------------------------------------------
 def _truth_name(scenario: Scenario) -> str:
     return "twin" if scenario.run.plant == "mujoco" else "reference"
-
-
-def _parallel_truth_wanted(asked: bool | None, pacer: realtime.Pacer | None) -> bool:
-    """``execute(parallel_truth=)``: as asked where a forked child is possible (``fork``
-    exists, this process is not daemonic); None: where a child can help."""
-    import multiprocessing
-
-    if multiprocessing.current_process().daemon:
-        return False  # a daemonic process may not have children
-    if asked is not None:
-        return asked and "fork" in multiprocessing.get_all_start_methods()
-    if pacer is not None or multiprocessing.parent_process() is not None:
-        return False  # a paced run, or a pool worker (a sweep's cases are already parallel)
-    if "fork" not in multiprocessing.get_all_start_methods():
-        return False
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return (cores or 1) > 1
 
 
 class TruthJob(ForkedCall):

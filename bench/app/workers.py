@@ -128,7 +128,7 @@ def _cache_is_empty() -> bool:
     return not any(folder.rglob("*.nbi")) if folder.is_dir() else False
 
 
-def compile_ahead(scenario) -> "ForkedCall | None":
+def compile_ahead(scenario, truth: bool = True) -> "ForkedCall | None":
     """On a cold start (numba's cache folder, controllers/numba_cache.py, holds no kernel
     yet): a forked child (:class:`ForkedCall`) compiles the kernels of ``scenario``'s
     coordinator (and of its truth) into the cache on the second core while this process
@@ -136,7 +136,8 @@ def compile_ahead(scenario) -> "ForkedCall | None":
     (the truth last) and loads their kernels from the cache. Returns the child, to
     :meth:`ForkedCall.stop` once the run is over, or None when nothing was forked (a warm
     cache, no ``fork``, a monolithic plant, a plug-in coordinator, whose code may have
-    effects). The child writes nothing but cache files."""
+    effects). ``truth`` False: leave the truth's kernels out (the run simulates its truth in
+    a child of its own, which compiles them). The child writes nothing but cache files."""
     import multiprocessing
 
     from bench.app.runner import MONOLITHIC
@@ -147,10 +148,10 @@ def compile_ahead(scenario) -> "ForkedCall | None":
             or scenario.run.plant in MONOLITHIC or scenario.controller.kind not in BUILDERS
             or not _cache_is_empty()):
         return None
-    return ForkedCall.start(_compile_coordinator, (scenario,), "compile")
+    return ForkedCall.start(_compile_coordinator, (scenario, truth), "compile")
 
 
-def _compile_coordinator(scenario) -> None:
+def _compile_coordinator(scenario, truth: bool) -> None:
     """Compile (into the cache) what the loop's first coordinator step compiles: the
     coordinator's kernels, and the predictive cords' gain, called with arrays of the types
     the loop passes (float64, C-contiguous; a step that fails on them has compiled the
@@ -182,7 +183,7 @@ def _compile_coordinator(scenario) -> None:
         coordinator.step(q, qd, lam, ns.q, ns.qd, ns.lam, terms, cords.G)
     with contextlib.suppress(Exception):
         cords.update(q)
-    if scenario.run.compare_reference:  # the truth's kernels, needed only after the loop
+    if truth and scenario.run.compare_reference:  # the truth's, needed only after the loop
         from bench.app.runner import truth_of
 
         with contextlib.suppress(Exception):
@@ -243,6 +244,25 @@ def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
                 cached_truth(scenario, truth_dir)
             except Exception:
                 pass
+
+
+def fork_helps(asked: bool | None, paced: bool) -> bool:
+    """Whether to run a piece of work in a :class:`ForkedCall` beside this process: as
+    ``asked`` where a forked child is possible (``fork`` exists, this process is not
+    daemonic); ``asked`` None: only where a child can help (more than one allowed core, not
+    a paced run, not a pool worker, whose sweep already runs cases in parallel)."""
+    import multiprocessing
+
+    if multiprocessing.current_process().daemon:
+        return False  # a daemonic process may not have children
+    if asked is not None:
+        return asked and "fork" in multiprocessing.get_all_start_methods()
+    if paced or multiprocessing.parent_process() is not None:
+        return False
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return (cores or 1) > 1
 
 
 class ForkedCallFailed(RuntimeError):
