@@ -54,6 +54,11 @@ def truth_key(scenario: Scenario) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:24]
 
 
+def truth_file(scenario: Scenario, cache_dir: str | os.PathLike) -> Path:
+    """Where :func:`cached_truth` keeps the truth of ``scenario`` in ``cache_dir``."""
+    return Path(cache_dir) / f"{truth_key(scenario)}.npz"
+
+
 def cached_truth(scenario: Scenario,
                  cache_dir: str | os.PathLike | None) -> dict[str, np.ndarray] | None:
     """:func:`truth_of`, read from ``cache_dir/<truth_key>.npz`` when an earlier case of the
@@ -63,7 +68,7 @@ def cached_truth(scenario: Scenario,
     """
     if cache_dir is None:
         return truth_of(scenario)
-    path = Path(cache_dir) / f"{truth_key(scenario)}.npz"
+    path = truth_file(scenario, cache_dir)
     if path.is_file():
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
@@ -369,6 +374,6 @@ class TruthJob(ForkedCall):
         or a cached one: :func:`cached_truth` reads it after the loop)."""
         if scenario.run.plant not in ("ideal", "mujoco"):
             return None
-        if truth_cache is not None and (Path(truth_cache) / f"{truth_key(scenario)}.npz").is_file():
+        if truth_cache is not None and truth_file(scenario, truth_cache).is_file():
             return None
         return super().start(cached_truth, (scenario, truth_cache), "truth")
