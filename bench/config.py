@@ -12,21 +12,24 @@ Angles are radians, lengths metres, forces newtons, times seconds.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
 from dataclasses import dataclass, field
 from typing import Any
 
-from bench import limits
+import numpy as np
+
+from bench import limits, rig
 from bench.errors import ConfigError
+# The rig's one home (bench/rig.py): the control period and the DOFs' names, re-exported here
+# for the modules that read the configuration.
+from bench.rig import CONTROL_RATE_HZ, DOF_NAMES, DT, LINK_LAWS, MAX_LINKS, Specimen
 
-#: Control period of the bench, Δt = 2⁻¹¹ s (2048 Hz, paper Sec. 2.2); exact in binary.
-CONTROL_RATE_HZ = 2048
-DT = 1.0 / CONTROL_RATE_HZ
-
-DOF_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
-CELL_NAMES = ("1", "2", "3", "4")
+#: The paper's load cells, P1..P4 (the default specimen's; a scenario's own are
+#: ``scenario.links.cell_names``).
+CELL_NAMES = rig.PAPER_LINK_NAMES
 
 
 #: Built-in coordinators (``controller.kind``), built by bench/coordinators.py.
@@ -46,10 +49,11 @@ def param(
     le: float | None = None,
     choices: tuple[str, ...] | None = None,
     length: int | None = None,
+    max_length: int | None = None,
 ) -> Any:
     """A configuration field with its unit, source and admissible range."""
     meta = dict(unit=unit, source=source, doc=doc, gt=gt, ge=ge, lt=lt, le=le,
-                choices=choices, length=length)
+                choices=choices, length=length, max_length=max_length)
     if isinstance(default, (list, dict)):
         raise TypeError("mutable defaults are not allowed; use a tuple")
     return field(default=default, metadata=meta)
@@ -116,11 +120,15 @@ def coerce(key: str, value: Any, annotation: Any, meta: dict) -> Any:
         if meta["choices"] is not None and value not in meta["choices"]:
             raise ConfigError(key, f"must be one of {', '.join(meta['choices'])}; got {_short_repr(value)}")
         return value
+    if isinstance(annotation, type) and issubclass(annotation, Section):
+        return annotation.from_table(key, value)
     if origin is tuple:
         if not isinstance(value, (tuple, list)):
             raise ConfigError(key, f"must be a list, got {_short_repr(value)}")
         if meta["length"] is not None and len(value) != meta["length"]:
             raise ConfigError(key, f"must have {meta['length']} entries, got {len(value)}")
+        if meta.get("max_length") is not None and len(value) > meta["max_length"]:
+            raise ConfigError(key, f"at most {meta['max_length']} entries, got {len(value)}")
         item = args[0]
         return tuple(coerce(f"{key}[{i}]", v, item, meta) for i, v in enumerate(value))
     raise TypeError(f"unsupported field type {annotation!r} for {key}")
@@ -142,6 +150,26 @@ class Section:
 
     def check(self) -> None:
         """Cross-field checks of a group; raise ConfigError naming the key."""
+
+    @classmethod
+    def from_table(cls, key: str, value: Any) -> "Section":
+        """An instance from a TOML table (a dict) or an instance, its errors named under
+        ``key`` (``specimen.links[2].law``)."""
+        if isinstance(value, cls):
+            return value
+        if not isinstance(value, dict):
+            raise ConfigError(key, f"must be a table of fields, got {_short_repr(value)}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        for name in value:
+            if name not in names:
+                raise ConfigError(f"{key}.{name}", f"unknown field; a {cls.KEY} has: "
+                                  f"{', '.join(sorted(names))}")
+        try:
+            return cls(**value)
+        except ConfigError as exc:
+            field_name = exc.key.rpartition(".")[2]
+            message = str(exc).partition(": ")[2]
+            raise ConfigError(f"{key}.{field_name}", message) from None
 
     @classmethod
     def describe(cls) -> list[tuple[str, str, str, str]]:
@@ -230,8 +258,8 @@ class CordsConfig(Section):
                                      doc="pretension f0 of one cord; empty = balance gravity at q = 0",
                                      gt=0)
     law: str = param("linear", unit="-", source="assumed",
-                     doc="cord force law of the plant",
-                     choices=("linear", "tension_only", "hysteretic"))
+                     doc="cord force law of the plant's links",
+                     choices=LINK_LAWS)
     damping: float = param(0.0, unit="N/(m/s)", source="assumed",
                            doc="axial viscous damping of one cord (tension_only, hysteretic)", ge=0)
     hysteresis: float = param(0.3, unit="-", source="assumed",
@@ -239,6 +267,55 @@ class CordsConfig(Section):
                               ge=0, le=1)
     yield_elongation: float = param(0.004, unit="m", source="assumed",
                                     doc="Bouc-Wen characteristic elongation of the hysteretic branch", gt=0)
+
+
+@dataclass(frozen=True)
+class LinkConfig(Section):
+    """One link of the specimen (bench/rig.py): a load cell on the test bench, the link from it
+    to a fixed anchor, and the link's law. A parameter left empty takes the ``cords`` value
+    (``cords.*`` sets every link that does not set its own)."""
+
+    KEY = "link"
+    name: str = param("", unit="-", source="user", doc="the link's and its load cell's name "
+                      "(letters, digits, '_', '-')")
+    anchor: tuple[float, ...] = param((0.0, 0.0, 0.0), unit="m", source="user",
+                                      doc="bench anchor (the load cell) in the table frame: "
+                                          "origin at the table-surface centre, z up", length=3)
+    fixed: tuple[float, ...] | None = param(None, unit="m", source="user",
+                                            doc="fixed anchor in the table frame at the neutral "
+                                                "pose; empty = the support point O, "
+                                                "ns.support_height above the surface; the "
+                                                "floor is at z = -hexapod.surface_height",
+                                            length=3)
+    law: str | None = param(None, unit="-", source="user",
+                            doc="the link's law; empty = cords.law", choices=LINK_LAWS)
+    stiffness: float | None = param(None, unit="N/m", source="user",
+                                    doc="axial stiffness; empty = cords.stiffness", gt=0)
+    pretension: float | None = param(None, unit="N", source="user",
+                                     doc="tension at q = 0; empty = cords.pretension, else the "
+                                         "share that holds the box at rest at q = 0", gt=0)
+    damping: float | None = param(None, unit="N/(m/s)", source="user",
+                                  doc="axial viscous damping; empty = cords.damping", ge=0)
+    hysteresis: float | None = param(None, unit="-", source="user",
+                                     doc="Bouc-Wen share of the stiffness; empty = "
+                                         "cords.hysteresis", ge=0, le=1)
+    yield_elongation: float | None = param(None, unit="m", source="user",
+                                           doc="Bouc-Wen characteristic elongation; empty = "
+                                               "cords.yield_elongation", gt=0)
+
+
+@dataclass(frozen=True)
+class SpecimenConfig(Section):
+    """The specimen: its links (bench/rig.py). Empty: the paper's four cords P1..P4 at the
+    corners of the ns.width x ns.depth load-cell rectangle, up to the support point O, with the
+    ``cords`` section's law and parameters (paper Sec. 2.2, eqs (A.3)-(A.4))."""
+
+    KEY = "specimen"
+    links: tuple[LinkConfig, ...] = param((), unit="-", source="paper Sec. 2.2 (empty: the "
+                                          "paper's four cords)",
+                                          doc="the links, [[specimen.links]] tables of name, "
+                                              "anchor, fixed, law and the law's parameters",
+                                          max_length=MAX_LINKS)
 
 
 @dataclass(frozen=True)
@@ -696,7 +773,8 @@ class InterlocksConfig(Section):
                               f"({DT:g} s), got {self.growth_window:g}")
 
 
-#: Channels a sensor fault can act on: a load cell, or one DOF of the measured table pose.
+#: Channels a sensor fault can act on in the paper's specimen: a load cell, or one DOF of the
+#: measured table pose (a scenario's own: :meth:`Scenario.fault_channels`).
 FAULT_CHANNELS = tuple(f"load_cell_{n}" for n in CELL_NAMES) + DOF_NAMES
 #: Longest extra delay of a ``delay_step`` fault, control steps (2 s; assumed).
 MAX_FAULT_DELAY_STEPS = 4096
@@ -717,8 +795,8 @@ class FaultsConfig(Section):
                       choices=("none", "dropout", "stuck", "spike", "stale", "saturation",
                                "delay_step"))
     channel: str = param("load_cell_1", unit="-", source="assumed",
-                         doc="load_cell_1..4 (N) or a DOF of the measured pose x..yaw (m, rad)",
-                         choices=FAULT_CHANNELS)
+                         doc="load_cell_<link name> (N; load_cell_1..4 for the paper's "
+                             "cords) or a DOF of the measured pose x..yaw (m, rad)")
     start: float = param(1.0, unit="s", source="assumed", doc="onset of the fault", ge=0)
     duration: float = param(0.1, unit="s", source="assumed",
                             doc="how long the fault lasts (at least one control step)", gt=0)
@@ -753,7 +831,7 @@ class FaultsConfig(Section):
 
 
 SECTIONS: dict[str, type[Section]] = {
-    cls.KEY: cls for cls in (NSConfig, CordsConfig, TransferConfig, HexapodConfig,
+    cls.KEY: cls for cls in (NSConfig, CordsConfig, SpecimenConfig, TransferConfig, HexapodConfig,
                              HydraulicConfig, SensorsConfig, ControllerConfig, RunConfig,
                              InterlocksConfig, FaultsConfig)
 }
@@ -767,6 +845,7 @@ class Scenario:
     description: str = ""
     ns: NSConfig = field(default_factory=NSConfig)
     cords: CordsConfig = field(default_factory=CordsConfig)
+    specimen: SpecimenConfig = field(default_factory=SpecimenConfig)
     transfer: TransferConfig = field(default_factory=TransferConfig)
     hexapod: HexapodConfig = field(default_factory=HexapodConfig)
     hydraulic: HydraulicConfig = field(default_factory=HydraulicConfig)
@@ -781,19 +860,22 @@ class Scenario:
         if steps < 1:
             raise ConfigError("run.duration", f"must be at least one control step, got {self.run.duration:g}")
         try:
-            geometry = (self.cord_rest_length, self.pretension)
-        except (OverflowError, ZeroDivisionError):
-            geometry = (math.inf,)
-        if not (all(math.isfinite(v) for v in geometry) and geometry[0] > 0):
-            raise ConfigError("ns", "the cord geometry (ns.width, ns.depth, ns.support_height) "
-                              "and pretension (ns.mass, ns.gravity, cords.pretension) must give a "
-                              "finite cord length and pretension")
-        # The explicit integrators at DT (NS RK2/RK4, the reference) need the cord mode
-        # omega = sqrt(4 k / m) (four cords in parallel) well inside their stability limit
-        # (|omega DT| < 2 for RK2 with damping, 2.8 for RK4): omega DT <= 0.5 (assumed margin).
-        omega_dt = math.sqrt(4 * self.cords.stiffness / self.ns.mass) * DT
+            links = self.links  # resolved and checked once (bench/rig.py)
+        except (OverflowError, ZeroDivisionError, FloatingPointError):
+            links = None
+        geometry = (np.concatenate([links.rest_length, links.pretension])
+                    if links is not None else np.array([math.inf]))
+        if not (np.all(np.isfinite(geometry)) and np.all(links.rest_length > 0)):
+            raise ConfigError("ns", "the link geometry (ns.width, ns.depth, ns.support_height, "
+                              "specimen.links) and pretension (ns.mass, ns.gravity, "
+                              "cords.pretension) must give finite link lengths and pretensions")
+        # The explicit integrators at DT (NS RK2/RK4, the reference) need the fastest mode of
+        # the links, at most omega = sqrt(sum k / m) (every link in parallel on the mass),
+        # well inside their stability limit (|omega DT| < 2 for RK2 with damping, 2.8 for
+        # RK4): omega DT <= 0.5 (assumed margin).
+        omega_dt = math.sqrt(float(np.sum(links.stiffness)) / self.ns.mass) * DT
         if omega_dt > 0.5:
-            raise ConfigError("cords.stiffness", f"the cord mode sqrt(4 k / m) = "
+            raise ConfigError("cords.stiffness", f"the link mode sqrt(sum k / m) = "
                               f"{omega_dt / DT:.4g} rad/s is too fast for the fixed control "
                               f"step (omega DT = {omega_dt:.3g} > 0.5)")
         hybrid = self.run.plant in ("ideal", "mujoco")
@@ -819,6 +901,12 @@ class Scenario:
             raise ConfigError("interlocks.max_leg_stroke", f"must not exceed hexapod.stroke "
                               f"({self.hexapod.stroke:g} m), got {lim.max_leg_stroke:g}")
         fault = self.faults
+        # The default channel (the paper's first cell) needs no link of that name while no
+        # fault is injected.
+        untouched = fault.kind == "none" and fault.channel == FaultsConfig.channel
+        if not untouched and fault.channel not in self.fault_channels():
+            raise ConfigError("faults.channel", f"must be one of "
+                              f"{', '.join(self.fault_channels())}; got {fault.channel!r:.60}")
         if fault.kind != "none":
             if not hybrid:
                 raise ConfigError("faults.kind", f"sensor faults need a hybrid-test plant "
@@ -832,25 +920,42 @@ class Scenario:
         """Number of control steps of the run (time is k dt, k an integer)."""
         return round(self.run.duration * CONTROL_RATE_HZ)
 
+    def fault_channels(self) -> tuple[str, ...]:
+        """The channels a sensor fault can act on: each load cell, each DOF of the pose."""
+        return tuple(f"load_cell_{n}" for n in self.links.cell_names) + DOF_NAMES
+
+    @functools.cached_property
+    def links(self) -> Specimen:
+        """The resolved specimen (bench/rig.py): the links' names, anchors, laws, parameters,
+        rest lengths and pretensions, one entry per link."""
+        return rig.resolve(self.specimen.links, self.ns, self.cords)
+
     @property
     def cord_rest_length(self) -> float:
-        """Cord length l0 at q = 0, paper eq. (9)."""
-        ns = self.ns
-        return math.sqrt((ns.width / 2) ** 2 + (ns.depth / 2) ** 2 + ns.support_height ** 2)
+        """Link length l0 at q = 0 (paper eq. (9)) shared by every link (ValueError if they
+        differ: read ``links.rest_length``)."""
+        return self._shared("rest_length")
 
     @property
     def pretension(self) -> float:
-        """Pretension f0 of one cord; by default it balances gravity at q = 0, paper eq. (8)."""
-        if self.cords.pretension is not None:
-            return self.cords.pretension
-        ns = self.ns
-        return ns.mass * ns.gravity * self.cord_rest_length / (4 * ns.support_height)
+        """Pretension f0 shared by every link; by default it balances gravity at q = 0, paper
+        eq. (8) (ValueError if they differ: read ``links.pretension``)."""
+        return self._shared("pretension")
+
+    def _shared(self, name: str) -> float:
+        value = self.links.uniform(name)
+        if value is None:
+            raise ValueError(f"the links' {name} differ; read Scenario.links.{name}")
+        return value
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved configuration as plain data (for metrics.json and TOML round trips)."""
+        def plain(v):
+            if isinstance(v, Section):
+                return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+            return [plain(x) for x in v] if isinstance(v, tuple) else v
+
         out: dict[str, Any] = {"name": self.name, "description": self.description}
         for key in SECTIONS:
-            section = getattr(self, key)
-            out[key] = {f.name: (list(v) if isinstance(v := getattr(section, f.name), tuple) else v)
-                        for f in dataclasses.fields(section)}
+            out[key] = plain(getattr(self, key))
         return out

@@ -2,7 +2,8 @@
 
 ``controllers`` never imports the bench, the MJCF models or MuJoCo: a coordinator sees
 measurements and predictive-model arrays only (controllers/base.py). ``models`` builds MJCF
-from the configuration and may import only ``bench.config`` and ``bench.errors`` of the bench.
+from the configuration and may import only ``bench.config``, ``bench.rig`` and ``bench.errors``
+of the bench.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def test_controllers_never_import_the_bench(path):
 
 @pytest.mark.parametrize("path", _sources("models"), ids=lambda p: p.name)
 def test_models_import_only_the_configuration(path):
-    allowed = {"bench.config", "bench.errors"}
+    allowed = {"bench.config", "bench.errors", "bench.rig"}
     bad = {m for m in imported_modules(path)
            if m.split(".")[0] == "bench" and m not in allowed or m.split(".")[0] == "controllers"}
     assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
@@ -58,7 +59,7 @@ def test_the_walker_sees_a_forbidden_import(tmp_path):
 #: configuration every layer reads.
 LAYERS = (
     ("leaf", ("bench", "bench.config", "bench.errors", "bench.limits", "bench.scenarios",
-              "bench.load_files")),
+              "bench.load_files", "bench.rig")),
     ("ns", ("bench.ns",)),
     ("ps", ("bench.ps",)),
     ("plants", ("bench.plants",)),
