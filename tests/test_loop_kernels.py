@@ -41,7 +41,7 @@ def test_entry_points_are_dispatchers_when_the_arrays_are_unknown():
 
     plant = make_plant(scenario)
     coordinator = make_coordinator(scenario)
-    bufs = loop_kernels.make(RunLog(scenario.steps), plant, NumericalSubstructure(scenario),
+    bufs = loop_kernels.make(RunLog(scenario.steps, scenario.links.n), plant, NumericalSubstructure(scenario),
                              PredictiveCords(scenario), DT, Interlocks(scenario, plant),
                              coordinator.kernel_state)
     known = loop_kernels.entry_points(bufs, False, True, (plant.q, plant.qd, plant.lam),

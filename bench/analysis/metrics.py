@@ -48,12 +48,13 @@ record). A channel whose denominator is zero, or whose data are not finite, gets
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from scipy import signal
 
-from bench.config import CELL_NAMES, DOF_NAMES, DT
+from bench.config import DOF_NAMES, DT
 
 #: Half-width of the J1 lag search window, control steps (assumed; 146 ms, above the
 #: largest identified delay of paper Table 4, 103 steps).
@@ -237,24 +238,28 @@ def compute_metrics(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray, lam_ns: n
                     lam_ps: np.ndarray, q_ref: np.ndarray | None = None,
                     max_lag: int = MAX_LAG_STEPS,
                     normalise_overall_j1: bool = True, q_ps_true: np.ndarray | None = None,
-                    load_onset: float | None = None) -> dict[str, dict[str, Any]]:
+                    load_onset: float | None = None,
+                    cell_names: Sequence[str] | None = None) -> dict[str, dict[str, Any]]:
     """The indices of the module docstring (docs/design.md §3): {"J1", "J2", "J3", "J3_dynamic",
     "reference_error", "reference_error_rms", "reference_error_peak", "J2_true",
     "null_reasons", "signals"}.
 
-    t: (T,) s; q_ns, q_ps: (T, 6) m/rad; lam_ns, lam_ps: (T, 4) N with the paper's signs
+    t: (T,) s; q_ns, q_ps: (T, 6) m/rad; lam_ns, lam_ps: (T, n_links) N with the paper's signs
     (lam_ns + lam_ps = 0 at equilibrium); q_ref: (T_ref, 6) or None (then every
     reference_error entry is None); q_ps_true: (T, 6) the true table pose or None (then
     J2_true is None). J1 in steps (int), J2, J3, reference_error in percent (float), the
     reference_error_rms / _peak in m and rad. ``max_lag``: half-width of the J1 search,
     steps; ``normalise_overall_j1``: see :func:`overall_lag_steps`; ``load_onset`` (s): see
-    :func:`guarded_nrms` (None: only the floor applies).
+    :func:`guarded_nrms` (None: only the floor applies); ``cell_names``: the load cells'
+    names, the keys of J3 (``scenario.links.cell_names``; None: "1".."n_links").
     """
     length = len(np.asarray(t))
     q_ns = _check("q_ns", q_ns, len(DOF_NAMES), length)
     q_ps = _check("q_ps", q_ps, len(DOF_NAMES), length)
-    lam_ns = _check("lam_ns", lam_ns, len(CELL_NAMES), length)
-    lam_ps = _check("lam_ps", lam_ps, len(CELL_NAMES), length)
+    cells = tuple(cell_names) if cell_names is not None else tuple(
+        str(i + 1) for i in range(np.shape(lam_ns)[1] if np.ndim(lam_ns) == 2 else 0))
+    lam_ns = _check("lam_ns", lam_ns, len(cells), length)
+    lam_ps = _check("lam_ps", lam_ps, len(cells), length)
 
     j1: dict[str, int | None] = {name: lag_steps(q_ns[:, c], q_ps[:, c], max_lag)
                                  for c, name in enumerate(DOF_NAMES)}
@@ -291,8 +296,8 @@ def compute_metrics(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray, lam_ns: n
     return {
         "J1": j1,
         "J2": nrms_percent(q_ns - q_ps, q_ns, DOF_NAMES),
-        "J3": nrms_percent(lam_ns + lam_ps, lam_ns, CELL_NAMES),
-        "J3_dynamic": nrms_percent(dyn_ns + dyn_ps, dyn_ns, CELL_NAMES),
+        "J3": nrms_percent(lam_ns + lam_ps, lam_ns, cells),
+        "J3_dynamic": nrms_percent(dyn_ns + dyn_ps, dyn_ns, cells),
         "reference_error": reference,
         "reference_error_rms": rms,
         "reference_error_peak": peak,

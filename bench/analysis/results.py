@@ -262,8 +262,9 @@ def format_metrics_table(metrics: Mapping[str, Any]) -> str:
                                        ("reference_error", "ref. error [%]", 3),
                                        ("_rms", "ref. RMS [mm|mrad]", 3),
                                        ("_peak", "ref. peak [mm|mrad]", 3)))
-    lines += _rows(metrics, CELL_NAMES, (("J3", "J3 [%]", 3),
-                                         ("J3_dynamic", "J3 dynamic [%]", 3)))
+    # One row per load cell of the run's specimen (the keys of J3), the paper's four by default.
+    cells = tuple(k for k in (metrics.get("J3") or {}) if k != "overall") or CELL_NAMES
+    lines += _rows(metrics, cells, (("J3", "J3 [%]", 3), ("J3_dynamic", "J3 dynamic [%]", 3)))
     rms, peak = scaled["_rms"], scaled["_peak"]
     if rms:
         lines.append("ref. error RMS / peak: translation "

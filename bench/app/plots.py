@@ -23,6 +23,7 @@ is drawn against the table's z); ``controller_time_us`` (T,) for the timing hist
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -183,19 +184,48 @@ def _finish_grid(fig, legend_ax, title: str | None, out_dir: str | os.PathLike,
     return _save(fig, out_dir, name)
 
 
+def cell_names(series: Mapping[str, Any]) -> tuple[str, ...]:
+    """The load cells' names of a run's series: its ``cell_names`` entry (written by the
+    runner), else "1".."n" for the width of ``lam_ps`` / ``lam_ns`` (the paper's P1..P4)."""
+    names = series.get("cell_names")
+    if names is not None:
+        return tuple(str(n) for n in np.asarray(names).ravel())
+    for key in ("lam_ps", "lam_ns"):
+        value = series.get(key)
+        if value is not None and np.ndim(value) == 2:
+            return tuple(str(i + 1) for i in range(np.shape(value)[1]))
+    return CELL_NAMES
+
+
+def _cell_grid(n: int) -> tuple[int, int]:
+    """(rows, columns) of one panel per load cell: 2 x 2 for the paper's four, then 2 or 3
+    columns as the cells need."""
+    cols = 2 if n <= 4 else 3
+    return max(1, math.ceil(n / cols)), cols
+
+
+def _panel_label(cell: int) -> str:
+    return "abcdefghijklmnopqrstuvwxyz"[cell] if cell < 26 else str(cell + 1)
+
+
 def plot_forces(out_dir: str | os.PathLike, series: Mapping[str, Any],
                 name: str = "forces.png", title: str | None = None) -> Path | None:
-    """Four panels of lam_NS against -lam_PS (and the reference) per load cell (Figs 8, 14)."""
-    lam_ns = _get(series, "lam_ns", len(CELL_NAMES))
-    lam_ps = _get(series, "lam_ps", len(CELL_NAMES))
-    lam_ref = _get(series, "lam_ref", len(CELL_NAMES))
+    """One panel of lam_NS against -lam_PS (and the reference) per load cell (Figs 8, 14)."""
+    cells = cell_names(series)
+    lam_ns = _get(series, "lam_ns", len(cells))
+    lam_ps = _get(series, "lam_ps", len(cells))
+    lam_ref = _get(series, "lam_ref", len(cells))
     if lam_ns is None and lam_ps is None:
         return None
     n = len(lam_ns if lam_ns is not None else lam_ps)
     t = _time(series, n)
-    fig, axes = fixed_figure(11, 6, 2, 2, sharex=True, top=0.6 if title else 0.35)
+    rows, cols = _cell_grid(len(cells))
+    fig, axes = fixed_figure(5.5 * cols, 3 * rows, rows, cols, sharex=True,
+                             top=0.6 if title else 0.35)
     axes = axes.ravel()
-    for cell, ax in enumerate(axes):
+    for ax in axes[len(cells):]:
+        ax.set_visible(False)
+    for cell, ax in enumerate(axes[:len(cells)]):
         if lam_ref is not None:
             m = min(n, len(lam_ref))
             plot_line(ax, t[:m], lam_ref[:m, cell], color="0.2", ls=(0, (4, 2)), lw=1.0,
@@ -205,11 +235,11 @@ def plot_forces(out_dir: str | os.PathLike, series: Mapping[str, Any],
         if lam_ps is not None:
             plot_line(ax, t, -lam_ps[:, cell], color="C1", ls="--", lw=1.0,
                       label=r"$-\lambda_{PS}$")
-        ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left",
+        ax.set_title(f"{_panel_label(cell)}) load cell {cells[cell]}", loc="left",
                      fontsize=10, y=1.0)
         ax.set_ylabel("force [N]")
         ax.grid(alpha=0.3)
-    for ax in axes[2:]:
+    for ax in axes[len(cells) - cols:len(cells)]:
         ax.set_xlabel("t [s]")
     return _finish_grid(fig, axes[0], title, out_dir, name)
 
@@ -218,8 +248,9 @@ def plot_residuals(out_dir: str | os.PathLike, series: Mapping[str, Any],
                    name: str = "residuals.png") -> Path | None:
     """eps_q = q_PS - q_NS (translational, rotational) and eps_lam = lam_PS + lam_NS
     (Figs 9, 16); needs q_ns and q_ps, or lam_ns and lam_ps."""
-    q_ns, q_ps = _get(series, "q_ns", 6), _get(series, "q_ps", 6)
-    lam_ns, lam_ps = _get(series, "lam_ns", 4), _get(series, "lam_ps", 4)
+    cells = cell_names(series)
+    q_ns, q_ps = _get(series, "q_ns", len(DOF_NAMES)), _get(series, "q_ps", len(DOF_NAMES))
+    lam_ns, lam_ps = _get(series, "lam_ns", len(cells)), _get(series, "lam_ps", len(cells))
     have_q = q_ns is not None and q_ps is not None
     have_lam = lam_ns is not None and lam_ps is not None
     if not (have_q or have_lam):
@@ -230,7 +261,7 @@ def plot_residuals(out_dir: str | os.PathLike, series: Mapping[str, Any],
         n = min(len(q_ns), len(q_ps))
         t = _time(series, n)
         eps = q_ps[:n] - q_ns[:n]
-        for dof in range(6):
+        for dof in range(len(DOF_NAMES)):
             ax = axes[0] if dof < _TRANSLATIONS else axes[1]
             scale, _ = _dof_scale(dof)
             plot_line(ax, t, scale * eps[:, dof], lw=1.0, label=DOF_NAMES[dof])
@@ -238,8 +269,8 @@ def plot_residuals(out_dir: str | os.PathLike, series: Mapping[str, Any],
         n = min(len(lam_ns), len(lam_ps))
         t = _time(series, n)
         eps = lam_ps[:n] + lam_ns[:n]
-        for cell in range(4):
-            plot_line(axes[2], t, eps[:, cell], lw=1.0, label=f"cell {CELL_NAMES[cell]}")
+        for cell, cell_name in enumerate(cells):
+            plot_line(axes[2], t, eps[:, cell], lw=1.0, label=f"cell {cell_name}")
     labels = (r"a) $\varepsilon_q$ translational [mm]", r"b) $\varepsilon_q$ rotational [deg]",
               r"c) $\varepsilon_\lambda$ [N]")
     for ax, label in zip(axes, labels):
@@ -253,25 +284,29 @@ def plot_residuals(out_dir: str | os.PathLike, series: Mapping[str, Any],
 
 def plot_hysteresis(out_dir: str | os.PathLike, series: Mapping[str, Any],
                     name: str = "hysteresis.png") -> Path | None:
-    """lam_PS against cord elongation (or the table's z) per load cell (Fig. 15)."""
-    lam_ps = _get(series, "lam_ps", 4)
+    """lam_PS against link elongation (or the table's z) per load cell (Fig. 15)."""
+    cells = cell_names(series)
+    lam_ps = _get(series, "lam_ps", len(cells))
     if lam_ps is None:
         return None
-    elongation = _get(series, "elongation", 4)
+    elongation = _get(series, "elongation", len(cells))
     if elongation is not None:
-        x, xlabel = elongation, "cord elongation [mm]"
+        x, xlabel = elongation, "link elongation [mm]"
     else:
-        q_ps = _get(series, "q_ps", 6)
+        q_ps = _get(series, "q_ps", len(DOF_NAMES))
         if q_ps is None:
             return None
-        x, xlabel = np.repeat(q_ps[:, 2:3], 4, axis=1), "table z [mm]"
+        x, xlabel = np.repeat(q_ps[:, 2:3], len(cells), axis=1), "table z [mm]"
     n = min(len(lam_ps), len(x))
     s = _stride(n)
-    fig, axes = fixed_figure(9, 7, 2, 2, hspace=0.85)
+    rows, cols = _cell_grid(len(cells))
+    fig, axes = fixed_figure(4.5 * cols, 3.5 * rows, rows, cols, hspace=0.85)
     axes = axes.ravel()
-    for cell, ax in enumerate(axes):
+    for ax in axes[len(cells):]:
+        ax.set_visible(False)
+    for cell, ax in enumerate(axes[:len(cells)]):
         ax.plot(_MM * x[:n:s, cell], lam_ps[:n:s, cell], color="C3", lw=0.8)
-        ax.set_title(f"{'abcd'[cell]}) load cell {CELL_NAMES[cell]}", loc="left",
+        ax.set_title(f"{_panel_label(cell)}) load cell {cells[cell]}", loc="left",
                      fontsize=10, y=1.0)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(r"$\lambda_{PS}$ [N]")

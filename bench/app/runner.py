@@ -95,7 +95,7 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
     wall = time.perf_counter() - start
     series = {"t": motion["t"], "q_ns": motion["q"], "qd_ns": motion["qd"], "lam_ns": lam_ns}
     empty = {name: None for name in (*DOF_NAMES, "overall")}
-    cells = {name: None for name in ("1", "2", "3", "4", "overall")}
+    cells = {name: None for name in (*scenario.links.cell_names, "overall")}
     scores: dict[str, Any] = {"J1": dict(empty), "J2": dict(empty), "J3": dict(cells),
                               "J3_dynamic": dict(cells), "reference_error": dict(empty)}
     absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
@@ -131,6 +131,7 @@ def score(scenario: Scenario, result: LoopResult,
     if truth is not None:
         q_ref = truth["q"][: result.completed_steps]
         series["q_ref"] = q_ref
+    series["cell_names"] = np.array(scenario.links.cell_names)
     if len(series["q_ps"]):
         # From the measured pose: filtered like the load cells, so the loop of Fig. 15 shows
         # the cords' dissipation, not the conditioning filter's lag.
@@ -138,7 +139,8 @@ def score(scenario: Scenario, result: LoopResult,
     scores = metrics_mod.compute_metrics(series["t"], series["q_ns"], series["q_ps"],
                                          series["lam_ns"], series["lam_ps"], q_ref=q_ref,
                                          q_ps_true=series.get("q_ps_true"),
-                                         load_onset=loads.onset(scenario))
+                                         load_onset=loads.onset(scenario),
+                                         cell_names=scenario.links.cell_names)
     timing, misses = metrics_mod.timing_summary(series["controller_time_us"])
     scores["controller_time_us"] = timing
     scores["deadline_misses"] = misses

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bench.config import DT, Scenario
+from bench.rig import N_DOF
 from bench.coordinators import as_coordinator, make_coordinator, run_info
 from bench.errors import BenchError
 from bench.loop import kernels as loop_kernels
@@ -64,9 +65,11 @@ def make_plant(scenario: Scenario) -> Plant:
 
 @dataclass
 class RunLog:
-    """Preallocated per-step records; arrays of length ``steps`` along axis 0 (SI units)."""
+    """Preallocated per-step records; arrays of length ``steps`` along axis 0 (SI units), one
+    column per DOF (poses, velocities, table commands) or per link (forces, u_ns)."""
 
     steps: int
+    n_links: int
     t: np.ndarray = field(init=False)
     q_ns: np.ndarray = field(init=False)
     qd_ns: np.ndarray = field(init=False)
@@ -83,16 +86,17 @@ class RunLog:
     def __post_init__(self) -> None:
         n = self.steps
         self.t = np.arange(n) * DT
-        for name, width in (("q_ns", 6), ("qd_ns", 6), ("lam_ns", 4), ("q_ps", 6), ("qd_ps", 6),
-                            ("lam_ps", 4), ("q_ps_true", 6), ("lam_ps_true", 4), ("u_ps", 6),
-                            ("u_ns", 4)):
+        m = self.n_links
+        for name, width in (("q_ns", N_DOF), ("qd_ns", N_DOF), ("lam_ns", m), ("q_ps", N_DOF),
+                            ("qd_ps", N_DOF), ("lam_ps", m), ("q_ps_true", N_DOF),
+                            ("lam_ps_true", m), ("u_ps", N_DOF), ("u_ns", m)):
             setattr(self, name, np.full((n, width), np.nan))
         self.controller_time_us = np.full(n, np.nan)
 
     def series(self, upto: int) -> dict[str, np.ndarray]:
         """The first ``upto`` rows of every record, as timeseries.npz keys."""
         return {f.name: getattr(self, f.name)[:upto] for f in dataclasses.fields(self)
-                if f.name != "steps"}
+                if f.name not in ("steps", "n_links")}
 
 
 @dataclass
@@ -149,7 +153,7 @@ def _warm_up_kernels(calls: loop_kernels.Calls, bufs, fused: bool, plant: Plant,
     else:
         calls.models(bufs, 0, q)
     energy_state = energy.state.copy()
-    calls.log_step(bufs, 0, q, qd, lam, np.zeros(6), ns.lam.copy(), 0.0)
+    calls.log_step(bufs, 0, q, qd, lam, np.zeros(N_DOF), ns.lam.copy(), 0.0)
     energy.state[:] = energy_state
     for series in (energy.power_ns, energy.power_ps, energy.spurious):
         series[0] = np.nan
@@ -175,7 +179,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     ns = NumericalSubstructure(scenario)
     cords = PredictiveCords(scenario)
     terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
-    log = RunLog(steps)
+    log = RunLog(steps, scenario.links.n)
     guard = Interlocks(scenario, plant)
     fault = make_fault(scenario.faults)
     limits = scenario.interlocks
@@ -241,7 +245,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
                     u_ps, u_ns = coordinator.step(q, qd, lam, ns.q, ns.qd, ns.lam, terms, G)
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 # Name a non-finite or out-of-range input if there is one, else the error.
-                trip = (guard.check(k, q, qd, lam, ns.x, np.zeros(6), np.zeros(4))
+                trip = (guard.check(k, q, qd, lam, ns.x, np.zeros(N_DOF), np.zeros_like(ns.lam))
                         or guard.controller_error(k, exc))
                 break
             # Log rows (the inputs too), then interlocks and divergence, and the energy
@@ -277,7 +281,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     if trip is not None:
         status = trip.status
         # The last applied command passed every check (finite, inside the limits).
-        u_last = log.u_ps[k - 1] if k > 0 else np.zeros(6)
+        u_last = log.u_ps[k - 1] if k > 0 else np.zeros(N_DOF)
         stop = SafeStop(scenario.interlocks).run(plant, ns, k, u_last, on_step=on_step)
     wall = time.perf_counter() - start
     diag_series, diag_summary = coordinator.diagnostics(k)

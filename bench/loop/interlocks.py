@@ -12,8 +12,8 @@ max_displacement      |q_PS| > max_displacement (x, y, z) / max_rotation (angles
 max_velocity          |qd_PS| > max_velocity / max_angular_velocity
 max_acceleration      |qd_PS[k] - qd_PS[k - 16]| / (16 DT) > max_(angular_)acceleration
 max_leg_stroke        |leg extension| > max_leg_stroke (plants with legs: mujoco)
-min_tension           load cell lam_PS < min_tension (a slack cord)
-max_tension           load cell lam_PS > max_tension (overload)
+min_tension           load cell lam_PS < min_tension (a slack cord; per link of a cord law)
+max_tension           load cell lam_PS > max_tension (overload; per link)
 command               |u_PS| beyond max_displacement / max_rotation (refused, not applied)
 ns_range              |q_NS|, |qd_NS| beyond ns_max_*; NS cord force -u_NS outside
                       [0, controller.bound_force] (a cord cannot push)
@@ -44,8 +44,9 @@ from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
-from bench.config import CELL_NAMES, DOF_NAMES, DT, InterlocksConfig, Scenario
+from bench.config import DOF_NAMES, DT, InterlocksConfig, Scenario
 from bench.errors import ConfigError
+from bench.rig import LEG_NAMES, LINK_LAWS, N_DOF, N_TRANSLATIONS
 
 #: Velocity difference span of the acceleration estimate, control steps (7.8 ms; assumed).
 ACCEL_SPAN = 16
@@ -77,13 +78,21 @@ LIMITS = {
     CONTROLLER_ERROR: ("divergence", "controller error"),
 }
 
-_POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+_N_ROTATIONS = N_DOF - N_TRANSLATIONS
+_POSE_UNITS = ("m",) * N_TRANSLATIONS + ("rad",) * _N_ROTATIONS
 _NS_CHANNELS = tuple(f"q_{n}" for n in DOF_NAMES) + tuple(f"qd_{n}" for n in DOF_NAMES)
-_NS_UNITS = _POSE_UNITS + ("m/s",) * 3 + ("rad/s",) * 3
-_PS_CHANNELS = (tuple(f"q_{n}" for n in DOF_NAMES) + tuple(f"qd_{n}" for n in DOF_NAMES)
-                + tuple(f"load_cell_{n}" for n in CELL_NAMES))
-_CMD_CHANNELS = tuple(f"u_ps_{n}" for n in DOF_NAMES) + tuple(f"u_ns_{n}" for n in CELL_NAMES)
-_LEG_NAMES = ("1", "2", "3", "4", "5", "6")
+_NS_UNITS = _POSE_UNITS + ("m/s",) * N_TRANSLATIONS + ("rad/s",) * _N_ROTATIONS
+#: Laws whose load cell has the slack check (min_tension): every cord law (bench/rig.py).
+SLACK_CHECKED_LAWS = LINK_LAWS
+
+
+def _ps_channels(cells: tuple[str, ...]) -> tuple[str, ...]:
+    return (tuple(f"q_{n}" for n in DOF_NAMES) + tuple(f"qd_{n}" for n in DOF_NAMES)
+            + tuple(f"load_cell_{n}" for n in cells))
+
+
+def _command_channels(cells: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(f"u_ps_{n}" for n in DOF_NAMES) + tuple(f"u_ns_{n}" for n in cells)
 
 
 @structref.register
@@ -98,7 +107,8 @@ class GuardState(structref.StructRefProxy):
 
     Limits (SI units): ``pose_limit``, ``velocity_limit``, ``acceleration_limit`` (6,) per
     DOF, ``ns_limit`` (12,) on the NS state, ``residual_limit`` (6,), ``leg_stroke_limit``,
-    ``min_tension``, ``max_tension``, ``ns_force_limit`` (float), ``growth_floor`` and
+    ``min_tension``, ``max_tension`` (n_links,) per load cell (-inf where a link has no
+    slack check), ``ns_force_limit`` (float), ``growth_floor`` and
     ``growth_ratio`` of the residual-growth detector (float). Settings: ``enabled`` (bool),
     ``growth_steps`` control steps per window and ``growth_windows`` (int), ``leg_index``
     (n_legs,) int64, the qpos addresses of the leg strokes. Detector state, updated in place:
@@ -142,37 +152,38 @@ def check_step(k, q, qd, lam, x_ns, u_ps, u_ns, qpos, s):
     """One step of every check; returns a trip code (OK = 0) and writes the channel, value
     and limit of a trip into ``s.trip_channel``, ``s.trip_value``, ``s.trip_limit``. ``s`` is
     the :class:`GuardState` (limits, settings, detector state; updated in place). Shapes: q,
-    qd, u_ps (6,); lam, u_ns (4,); x_ns (12,); qpos: MuJoCo's qpos holding the leg strokes
-    (any length if no legs)."""
-    for i in range(6):
+    qd, u_ps (n_dof,); lam, u_ns (n_links,); x_ns (2 n_dof,); qpos: MuJoCo's qpos holding the
+    leg strokes (any length if no legs)."""
+    n_dof = q.shape[0]
+    for i in range(n_dof):
         if not math.isfinite(q[i]):
             _record(s, i, q[i], math.nan)
             return NON_FINITE_PS
         if not math.isfinite(qd[i]):
-            _record(s, 6 + i, qd[i], math.nan)
+            _record(s, n_dof + i, qd[i], math.nan)
             return NON_FINITE_PS
-    for i in range(4):
+    for i in range(lam.shape[0]):
         if not math.isfinite(lam[i]):
-            _record(s, 12 + i, lam[i], math.nan)
+            _record(s, 2 * n_dof + i, lam[i], math.nan)
             return NON_FINITE_PS
-    for i in range(12):
+    for i in range(x_ns.shape[0]):
         if not math.isfinite(x_ns[i]):
             _record(s, i, x_ns[i], math.nan)
             return NON_FINITE_NS
-    for i in range(6):
+    for i in range(n_dof):
         if not math.isfinite(u_ps[i]):
             _record(s, i, u_ps[i], math.nan)
             return NON_FINITE_COMMAND
-    for i in range(4):
+    for i in range(u_ns.shape[0]):
         if not math.isfinite(u_ns[i]):
-            _record(s, 6 + i, u_ns[i], math.nan)
+            _record(s, n_dof + i, u_ns[i], math.nan)
             return NON_FINITE_COMMAND
     # The acceleration estimate's history is kept even when the limits are off.
     history = s.velocity_history[k % ACCEL_SPAN]
     full = k >= ACCEL_SPAN
     enabled = s.enabled
     code = OK
-    for i in range(6):
+    for i in range(n_dof):
         acc = (qd[i] - history[i]) / (ACCEL_SPAN * DT)
         history[i] = qd[i]
         if code == OK and enabled and full and abs(acc) > s.acceleration_limit[i]:
@@ -180,11 +191,11 @@ def check_step(k, q, qd, lam, x_ns, u_ps, u_ns, qpos, s):
             _record(s, i, acc, s.acceleration_limit[i])
     if not enabled:
         return OK
-    for i in range(6):
+    for i in range(n_dof):
         if abs(q[i]) > s.pose_limit[i]:
             _record(s, i, q[i], s.pose_limit[i])
             return DISPLACEMENT
-    for i in range(6):
+    for i in range(n_dof):
         if abs(qd[i]) > s.velocity_limit[i]:
             _record(s, i, qd[i], s.velocity_limit[i])
             return VELOCITY
@@ -195,29 +206,29 @@ def check_step(k, q, qd, lam, x_ns, u_ps, u_ns, qpos, s):
         if abs(stroke) > s.leg_stroke_limit:
             _record(s, i, stroke, s.leg_stroke_limit)
             return LEG_STROKE
-    for i in range(4):
-        if lam[i] < s.min_tension:
-            _record(s, i, lam[i], s.min_tension)
+    for i in range(lam.shape[0]):
+        if lam[i] < s.min_tension[i]:
+            _record(s, i, lam[i], s.min_tension[i])
             return MIN_TENSION
-    for i in range(4):
-        if lam[i] > s.max_tension:
-            _record(s, i, lam[i], s.max_tension)
+    for i in range(lam.shape[0]):
+        if lam[i] > s.max_tension[i]:
+            _record(s, i, lam[i], s.max_tension[i])
             return MAX_TENSION
-    for i in range(6):
+    for i in range(n_dof):
         if abs(u_ps[i]) > s.pose_limit[i]:
             _record(s, i, u_ps[i], s.pose_limit[i])
             return COMMAND
-    for i in range(12):
+    for i in range(x_ns.shape[0]):
         if abs(x_ns[i]) > s.ns_limit[i]:
             _record(s, i, x_ns[i], s.ns_limit[i])
             return NS_RANGE
-    for i in range(4):
+    for i in range(u_ns.shape[0]):
         if -u_ns[i] < 0.0 or -u_ns[i] > s.ns_force_limit:
             _record(s, i, -u_ns[i], s.ns_force_limit)
             return NS_FORCE
     worst = 0.0
     worst_i = 0
-    for i in range(6):
+    for i in range(n_dof):
         e = abs(q[i] - x_ns[i]) / s.residual_limit[i]
         if e > worst:
             worst = e
@@ -292,29 +303,40 @@ def check_scenario(scenario: Scenario) -> None:
     the load cells read the pretension at t = 0. (Not a Scenario check: a plant on its own
     may well run with slack cords.)"""
     lim = scenario.interlocks
-    f0 = scenario.pretension
-    if lim.enabled and not lim.min_tension < f0 < lim.max_tension:
-        raise ConfigError("interlocks.min_tension", f"the cord pretension {f0:g} N must lie "
-                          f"between interlocks.min_tension ({lim.min_tension:g} N) and "
-                          f"interlocks.max_tension ({lim.max_tension:g} N)")
+    links = scenario.links
+    if not lim.enabled:
+        return
+    for name, law, f0 in zip(links.names, links.laws, links.pretension):
+        low = lim.min_tension if law in SLACK_CHECKED_LAWS else -math.inf
+        if not low < f0 < lim.max_tension:
+            raise ConfigError("interlocks.min_tension", f"the pretension {f0:g} N of link "
+                              f"{name!r} must lie between interlocks.min_tension "
+                              f"({lim.min_tension:g} N) and interlocks.max_tension "
+                              f"({lim.max_tension:g} N)")
 
 
-def state_fields(cfg: InterlocksConfig, ns_max_force: float,
-                 leg_index: np.ndarray) -> dict[str, object]:
+def _per_dof(translation: float, rotation: float) -> np.ndarray:
+    """A (n_dof,) limit: ``translation`` for x, y, z, ``rotation`` for the angles."""
+    return np.array([translation] * N_TRANSLATIONS + [rotation] * _N_ROTATIONS)
+
+
+def state_fields(cfg: InterlocksConfig, ns_max_force: float, leg_index: np.ndarray,
+                 laws: tuple[str, ...]) -> dict[str, object]:
     """The fields of a :class:`GuardState` (:data:`STATE_FIELDS`, in order) for the limits
-    ``cfg``, the NS cord force bound ``ns_max_force`` (N) and the legs' qpos addresses."""
-    pose = np.array([cfg.max_displacement] * 3 + [cfg.max_rotation] * 3)
+    ``cfg``, the NS cord force bound ``ns_max_force`` (N), the legs' qpos addresses and the
+    law of each link (a link without a slack check gets min_tension = -inf)."""
+    pose = _per_dof(cfg.max_displacement, cfg.max_rotation)
     return {
         "pose_limit": pose,
-        "velocity_limit": np.array([cfg.max_velocity] * 3 + [cfg.max_angular_velocity] * 3),
-        "acceleration_limit": np.array([cfg.max_acceleration] * 3
-                                       + [cfg.max_angular_acceleration] * 3),
-        "ns_limit": np.array([cfg.ns_max_displacement] * 3 + [cfg.ns_max_rotation] * 3
-                             + [cfg.ns_max_velocity] * 3 + [cfg.ns_max_angular_velocity] * 3),
+        "velocity_limit": _per_dof(cfg.max_velocity, cfg.max_angular_velocity),
+        "acceleration_limit": _per_dof(cfg.max_acceleration, cfg.max_angular_acceleration),
+        "ns_limit": np.concatenate([_per_dof(cfg.ns_max_displacement, cfg.ns_max_rotation),
+                                    _per_dof(cfg.ns_max_velocity, cfg.ns_max_angular_velocity)]),
         "residual_limit": cfg.residual_fraction * pose,
         "leg_stroke_limit": float(cfg.max_leg_stroke),
-        "min_tension": float(cfg.min_tension),
-        "max_tension": float(cfg.max_tension),
+        "min_tension": np.array([cfg.min_tension if law in SLACK_CHECKED_LAWS else -math.inf
+                                 for law in laws]),
+        "max_tension": np.full(len(laws), float(cfg.max_tension)),
         "ns_force_limit": float(ns_max_force),
         "growth_floor": float(cfg.growth_floor),
         "growth_ratio": float(cfg.growth_ratio),
@@ -322,7 +344,7 @@ def state_fields(cfg: InterlocksConfig, ns_max_force: float,
         "growth_steps": int(max(1, round(cfg.growth_window / DT))),
         "growth_windows": int(cfg.growth_windows),
         "leg_index": np.ascontiguousarray(leg_index, dtype=np.int64),
-        "velocity_history": np.zeros((ACCEL_SPAN, 6)),
+        "velocity_history": np.zeros((ACCEL_SPAN, N_DOF)),
         "growth_peak": np.zeros(1),
         "growth_last": np.zeros(1),
         "growth_count": np.zeros(1, dtype=np.int64),
@@ -332,10 +354,11 @@ def state_fields(cfg: InterlocksConfig, ns_max_force: float,
     }
 
 
-def new_state(cfg: InterlocksConfig, ns_max_force: float, leg_index: np.ndarray) -> GuardState:
+def new_state(cfg: InterlocksConfig, ns_max_force: float, leg_index: np.ndarray,
+              laws: tuple[str, ...]) -> GuardState:
     """A :class:`GuardState` of :func:`state_fields` (e.g. a placeholder of the loop's type
     where no checks run)."""
-    return _new_state(*state_fields(cfg, ns_max_force, leg_index).values())
+    return _new_state(*state_fields(cfg, ns_max_force, leg_index, laws).values())
 
 
 def _leg_addresses(plant) -> tuple[np.ndarray, np.ndarray]:
@@ -344,7 +367,7 @@ def _leg_addresses(plant) -> tuple[np.ndarray, np.ndarray]:
     if not hasattr(plant, "leg_extensions"):
         return np.zeros(1), np.zeros(0, dtype=np.int64)
     model, qpos = plant.model, plant.data.qpos
-    idx = np.array([model.jnt_qposadr[model.joint(f"leg_{n}_stroke").id] for n in _LEG_NAMES],
+    idx = np.array([model.jnt_qposadr[model.joint(f"leg_{n}_stroke").id] for n in LEG_NAMES],
                    dtype=np.int64)
     if not np.array_equal(qpos[idx], plant.leg_extensions()):
         raise RuntimeError("leg stroke joints do not match the plant's leg_extensions()")
@@ -362,8 +385,13 @@ class Interlocks:
         cfg = scenario.interlocks
         self.cfg = cfg
         self.qpos, leg_idx = _leg_addresses(plant)
+        cells = scenario.links.cell_names
+        self._cells = cells
+        self._ps_channels = _ps_channels(cells)
+        self._command_channels = _command_channels(cells)
         # The NS cord force is bounded like the coordinator's u_NS (controller.bound_force).
-        self._fields = state_fields(cfg, scenario.controller.bound_force, leg_idx)
+        self._fields = state_fields(cfg, scenario.controller.bound_force, leg_idx,
+                                    scenario.links.laws)
         #: The compiled checks' state (:class:`GuardState`), sharing the arrays of ``_fields``.
         self.state = _new_state(*self._fields.values())
         #: Control steps per window of the residual-growth detector.
@@ -375,8 +403,9 @@ class Interlocks:
     @property
     def limits(self) -> dict[str, object]:
         """The limits the checks compare against, by field name (pose, velocity,
-        acceleration (6,), NS range (12,), residual (6,), leg stroke, min and max tension,
-        NS cord force), SI units; the arrays are the state's own (do not write them)."""
+        acceleration (n_dof,), NS range (2 n_dof,), residual (n_dof,), leg stroke, min and max
+        tension (n_links,), NS cord force), SI units; the arrays are the state's own (do not
+        write them)."""
         return {name: self._fields[name] for name in LIMIT_FIELDS}
 
     def reset(self) -> None:
@@ -387,7 +416,8 @@ class Interlocks:
         self.max_failure_streak = 0
 
     def check(self, k: int, q, qd, lam, x_ns, u_ps, u_ns) -> Trip | None:
-        """The checks of step k on the measurement, the NS state x_ns (12,) and the commands."""
+        """The checks of step k on the measurement, the NS state x_ns (2 n_dof,) and the
+        commands."""
         code = check_step(k, q, qd, lam, x_ns, u_ps, u_ns, self.qpos, self.state)
         if code == OK:
             return None
@@ -420,11 +450,11 @@ class Interlocks:
         ch = int(fields["trip_channel"][0])
         value, threshold = float(fields["trip_value"][0]), float(fields["trip_limit"][0])
         if code == NON_FINITE_PS:
-            return Trip(kind, limit, _PS_CHANNELS[ch], k, value, None, "")
+            return Trip(kind, limit, self._ps_channels[ch], k, value, None, "")
         if code == NON_FINITE_NS:
             return Trip(kind, limit, _NS_CHANNELS[ch], k, value, None, "")
         if code == NON_FINITE_COMMAND:
-            return Trip(kind, limit, _CMD_CHANNELS[ch], k, value, None, "")
+            return Trip(kind, limit, self._command_channels[ch], k, value, None, "")
         if code in (DISPLACEMENT, COMMAND, RESIDUAL):
             channel = DOF_NAMES[ch] if code != COMMAND else f"u_ps_{DOF_NAMES[ch]}"
             return Trip(kind, limit, channel, k, value, threshold, _POSE_UNITS[ch])
@@ -433,13 +463,13 @@ class Interlocks:
         if code == ACCELERATION:
             return Trip(kind, limit, DOF_NAMES[ch], k, value, threshold, _POSE_UNITS[ch] + "/s^2")
         if code == LEG_STROKE:
-            return Trip(kind, limit, f"leg_{_LEG_NAMES[ch]}", k, value, threshold, "m")
+            return Trip(kind, limit, f"leg_{LEG_NAMES[ch]}", k, value, threshold, "m")
         if code in (MIN_TENSION, MAX_TENSION):
-            return Trip(kind, limit, f"load_cell_{CELL_NAMES[ch]}", k, value, threshold, "N")
+            return Trip(kind, limit, f"load_cell_{self._cells[ch]}", k, value, threshold, "N")
         if code == NS_RANGE:
             return Trip(kind, limit, _NS_CHANNELS[ch], k, value, threshold, _NS_UNITS[ch])
         if code == NS_FORCE:
-            return Trip(kind, limit, f"cord_{CELL_NAMES[ch]}", k, value, threshold, "N",
+            return Trip(kind, limit, f"cord_{self._cells[ch]}", k, value, threshold, "N",
                         f"-u_ns = {value:.4g} N outside [0, {threshold:.4g}] N")
         # RESIDUAL_GROWTH: value = the window peak (share of the limit), threshold = its ratio
         # to the previous window's peak.
@@ -454,8 +484,8 @@ class Interlocks:
 class StopLog:
     """The safe stop after a trip, one row per control step from the trip step on:
     ``t`` (S,) s, ``q_ps`` (S, 6) the plant's measurement, ``q_ps_true`` (S, 6),
-    ``lam_ps_true`` (S, 4), the ramp command ``u_ps`` (S, 6) and the frozen NS pose ``q_ns``
-    (S, 6). Written to timeseries.npz as ``stop_*``."""
+    ``lam_ps_true`` (S, n_links), the ramp command ``u_ps`` (S, 6) and the frozen NS pose
+    ``q_ns`` (S, 6). Written to timeseries.npz as ``stop_*``."""
 
     t: np.ndarray
     q_ps: np.ndarray
@@ -472,8 +502,9 @@ class StopLog:
 
     def summary(self) -> dict:
         """For metrics.json: mode, duration and the largest true table excursion per DOF."""
-        peak = np.nanmax(np.abs(self.q_ps_true), axis=0) if len(self.t) else np.full(6, np.nan)
-        final = self.q_ps_true[-1] if len(self.t) else np.full(6, np.nan)
+        peak = (np.nanmax(np.abs(self.q_ps_true), axis=0) if len(self.t)
+                else np.full(N_DOF, np.nan))
+        final = self.q_ps_true[-1] if len(self.t) else np.full(N_DOF, np.nan)
         return {"mode": self.mode, "duration_s": float(len(self.t) * DT),
                 "completed": self.completed,
                 "max_abs_q_ps_true": dict(zip(DOF_NAMES, peak.tolist())),
@@ -490,7 +521,7 @@ class SafeStop:
     def profile(self, u0: np.ndarray) -> np.ndarray:
         """The ramp commands (steps, 6): from u0 to the target along a raised cosine."""
         u0 = np.where(np.isfinite(u0), u0, 0.0)
-        target = np.zeros(6) if self.mode == "neutral" else u0
+        target = np.zeros_like(u0) if self.mode == "neutral" else u0
         s = 0.5 * (1.0 - np.cos(np.pi * np.arange(1, self.steps + 1) / self.steps))
         return u0 + np.outer(s, target - u0)
 
@@ -500,9 +531,10 @@ class SafeStop:
         ns)`` (a video recorder, a pacer) is called after every stop step too."""
         commands = self.profile(u0)
         n = self.steps
-        log = StopLog(t=(k + np.arange(n)) * DT, q_ps=np.full((n, 6), np.nan),
-                      q_ps_true=np.full((n, 6), np.nan), lam_ps_true=np.full((n, 4), np.nan),
-                      u_ps=commands, q_ns=np.full((n, 6), np.nan), mode=self.mode)
+        log = StopLog(t=(k + np.arange(n)) * DT, q_ps=np.full((n, N_DOF), np.nan),
+                      q_ps_true=np.full((n, N_DOF), np.nan),
+                      lam_ps_true=np.full((n, plant.lam_true.shape[0]), np.nan),
+                      u_ps=commands, q_ns=np.full((n, N_DOF), np.nan), mode=self.mode)
         for j in range(n):
             log.q_ps[j] = plant.q
             log.q_ps_true[j] = plant.q_true

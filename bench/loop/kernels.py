@@ -22,6 +22,7 @@ from numba.core import types
 from numba.experimental import structref
 
 from bench.config import DT, InterlocksConfig
+from bench.rig import LINK_LAWS, N_DOF
 from bench.loop.energy import update as energy_update
 from bench.loop.interlocks import check_step, new_state
 from bench.ns.model import prediction_terms, step_rk2, step_rk4
@@ -73,11 +74,11 @@ def _new(*fields):
     return LoopBuffers(*fields)
 
 
-def _no_kernel_state() -> tuple:
+def _no_kernel_state(n_links: int) -> tuple:
     """Placeholders of a closed-form coordinator's kernel state, of its types (so that a run
     with another coordinator shares the compiled loop kernels of a closed-form run)."""
     return (parameters(RegulationParams(dt=DT)), workspace(1), np.zeros((1, 1)), np.zeros(1),
-            np.zeros(6), np.zeros(4))
+            np.zeros(N_DOF), np.zeros(n_links))
 
 
 def _no_energy():
@@ -90,7 +91,8 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None,
     """Bundle the arrays of a run; ``kernel_state`` is a closed-form coordinator's, or None;
     ``energy`` the run's :class:`bench.loop.energy.EnergyMonitor` (updated by :func:`log_step`),
     or None (not updated)."""
-    par, ws, h, v, u_ps, u_ns = kernel_state if kernel_state is not None else _no_kernel_state()
+    par, ws, h, v, u_ps, u_ns = (kernel_state if kernel_state is not None
+                                 else _no_kernel_state(ns.lam.shape[0]))
     monitor = energy if energy is not None else _no_energy()
     fields = {
         "log": (log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
@@ -114,13 +116,15 @@ def make_models(ns, cords, dt: float, kernel_state) -> LoopBuffers:
     controller step on recorded inputs): the NS, the predictive cords and the closed-form
     coordinator's ``kernel_state`` are shared; the log, plant and interlock fields, which
     that kernel does not touch, are one-row placeholders of the loop's types."""
+    n = ns.lam.shape[0]
     log = SimpleNamespace(**{name: np.zeros((1, width)) for name, width in (
-        ("q_ps", 6), ("qd_ps", 6), ("lam_ps", 4), ("q_ps_true", 6), ("lam_ps_true", 4),
-        ("q_ns", 6), ("qd_ns", 6), ("lam_ns", 4), ("u_ps", 6), ("u_ns", 4))},
-        controller_time_us=np.zeros(1))
-    plant = SimpleNamespace(q_true=np.zeros(6), lam_true=np.zeros(4))
+        ("q_ps", N_DOF), ("qd_ps", N_DOF), ("lam_ps", n), ("q_ps_true", N_DOF),
+        ("lam_ps_true", n), ("q_ns", N_DOF), ("qd_ns", N_DOF), ("lam_ns", n), ("u_ps", N_DOF),
+        ("u_ns", n))}, controller_time_us=np.zeros(1))
+    plant = SimpleNamespace(q_true=np.zeros(N_DOF), lam_true=np.zeros(n))
     guard = SimpleNamespace(qpos=np.zeros(1),
-                            state=new_state(InterlocksConfig(), 0.0, np.zeros(0, dtype=np.int64)))
+                            state=new_state(InterlocksConfig(), 0.0, np.zeros(0, dtype=np.int64),
+                                            (LINK_LAWS[0],) * n))
     return make(log, plant, ns, cords, dt, guard, kernel_state)
 
 
@@ -128,13 +132,14 @@ def make_models(ns, cords, dt: float, kernel_state) -> LoopBuffers:
 def log_inputs(b, k, q, qd, lam):
     """Step 1's log rows: the (possibly faulty) measurement, the truth and the NS state."""
     x = b.ns_state
-    for i in range(6):
+    n_dof = q.shape[0]
+    for i in range(n_dof):
         b.log_q_ps[k, i] = q[i]
         b.log_qd_ps[k, i] = qd[i]
         b.log_q_ps_true[k, i] = b.plant_q_true[i]
         b.log_q_ns[k, i] = x[i]
-        b.log_qd_ns[k, i] = x[6 + i]
-    for i in range(4):
+        b.log_qd_ns[k, i] = x[n_dof + i]
+    for i in range(lam.shape[0]):
         b.log_lam_ps[k, i] = lam[i]
         b.log_lam_ps_true[k, i] = b.plant_lam_true[i]
         b.log_lam_ns[k, i] = b.ns_lam[i]
@@ -164,9 +169,9 @@ def models_closed_form(b, k, q, qd, lam):
 def log_and_check(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
     """The commands' log rows, then every interlock (bench.loop.interlocks.check_step)."""
     b.log_controller_time_us[k] = ctime_us
-    for i in range(6):
+    for i in range(u_ps.shape[0]):
         b.log_u_ps[k, i] = u_ps[i]
-    for i in range(4):
+    for i in range(u_ns.shape[0]):
         b.log_u_ns[k, i] = u_ns[i]
     return check_step(k, q, qd, lam, b.ns_state, u_ps, u_ns, b.interlock_leg_qpos,
                       b.interlock_state)
@@ -202,7 +207,7 @@ def ns_step_rk2(b, k, u_ns):
     lam_ns = u_ns."""
     step_rk2(b.ns_params, b.ns_load_params, b.ns_state, b.ns_lam, u_ns, k * b.ns_dt, b.ns_dt,
              b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_x_trial, b.ns_chol)
-    for i in range(4):
+    for i in range(u_ns.shape[0]):
         b.ns_lam[i] = u_ns[i]
 
 
@@ -212,7 +217,7 @@ def ns_step_rk4(b, k, u_ns):
     step_rk4(b.ns_params, b.ns_load_params, b.ns_state, b.ns_lam, u_ns, k * b.ns_dt, b.ns_dt,
              b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_k3, b.ns_k4, b.ns_x_trial,
              b.ns_chol, b.ns_lam_mid)
-    for i in range(4):
+    for i in range(u_ns.shape[0]):
         b.ns_lam[i] = u_ns[i]
 
 
