@@ -25,7 +25,7 @@ from bench import limits, rig
 from bench.errors import ConfigError
 # The rig's one home (bench/rig.py): the control period and the DOFs' names, re-exported here
 # for the modules that read the configuration.
-from bench.rig import CONTROL_RATE_HZ, DOF_NAMES, DT, LINK_LAWS, MAX_LINKS, Specimen
+from bench.rig import CONTROL_RATE_HZ, DOF_NAMES, DT, LINK_LAWS, MAX_LINKS, PLANTS, Specimen
 
 #: The paper's load cells, P1..P4 (the default specimen's; a scenario's own are
 #: ``scenario.links.cell_names``).
@@ -688,7 +688,7 @@ class RunConfig(Section):
 
     KEY = "run"
     plant: str = param("mujoco", unit="-", source="docs/design.md §1", doc="the PS + TS stand-in",
-                       choices=("ideal", "mujoco", "twin", "reference", "reference-linear"))
+                       choices=tuple(PLANTS))
     duration: float = param(10.0, unit="s", source="assumed", doc="simulated time", gt=0, le=3600)
     seed: int = param(0, unit="-", source="assumed", doc="seed of every random stream", ge=0)
     compare_reference: bool = param(True, unit="-", source="docs/design.md §3",
@@ -878,7 +878,7 @@ class Scenario:
             raise ConfigError("cords.stiffness", f"the link mode sqrt(sum k / m) = "
                               f"{omega_dt / DT:.4g} rad/s is too fast for the fixed control "
                               f"step (omega DT = {omega_dt:.3g} > 0.5)")
-        hybrid = self.run.plant in ("ideal", "mujoco")
+        hybrid = PLANTS[self.run.plant].hybrid
         c = self.controller
         if hybrid and c.prediction_steps * c.horizon > steps:
             raise ConfigError("controller.prediction_steps",
@@ -897,7 +897,7 @@ class Scenario:
     def _check_safety(self, steps: int, hybrid: bool) -> None:
         """Interlocks and faults against the rest of the scenario (bench/loop/interlocks.py)."""
         lim = self.interlocks
-        if self.run.plant == "mujoco" and lim.max_leg_stroke > self.hexapod.stroke:
+        if PLANTS[self.run.plant].hexapod and lim.max_leg_stroke > self.hexapod.stroke:
             raise ConfigError("interlocks.max_leg_stroke", f"must not exceed hexapod.stroke "
                               f"({self.hexapod.stroke:g} m), got {lim.max_leg_stroke:g}")
         fault = self.faults

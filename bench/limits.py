@@ -139,7 +139,9 @@ def check_cost(scenario, allow_large: bool = False) -> None:
         raise ConfigError("run.duration", f"{scenario.run.duration:g} s logs about "
                           f"{size / 2**20:.0f} MiB (limit {MAX_LOG_BYTES / 2**20:.0f} MiB); "
                           "give --allow-large to run it anyway")
-    if scenario.run.plant in ("ideal", "mujoco"):
+    from bench.rig import PLANTS
+
+    if PLANTS[scenario.run.plant].hybrid:
         cost = step_cost_s(scenario.controller.horizon)
         if cost > MAX_STEP_COST_S:
             total = cost * scenario.steps

@@ -50,6 +50,52 @@ N_TRANSLATIONS = 3
 LEG_NAMES = ("1", "2", "3", "4", "5", "6")
 N_LEGS = len(LEG_NAMES)
 
+@dataclass(frozen=True)
+class PlantKind:
+    """One kind of ``run.plant``: what it is and what builds it; a new plant kind is one
+    entry of :data:`PLANTS`.
+
+    ``hybrid``: a PS + TS stand-in a coordinator drives through the loop (else a monolithic
+    simulation of the emulated system, run whole); ``builder``: "module:Class" of a hybrid
+    plant (bench.plants.base.Plant), or "module:function" of a monolithic simulation
+    (``function(scenario, **options)`` returns t, q, qd, lam; ``lam_is_tension``: its lam is
+    the links' tension, else the NS interface force); ``truth``: the plant kind whose
+    run is this plant's monolithic truth (reference_error), or None; ``hexapod``: the plant is
+    the MuJoCo hexapod (legs, leg-stroke interlock, the viewer); ``scene``: "rig" or "twin",
+    the MJCF a video of it draws (None: nothing to draw).
+    """
+
+    name: str
+    description: str
+    hybrid: bool
+    builder: str
+    options: tuple[tuple[str, Any], ...] = ()
+    lam_is_tension: bool = False
+    truth: str | None = None
+    hexapod: bool = False
+    scene: str | None = None
+
+
+#: Every plant kind (``run.plant``), the hybrid ones first.
+PLANTS: dict[str, PlantKind] = {kind.name: kind for kind in (
+    PlantKind("ideal", "first-order-lag TS with linear cords (paper Sec. 4.1)", hybrid=True,
+              builder="bench.plants.ideal:IdealPlant", truth="reference", scene="twin"),
+    PlantKind("mujoco", "the MuJoCo hexapod, its legs, load cells, links and sensors",
+              hybrid=True, builder="bench.plants.mujoco_plant:MujocoPlant", truth="twin",
+              hexapod=True, scene="rig"),
+    PlantKind("twin", "monolithic truth of the mujoco plant: the box on the links in MuJoCo",
+              hybrid=False, builder="bench.plants.twin:simulate_twin", lam_is_tension=True,
+              scene="twin"),
+    PlantKind("reference", "monolithic NS on linear-elastic links (the ideal plant's truth)",
+              hybrid=False, builder="bench.ns.reference:simulate"),
+    PlantKind("reference-linear", "the monolithic system linearized about q = 0",
+              hybrid=False, builder="bench.ns.reference:simulate",
+              options=(("linear", True),), truth="reference"),
+)}
+#: The plant kinds that are hybrid tests (a coordinator, a loop) and the monolithic ones.
+HYBRID_PLANTS = tuple(name for name, kind in PLANTS.items() if kind.hybrid)
+MONOLITHIC_PLANTS = tuple(name for name, kind in PLANTS.items() if not kind.hybrid)
+
 #: Most links a specimen may have (assumed: the predictive models' cost grows with the square
 #: of the link count, README "Performance").
 MAX_LINKS = 16

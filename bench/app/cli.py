@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from bench.errors import BenchError, ConfigError
+from bench.rig import PLANTS
 
 EXIT_OK, EXIT_ABORTED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -276,7 +277,7 @@ def cmd_run(args) -> int:
     realtime.limit_blas_threads(1)  # the loop's matrices are tiny: a BLAS pool only adds latency
     pacer = None
     if args.realtime:
-        if scenario.run.plant in runner.MONOLITHIC:
+        if not PLANTS[scenario.run.plant].hybrid:
             raise ConfigError("--realtime", f"plant {scenario.run.plant} is a monolithic "
                                             "simulation with no loop to pace")
         pacer = realtime.Pacer(scenario.steps)

@@ -51,13 +51,17 @@ import numpy as np  # noqa: E402
 
 from bench.config import DOF_NAMES, DT, Scenario  # noqa: E402
 from bench.errors import ConfigError  # noqa: E402
+from bench.rig import PLANTS  # noqa: E402
 
 VIDEO_FILE = "video.mp4"
 DEFAULT_FPS = 30
 DEFAULT_WIDTH = 640
 DEFAULT_HEIGHT = 480
 #: Plants that can be rendered (the others are monolithic simulations without a PS).
-RENDERABLE_PLANTS = ("mujoco", "ideal")
+#: The plants a video can be made of: the hybrid ones that have a scene to draw
+#: (bench.rig.PLANTS).
+RENDERABLE_PLANTS = tuple(name for name, kind in PLANTS.items()
+                          if kind.hybrid and kind.scene is not None)
 #: Colour of the NS ghost (RGBA; translucent green, a colour found nowhere else in the scene).
 GHOST_RGBA = np.array([0.1, 0.95, 0.2, 0.4], dtype=np.float32)
 #: The ghost is drawn this much larger than the NS box (m per half extent), so that it wraps a
@@ -181,7 +185,7 @@ def check_camera(scenario: Scenario, camera: str) -> None:
     check_plant(scenario)
     if camera in FREE_CAMERAS:
         return
-    if scenario.run.plant == "mujoco":
+    if PLANTS[scenario.run.plant].scene == "rig":
         from models.hexapod import build_model as build
     else:
         from models.twin import build_twin as build
@@ -268,7 +272,8 @@ class VideoRenderer:
 
         self.scenario = scenario
         self.frames = frames
-        self.scene = _RigScene(scenario) if scenario.run.plant == "mujoco" else _TwinScene(scenario)
+        rig = PLANTS[scenario.run.plant].scene == "rig"
+        self.scene = _RigScene(scenario) if rig else _TwinScene(scenario)
         model = self.scene.model
         if camera not in camera_names(model):
             raise ConfigError("--camera", f"unknown camera {camera!r}; known: "
@@ -427,7 +432,7 @@ class VideoRenderer:
         mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT,
                            self._rect, left, right, self._con)
         legend = ("green ghost: numerical substructure (eps_q true: rig to ghost)\n"
-                  + ("rig: hexapod plant (PS + TS)" if self.scenario.run.plant == "mujoco"
+                  + ("rig: hexapod plant (PS + TS)" if PLANTS[self.scenario.run.plant].hexapod
                      else "blue box: table pose q_PS (ideal plant)"))
         mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT,
                            self._rect, legend, "", self._con)

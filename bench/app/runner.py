@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from bench import plants
 from bench.analysis import metrics as metrics_mod
 from bench.analysis import results
 from bench.app.signals import Interrupts, NoInterrupts
@@ -24,23 +25,22 @@ from bench.config import DOF_NAMES, DT, Scenario
 from bench.errors import BenchError
 from bench.loop import realtime
 from bench.loop.hybrid import LoopResult, StepHook, run_hybrid
-from bench.ns import loads, reference
+from bench.ns import loads
+from bench.rig import MONOLITHIC_PLANTS, PLANTS
 
 Progress = Callable[[int, int, float], None]
 
-#: Plants that are monolithic simulations, not hybrid tests.
-MONOLITHIC = ("reference", "reference-linear", "twin")
+#: Plants that are monolithic simulations, not hybrid tests (bench.rig.PLANTS).
+MONOLITHIC = MONOLITHIC_PLANTS
 
 
 def truth_of(scenario: Scenario, steps: int | None = None) -> dict[str, np.ndarray] | None:
-    """The plant's monolithic truth: the reference (ideal plant) or the twin (mujoco plant)."""
-    if scenario.run.plant == "ideal":
-        return reference.simulate(scenario, steps)
-    if scenario.run.plant == "mujoco":
-        from bench.plants.twin import simulate_twin
-
-        return simulate_twin(scenario)
-    return None
+    """The monolithic truth of a hybrid plant (its ``truth`` kind in bench.rig.PLANTS: the
+    reference for the ideal plant, the twin for the mujoco plant), or None."""
+    kind = PLANTS[scenario.run.plant]
+    if not kind.hybrid or kind.truth is None:
+        return None
+    return plants.simulate(scenario, kind.truth, steps)
 
 
 def truth_key(scenario: Scenario) -> str:
@@ -83,15 +83,10 @@ def cached_truth(scenario: Scenario,
 
 def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, Any], float]:
     start = time.perf_counter()
-    plant = scenario.run.plant
-    if plant == "twin":
-        from bench.plants.twin import simulate_twin
-
-        motion = simulate_twin(scenario)
-        lam_ns = -np.asarray(motion["lam"])  # tension -> the NS interface force (paper sign)
-    else:
-        motion = reference.simulate(scenario, linear=plant == "reference-linear")
-        lam_ns = motion["lam"]
+    kind = PLANTS[scenario.run.plant]
+    motion = plants.simulate(scenario)
+    # A tension -> the NS interface force (paper sign)
+    lam_ns = -np.asarray(motion["lam"]) if kind.lam_is_tension else motion["lam"]
     wall = time.perf_counter() - start
     series = {"t": motion["t"], "q_ns": motion["q"], "qd_ns": motion["qd"], "lam_ns": lam_ns}
     empty = {name: None for name in (*DOF_NAMES, "overall")}
@@ -101,8 +96,8 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
     absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
     scores.update({"reference_error_rms": dict(absolute), "reference_error_peak": dict(absolute),
                    "J2_true": dict(empty), "signals": dict(metrics_mod.SIGNALS)})
-    if plant == "reference-linear" and scenario.run.compare_reference:
-        truth = reference.simulate(scenario)
+    if kind.truth is not None and scenario.run.compare_reference:
+        truth = plants.simulate(scenario, kind.truth)
         series["q_ref"] = truth["q"]
         scores["reference_error"] = metrics_mod.nrms_percent(
             series["q_ns"] - truth["q"], truth["q"], DOF_NAMES)
@@ -362,7 +357,7 @@ def default_out_dir(scenario: Scenario) -> Path:
 
 # -- the truth beside the loop ------------------------------------------------------------------
 def _truth_name(scenario: Scenario) -> str:
-    return "twin" if scenario.run.plant == "mujoco" else "reference"
+    return str(PLANTS[scenario.run.plant].truth)
 
 
 class TruthJob(ForkedCall):
@@ -374,7 +369,7 @@ class TruthJob(ForkedCall):
               truth_cache: str | os.PathLike | None) -> "TruthJob | None":
         """Fork the child; None when there is nothing to simulate (no truth for this plant,
         or a cached one: :func:`cached_truth` reads it after the loop)."""
-        if scenario.run.plant not in ("ideal", "mujoco"):
+        if not PLANTS[scenario.run.plant].hybrid:
             return None
         if truth_cache is not None and truth_file(scenario, truth_cache).is_file():
             return None

@@ -22,6 +22,7 @@ import numpy as np
 
 from bench.config import DT, Scenario
 from bench.errors import ConfigError
+from bench.rig import PLANTS
 
 #: Viewer redraws per simulated second.
 VIEW_FPS = 60
@@ -131,7 +132,7 @@ def view(scenario: Scenario, speed: float = 1.0, printer=None) -> str:
     ``printer(line)`` (e.g. ``print``) receives the controls and a status line per simulated
     second."""
     require_display()
-    if scenario.run.plant != "mujoco":
+    if not PLANTS[scenario.run.plant].hexapod:
         raise ConfigError("run.plant", f"the viewer shows the mujoco plant; got {scenario.run.plant!r}"
                                        " (use `rtht render` for the ideal plant)")
     if not speed > 0:

@@ -140,8 +140,8 @@ def compile_ahead(scenario, truth: bool = True) -> "ForkedCall | None":
     a child of its own, which compiles them). The child writes nothing but cache files."""
     import multiprocessing
 
-    from bench.app.runner import MONOLITHIC
     from bench.coordinators import BUILDERS
+    from bench.rig import MONOLITHIC_PLANTS as MONOLITHIC
 
     if ("fork" not in multiprocessing.get_all_start_methods()
             or multiprocessing.current_process().daemon  # it may not have children

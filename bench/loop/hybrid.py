@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bench import plants
 from bench.config import DT, Scenario
-from bench.rig import N_DOF
 from bench.coordinators import as_coordinator, make_coordinator, run_info
 from bench.errors import BenchError
 from bench.loop import kernels as loop_kernels
@@ -42,6 +42,7 @@ from bench.ns.model import NumericalSubstructure
 from bench.plants.base import Plant
 from bench.ps.faults import SensorFault, make_fault
 from bench.ps.model import PredictiveCords
+from bench.rig import N_DOF, PLANTS
 from controllers.base import NSTerms
 
 #: The control period in microseconds, the deadline of one controller evaluation.
@@ -49,16 +50,10 @@ PERIOD_US = DT * 1e6
 
 
 def make_plant(scenario: Scenario) -> Plant:
-    """The PS + TS stand-in named by ``run.plant`` (ideal or mujoco)."""
-    if scenario.run.plant == "ideal":
-        from bench.plants.ideal import IdealPlant
-
-        return IdealPlant(scenario)
-    if scenario.run.plant == "mujoco":
-        from bench.plants.mujoco_plant import MujocoPlant
-
-        return MujocoPlant(scenario)
-    raise BenchError(f"run.plant {scenario.run.plant!r} is not a hybrid-test plant")
+    """The PS + TS stand-in named by ``run.plant`` (a hybrid kind of bench.rig.PLANTS)."""
+    if not PLANTS[scenario.run.plant].hybrid:
+        raise BenchError(f"run.plant {scenario.run.plant!r} is not a hybrid-test plant")
+    return plants.make(scenario)
 
 
 

@@ -22,11 +22,11 @@ from numba.core import types
 from numba.experimental import structref
 
 from bench.config import DT, InterlocksConfig
-from bench.rig import LINK_LAWS, N_DOF
 from bench.loop.energy import update as energy_update
 from bench.loop.interlocks import check_step, new_state
 from bench.ns.model import prediction_terms, step_rk2, step_rk4
 from bench.ps.model import equilibrium_gain
+from bench.rig import LINK_LAWS, N_DOF
 from controllers.closed_form import closed_form_step
 from controllers.params import RegulationParams
 from controllers.regulation import parameters, workspace
