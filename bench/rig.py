@@ -369,6 +369,7 @@ def _check_restrained(specimen: Specimen, ns) -> None:
     values, vectors = np.linalg.eigh(scaled)
     if values[0] < MIN_RELATIVE_STIFFNESS:
         weak = DOF_NAMES[int(np.argmax(np.abs(vectors[:, 0])))]
-        raise ConfigError("specimen.links", f"the layout does not restrain the box at q = 0: its "
-                          f"stiffness is singular or negative (mostly {weak}; J rank-deficient "
-                          "there); add or move links")
+        raise ConfigError("specimen.links", f"the layout does not restrain {weak} at q = 0: the "
+                          "stiffness there is singular or negative (J rank-deficient where "
+                          "neither gravity nor the NS's own springs hold the box); add or move "
+                          "links")

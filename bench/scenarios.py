@@ -15,6 +15,7 @@ a bare word that is not TOML is taken as a string (``--set controller.backend=os
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import tomllib
 import typing
@@ -39,6 +40,26 @@ _SERVO_DELAYS = (23, 17, 15, 7, 12, 13)
 #: velocities and J2 rises from 2.8 % to 29 %, README).
 _PAPER_REDUCED_FORM = {"backend": "closed_form", "horizon": 1, "prediction_steps": 92,
                        "ts_model": "delay", "weight_velocity": 0.0, "weight_increment": 0.0}
+
+#: Radius of the paper's cord anchors about the table-surface centre, m: the corners of its
+#: 1000 x 1100 mm load-cell rectangle (paper Sec. 2.2), so that a ring of cords on it has the
+#: paper's cord length and slope.
+_PAPER_ANCHOR_RADIUS = math.hypot(0.5, 0.55)
+
+
+def ring_of_links(count: int, radius: float = _PAPER_ANCHOR_RADIUS,
+                  phase: float = 0.0) -> tuple[dict[str, Any], ...]:
+    """``specimen.links`` tables of ``count`` cords named "1".."count" on a ring of ``radius``
+    (m) in the table plane, the first at angle ``phase`` (rad) from x, every one up to the
+    support point O with the ``cords.*`` parameters."""
+    out = []
+    for i in range(count):
+        angle = phase + 2 * math.pi * i / count
+        out.append({"name": str(i + 1),
+                    "anchor": (round(radius * math.cos(angle), 12),
+                               round(radius * math.sin(angle), 12), 0.0)})
+    return tuple(out)
+
 
 #: name -> (one-line description, overrides as {section: {field: value}}).
 BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
@@ -72,6 +93,20 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
             # delays, ts_lag = 0), not an identification of this plant: adaptation has work.
             "controller": {"kind": "regulation_adaptive"},
         },
+    ),
+    "mujoco-six-cords": (
+        "the mujoco scenario with six cords on a hexagon (the paper's cord length and slope) "
+        "up to O instead of the paper's four",
+        {"run": {"plant": "mujoco"}, "cords": dict(_HYSTERETIC_CORDS),
+         "specimen": {"links": ring_of_links(6)},
+         "transfer": {"delay_steps": _SERVO_DELAYS}, "controller": dict(_PAPER_REDUCED_FORM)},
+    ),
+    "mujoco-three-cords": (
+        "the mujoco scenario with three cords 120 degrees apart (the paper's cord length and "
+        "slope) up to O",
+        {"run": {"plant": "mujoco"}, "cords": dict(_HYSTERETIC_CORDS),
+         "specimen": {"links": ring_of_links(3, phase=math.pi / 2)},
+         "transfer": {"delay_steps": _SERVO_DELAYS}, "controller": dict(_PAPER_REDUCED_FORM)},
     ),
     "ideal": (
         "general MPC on the ideal plant (first-order-lag TS, linear cords), paper Sec. 4 vRTHT",
