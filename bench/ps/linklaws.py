@@ -82,9 +82,14 @@ implicit integrators see c_n), the offset is held over the control step. The spl
 - ``mr_damper``: k_n = k1 + c1 k0 / (c0 + c1) and c_n = c0 c1 / (c0 + c1), the linear parts
   of T in (x, dx/dt) at fixed (z, y) (c_n is the damper's instantaneous viscous coefficient);
   offset = c1 (alpha z - k0 y) / (c0 + c1) - k1 x0 carries the hysteretic and internal states.
-  The error inside a control step is the change of the offset over it; the tests measure it
-  for the paper's stroke (below 2 % of the peak force at 2.25 V, against about 9 % if the whole
-  force were held). k_n and c_n depend on u, so they change while the voltage does.
+  The error inside a control step is the change of the offset over it (at most its change
+  from one sample to the next where it is monotone over the step). For the paper's stroke
+  (15 mm, 2.5 Hz) and 8 physics steps per control step the tests measure 2.8 % of the peak
+  force at 0 V and 2.5 % at 2.25 V, against 3.3 % and 2.7 % if the whole force were held: the
+  Bouc-Wen branch's fast turn at each reversal dominates, and the native part's main gain is
+  that MuJoCo's implicit integrators see c_n. With one physics step per control step (the
+  bench's default ``hexapod.timestep``) MuJoCo evaluates the force only at the samples, where
+  the split is exact. k_n and c_n depend on u, so they change while the voltage does.
 
 A plant whose tendon gains stay fixed keeps any (k_n, c_n) it likes (e.g. those of
 :func:`law_reset`) and sets offset = T - k_n delta - c_n d(delta)/dt (:func:`resplit`).
