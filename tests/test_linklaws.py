@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 from scipy import special
-from scipy.integrate import solve_ivp
+from scipy.integrate import quad, solve_ivp
 
 from bench.config import DT
 from bench.errors import ConfigError
@@ -55,12 +55,26 @@ def _alias_error(p: float, n: int, terms: int = 20000) -> float:
     [0, 2 pi]: 2 sum_{j >= 1} |a_jn / a_0|, the Fourier coefficients of |cos|^p (zero at odd
     k) a_k / a_0 = Gamma(1 + p/2)^2 / (Gamma(1 + (p + k)/2) Gamma(1 + (p - k)/2)) (from
     int_0^{pi/2} cos^p t cos(k t) dt = pi Gamma(p + 1) / (2^(p+1) Gamma(1 + (p+k)/2)
-    Gamma(1 + (p-k)/2)), Gradshteyn and Ryzhik 3.631.9), in logarithms (Gamma overflows)."""
+    Gamma(1 + (p-k)/2)), checked against quadrature by the next test), in logarithms (Gamma
+    overflows)."""
     k = n * np.arange(1, terms + 1, dtype=float)
     with np.errstate(over="ignore"):
         log_ratio = (2 * special.gammaln(1 + p / 2) - special.gammaln(1 + (p + k) / 2)
                      - special.gammaln(1 + (p - k) / 2))
     return float(2 * np.sum(np.exp(log_ratio)))
+
+
+def test_the_aliasing_bound_rests_on_the_right_fourier_coefficients():
+    """The closed form of _alias_error's coefficients against quadrature, at p = 1.3, 2.5."""
+    for p in (1.3, 2.5):
+        a0 = quad(lambda t: np.cos(t) ** p, 0, np.pi / 2)[0]
+        for k in (2, 4, 10):
+            ak = quad(lambda t: np.cos(t) ** p * np.cos(k * t), 0, np.pi / 2, limit=200)[0]
+            closed = special.gamma(1 + p / 2) ** 2 / (special.gamma(1 + (p + k) / 2)
+                                                      * special.gamma(1 + (p - k) / 2))
+            # measured: 6e-9 at most (quad estimates its own error at ~8e-9); a wrong formula
+            # would be off by order 1.
+            assert ak / a0 == pytest.approx(closed, rel=1e-6)
 
 
 @pytest.mark.parametrize("alpha", [0.3, 0.5, 1.0, 1.5, 2.0])
@@ -207,11 +221,12 @@ def test_mr_loops_agree_with_solve_ivp(volts):
     # 0.5) lose order at the kinks of |r| and |z|; the oracle itself: Radau and LSODA agree to
     # 4e-6 N.
     assert err.max() <= 1e-4 * peak
-    # Loop energies (the second, steady cycle): the same within 1e-4.
+    # Loop energies (the second, steady cycle): the same within 1e-4 (measured: 1.4e-10 at
+    # 0 V, 1.4e-9 at 2.25 V).
     per = round(1 / (STROKE_HZ * DT))
     cycle = slice(len(t) - per - 1, len(t))
     assert loop_work(d[cycle], f[cycle]) == pytest.approx(loop_work(d[cycle], oracle[cycle]),
-                                                          rel=1e-4)  # measured: 1.4e-10 (0 V), 1.4e-9 (2.25 V)
+                                                          rel=1e-4)
 
 
 def test_mr_dissipates_more_at_higher_voltage():
@@ -248,7 +263,8 @@ def test_mr_force_scale_scales_every_force():
     base = mr_stroke(ll.MRDamper(voltage=1.5), 1.0)[3]
     scaled = mr_stroke(ll.MRDamper(voltage=1.5, force_scale=0.4), 1.0)[3]
     # The model is homogeneous of degree 1 in the force parameters (its kinematics unchanged).
-    np.testing.assert_allclose(scaled, 0.4 * base, rtol=1e-9, atol=1e-9)  # measured: 1.3e-16 of the peak
+    # measured: 1.3e-16 of the peak (rounding; the sub-step counts are the same).
+    np.testing.assert_allclose(scaled, 0.4 * base, rtol=1e-9, atol=1e-9)
 
 
 def test_mr_state_stays_bounded_far_beyond_the_rig():
