@@ -55,11 +55,14 @@ command held over the step. The ODE is stiff: its Jacobian's largest rate is bou
     lambda = (gamma + |beta|) n |r| zm^(n-1) + (A + (gamma + |beta|) zm^n) alpha / (c0 + c1)
              + k0 / (c0 + c1) + eta,         zm = max(|z|, (A / (gamma + |beta|))^(1/n)),
 
-about 1.1e4 1/s for the paper's parameters at 2.25 V and 0.1 m/s (lambda dt = 5.4: explicit
+about 1.3e4 1/s for the paper's parameters at 2.25 V and 0.1 m/s (lambda dt = 6: explicit
 schemes at dt alone are unstable; RK4 is stable for lambda h < 2.78 on the real axis). So m is
 chosen at every step as ceil(lambda dt / :data:`MR_RATE_STEP`), lambda h <= 0.5, at most
-:data:`MR_MAX_SUBSTEPS`: stable with a margin of 5, and accurate (the tests measure it against
-``scipy.integrate.solve_ivp``); the count used is kept in the state for diagnostics.
+:data:`MR_MAX_SUBSTEPS`: stable with a margin of 5, and accurate (the tests measure the force
+within 2e-5 of its peak against ``scipy.integrate.solve_ivp``, Radau, rtol 1e-9). About 11
+sub-steps at 2.25 V and 6 at 0 V for a 63 mm/s stroke, 57 at 0.5 m/s; the count used is kept
+in the state for diagnostics. Beyond the cap (above about 10 m/s with Table 1) stability is
+no longer guaranteed.
 
 Native split (what the plant's MuJoCo carries)
 ----------------------------------------------
@@ -150,7 +153,7 @@ N_STATE = 6
 MR_VOLTAGE_MAX = 2.25
 #: Target lambda h of an RK4 sub-step of the MR ODE (RK4's real stability bound is 2.785).
 MR_RATE_STEP = 0.5
-#: Cap on the RK4 sub-steps per control step (reached only above about 5 m/s with Table 1).
+#: Cap on the RK4 sub-steps per control step (reached only above about 10 m/s with Table 1).
 MR_MAX_SUBSTEPS = 1024
 
 _CM = 1.0e-2  # m per cm: Table 1 of Spencer et al. (1997) is in N, cm, s, V.
@@ -404,11 +407,10 @@ def _mr_substeps(p, z, y, u, x0, v0, v1, cmd, dt):
     """RK4 sub-steps for one control step (the stiffness bound of the module docstring)."""
     g = p[P_MR_GAMMA] + abs(p[P_MR_BETA])
     n = p[P_MR_N]
-    um = max(u, cmd)
-    c0 = p[P_MR_C0A] + p[P_MR_C0B] * um
-    c1 = p[P_MR_C1A] + p[P_MR_C1B] * min(u, cmd)
-    al = p[P_MR_ALPHA_A] + p[P_MR_ALPHA_B] * um
-    cs = c0 + c1
+    hi, lo = max(u, cmd), min(u, cmd)  # u moves between them over the step
+    c0 = p[P_MR_C0A] + p[P_MR_C0B] * hi
+    cs = p[P_MR_C0A] + p[P_MR_C1A] + (p[P_MR_C0B] + p[P_MR_C1B]) * lo  # c0 + c1, smallest
+    al = p[P_MR_ALPHA_A] + p[P_MR_ALPHA_B] * hi
     zm = max(abs(z), (p[P_MR_A] / g) ** (1.0 / n))
     yd = abs(al * z + c0 * v0 + p[P_MR_K0] * (x0 - y)) / cs
     r = max(abs(v0), abs(v1)) + yd
