@@ -148,7 +148,7 @@ def test_tension_only_kelvin_voigt_never_pushes():
 TABLE_1 = dict(c0a=21.0, c0b=3.50, k0=46.9, c1a=283.0, c1b=2.95, k1=5.00, x0=14.3,
                alpha_a=140.0, alpha_b=695.0, gamma=363.0, beta=363.0, A=301.0, n=2.0,
                eta=190.0)
-#: The paper's test stroke: 1.5 cm at 2.5 Hz (its Figs 6-9).
+#: The paper's test stroke: 1.5 cm at 2.5 Hz.
 STROKE_CM, STROKE_HZ = 1.5, 2.5
 
 

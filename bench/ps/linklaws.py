@@ -12,7 +12,7 @@ Laws
     T = c |v|^alpha sign(v),   0 < alpha <= 2,   v = d(delta)/dt,
 
 c in N (s/m)^alpha; alpha = 1 is the linear dashpot T = c v (c in N s/m). Fluid viscous
-dampers are built with alpha about 0.3-1 (Constantinou and Symans, NCEER-92-0032, 1992);
+dampers are built with alpha about 0.3-1 (Constantinou and Symans 1992);
 alpha up to 2 covers the orifice (quadratic) law.
 
 ``kelvin_voigt`` (:class:`KelvinVoigt`): a spring and a dashpot in parallel, with pretension ::
@@ -24,7 +24,8 @@ special cases, and a cord-like link that also dissipates.
 
 ``mr_damper`` (:class:`MRDamper`): the phenomenological model of Spencer, Dyke, Sain and
 Carlson, "Phenomenological model for magnetorheological dampers", J. Eng. Mech. 123(3),
-230-238, 1997 (its eqs (9)-(14), Fig. 5), with x = delta ::
+230-238, 1997 (the model it proposes, a Bouc-Wen element with an internal dashpot c1 in
+series), with x = delta ::
 
     T  = c1 dy/dt + k1 (x - x0)
     dy/dt = (alpha z + c0 dx/dt + k0 (x - y)) / (c0 + c1)
@@ -38,9 +39,10 @@ on a Lord prototype damper at 0-2.25 V), converted from N, cm to N, m. The model
 only where it was identified, so a command outside [0, :data:`MR_VOLTAGE_MAX`] is refused.
 ``force_scale`` s multiplies the force parameters (c0a, c0b, c1a, c1b, k0, k1, alpha_a,
 alpha_b): every force of the model scales by s exactly and its kinematics (x0, gamma, beta,
-A, n, eta) stay the paper's. The default s = 1: the prototype's forces under the paper's
-test (about 0.3 kN at 0 V and 1.5 kN at 2.25 V, 15 mm at 2.5 Hz) are already of the order
-of this rig's cord forces (pretension about 1.7 kN), so no scaling is needed to reach them.
+A, n, eta) stay the paper's. The default s = 1: the model's peak forces under the paper's test
+stroke (15 mm at 2.5 Hz), 0.6 kN at 0 V and 1.7 kN at 2.25 V as the tests measure them, are
+already of the order of this rig's cord forces (pretension about 1.7 kN), so no scaling is
+needed to reach them.
 -k1 x0 (about -72 N) is the accumulator's push at delta = 0: the layout should put delta = 0 at
 the damper's mid-stroke.
 
@@ -149,7 +151,7 @@ S_Z, S_Y, S_U, S_X, S_V, S_SUBSTEPS = range(6)
 N_STATE = 6
 
 #: Largest MR command voltage, V: Spencer et al. (1997) identified Table 1 from tests at 0,
-#: 0.75, 1.5 and 2.25 V (their Figs 6-9); 2.25 V is their damper's largest input.
+#: 0.75, 1.5 and 2.25 V; 2.25 V is the largest input of their tests.
 MR_VOLTAGE_MAX = 2.25
 #: Target lambda h of an RK4 sub-step of the MR ODE (RK4's real stability bound is 2.785).
 MR_RATE_STEP = 0.5
@@ -281,7 +283,7 @@ class MRDamper(_Law):
         (), unit="(s, V)", source="assumed",
         doc="switches (t_j, v_j): the command becomes v_j at t_j, times > 0 increasing")
     force_scale: float = param(1.0, unit="-", gt=0,
-                               source="assumed (the prototype's 0.3-1.5 kN is the rig's force "
+                               source="assumed (the model's 0.6-1.7 kN peaks are the rig's force "
                                       "level already)",
                                doc="factor on the force parameters c0a, c0b, c1a, c1b, k0, k1, "
                                    "alpha_a, alpha_b")
