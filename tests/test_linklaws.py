@@ -35,7 +35,7 @@ def loop_work(delta: np.ndarray, tension: np.ndarray) -> float:
 def test_linear_dashpot_energy_per_cycle():
     c, X = 150.0, 0.01
     w = 2 * math.pi * F_WHOLE
-    t, d, v, f = ll.stroke_loop(ll.Viscous(c=c, alpha=1.0), X, F_WHOLE, 1.0)
+    t, d, v, f = ll.stroke_loop(ll.Viscous(damping=c, alpha=1.0), X, F_WHOLE, 1.0)
     assert len(t) == N_WHOLE + 1
     work = loop_work(d, f)
     # Source: closed form pi c w X^2 for F = c v, x = X sin(w t).
@@ -81,7 +81,7 @@ def test_the_aliasing_bound_rests_on_the_right_fourier_coefficients():
 def test_power_law_energy_per_cycle(alpha):
     c, X = 400.0, 0.01
     w = 2 * math.pi * F_WHOLE
-    t, d, v, f = ll.stroke_loop(ll.Viscous(c=c, alpha=alpha), X, F_WHOLE, 1.0)
+    t, d, v, f = ll.stroke_loop(ll.Viscous(damping=c, alpha=alpha), X, F_WHOLE, 1.0)
     # Dissipated power F v over one period of N samples (the endpoint once).
     work = float(np.sum(f[:-1] * v[:-1]) * DT)
     # Source: W = int_0^T c |v|^(alpha+1) dt = 4 c (X w)^(alpha+1) / w int_0^{pi/2}
@@ -100,7 +100,7 @@ def test_power_law_energy_per_cycle(alpha):
 
 
 def test_power_law_force_and_native_tangent():
-    law = ll.Viscous(c=250.0, alpha=0.4, v_lin=1e-3)
+    law = ll.Viscous(damping=250.0, alpha=0.4, v_lin=1e-3)
     laws = ll.LinkLaws([law] * 4)
     v = np.array([-0.08, -1e-4, 0.0, 0.05])
     laws.step(np.zeros(4), v)
@@ -117,12 +117,13 @@ def test_power_law_force_and_native_tangent():
 
 def test_kelvin_voigt_is_its_equation_and_dissipates_like_its_dashpot():
     f0, k, c, X = 1742.0, 1.0e4, 120.0, 0.02
-    t, d, v, f = ll.stroke_loop(ll.KelvinVoigt(f0=f0, k=k, c=c), X, F_WHOLE, 2.0)
+    law = ll.KelvinVoigt(pretension=f0, stiffness=k, damping=c)
+    t, d, v, f = ll.stroke_loop(law, X, F_WHOLE, 2.0)
     # Sample by sample T = f0 + k delta + c v; atol: rounding of terms of ~2 kN (measured: 0).
     np.testing.assert_allclose(f, f0 + k * d + c * v, rtol=0, atol=1e-9)
     # Over a closed loop the trapezoidal sums of f0 d(delta) and k delta d(delta) telescope to
     # zero exactly, so the loop is the dashpot's, pi c w X^2 sin(h)/h per cycle.
-    _, dd, _, fd = ll.stroke_loop(ll.Viscous(c=c), X, F_WHOLE, 2.0)
+    _, dd, _, fd = ll.stroke_loop(ll.Viscous(damping=c), X, F_WHOLE, 2.0)
     per = N_WHOLE
     for i in range(2):
         cycle = slice(i * per, (i + 1) * per + 1)
@@ -134,7 +135,8 @@ def test_kelvin_voigt_is_its_equation_and_dissipates_like_its_dashpot():
 
 
 def test_tension_only_kelvin_voigt_never_pushes():
-    law = ll.KelvinVoigt(f0=500.0, k=1.0e4, c=50.0, tension_only=True)
+    law = ll.KelvinVoigt(pretension=500.0, stiffness=1.0e4, damping=50.0,
+                         tension_only=True)
     t, d, v, f = ll.stroke_loop(law, 0.1, F_WHOLE, 1.0)
     raw = 500.0 + 1.0e4 * d + 50.0 * v
     assert np.any(raw < 0) and np.any(raw > 0)
@@ -286,7 +288,8 @@ def test_mr_state_stays_bounded_far_beyond_the_rig():
 
 
 def test_native_split_is_exact_at_the_samples():
-    laws = ll.LinkLaws([ll.Viscous(c=80.0, alpha=0.35), ll.KelvinVoigt(f0=300.0, c=30.0),
+    laws = ll.LinkLaws([ll.Viscous(damping=80.0, alpha=0.35),
+                        ll.KelvinVoigt(pretension=300.0, damping=30.0),
                         ll.MRDamper(voltage=1.0)])
     rng = np.random.default_rng(21)
     laws.reset(np.zeros(3), np.zeros(3))
@@ -341,8 +344,8 @@ def test_mr_split_error_inside_a_control_step():
 
 
 def test_mixed_links_equal_each_law_alone():
-    laws = [ll.Viscous(c=90.0, alpha=0.6), ll.MRDamper(voltage=0.5),
-            ll.KelvinVoigt(f0=100.0, k=2e3, c=10.0, tension_only=True),
+    laws = [ll.Viscous(damping=90.0, alpha=0.6), ll.MRDamper(voltage=0.5),
+            ll.KelvinVoigt(pretension=100.0, stiffness=2e3, damping=10.0, tension_only=True),
             ll.MRDamper(voltage=2.0, voltage_schedule=((0.1, 0.0),), force_scale=0.3)]
     together = ll.LinkLaws(laws)
     alone = [ll.LinkLaws([law]) for law in laws]
@@ -376,11 +379,11 @@ KEY = "specimen.links[2]"
     ("viscous", {"alpha": 0.0}, f"{KEY}.alpha", "> 0"),
     ("viscous", {"alpha": 2.5}, f"{KEY}.alpha", "<= 2"),
     ("viscous", {"alpha": -1}, f"{KEY}.alpha", "> 0"),
-    ("viscous", {"c": -1.0}, f"{KEY}.c", ">= 0"),
-    ("viscous", {"c": float("nan")}, f"{KEY}.c", "finite"),
-    ("viscous", {"c": "10"}, f"{KEY}.c", "number"),
-    ("kelvin_voigt", {"k": -5.0}, f"{KEY}.k", ">= 0"),
-    ("kelvin_voigt", {"c": -0.1}, f"{KEY}.c", ">= 0"),
+    ("viscous", {"damping": -1.0}, f"{KEY}.damping", ">= 0"),
+    ("viscous", {"damping": float("nan")}, f"{KEY}.damping", "finite"),
+    ("viscous", {"damping": "10"}, f"{KEY}.damping", "number"),
+    ("kelvin_voigt", {"stiffness": -5.0}, f"{KEY}.stiffness", ">= 0"),
+    ("kelvin_voigt", {"damping": -0.1}, f"{KEY}.damping", ">= 0"),
     ("kelvin_voigt", {"tension_only": 1}, f"{KEY}.tension_only", "true or false"),
     ("mr_damper", {"voltage": 3.0}, f"{KEY}.voltage", "<= 2.25"),
     ("mr_damper", {"voltage": -0.1}, f"{KEY}.voltage", ">= 0"),

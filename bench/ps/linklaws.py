@@ -11,7 +11,8 @@ Laws
 
     T = c |v|^alpha sign(v),   0 < alpha <= 2,   v = d(delta)/dt,
 
-c in N (s/m)^alpha; alpha = 1 is the linear dashpot T = c v (c in N s/m). Fluid viscous
+c (field ``damping``) in N (s/m)^alpha; alpha = 1 is the linear dashpot T = c v (c in
+N s/m). Fluid viscous
 dampers are built with alpha about 0.3-1 (Constantinou and Symans 1992);
 alpha up to 2 covers the orifice (quadratic) law.
 
@@ -19,8 +20,9 @@ alpha up to 2 covers the orifice (quadratic) law.
 
     T = f0 + k delta + c v,     or   T = max(0, f0 + k delta + c v) if tension_only,
 
-the bench's cord laws ``linear`` (c = 0) and ``tension_only`` of bench/ps/cordlaw.py as
-special cases, and a cord-like link that also dissipates.
+with f0, k, c the fields ``pretension``, ``stiffness``, ``damping`` (the names of a link's
+fields in bench/rig.py): the bench's cord laws ``linear`` (c = 0) and ``tension_only`` of
+bench/ps/cordlaw.py as special cases, and a cord-like link that also dissipates.
 
 ``mr_damper`` (:class:`MRDamper`): the phenomenological model of Spencer, Dyke, Sain and
 Carlson, "Phenomenological model for magnetorheological dampers", J. Eng. Mech. 123(3),
@@ -203,10 +205,10 @@ class Viscous(_Law):
     """Fluid-viscous damper T = c |v|^alpha sign(v) (alpha = 1: linear dashpot T = c v)."""
 
     KIND: ClassVar[str] = "viscous"
-    c: float = param(150.0, unit="N (s/m)^alpha", ge=0,
+    damping: float = param(150.0, unit="N (s/m)^alpha", ge=0,
                      source="assumed (about 5 % of critical damping of the 550 kg box's "
                             "slowest pendulum mode, 0.44 Hz, by one damper)",
-                     doc="damping coefficient")
+                           doc="damping coefficient c")
     alpha: float = param(1.0, unit="-", gt=0, le=2,
                          source="assumed (linear; fluid viscous dampers 0.3-1, Constantinou "
                                 "and Symans 1992)",
@@ -217,7 +219,7 @@ class Viscous(_Law):
 
     def row(self) -> np.ndarray:
         r = np.zeros(N_PARAMS)
-        r[[P_VIS_C, P_VIS_ALPHA, P_VIS_V_LIN]] = self.c, self.alpha, self.v_lin
+        r[[P_VIS_C, P_VIS_ALPHA, P_VIS_V_LIN]] = self.damping, self.alpha, self.v_lin
         return r
 
 
@@ -226,17 +228,20 @@ class KelvinVoigt(_Law):
     """Spring and dashpot in parallel with pretension: T = f0 + k delta + c v."""
 
     KIND: ClassVar[str] = "kelvin_voigt"
-    f0: float = param(0.0, unit="N", source="assumed (the layout sets it, e.g. to balance "
-                                            "gravity)", doc="pretension at delta = 0")
-    k: float = param(1.0e4, unit="N/m", ge=0, source="assumed (the cords' stiffness, "
-                                                     "docs/design.md §4)", doc="stiffness")
-    c: float = param(40.0, unit="N s/m", ge=0, source="assumed", doc="damping coefficient")
+    pretension: float = param(0.0, unit="N", source="assumed (the layout sets it, e.g. to "
+                                                    "balance gravity)",
+                              doc="pretension f0, the tension at delta = 0")
+    stiffness: float = param(1.0e4, unit="N/m", ge=0, source="assumed (the cords' stiffness, "
+                                                             "docs/design.md §4)",
+                             doc="stiffness k")
+    damping: float = param(40.0, unit="N s/m", ge=0, source="assumed", doc="damping coefficient c")
     tension_only: bool = param(False, unit="-", source="assumed",
                                doc="true: T = max(0, ...), never pushes (a slack cord)")
 
     def row(self) -> np.ndarray:
         r = np.zeros(N_PARAMS)
-        r[[P_KV_F0, P_KV_K, P_KV_C, P_KV_TENSION_ONLY]] = (self.f0, self.k, self.c,
+        r[[P_KV_F0, P_KV_K, P_KV_C, P_KV_TENSION_ONLY]] = (self.pretension, self.stiffness,
+                                                           self.damping,
                                                            float(self.tension_only))
         return r
 
