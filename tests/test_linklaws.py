@@ -154,16 +154,18 @@ TABLE_1 = dict(c0a=21.0, c0b=3.50, k0=46.9, c1a=283.0, c1b=2.95, k1=5.00, x0=14.
 STROKE_CM, STROKE_HZ = 1.5, 2.5
 
 
-def spencer_oracle(t_eval: np.ndarray, volts, switch: float | None = None) -> np.ndarray:
-    """Force (N) of Spencer et al.'s model under x = 1.5 sin(2 pi 2.5 t) cm, integrated by
+def spencer_oracle(t_eval: np.ndarray, volts, switch: float | None = None,
+                   stroke_cm: float = STROKE_CM, hz: float = STROKE_HZ) -> np.ndarray:
+    """Force (N) of Spencer et al.'s model under x = 1.5 sin(2 pi 2.5 t) cm (or
+    ``stroke_cm`` sin(2 pi ``hz`` t)), integrated by
     solve_ivp from rest (z = 0, y = x(0) = 0, u = the first command); the command is
     ``volts[0]`` and, if ``switch`` is given, ``volts[1]`` from t = switch on (integrated in two
     pieces, u continuous)."""
     p = TABLE_1
-    w = 2 * math.pi * STROKE_HZ
+    w = 2 * math.pi * hz
 
     def stroke(t):
-        return STROKE_CM * np.sin(w * t), STROKE_CM * w * np.cos(w * t)
+        return stroke_cm * np.sin(w * t), stroke_cm * w * np.cos(w * t)
 
     def rhs(t, s, cmd):
         z, y, u = s
@@ -229,6 +231,18 @@ def test_mr_loops_agree_with_solve_ivp(volts):
     cycle = slice(len(t) - per - 1, len(t))
     assert loop_work(d[cycle], f[cycle]) == pytest.approx(loop_work(d[cycle], oracle[cycle]),
                                                           rel=1e-4)
+
+
+@pytest.mark.parametrize("stroke_cm, hz", [(1.0, 1.0), (0.2, 2.0)])
+def test_mr_agrees_with_solve_ivp_at_the_rigs_speeds(stroke_cm, hz):
+    """The rig's links move millimetres to centimetres at 0.01-0.1 m/s: 10 mm at 1 Hz
+    (63 mm/s) and 2 mm at 2 Hz (25 mm/s), at the largest voltage."""
+    t, d, v, f = ll.stroke_loop(ll.MRDamper(voltage=2.25), stroke_cm * 1e-2, hz, 1.5)
+    oracle = spencer_oracle(t, (2.25,), stroke_cm=stroke_cm, hz=hz)
+    err = np.abs(f - oracle).max()
+    print(f"MR 2.25 V, {stroke_cm * 10:.0f} mm at {hz} Hz: peak {np.abs(oracle).max():.1f} N, "
+          f"force error max {err:.2e} N")
+    assert err <= 1e-4 * np.abs(oracle).max()  # measured: 1.4e-6 and 1.4e-6 of the peak
 
 
 def test_mr_dissipates_more_at_higher_voltage():
@@ -338,6 +352,46 @@ def test_mr_split_error_inside_a_control_step():
         assert split < held                 # measured: 17.7 < 20.8 N (0 V), 41.6 < 45.8 N
         assert split <= offset_step         # measured: 17.7 <= 20.2 N, 41.6 <= 47.6 N
         assert split <= 0.04 * peak         # measured: 2.8 % and 2.5 % (docstring's numbers)
+
+
+def test_mujoco_carries_the_split_as_the_cords_actuators_do():
+    """Three links as MuJoCo tendons with ``general`` actuators of force ctrl + k_n l0 - k_n L
+    - c_n dL/dt (models/scene.py ``cord_values``), gains written per control step and ctrl =
+    -offset: the tension MuJoCo applies, -actuator_force, is the law's (a wrong sign or l0 in
+    the recipe fails it)."""
+    import mujoco
+
+    bodies = "".join(f'<body name="b{i}"><joint name="j{i}" type="slide" axis="1 0 0"/>'
+                     f'<geom type="sphere" size="0.05" mass="1"/></body>' for i in range(3))
+    tendons = "".join(f'<fixed name="link_{i}"><joint joint="j{i}" coef="1"/></fixed>'
+                      for i in range(3))
+    actuators = "".join(f'<general name="link_{i}" tendon="link_{i}" biastype="affine"/>'
+                        for i in range(3))
+    model = mujoco.MjModel.from_xml_string(
+        f"<mujoco><option timestep='{DT}'/><worldbody>{bodies}</worldbody>"
+        f"<tendon>{tendons}</tendon><actuator>{actuators}</actuator></mujoco>")
+    data = mujoco.MjData(model)
+    laws = ll.LinkLaws([ll.Viscous(damping=90.0, alpha=0.5),
+                        ll.KelvinVoigt(pretension=800.0, stiffness=1e4, damping=60.0),
+                        ll.MRDamper(voltage=1.5)])
+    rest = np.array([0.2, -0.1, 0.05])  # l0 of each link, m (tendon length L = q here)
+    X, w = 0.01, 2 * math.pi * 1.5
+    laws.reset(-rest, np.zeros(3))
+    worst = 0.0
+    for k in range(1, 600):
+        t = k * DT
+        data.qpos[:] = X * np.sin(w * t + np.arange(3))
+        data.qvel[:] = X * w * np.cos(w * t + np.arange(3))
+        mujoco.mj_forward(model, data)
+        tension = laws.step(data.ten_length - rest, data.ten_velocity)
+        model.actuator_biasprm[:, 0] = laws.native_k * rest
+        model.actuator_biasprm[:, 1] = -laws.native_k
+        model.actuator_biasprm[:, 2] = -laws.native_c
+        data.ctrl[:] = -laws.offset
+        mujoco.mj_forward(model, data)
+        worst = max(worst, float(np.max(np.abs(-data.actuator_force - tension))))
+    print(f"MuJoCo's tendon force against the laws: worst {worst:.2e} N")
+    assert worst <= 1e-9  # measured: 4.6e-13 N (rounding, forces up to ~1.5 kN)
 
 
 # --- the vectorised kernel -----------------------------------------------------------------
