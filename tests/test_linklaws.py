@@ -301,6 +301,20 @@ def test_mr_state_stays_bounded_far_beyond_the_rig():
     assert np.all(np.isfinite(laws.tension))
 
 
+def test_mr_survives_a_sample_that_jumps():
+    """A sample 9 mm away from the last one with rates near zero (a reset at the wrong pose, a
+    glitch): the sub-step bound follows the interpolant's speed (18 m/s here), so z stays
+    within its Bouc-Wen bound instead of blowing up (it reached -1.4 m when the bound used the
+    sampled rates only)."""
+    law = ll.MRDamper(voltage=1.5)
+    laws = ll.LinkLaws([law])
+    laws.reset([0.0], [0.0])
+    laws.step([0.009], [-0.04])
+    z_bound = (law.A / (law.gamma + law.beta)) ** (1 / law.n)
+    assert abs(laws.state[0, ll.S_Z]) <= z_bound * (1 + 1e-9)
+    assert abs(laws.tension[0]) < 3e3  # measured: 0.57 kN (the 2.25 V peak is 1.7 kN)
+
+
 def test_native_split_is_exact_at_the_samples():
     laws = ll.LinkLaws([ll.Viscous(damping=80.0, alpha=0.35),
                         ll.KelvinVoigt(pretension=300.0, damping=30.0),
@@ -376,12 +390,13 @@ def test_mujoco_carries_the_split_as_the_cords_actuators_do():
                         ll.MRDamper(voltage=1.5)])
     rest = np.array([0.2, -0.1, 0.05])  # l0 of each link, m (tendon length L = q here)
     X, w = 0.01, 2 * math.pi * 1.5
-    laws.reset(-rest, np.zeros(3))
-    worst = 0.0
+    phase = np.arange(3)
+    laws.reset(X * np.sin(phase) - rest, X * w * np.cos(phase))  # the sample at t = 0
+    worst = peak = 0.0
     for k in range(1, 600):
         t = k * DT
-        data.qpos[:] = X * np.sin(w * t + np.arange(3))
-        data.qvel[:] = X * w * np.cos(w * t + np.arange(3))
+        data.qpos[:] = X * np.sin(w * t + phase)
+        data.qvel[:] = X * w * np.cos(w * t + phase)
         mujoco.mj_forward(model, data)
         tension = laws.step(data.ten_length - rest, data.ten_velocity)
         model.actuator_biasprm[:, 0] = laws.native_k * rest
@@ -390,8 +405,9 @@ def test_mujoco_carries_the_split_as_the_cords_actuators_do():
         data.ctrl[:] = -laws.offset
         mujoco.mj_forward(model, data)
         worst = max(worst, float(np.max(np.abs(-data.actuator_force - tension))))
-    print(f"MuJoCo's tendon force against the laws: worst {worst:.2e} N")
-    assert worst <= 1e-9  # measured: 4.6e-13 N (rounding, forces up to ~1.5 kN)
+        peak = max(peak, float(np.max(np.abs(tension))))
+    print(f"MuJoCo's tendon force against the laws: worst {worst:.2e} N of {peak:.0f} N")
+    assert worst <= 1e-9  # measured: 4.6e-13 N (rounding) of forces up to 1.9 kN
 
 
 # --- the vectorised kernel -----------------------------------------------------------------

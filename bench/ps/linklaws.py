@@ -59,6 +59,9 @@ command held over the step. The ODE is stiff: its Jacobian's largest rate is bou
     lambda = (gamma + |beta|) n |r| zm^(n-1) + (A + (gamma + |beta|) zm^n) alpha / (c0 + c1)
              + k0 / (c0 + c1) + eta,         zm = max(|z|, (A / (gamma + |beta|))^(1/n)),
 
+with |r| bounded over the step by the interpolant's largest speed (so a sample that jumps
+gets the sub-steps its jump needs) plus |dy/dt| at the start,
+
 about 1.3e4 1/s for the paper's parameters at 2.25 V and 0.1 m/s (lambda dt = 6: explicit
 schemes at dt alone are unstable; RK4 is stable for lambda h < 2.78 on the real axis). So m is
 chosen at every step as ceil(lambda dt / :data:`MR_RATE_STEP`), lambda h <= 0.5, at most
@@ -410,8 +413,13 @@ def _hermite(x0, v0, x1, v1, dt, s):
 
 
 @numba.njit(cache=True, nogil=True)
-def _mr_substeps(p, z, y, u, x0, v0, v1, cmd, dt):
-    """RK4 sub-steps for one control step (the stiffness bound of the module docstring)."""
+def _mr_substeps(p, z, y, u, x0, x1, v0, v1, cmd, dt):
+    """RK4 sub-steps for one control step (the stiffness bound of the module docstring).
+
+    |r| is bounded by the Hermite interpolant's largest speed plus |dy/dt| at the start: with
+    the secant m = (x1 - x0) / dt, dx/dt(s) = m + (v0 - m)(1 - 4s + 3s^2) + (v1 - m)(3s^2 - 2s)
+    and both brackets lie in [-1, 1] on [0, 1], so |dx/dt| <= |m| + |v0 - m| + |v1 - m| (about
+    |v| for consistent samples, the jump's speed for a sample that jumps)."""
     g = p[P_MR_GAMMA] + abs(p[P_MR_BETA])
     n = p[P_MR_N]
     hi, lo = max(u, cmd), min(u, cmd)  # u moves between them over the step
@@ -420,11 +428,12 @@ def _mr_substeps(p, z, y, u, x0, v0, v1, cmd, dt):
     al = p[P_MR_ALPHA_A] + p[P_MR_ALPHA_B] * hi
     zm = max(abs(z), (p[P_MR_A] / g) ** (1.0 / n))
     yd = abs(al * z + c0 * v0 + p[P_MR_K0] * (x0 - y)) / cs
-    r = max(abs(v0), abs(v1)) + yd
+    m = (x1 - x0) / dt
+    r = abs(m) + abs(v0 - m) + abs(v1 - m) + yd
     lam = (g * n * r * zm ** (n - 1.0) + (p[P_MR_A] + g * zm ** n) * al / cs
            + p[P_MR_K0] / cs + p[P_MR_ETA])
-    m = int(math.ceil(lam * dt / MR_RATE_STEP))
-    return min(max(m, 1), MR_MAX_SUBSTEPS)
+    count = int(math.ceil(lam * dt / MR_RATE_STEP))
+    return min(max(count, 1), MR_MAX_SUBSTEPS)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -449,7 +458,7 @@ def _mr_advance(p, s, x1, v1, cmd, dt):
     """Integrate the state row ``s`` of one MR link from its last sample to (x1, v1)."""
     x0, v0 = s[S_X], s[S_V]
     z, y, u = s[S_Z], s[S_Y], s[S_U]
-    m = _mr_substeps(p, z, y, u, x0, v0, v1, cmd, dt)
+    m = _mr_substeps(p, z, y, u, x0, x1, v0, v1, cmd, dt)
     h = 1.0 / m
     for j in range(m):
         sa = j * h
