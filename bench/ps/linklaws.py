@@ -68,8 +68,9 @@ chosen at every step as ceil(lambda dt / :data:`MR_RATE_STEP`), lambda h <= 0.5,
 :data:`MR_MAX_SUBSTEPS`: stable with a margin of 5, and accurate (the tests measure the force
 within 2e-5 of its peak against ``scipy.integrate.solve_ivp``, Radau, rtol 1e-9). About 11
 sub-steps at 2.25 V and 6 at 0 V for a 63 mm/s stroke, 57 at 0.5 m/s; the count used is kept
-in the state for diagnostics. Beyond the cap (above about 10 m/s with Table 1) stability is
-no longer guaranteed.
+in the state for diagnostics. Beyond the cap (a speed bound above about 10 m/s with Table 1,
+or a sample that jumps more than about 2 mm from the last) stability is no longer guaranteed;
+a 9 mm jump still stays bounded (tested). Reset the law at the true first sample.
 
 Native split (what the plant's MuJoCo carries)
 ----------------------------------------------
