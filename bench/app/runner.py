@@ -45,11 +45,11 @@ def truth_of(scenario: Scenario, steps: int | None = None) -> dict[str, np.ndarr
 
 def truth_key(scenario: Scenario) -> str:
     """A name for the monolithic truth of ``scenario``: a hash of what the truth depends on
-    (the plant, the NS and its load, the cords, the duration and the seed), not of the
-    coordinator, transfer system or sensors."""
+    (the plant, the NS and its load, the specimen's links and the cords, the duration and
+    the seed), not of the coordinator, transfer system or sensors."""
     data = scenario.to_dict()
     inputs = {"plant": scenario.run.plant, "ns": data["ns"], "cords": data["cords"],
-              "steps": scenario.steps, "seed": scenario.run.seed}
+              "specimen": data["specimen"], "steps": scenario.steps, "seed": scenario.run.seed}
     text = json.dumps(inputs, sort_keys=True, default=str)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:24]
 
