@@ -23,7 +23,7 @@ import pytest
 
 from bench import scenarios
 from bench.analysis import metrics
-from bench.app import runner, sweeps
+from bench.app import runner, sweeps, truth
 from bench.app.cli import main
 from bench.config import DOF_NAMES, DT
 from bench.ns import loads
@@ -347,7 +347,7 @@ def test_league_sweep_end_to_end(tmp_path):
 def test_the_truth_is_computed_once_per_distinct_plant(tmp_path, monkeypatch):
     calls = []
     truth_of = runner.truth_of
-    monkeypatch.setattr(runner, "truth_of", lambda s, *a: calls.append(s) or truth_of(s, *a))
+    monkeypatch.setattr(truth, "truth_of", lambda s, *a: calls.append(s) or truth_of(s, *a))
     base = ["run.duration=0.6", "ns.pulse_center=0.3", "ns.pulse_width=0.05"]
     # In this process (the truth beside the loop runs in a child, tests/test_runner_parallel.py).
     plain = runner.execute(scenarios.load("ideal", base), plots=False, parallel_truth=False)

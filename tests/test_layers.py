@@ -119,3 +119,105 @@ def test_the_layer_check_sees_an_upward_import(tmp_path):
     assert layer_of("bench.ns.model") < layer_of("bench.loop.hybrid")
     assert layer_of("bench.config") == 0 and layer_of("bench.app.sweeps.spec") == len(LAYERS) - 1
     assert layer_of("numpy") is None
+
+
+def _resolve(name: str, modules: set[str]) -> str | None:
+    """The bench module ``name`` stands for: itself, or the module it is a name of
+    (``bench.app.runner.score`` -> ``bench.app.runner``); None outside the known modules."""
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def import_graph(sources: list[Path]) -> dict[str, set[str]]:
+    """module -> the bench modules it imports (at any depth of the file: a function's import
+    closes a circle as surely as the module's), packages importing their ``__init__`` kept."""
+    modules = {module_name(p) for p in sources}
+    graph: dict[str, set[str]] = {}
+    for path in sources:
+        name = module_name(path)
+        targets = {_resolve(m, modules) for m in imported_names(path)}
+        graph[name] = {t for t in targets if t is not None and t != name}
+    return graph
+
+
+def imported_names(path: Path) -> set[str]:
+    """Every dotted name an import of ``path`` brings in: ``import a.b`` gives ``a.b``,
+    ``from a import b`` gives ``a.b`` (a submodule, or a name :func:`_resolve` maps to ``a``)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def cycles_within_layers(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every strongly connected set of two or more modules of one layer (Tarjan), each as a
+    sorted list: an import circle inside a layer."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+    counter = [0]
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = counter[0]
+        counter[0] += 1
+        stack.append(node)
+        on_stack.add(node)
+        for nxt in graph.get(node, ()):
+            if layer_of(nxt) != layer_of(node) or nxt not in graph:
+                continue
+            if nxt not in index:
+                visit(nxt)
+                low[node] = min(low[node], low[nxt])
+            elif nxt in on_stack:
+                low[node] = min(low[node], index[nxt])
+        if low[node] == index[node]:
+            group = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                group.append(member)
+                if member == node:
+                    break
+            if len(group) > 1:
+                found.append(sorted(group))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return found
+
+
+def test_no_import_circle_inside_a_layer():
+    """A module and the modules of its own layer form no circle of imports (bench/app's
+    runner, truth, scoring, workers and processes import one way)."""
+    circles = cycles_within_layers(import_graph(_sources("bench")))
+    assert not circles, "import circles: " + "; ".join(" <-> ".join(c) for c in circles)
+
+
+def test_the_circle_check_sees_a_circle(tmp_path):
+    """The check can fail: two app modules importing each other, one of them in a function."""
+    package = tmp_path / "bench" / "app"
+    package.mkdir(parents=True)
+    (package / "a.py").write_text("from bench.app import b\n")
+    (package / "b.py").write_text("def f():\n    from bench.app.a import g\n")
+    (package / "c.py").write_text("from bench.app.a import g\n")
+    graph = {"bench.app.a": {"bench.app.b"}, "bench.app.b": {"bench.app.a"},
+             "bench.app.c": {"bench.app.a"}}
+    assert cycles_within_layers(graph) == [["bench.app.a", "bench.app.b"]]
+    sources = sorted(package.glob("*.py"))
+    modules = {module_name_in(p, tmp_path) for p in sources}
+    read = {module_name_in(p, tmp_path): {_resolve(m, modules) for m in imported_names(p)}
+            for p in sources}
+    assert read == graph
+    assert cycles_within_layers(read) == [["bench.app.a", "bench.app.b"]]
+
+
+def module_name_in(path: Path, root: Path) -> str:
+    return ".".join(path.relative_to(root).with_suffix("").parts)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from bench.analysis import results
-from bench.app import runner, workers
+from bench.app import runner, truth, workers
 from bench.scenarios import load
 
 #: Metrics that are measured times (or counted from them), not results.
@@ -43,7 +43,7 @@ def test_a_failing_truth_in_the_child_is_recorded_like_a_serial_one(monkeypatch)
     def boom(scenario, steps=None):
         raise OverflowError("math range error")
 
-    monkeypatch.setattr(runner, "truth_of", boom)  # the forked child inherits the patch
+    monkeypatch.setattr(truth, "truth_of", boom)  # the forked child inherits the patch
     sc = load("ideal", ["run.duration=0.1"])
     serial = runner.execute(sc, plots=False, parallel_truth=False)
     parallel = runner.execute(sc, plots=False, parallel_truth=True)

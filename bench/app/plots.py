@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from bench.analysis.metrics import DEADLINE_US
-from bench.app.workers import ForkedCall, ForkedCallFailed
+from bench.app.processes import ForkedCall, ForkedCallFailed
 from bench.config import CELL_NAMES, DOF_NAMES, DT
 
 #: Most points drawn per line of a parametric (x-y) plot, the hysteresis loops; longer

@@ -1,154 +1,31 @@
 """Run a scenario end to end: simulate, score, write the run directory, plot.
 
-This is what ``rtht run`` does; scripts and sweeps call :func:`execute` too.
+This is what ``rtht run`` does; scripts and sweeps call :func:`execute` too. The truth
+(bench/app/truth.py) and the scoring (bench/app/scoring.py) are modules of their own; their
+public names are re-exported here.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from bench import plants
-from bench.analysis import metrics as metrics_mod
 from bench.analysis import results
+from bench.app.processes import ForkedCallFailed, fork_helps
+from bench.app.scoring import cord_elongations, monolithic, score  # noqa: F401 (the API)
 from bench.app.signals import Interrupts, NoInterrupts
-from bench.app.workers import ForkedCall, ForkedCallFailed, fork_helps
-from bench.config import DOF_NAMES, DT, Scenario
+from bench.app.truth import (MONOLITHIC, TruthJob, cached_truth, truth_file,  # noqa: F401
+                             truth_key, truth_name, truth_of)
+from bench.config import DT, Scenario
 from bench.errors import BenchError
 from bench.loop import realtime
 from bench.loop.hybrid import LoopResult, StepHook, run_hybrid
-from bench.ns import loads
-from bench.rig import MONOLITHIC_PLANTS, PLANTS
 
 Progress = Callable[[int, int, float], None]
-
-#: Plants that are monolithic simulations, not hybrid tests (bench.rig.PLANTS).
-MONOLITHIC = MONOLITHIC_PLANTS
-
-
-def truth_of(scenario: Scenario, steps: int | None = None) -> dict[str, np.ndarray] | None:
-    """The monolithic truth of a hybrid plant (its ``truth`` kind in bench.rig.PLANTS: the
-    reference for the ideal plant, the twin for the mujoco plant), or None."""
-    kind = PLANTS[scenario.run.plant]
-    if not kind.hybrid or kind.truth is None:
-        return None
-    return plants.simulate(scenario, kind.truth, steps)
-
-
-def truth_key(scenario: Scenario) -> str:
-    """A name for the monolithic truth of ``scenario``: a hash of what the truth depends on
-    (the plant, the NS and its load, the specimen's links and the cords, the duration and
-    the seed), not of the coordinator, transfer system or sensors."""
-    data = scenario.to_dict()
-    inputs = {"plant": scenario.run.plant, "ns": data["ns"], "cords": data["cords"],
-              "specimen": data["specimen"], "steps": scenario.steps, "seed": scenario.run.seed}
-    text = json.dumps(inputs, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:24]
-
-
-def truth_file(scenario: Scenario, cache_dir: str | os.PathLike) -> Path:
-    """Where :func:`cached_truth` keeps the truth of ``scenario`` in ``cache_dir``."""
-    return Path(cache_dir) / f"{truth_key(scenario)}.npz"
-
-
-def cached_truth(scenario: Scenario,
-                 cache_dir: str | os.PathLike | None) -> dict[str, np.ndarray] | None:
-    """:func:`truth_of`, read from ``cache_dir/<truth_key>.npz`` when an earlier case of the
-    same plant wrote it (written atomically otherwise); no cache when ``cache_dir`` is None.
-
-    The cache is only valid for one version of the code: a sweep makes a fresh one per run.
-    """
-    if cache_dir is None:
-        return truth_of(scenario)
-    path = truth_file(scenario, cache_dir)
-    if path.is_file():
-        with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
-    truth = truth_of(scenario)
-    if truth is not None:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, **{k: np.asarray(v) for k, v in truth.items()})
-        os.replace(tmp, path)
-    return truth
-
-
-def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, Any], float]:
-    start = time.perf_counter()
-    kind = PLANTS[scenario.run.plant]
-    motion = plants.simulate(scenario)
-    # A tension -> the NS interface force (paper sign)
-    lam_ns = -np.asarray(motion["lam"]) if kind.lam_is_tension else motion["lam"]
-    wall = time.perf_counter() - start
-    series = {"t": motion["t"], "q_ns": motion["q"], "qd_ns": motion["qd"], "lam_ns": lam_ns}
-    empty = {name: None for name in (*DOF_NAMES, "overall")}
-    cells = {name: None for name in (*scenario.links.cell_names, "overall")}
-    scores: dict[str, Any] = {"J1": dict(empty), "J2": dict(empty), "J3": dict(cells),
-                              "J3_dynamic": dict(cells), "reference_error": dict(empty)}
-    absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
-    scores.update({"reference_error_rms": dict(absolute), "reference_error_peak": dict(absolute),
-                   "J2_true": dict(empty), "signals": dict(metrics_mod.SIGNALS)})
-    if kind.truth is not None and scenario.run.compare_reference:
-        truth = plants.simulate(scenario, kind.truth)
-        series["q_ref"] = truth["q"]
-        scores["reference_error"] = metrics_mod.nrms_percent(
-            series["q_ns"] - truth["q"], truth["q"], DOF_NAMES)
-    return series, scores, wall
-
-
-def cord_elongations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
-    """Cord elongations delta_i = |P_i O| - l0 (T, 4), m, of table poses q (T, 6), eq. (9)."""
-    from bench.ns import generated as gen
-    from bench.ns.model import cord_parameters
-
-    pc = cord_parameters(scenario, 1.0)
-    pc[4] = 0.0  # unit stiffness, no pretension: the "tension" is the elongation itself
-    out = np.empty((len(q), 4))
-    J = np.empty((4, 6))
-    for k, pose in enumerate(np.ascontiguousarray(q, dtype=float)):
-        gen.cord_state(pc, pose, J, out[k])
-    return out
-
-
-def score(scenario: Scenario, result: LoopResult,
-          truth: dict[str, np.ndarray] | None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Series for timeseries.npz and the metrics of docs/design.md §3 for a hybrid run."""
-    series = result.series()
-    q_ref = None
-    if truth is not None:
-        q_ref = truth["q"][: result.completed_steps]
-        series["q_ref"] = q_ref
-    series["cell_names"] = np.array(scenario.links.cell_names)
-    if len(series["q_ps"]):
-        # From the measured pose: filtered like the load cells, so the loop of Fig. 15 shows
-        # the cords' dissipation, not the conditioning filter's lag.
-        series["elongation"] = cord_elongations(scenario, series["q_ps"])
-    scores = metrics_mod.compute_metrics(series["t"], series["q_ns"], series["q_ps"],
-                                         series["lam_ns"], series["lam_ps"], q_ref=q_ref,
-                                         q_ps_true=series.get("q_ps_true"),
-                                         load_onset=loads.onset(scenario),
-                                         cell_names=scenario.links.cell_names)
-    timing, misses = metrics_mod.timing_summary(series["controller_time_us"])
-    scores["controller_time_us"] = timing
-    scores["deadline_misses"] = misses
-    scores["solver_failures"] = result.solver_failures
-    # Safety (bench/loop/interlocks.py, bench/ps/faults.py): what stopped the run, the safe stop
-    # after it, and the injected fault; None where there was none.
-    scores["solver_failures_max_in_row"] = result.max_solver_failure_streak
-    scores["trip"] = result.trip.to_dict() if result.trip is not None else None
-    scores["safe_stop"] = result.stop.summary() if result.stop is not None else None
-    scores["fault"] = result.fault.summary() if result.fault is not None else None
-    scores["coordinator"] = result.coordinator_summary or None
-    return series, scores
-
 
 def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             progress: Progress | None = None, plots: bool = True,
@@ -209,7 +86,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     stages: dict[str, str] = {}
     if scenario.run.plant in MONOLITHIC:
         try:
-            series, scores, wall = _monolithic(scenario)
+            series, scores, wall = monolithic(scenario)
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             raise BenchError(f"the {scenario.run.plant} simulation failed: "
                              f"{_one_line(exc)}") from None
@@ -222,7 +99,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
         if scenario.run.compare_reference and fork_helps(parallel_truth, pacer is not None):
             job = TruthJob.start(scenario, truth_cache)
             if job is not None:
-                say(f"simulating the monolithic truth ({_truth_name(scenario)}) beside the "
+                say(f"simulating the monolithic truth ({truth_name(scenario)}) beside the "
                     "loop, in a second process")
         try:
             say("building the plant and the coordinator, loading the compiled kernels (the "
@@ -313,10 +190,10 @@ def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict
     else:
         try:
             if job is not None:
-                say(f"waiting for the monolithic truth ({_truth_name(scenario)})")
+                say(f"waiting for the monolithic truth ({truth_name(scenario)})")
                 truth = job.result()
             else:
-                say(f"simulating the monolithic truth ({_truth_name(scenario)}) for the "
+                say(f"simulating the monolithic truth ({truth_name(scenario)}) for the "
                     "reference error")
                 truth = cached_truth(scenario, truth_cache)
             stages["truth"] = "completed"
@@ -353,24 +230,3 @@ def _after_loop(scenario: Scenario, result: LoopResult, interrupts, stages: dict
 def default_out_dir(scenario: Scenario) -> Path:
     """``runs/<scenario name>`` under the working directory."""
     return Path("runs") / scenario.name
-
-
-# -- the truth beside the loop ------------------------------------------------------------------
-def _truth_name(scenario: Scenario) -> str:
-    return str(PLANTS[scenario.run.plant].truth)
-
-
-class TruthJob(ForkedCall):
-    """The monolithic truth (:func:`cached_truth`) simulated in a forked child process
-    (:class:`bench.app.workers.ForkedCall`) while the parent runs the loop."""
-
-    @classmethod
-    def start(cls, scenario: Scenario,
-              truth_cache: str | os.PathLike | None) -> "TruthJob | None":
-        """Fork the child; None when there is nothing to simulate (no truth for this plant,
-        or a cached one: :func:`cached_truth` reads it after the loop)."""
-        if not PLANTS[scenario.run.plant].hybrid:
-            return None
-        if truth_cache is not None and truth_file(scenario, truth_cache).is_file():
-            return None
-        return super().start(cached_truth, (scenario, truth_cache), "truth")

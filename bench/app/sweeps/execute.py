@@ -50,7 +50,7 @@ def run_case(scenario: Scenario, out_dir: str | None,
     default: a sweep is read from its summary, and the figures cost wall time per case), in
     ``plot_format`` (png, svg or pdf)."""
     tmp = None
-    from bench.app.workers import told_to_stop
+    from bench.app.processes import told_to_stop
 
     if told_to_stop():  # a stopped worker handed a queued case
         return failed_row("not run (the sweep was interrupted)")
