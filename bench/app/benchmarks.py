@@ -73,8 +73,13 @@ ACTIVE_BOUNDS = {"bound_displacement": 0.03, "bound_rotation": 0.035}
 ACTIVE_HORIZON = 10
 #: Built-in baseline coordinators timed on the mujoco scenario's settings (``controller.<kind>``).
 BASELINE_KINDS = ("naive", "horiuchi", "model_based", "tracking_mpc")
-#: Loops timed: (scenario, controller backend).
-LOOPS = (("mujoco", "closed_form"), ("ideal", "closed_form"), ("ideal", "daqp"))
+#: Loops timed: (scenario, controller backend, specimen variant); a variant other than ""
+#: names an entry of :data:`SPECIMENS` and the row ``loop.<scenario>.<variant>.<backend>``.
+LOOPS = (("mujoco", "closed_form", ""), ("mujoco", "closed_form", "eight_links"),
+         ("ideal", "closed_form", ""), ("ideal", "daqp", ""))
+#: Specimen variants of the loop rows: ``specimen.links`` of eight cords on a ring of the
+#: paper's cord length and slope (bench.scenarios.ring_of_links).
+SPECIMENS = {"eight_links": 8}
 #: Horizons and cord counts of the scaling study.
 SCALING_HORIZONS = (1, 2, 5, 10, 20, 40)
 SCALING_BACKENDS = ("closed_form", "daqp")
@@ -382,15 +387,19 @@ class _StepClock:
         self.ends[k] = self._clock()
 
 
-def loop_row(scenario_name: str, backend: str, settings: Settings) -> tuple[dict[str, Any], Any]:
-    """``loop.<scenario>.<backend>``: per-step times of one run, and the plant it ran on."""
+def loop_row(scenario_name: str, backend: str, settings: Settings,
+             variant: str = "") -> tuple[dict[str, Any], Any]:
+    """``loop.<scenario>[.<variant>].<backend>``: per-step times of one run, and the plant it
+    ran on; ``variant`` a key of :data:`SPECIMENS` (its links replace the scenario's)."""
     from bench.loop.hybrid import make_plant, run_hybrid
+    from bench.scenarios import ring_of_links
 
+    extra = {"specimen": {"links": ring_of_links(SPECIMENS[variant])}} if variant else {}
     scenario = _scenario(scenario_name, controller={"backend": backend},
-                         run={"duration": settings.loop_duration})
+                         run={"duration": settings.loop_duration}, **extra)
     plant = make_plant(scenario)
     warm = _scenario(scenario_name, controller={"backend": backend},
-                     run={"duration": min(0.1, settings.loop_duration)})
+                     run={"duration": min(0.1, settings.loop_duration)}, **extra)
     run_hybrid(warm, plant=plant)
     clock = _StepClock(scenario.steps)
     with gc_off():
@@ -398,26 +407,27 @@ def loop_row(scenario_name: str, backend: str, settings: Settings) -> tuple[dict
     steps = result.completed_steps
     per_step = np.diff(clock.ends[:steps]) * 1e-3
     simulated = steps * DT
-    out = row(f"loop.{scenario_name}.{backend}", per_step,
+    name = ".".join(part for part in ("loop", scenario_name, variant, backend) if part)
+    out = row(name, per_step, links=scenario.links.n,
               realtime_factor=simulated / result.wall_s, wall_s=result.wall_s,
               mean_us=result.wall_s / steps * 1e6, steps=steps, status=result.status)
     return out, plant
 
 
-def loop_rows(settings: Settings, loops: Sequence[tuple[str, str]] = LOOPS
+def loop_rows(settings: Settings, loops: Sequence[tuple[str, str, str]] = LOOPS
               ) -> list[dict[str, Any]]:
     import mujoco
 
     rows = []
-    for scenario_name, backend in loops:
-        out, plant = loop_row(scenario_name, backend, settings)
-        if scenario_name == "mujoco":
+    for scenario_name, backend, variant in loops:
+        out, plant = loop_row(scenario_name, backend, settings, variant)
+        if hasattr(plant, "substeps"):  # the MuJoCo rig: against its bare mj_step
             bare = mj_step_row(plant, mujoco, settings)
             out["mj_step_bare_us"] = bare["median_us"]
             out["substeps"] = plant.substeps
             out["ratio_to_mj_step_bare"] = out["median_us"] / (plant.substeps * bare["median_us"])
         rows.append(out)
-        if scenario_name == "mujoco":
+        if scenario_name == "mujoco" and not variant:
             rows.extend(loop_breakdown_rows(scenario_name, backend, settings, plant))
     return rows
 
