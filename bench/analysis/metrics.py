@@ -315,3 +315,375 @@ def timing_summary(controller_time_us: np.ndarray,
     summary = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
                "max": float(times.max())}
     return summary, int(np.count_nonzero(times > deadline_us))
+
+
+# -- the RTHS community's indices (issue 22) --------------------------------------------------
+#: Which signals the community's indices compare (merged into metrics.json "signals").
+COMMUNITY_SIGNALS = {
+    "benchmark_indices": "tracking: measured q_ps (noisy, filtered) against q_ns, std NRMS and "
+                         "peak in %, delay in ms (vRTHS J1-J3, maRTHS J1-J3); truth: q_ns "
+                         "against q_ref, std NRMS and peak in % (vRTHS J4-J9, maRTHS J7-J10)",
+    "tracking_indicator": "q_ns (target) and measured q_ps (noisy, filtered): the area "
+                          "enclosed in the (q_ns, q_ps) plane, Mercan and Ricles (2007), m^2 "
+                          "(x, y, z) and rad^2; negative: q_ps lags (damping lost)",
+    "fei": "q_ns (input) to measured q_ps (output): frequency evaluation index of Guo et al. "
+           "(2014), amplitude, phase, equivalent frequency, delay",
+    "sprague_geers": "q_ns against q_ref, the monolithic truth: magnitude M, phase P and "
+                     "comprehensive C error of Sprague and Geers",
+    "reference_error_unitless": "the per-DOF reference_error (q_ns vs q_ref, %): RMS over the "
+                                "DOFs, each weighed equally, and the worst DOF",
+    "J2_unitless": "the per-DOF J2 (q_ns vs measured q_ps, %): RMS over the DOFs, each weighed "
+                   "equally, and the worst DOF",
+    "J2_true_unitless": "the per-DOF J2_true (q_ns vs true q_ps_true, %): RMS over the DOFs, "
+                        "each weighed equally, and the worst DOF",
+}
+WORST_DOF = "worst_dof"
+
+
+def unitless_aggregate(per_dof: dict[str, float | None],
+                       names: tuple[str, ...] = DOF_NAMES) -> dict[str, Any]:
+    """{"overall": sqrt(mean_i v_i^2), "worst_dof": {"name", "value"}} of the DOFs in
+    ``names`` that have a value (None entries are left out).
+
+    Meant for per-DOF indices without a unit (percent, ratios) or with one unit for every DOF
+    (ms): each DOF weighs the same, where an NRMS of the stacked record ("overall" of J2 and
+    reference_error) adds m^2 and rad^2 and is dominated by the largest channels. The worst
+    DOF is the one of largest |value| (its value keeps its sign). Both None without a value.
+    """
+    values = {n: float(per_dof[n]) for n in names
+              if per_dof.get(n) is not None and np.isfinite(per_dof[n])}
+    if not values:
+        return {OVERALL: None, WORST_DOF: None}
+    array = np.array(list(values.values()))
+    worst = max(values, key=lambda n: abs(values[n]))
+    return {OVERALL: float(np.sqrt(np.mean(array ** 2))),
+            WORST_DOF: {"name": worst, "value": values[worst]}}
+
+
+def std_nrms_percent(error: np.ndarray, scale: np.ndarray) -> float | None:
+    """100 std(error) / std(scale) of one channel (T,), the benchmarks' NRMS with the mean
+    removed; None when std(scale) is 0 or the data are not finite.
+
+    Silva et al. (2020), vRTHS benchmark J2, J4, J6, J7 (lihongweiseu/RTHS_benchmark_SMC,
+    ``F4_evaluation.m``: ``std(x - Num_resp) / std(Num_resp)``) and Condori Uribe et al.
+    (2023), maRTHS J2, J5, J7, J8 (FermandoisLab/maRTHS-bmk-RoDeAC,
+    ``Support_files/S5_Evaluation.m``). MATLAB's ``std`` divides by T - 1 in numerator and
+    denominator alike: the ratio is the same as with T.
+    """
+    error, scale = np.asarray(error, dtype=float), np.asarray(scale, dtype=float)
+    if len(scale) < 2 or not _usable(error, scale):
+        return None
+    den = float(np.std(scale))
+    return 100.0 * float(np.std(error)) / den if den > 0.0 else None
+
+
+def peak_error_percent(error: np.ndarray, scale: np.ndarray) -> float | None:
+    """100 max|error| / max|scale| of one channel (T,), the benchmarks' normalized peak error
+    (vRTHS J3, J5, J8, J9; maRTHS J3, J6, J9, J10; same files as :func:`std_nrms_percent`);
+    None when max|scale| is 0, the record is empty or not finite."""
+    error, scale = np.asarray(error, dtype=float), np.asarray(scale, dtype=float)
+    if len(scale) == 0 or not _usable(error, scale):
+        return None
+    den = float(np.max(np.abs(scale)))
+    return 100.0 * float(np.max(np.abs(error))) / den if den > 0.0 else None
+
+
+def pearson_lags(target: np.ndarray, measured: np.ndarray,
+                 max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lags k (K,) and the correlation coefficient of target[i] with measured[i + k] over the
+    overlap of each lag (the mean and spread of the overlapping parts removed, as MATLAB's
+    ``corr`` of the vRTHS benchmark's ``F4_evaluation.m``). |k| <= min(max_lag, T // 2), so
+    that every overlap keeps half the record. A lag whose overlap is constant gives NaN.
+
+    O(T log T): the lagged products through one FFT correlation, the overlaps' sums and sums
+    of squares from cumulative sums. Both signals lose their record mean first (the
+    coefficient does not change; the cumulative sums lose less to rounding).
+    """
+    x = np.asarray(target, dtype=float)
+    y = np.asarray(measured, dtype=float)
+    n = len(x)
+    x = x - x.mean()
+    y = y - y.mean()
+    limit = int(min(max_lag, n // 2))
+    full = signal.correlate(y, x, mode="full")  # full[j] = sum_i x[i] y[i + lag_j]
+    all_lags = signal.correlation_lags(n, n, mode="full")
+    keep = np.abs(all_lags) <= limit
+    lags, sxy = all_lags[keep], full[keep]
+    cx = np.concatenate(([0.0], np.cumsum(x)))
+    cxx = np.concatenate(([0.0], np.cumsum(x * x)))
+    cy = np.concatenate(([0.0], np.cumsum(y)))
+    cyy = np.concatenate(([0.0], np.cumsum(y * y)))
+    x0 = np.maximum(0, -lags)  # x[x0:x1] pairs with y[y0:y1]
+    x1 = np.minimum(n, n - lags)
+    y0, y1 = x0 + lags, x1 + lags
+    m = (x1 - x0).astype(float)
+    sx, sy = cx[x1] - cx[x0], cy[y1] - cy[y0]
+    vx = (cxx[x1] - cxx[x0]) - sx * sx / m
+    vy = (cyy[y1] - cyy[y0]) - sy * sy / m
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = (sxy - sx * sy / m) / np.sqrt(vx * vy)
+    r[~((vx > 0) & (vy > 0))] = np.nan
+    return lags, r
+
+
+def benchmark_delay_steps(target: np.ndarray, measured: np.ndarray,
+                          max_lag: int = MAX_LAG_STEPS) -> int | None:
+    """The tracking delay of one channel (T,), in control steps: the lag k maximising the
+    correlation coefficient of target[i] and measured[i + k] (:func:`pearson_lags`).
+    **Positive when measured lags target** (measured[i] = target[i - d] gives d), as vRTHS
+    J1. Ties go to the lag nearest zero. None for a record shorter than 4 samples, data
+    that are not finite or a channel without a defined coefficient at any lag.
+
+    Silva et al. (2020) vRTHS J1 (``F4_evaluation.m``: ``corr(x(jj:end), Num_resp(1:end-jj+1))``
+    for jj = 1..50, delay (I - 1) dt) and maRTHS J1 (``S5_Evaluation.m``: MATLAB's
+    ``finddelay``, the raw normalised cross-correlation over every lag). We follow vRTHS's
+    coefficient, but search k in [-max_lag, max_lag] (300 steps, 146 ms: the delays here are
+    ~45 ms, beyond vRTHS's 49 steps of 1/4096 s = 12 ms), and negative lags too, so that an
+    over-compensating coordinator (the PS ahead of the NS) reads as a negative delay
+    instead of 0.
+    """
+    x, y = np.asarray(target, dtype=float), np.asarray(measured, dtype=float)
+    if len(x) < 4 or not _usable(x, y):
+        return None
+    lags, r = pearson_lags(x, y, max_lag)
+    if not np.any(np.isfinite(r)):
+        return None
+    return _argmax_nearest_zero(lags, np.where(np.isfinite(r), r, -np.inf))
+
+
+def tracking_indicator_series(target: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    """The tracking indicator TI over time, (T, C) for (T, C) records (or (T,) for (T,)),
+    in the unit of target x measured (m^2 for x, y, z; rad^2 for roll, pitch, yaw).
+
+    Mercan and Ricles (2007, Earthquake Engng Struct. Dyn. 36, 1523-1543), as coded in
+    OpenFresco (aschellenberg74/OpenFresco, ``EXAMPLES/OneBayFrame/ControlSystem/
+    plotOutputSimulink.m``) with x = target, y = measured::
+
+        A(k)  = sum_{i<k} (y[i+1] + y[i]) / 2 (x[i+1] - x[i])      (trapezoidal int y dx)
+        TA(k) = sum_{i<k} (x[i+1] + x[i]) / 2 (y[i+1] - y[i])      (trapezoidal int x dy)
+        TI(k) = (A(k) - TA(k)) / 2,   TI(0) = 0
+
+    that is minus the signed (counter-clockwise positive) area swept in the (x, y) plane.
+    Sign: **negative when measured lags target** (x = a sin wt, y = a sin(wt - phi) gives
+    -pi a^2 sin(phi) per cycle): a lag acts as negative damping, the test loses damping;
+    positive when measured leads (over-compensation adds damping). OpenFresco samples only
+    the steps where a new target is reached; here every control step is one.
+    """
+    x = np.asarray(target, dtype=float)
+    y = np.asarray(measured, dtype=float)
+    out = np.zeros(x.shape)
+    if len(x) < 2:
+        return out
+    a = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x, axis=0), axis=0)
+    ta = np.cumsum(0.5 * (x[1:] + x[:-1]) * np.diff(y, axis=0), axis=0)
+    out[1:] = 0.5 * (a - ta)
+    return out
+
+
+def frequency_evaluation_index(target: np.ndarray, measured: np.ndarray,
+                               rate_hz: float = 1.0 / DT) -> dict[str, float | None]:
+    """{"amplitude", "phase_rad", "frequency_hz", "delay_ms"} of one channel (T,): the
+    frequency evaluation index (FEI) of Guo, Chen, Xu and Sanchez (2014, Smart Mater. Struct.
+    23, 045042), as coded in FermandoisLab/RobustAMBCvRTHS, ``2. AMB_NonLinear/
+    Freq_Resp_Tong.m``. With I_k, O_k the one-sided FFTs of target (input) and measured
+    (output), bins k = 0 .. ceil(T/2) - 1, every bin but the first and the last doubled::
+
+        FEI  = sum_k O_k |I_k|^2 / I_k / sum_k |I_k|^2  (= sum O_k conj(I_k) / sum |I_k|^2)
+        f_eq = sum_k f_k |I_k|^2 / sum_k |I_k|^2
+        amplitude = |FEI|,  phase = arg FEI,  delay = -phase / (2 pi f_eq)
+
+    (a pure gain G and delay tau on a sine of frequency f: amplitude G, phase -2 pi f tau,
+    f_eq = f, delay tau). Where we differ: O_k conj(I_k) instead of O_k |I_k|^2 / I_k (the
+    same number, without the NaN of a bin where I_k = 0), and the phase by atan2 in
+    (-pi, pi] instead of ``atan(imag / real)``, which folds phases beyond +-90 degrees (a
+    real part < 0) onto the wrong half-plane. All None for fewer than 4 samples, data that
+    are not finite or a target without spectrum; delay None when f_eq = 0.
+    """
+    x, y = np.asarray(target, dtype=float), np.asarray(measured, dtype=float)
+    none = {"amplitude": None, "phase_rad": None, "frequency_hz": None, "delay_ms": None}
+    n = len(x)
+    if n < 4 or not _usable(x, y):
+        return none
+    bins = -(-n // 2)  # ceil(T / 2), as the source
+    spec_in = np.fft.fft(x)[:bins]
+    spec_out = np.fft.fft(y)[:bins]
+    spec_in[1:-1] *= 2.0
+    spec_out[1:-1] *= 2.0
+    freqs = rate_hz * np.arange(bins) / n
+    power = np.abs(spec_in) ** 2
+    total = float(power.sum())
+    if not total > 0.0:
+        return none
+    fei = complex(np.sum(spec_out * np.conj(spec_in)) / total)
+    f_eq = float(np.sum(power * freqs) / total)
+    phase = float(np.arctan2(fei.imag, fei.real))
+    delay = -phase / (2.0 * np.pi * f_eq) * 1e3 if f_eq > 0.0 else None
+    return {"amplitude": abs(fei), "phase_rad": phase, "frequency_hz": f_eq, "delay_ms": delay}
+
+
+def sprague_geers(computed: np.ndarray, measured: np.ndarray) -> dict[str, float | None]:
+    """{"M", "P", "C"} of one channel (T,): the magnitude, phase and comprehensive error of
+    Sprague and Geers (Int. J. Numer. Meth. Engng 60 (2004) 2467-2499; the form compared in
+    Schwer, Engineering with Computers 23 (2007) 295-309), of a ``computed`` response against
+    a ``measured`` (trusted) one, here q_ns against the monolithic truth q_ref::
+
+        psi_cc = int c^2 dt,  psi_mm = int m^2 dt,  psi_cm = int c m dt
+        M = sqrt(psi_cc / psi_mm) - 1
+        P = arccos(psi_cm / sqrt(psi_cc psi_mm)) / pi
+        C = sqrt(M^2 + P^2)
+
+    The integrals are sums over the samples (the step cancels in every ratio). M is signed
+    (< 0 an amplitude deficit, c = s m gives M = s - 1 and P = 0) and blind to a time shift;
+    P in [0, 1] is blind to a scale (a shift tau of a sine of angular frequency w, whole
+    cycles: P = w tau / pi for w tau <= pi). The cosine is clipped to [-1, 1] against
+    rounding. All None when either record has no energy, is empty or not finite.
+    """
+    c, m = np.asarray(computed, dtype=float), np.asarray(measured, dtype=float)
+    none = {"M": None, "P": None, "C": None}
+    if len(m) == 0 or not _usable(c, m):
+        return none
+    psi_cc, psi_mm, psi_cm = float(np.dot(c, c)), float(np.dot(m, m)), float(np.dot(c, m))
+    if not (psi_cc > 0.0 and psi_mm > 0.0):
+        return none
+    mag = float(np.sqrt(psi_cc / psi_mm) - 1.0)
+    phase = float(np.arccos(np.clip(psi_cm / np.sqrt(psi_cc * psi_mm), -1.0, 1.0)) / np.pi)
+    return {"M": mag, "P": phase, "C": float(np.hypot(mag, phase))}
+
+
+def _defined_channels(scale: np.ndarray, t_end: float | None, load_onset: float | None,
+                      what: str, floor: float = NORMALISING_FLOOR
+                      ) -> tuple[list[int], dict[str, str]]:
+    """The DOFs whose normalising signal ``scale`` (T, 6) has a std >= ``floor`` over a record
+    that reaches ``load_onset``, and the reasons of the others (as :func:`guarded_nrms`)."""
+    if load_onset is not None and (t_end is None or t_end < load_onset):
+        stop = "before the first step" if t_end is None else f"at t = {t_end:.4g} s"
+        reason = f"the run stopped {stop}, before the load acts (t = {load_onset:g} s)"
+        return [], {OVERALL: reason}
+    if len(scale) < 4:
+        return [], {OVERALL: f"{len(scale)} samples, fewer than 4"}
+    keep, reasons = [], {}
+    for c, name in enumerate(DOF_NAMES):
+        spread = float(np.std(scale[:, c]))
+        if spread >= floor:
+            keep.append(c)
+        else:
+            reasons[name] = (f"the std of {what} over the completed steps, {spread:.3g} "
+                             f"{_dof_unit(name)}, is below the floor {floor:g}")
+    return keep, reasons
+
+
+def _per_dof(keep: list[int], value) -> dict[str, Any]:
+    return {name: (value(c) if c in keep else None) for c, name in enumerate(DOF_NAMES)}
+
+
+def _with_aggregate(per_dof: dict[str, Any]) -> dict[str, Any]:
+    return {**per_dof, **unitless_aggregate(per_dof)}
+
+
+def community_indices(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray | None,
+                      q_ref: np.ndarray | None = None, load_onset: float | None = None,
+                      per_dof: dict[str, dict[str, float | None]] | None = None,
+                      max_lag: int = MAX_LAG_STEPS, dt: float = DT
+                      ) -> tuple[dict[str, Any], dict[str, dict[str, str]], np.ndarray | None]:
+    """The RTHS community's indices of a run (docs/design.md §3), per DOF:
+    (scores, null reasons, the tracking indicator over time (T, 6), None without q_ps).
+
+    t: (T,) s; q_ns, q_ps (measured): (T, 6), q_ps None for a monolithic run (the tracking
+    indices then None); q_ref: (T_ref, 6) the monolithic truth or None (the truth's indices
+    then None), compared over the samples both records have;
+    ``per_dof``: {index: {DOF: percent}} of the existing indices to aggregate without units
+    (``reference_error``, ``J2``, ``J2_true``), each giving ``<index>_unitless``.
+
+    scores:
+    - ``benchmark_indices``: {"tracking": {"nrms_std", "peak", "delay_ms"}, "truth":
+      {"nrms_std", "peak"}}, each per DOF (:func:`std_nrms_percent`,
+      :func:`peak_error_percent`, :func:`benchmark_delay_steps` x dt in ms) with "overall"
+      and "worst_dof" (:func:`unitless_aggregate`); tracking: q_ps against q_ns, truth: q_ns
+      against q_ref.
+    - ``tracking_indicator``: per DOF, the final value of :func:`tracking_indicator_series`
+      (q_ns target, q_ps measured), m^2 / rad^2.
+    - ``fei``: per DOF, :func:`frequency_evaluation_index` of q_ns (input) to q_ps (output).
+    - ``sprague_geers``: per DOF, :func:`sprague_geers` of q_ns against q_ref; "overall"
+      {"M", "P", "C"} the RMS over the DOFs of each, "worst_dof" by C.
+    - ``<index>_unitless`` for each index of ``per_dof``.
+
+    A percentage or ratio whose normaliser has not moved is None, with the reason: the
+    record stops before ``load_onset`` (s), or the std of the normaliser (q_ns for tracking
+    and FEI, q_ref for the truth) is below :data:`NORMALISING_FLOOR`. The tracking indicator
+    is an area, not a ratio: defined for any finite record of 2 samples or more. Cost
+    O(T log T) per DOF.
+    """
+    length = len(np.asarray(t))
+    q_ns = _check("q_ns", q_ns, len(DOF_NAMES), length)
+    t_end = float(np.asarray(t)[-1]) if length else None
+    nulls: dict[str, dict[str, str]] = {}
+    monolithic = q_ps is None
+    if monolithic:  # nothing tracks
+        keep, nulls["benchmark_indices.tracking"] = [], {OVERALL: "no PS (a monolithic run)"}
+        q_ps = np.full_like(q_ns, np.nan)
+    else:
+        q_ps = _check("q_ps", q_ps, len(DOF_NAMES), length)
+        keep, nulls["benchmark_indices.tracking"] = _defined_channels(q_ns, t_end, load_onset,
+                                                                      "q_ns")
+    error = q_ps - q_ns
+
+    def delay_ms(c: int) -> float | None:
+        lag = benchmark_delay_steps(q_ns[:, c], q_ps[:, c], max_lag)
+        return None if lag is None else lag * dt * 1e3
+
+    tracking = {
+        "nrms_std": _with_aggregate(_per_dof(keep, lambda c: std_nrms_percent(error[:, c],
+                                                                               q_ns[:, c]))),
+        "peak": _with_aggregate(_per_dof(keep, lambda c: peak_error_percent(error[:, c],
+                                                                            q_ns[:, c]))),
+        "delay_ms": _with_aggregate(_per_dof(keep, delay_ms)),
+    }
+    none_fei = frequency_evaluation_index(np.zeros(0), np.zeros(0))
+    fei = {name: (frequency_evaluation_index(q_ns[:, c], q_ps[:, c], 1.0 / dt) if c in keep
+                  else dict(none_fei)) for c, name in enumerate(DOF_NAMES)}
+    nulls["fei"] = dict(nulls["benchmark_indices.tracking"])
+
+    finite = length >= 2 and _usable(q_ns, q_ps)
+    ti_series = tracking_indicator_series(q_ns, q_ps) if finite else np.zeros((length, 6))
+    ti = {name: (float(ti_series[-1, c]) if finite else None)
+          for c, name in enumerate(DOF_NAMES)}
+    if not finite:
+        nulls["tracking_indicator"] = {OVERALL: nulls["benchmark_indices.tracking"].get(
+            OVERALL, "fewer than 2 samples, or data not finite")}
+
+    none_sg = {"M": None, "P": None, "C": None}
+    if q_ref is None:
+        truth = {"nrms_std": _with_aggregate(_per_dof([], None)),
+                 "peak": _with_aggregate(_per_dof([], None))}
+        sg: dict[str, Any] = {name: dict(none_sg) for name in DOF_NAMES}
+        nulls["benchmark_indices.truth"] = {OVERALL: "no monolithic truth (run.compare_reference "
+                                                     "off, or a plant without one)"}
+    else:
+        q_ref = _check("q_ref", q_ref, len(DOF_NAMES), None)
+        common = min(length, len(q_ref))
+        ref, ns = q_ref[:common], q_ns[:common]
+        t_common = float(np.asarray(t)[common - 1]) if common else None
+        keep_ref, nulls["benchmark_indices.truth"] = _defined_channels(
+            ref, t_common, load_onset, "the truth q_ref")
+        truth = {
+            "nrms_std": _with_aggregate(_per_dof(keep_ref, lambda c: std_nrms_percent(
+                ns[:, c] - ref[:, c], ref[:, c]))),
+            "peak": _with_aggregate(_per_dof(keep_ref, lambda c: peak_error_percent(
+                ns[:, c] - ref[:, c], ref[:, c]))),
+        }
+        sg = {name: (sprague_geers(ns[:, c], ref[:, c]) if c in keep_ref else dict(none_sg))
+              for c, name in enumerate(DOF_NAMES)}
+    nulls["sprague_geers"] = dict(nulls["benchmark_indices.truth"])
+    sg[OVERALL] = {k: unitless_aggregate({n: sg[n][k] for n in DOF_NAMES})[OVERALL]
+                   for k in ("M", "P", "C")}
+    sg[WORST_DOF] = unitless_aggregate({n: sg[n]["C"] for n in DOF_NAMES})[WORST_DOF]
+
+    scores: dict[str, Any] = {
+        "benchmark_indices": {"tracking": tracking, "truth": truth},
+        "tracking_indicator": ti,
+        "fei": fei,
+        "sprague_geers": sg,
+    }
+    for index, values in (per_dof or {}).items():
+        scores[f"{index}_unitless"] = unitless_aggregate(values or {})
+    return scores, {k: v for k, v in nulls.items() if v}, (None if monolithic else ti_series)

@@ -18,7 +18,8 @@ processes (a forked child draws :data:`CHILD_FIGURES`; the files are the same, b
 
 Optional series: ``q_ref`` (T, 6) reference motion; ``lam_ref`` (T, 4) reference interface
 force; ``elongation`` (T, 4) m, cord elongation for the hysteresis loops (otherwise lam_PS
-is drawn against the table's z); ``controller_time_us`` (T,) for the timing histogram.
+is drawn against the table's z); ``controller_time_us`` (T,) for the timing histogram;
+``tracking_indicator`` (T, 6) for :func:`plot_tracking_indicator`.
 """
 
 from __future__ import annotations
@@ -377,6 +378,39 @@ def plot_energy(out_dir: str | os.PathLike, series: Mapping[str, Any], limit: fl
     return save_figure(fig, figure_path(out_dir, "energy.png", fmt))
 
 
+def plot_tracking_indicator(out_dir: str | os.PathLike, series: Mapping[str, Any],
+                            name: str = "tracking_indicator.png") -> Path | None:
+    """Six panels of the tracking indicator of Mercan and Ricles (2007) over time per DOF
+    (``tracking_indicator`` (T, 6), m^2 and rad^2, drawn in mm^2 and deg^2;
+    :func:`bench.analysis.metrics.tracking_indicator_series`), its final value in each
+    panel's title; below zero (shaded) the PS lags the NS: the test loses damping."""
+    ti = _get(series, "tracking_indicator", len(DOF_NAMES))
+    if ti is None or len(ti) == 0:
+        return None
+    n = len(ti)
+    t = _time(series, n)
+    fig, axes = fixed_figure(11, 8, 3, 2, sharex=True, top=0.6)
+    axes = axes.T.ravel()
+    for dof, ax in enumerate(axes):
+        scale, unit = _dof_scale(dof)
+        values = scale ** 2 * ti[:, dof]
+        plot_line(ax, t, values, color="C0", lw=1.2)
+        ax.axhline(0.0, color="0.3", lw=0.8)
+        low = min(0.0, float(np.min(values)))
+        if low < 0.0:
+            ax.axhspan(low, 0.0, color="C3", alpha=0.08, lw=0)
+        ax.set_title(f"{_DOF_TITLES[dof]}: TI(end) = {values[-1]:.3g} {unit}$^2$", loc="left",
+                     fontsize=10, y=1.0)
+        ax.set_ylabel(f"TI {DOF_NAMES[dof]} [{unit}$^2$]")
+        ax.grid(alpha=0.3)
+    for ax in (axes[2], axes[5]):
+        ax.set_xlabel("t [s]")
+    fig.suptitle("tracking indicator (Mercan and Ricles 2007) of q_PS against q_NS: "
+                 "< 0 the PS lags (damping lost), > 0 it leads", fontsize=10,
+                 y=1 - 0.12 / fig.get_figheight())
+    return _save(fig, out_dir, name)
+
+
 def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
              metrics: Mapping[str, Any] | None = None, fmt: str = "png") -> list[Path]:
     """Every figure the series allow, written into ``out_dir``; the paths written.
@@ -395,7 +429,7 @@ def plot_run(out_dir: str | os.PathLike, series: Mapping[str, Any],
 #: The figures of a run in the order a serial figure stage draws them: the name of each
 #: file (``<name>.<fmt>``) and of its function ``plot_<name>``.
 RUN_FIGURES = ("coordinates", "forces", "residuals", "hysteresis", "timing", "adaptation",
-               "energy")
+               "energy", "tracking_indicator")
 #: The figures the forked child of a parallel figure stage draws (:func:`draw_figures`):
 #: about half of the stage's CPU time, measured on the default run (coordinates 0.28 s,
 #: residuals 0.19 s, energy 0.11 s; in the parent forces 0.20 s, hysteresis 0.18 s, timing
@@ -417,7 +451,8 @@ def plot_figure(name: str, out_dir: str | os.PathLike, series: Mapping[str, Any]
     if name == "energy":
         return plot_energy(out_dir, series, energy_limit, fmt)
     draw = {"residuals": plot_residuals, "hysteresis": plot_hysteresis,
-            "timing": plot_timing, "adaptation": plot_adaptation}.get(name)
+            "timing": plot_timing, "adaptation": plot_adaptation,
+            "tracking_indicator": plot_tracking_indicator}.get(name)
     if draw is None:
         raise ValueError(f"figure {name!r}; known: {', '.join(RUN_FIGURES)}")
     return draw(out_dir, series, file)

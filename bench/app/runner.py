@@ -101,12 +101,31 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
     absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
     scores.update({"reference_error_rms": dict(absolute), "reference_error_peak": dict(absolute),
                    "J2_true": dict(empty), "signals": dict(metrics_mod.SIGNALS)})
+    q_ref = None
     if plant == "reference-linear" and scenario.run.compare_reference:
         truth = reference.simulate(scenario)
-        series["q_ref"] = truth["q"]
+        series["q_ref"] = q_ref = truth["q"]
         scores["reference_error"] = metrics_mod.nrms_percent(
             series["q_ns"] - truth["q"], truth["q"], DOF_NAMES)
+    _add_community_indices(scores, series, series["q_ns"], None, q_ref, loads.onset(scenario))
     return series, scores, wall
+
+
+def _add_community_indices(scores: dict[str, Any], series: dict[str, np.ndarray],
+                           q_ns: np.ndarray, q_ps: np.ndarray | None, q_ref: np.ndarray | None,
+                           load_onset: float) -> None:
+    """The RTHS community's indices (:func:`bench.analysis.metrics.community_indices`) into
+    ``scores`` (their signals and null reasons too) and the tracking indicator over time into
+    ``series`` (``tracking_indicator`` (T, 6), hybrid runs only)."""
+    per_dof = {key: scores.get(key) or {} for key in ("reference_error", "J2", "J2_true")}
+    extra, nulls, ti = metrics_mod.community_indices(series["t"], q_ns, q_ps, q_ref=q_ref,
+                                                     load_onset=load_onset, per_dof=per_dof)
+    scores.update(extra)
+    scores["signals"] = {**scores.get("signals", {}), **metrics_mod.COMMUNITY_SIGNALS}
+    if nulls or "null_reasons" in scores:
+        scores["null_reasons"] = {**scores.get("null_reasons", {}), **nulls}
+    if ti is not None:
+        series["tracking_indicator"] = ti
 
 
 def cord_elongations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
@@ -139,6 +158,8 @@ def score(scenario: Scenario, result: LoopResult,
                                          series["lam_ns"], series["lam_ps"], q_ref=q_ref,
                                          q_ps_true=series.get("q_ps_true"),
                                          load_onset=loads.onset(scenario))
+    _add_community_indices(scores, series, series["q_ns"], series["q_ps"], q_ref,
+                           loads.onset(scenario))
     timing, misses = metrics_mod.timing_summary(series["controller_time_us"])
     scores["controller_time_us"] = timing
     scores["deadline_misses"] = misses
