@@ -384,12 +384,14 @@ def plot_tracking_indicator(out_dir: str | os.PathLike, series: Mapping[str, Any
     (``tracking_indicator`` (T, 6), m^2 and rad^2, drawn in mm^2 and deg^2;
     :func:`bench.analysis.metrics.tracking_indicator_series`), its final value in each
     panel's title; below zero (shaded) the PS lags the NS: the test loses damping."""
+    from matplotlib.ticker import FormatStrFormatter
+
     ti = _get(series, "tracking_indicator", len(DOF_NAMES))
     if ti is None or len(ti) == 0:
         return None
     n = len(ti)
     t = _time(series, n)
-    fig, axes = fixed_figure(11, 8, 3, 2, sharex=True, top=0.6)
+    fig, axes = fixed_figure(11, 8, 3, 2, sharex=True, top=0.6, left=1.0, wspace=1.1)
     axes = axes.T.ravel()
     for dof, ax in enumerate(axes):
         scale, unit = _dof_scale(dof)
@@ -402,6 +404,7 @@ def plot_tracking_indicator(out_dir: str | os.PathLike, series: Mapping[str, Any
         ax.set_title(f"{_DOF_TITLES[dof]}: TI(end) = {values[-1]:.3g} {unit}$^2$", loc="left",
                      fontsize=10, y=1.0)
         ax.set_ylabel(f"TI {DOF_NAMES[dof]} [{unit}$^2$]")
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%.3g"))  # no offset text on the title
         ax.grid(alpha=0.3)
     for ax in (axes[2], axes[5]):
         ax.set_xlabel("t [s]")
