@@ -35,7 +35,8 @@ def _series() -> dict[str, np.ndarray]:
             "energy_spurious": np.cumsum(0.1 * power) * DT,
             "coordinator_delay_steps": np.full((T, 6), 90.0) + q * 100,
             "coordinator_ts_gain": np.ones((T, 6)),
-            "coordinator_stiffness_factor": np.ones(T)}
+            "coordinator_stiffness_factor": np.ones(T),
+            "tracking_indicator": -1e-4 * np.cumsum(q * q, axis=0) * DT}
 
 
 METRICS = {"status": "completed", "J1": {"overall": 0}, "J2": {"overall": 0.83},

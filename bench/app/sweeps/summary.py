@@ -41,6 +41,35 @@ METRIC_COLUMNS = (
     ("reference_error_peak", "rotation", "reference_error_peak_rotation_rad",
      "ref. peak rot. [mrad]", 1e3),
 )
+#: The RTHS community's indices and the unit-free aggregates in summary.csv (after the columns
+#: above; SI units or percent, named in the column): one overall and one worst value per index,
+#: not one column per DOF. (column, path into metrics.json); "overall" is the RMS over the
+#: DOFs (each weighed equally), "worst" the value of the DOF of largest magnitude, signed
+#: (bench.analysis.metrics.unitless_aggregate).
+INDEX_COLUMNS = (
+    ("reference_error_unitless", ("reference_error_unitless", "overall")),
+    ("reference_error_worst_dof", ("reference_error_unitless", "worst_dof", "name")),
+    ("reference_error_worst_dof_value", ("reference_error_unitless", "worst_dof", "value")),
+    ("J2_unitless", ("J2_unitless", "overall")),
+    ("J2_true_unitless", ("J2_true_unitless", "overall")),
+    *((f"bench_{group}_{index}{suffix}", ("benchmark_indices", group, index, *where))
+      for group, indices in (("tracking", ("nrms_std", "peak", "delay_ms")),
+                             ("truth", ("nrms_std", "peak")))
+      for index in indices
+      for suffix, where in (("", ("overall",)), ("_worst", ("worst_dof", "value")))),
+    ("sprague_geers_C", ("sprague_geers", "overall", "C")),
+    ("sprague_geers_C_worst", ("sprague_geers", "worst_dof", "value")),
+)
+#: Columns computed from the per-DOF entries (:func:`_derived_indices`), after INDEX_COLUMNS.
+DERIVED_COLUMNS = ("sprague_geers_M_worst", "sprague_geers_P_worst",
+                   "tracking_indicator_min_translation_m2", "tracking_indicator_min_rotation_rad2",
+                   "fei_delay_ms_worst", "fei_amplitude_worst")
+#: What a league ranks by: the unit-free reference error (the RMS over the DOFs of the per-DOF
+#: reference error, each DOF weighed equally, where "reference_error" overall adds m^2 and
+#: rad^2 and barely sees z); ties (and rows without it) by the reference error overall.
+RANK_COLUMN = "reference_error_unitless"
+RANKED_BY = ("the unit-free reference error (RMS over the DOFs of the per-DOF reference "
+             "error, each DOF weighed equally; ties by the reference error overall)")
 #: summary.png: panels per row; a log axis when the values span more than LOG_SPAN.
 PLOT_COLUMNS = 3
 LOG_SPAN = 20.0
@@ -62,11 +91,60 @@ def summary_row(metrics: dict[str, Any]) -> dict[str, Any]:
     reasons = (metrics.get("null_reasons") or {}).get("reference_error") or {}
     row["reference_error_null"] = reasons.get("overall", "")
     row["wall_s"] = _finite(metrics.get("wall_s"))
+    for column, path in INDEX_COLUMNS:
+        value = _dig(metrics, path)
+        row[column] = value if isinstance(value, str) else _finite(value)
+    row.update(_derived_indices(metrics))
     j2, j3 = row["J2"], row["J3"]
     row["stable"] = bool(row["status"] == "completed" and j2 is not None and j3 is not None
                          and j2 < STABLE_J2_LIMIT)
     row["error"] = ""
     return row
+
+
+def _dig(data: Any, path: tuple[str, ...]) -> Any:
+    for key in path:
+        if not isinstance(data, dict):
+            return None
+        data = data.get(key)
+    return data
+
+
+def _signed_worst(values: list[float | None]) -> float | None:
+    """The value of largest magnitude, with its sign (None without a value)."""
+    finite = [v for v in (_finite(x) for x in values) if v is not None]
+    return max(finite, key=abs) if finite else None
+
+
+def _derived_indices(metrics: dict[str, Any]) -> dict[str, float | None]:
+    """The columns of :data:`DERIVED_COLUMNS` from the per-DOF entries of metrics.json: the
+    signed worst M and the worst P of Sprague and Geers; the smallest (most negative: most
+    damping lost) tracking indicator of the translations (m^2) and of the rotations (rad^2);
+    the FEI delay of largest magnitude (ms, signed) and the FEI amplitude farthest from 1
+    (by |log amplitude|)."""
+    from bench.config import DOF_NAMES
+
+    sg = metrics.get("sprague_geers") or {}
+    ti = metrics.get("tracking_indicator") or {}
+    fei = metrics.get("fei") or {}
+
+    def each(index: dict, key: str | None, names=DOF_NAMES) -> list[float | None]:
+        return [_finite(((index.get(n) or {}).get(key)) if key else index.get(n)) for n in names]
+
+    def smallest(values: list[float | None]) -> float | None:
+        finite = [v for v in values if v is not None]
+        return min(finite) if finite else None
+
+    amplitudes = [a for a in each(fei, "amplitude") if a is not None and a > 0]
+    return {
+        "sprague_geers_M_worst": _signed_worst(each(sg, "M")),
+        "sprague_geers_P_worst": _signed_worst(each(sg, "P")),
+        "tracking_indicator_min_translation_m2": smallest(each(ti, None, DOF_NAMES[:3])),
+        "tracking_indicator_min_rotation_rad2": smallest(each(ti, None, DOF_NAMES[3:])),
+        "fei_delay_ms_worst": _signed_worst(each(fei, "delay_ms")),
+        "fei_amplitude_worst": (max(amplitudes, key=lambda a: abs(math.log(a)))
+                                if amplitudes else None),
+    }
 
 
 def jsonable(value: Any) -> Any:
@@ -102,17 +180,28 @@ def coordinator_name(row: dict[str, Any]) -> str:
     return f"{kind}/{row['controller.backend']}" if kind == "regulation" else kind
 
 
+def _has_rank(row: dict[str, Any]) -> bool:
+    return row.get(RANK_COLUMN) is not None or row.get("reference_error") is not None
+
+
+def _rank_key(row: dict[str, Any]) -> tuple:
+    """Ascending: the unit-free reference error (:data:`RANK_COLUMN`), then the reference
+    error overall; rows with neither last."""
+    unitless, overall = row.get(RANK_COLUMN), row.get("reference_error")
+    return (not _has_rank(row), unitless is None, unitless or 0.0, overall is None,
+            overall or 0.0)
+
+
 def ranked(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Rows sorted by reference error overall (ascending); cases without one go last."""
-    return sorted(rows, key=lambda r: (r.get("reference_error") is None,
-                                       r.get("reference_error") or 0.0))
+    """Rows sorted by :data:`RANKED_BY` (ascending); cases without a reference error go last."""
+    return sorted(rows, key=_rank_key)
 
 
 def _rank(row: dict[str, Any], rows: list[dict[str, Any]]) -> int:
-    """1 + the number of rows with a smaller reference error (ties share a rank)."""
-    value = row["reference_error"]
-    return 1 + sum(r.get("reference_error") is not None and r["reference_error"] < value
-                   for r in rows)
+    """1 + the number of rows ranked before ``row`` by :data:`RANKED_BY` (ties share a
+    rank)."""
+    key = _rank_key(row)
+    return 1 + sum(_has_rank(r) and _rank_key(r) < key for r in rows)
 
 
 def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike,
@@ -125,13 +214,17 @@ def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.Pa
     keys = row_keys(sweep)
     columns = ["id", "label", *(["variant"] if sweep.league else []), *keys, "status", "stable",
                *(c for _, _, c, _, _ in METRIC_COLUMNS), "reference_error_null", "wall_s",
-               "error"]
+               "error", *(c for c, _ in INDEX_COLUMNS), *DERIVED_COLUMNS,
+               *(["rank", "ranked_by"] if sweep.league else [])]
     order = ranked(rows) if sweep.league else rows
     with open(out / SUMMARY_CSV, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(columns)
         for row in order:
             full = {**row, "variant": _variant(sweep, row)}
+            if sweep.league:
+                full["rank"] = _rank(row, rows) if _has_rank(row) else None
+                full["ranked_by"] = RANK_COLUMN
             writer.writerow(["" if full.get(c) is None else
                              format_value(full[c]) if c in keys else full[c]
                              for c in columns])
@@ -156,12 +249,15 @@ def _metric_cells(row: dict[str, Any]) -> list[str]:
 def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
     """A Markdown table of the cases: the coordinator (controller.kind, backend), overall J1,
     J2 (measured and true pose), J3, J3 dynamic, the reference error (%, RMS and peak in mm
-    and mrad), stability and status; a league sweep ranks the cases by reference error and
-    adds a table per coordinator (and the paper's J2 and J3 where the sweep reproduces it)."""
+    and mrad), stability and status; a league sweep ranks the cases by :data:`RANKED_BY`
+    (with the unit-free reference error and its worst DOF as columns) and adds a table per
+    coordinator and one in the RTHS community's indices (and the paper's J2 and J3 where the
+    sweep reproduces it)."""
     head = ["case", "coordinator", *(label for _, _, _, label, _ in METRIC_COLUMNS)]
     if sweep.league:
         head = ["rank", "coordinator", "plant variant",
-                *(label for _, _, _, label, _ in METRIC_COLUMNS)]
+                *(label for _, _, _, label, _ in METRIC_COLUMNS),
+                "unit-free ref. error [%]", "worst DOF [%]"]
     if sweep.paper:
         # The paper's J3 fits an index on the dynamic force: compare it with J3 dynamic
         # (bench/analysis/paper.py).
@@ -169,7 +265,7 @@ def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
     head += ["stable", "status"]
     lines = [f"### Sweep `{sweep.name}`: {sweep.description}", "",
              f"Base scenario `{Path(sweep.base).name}`; {len(rows)} cases"
-             + (", ranked by the reference error" if sweep.league else "") + ". "
+             + (f", ranked by {RANKED_BY}" if sweep.league else "") + ". "
              "J1 in control steps; J2, J3 on the measured signals (paper eqs (36)-(38)); "
              "J2 true pose on the noise- and filter-free table pose; ref. error: q_NS against "
              "the monolithic truth (twin for mujoco, reference for ideal), NRMS in percent, "
@@ -178,11 +274,16 @@ def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
     order = ranked(rows) if sweep.league else rows
     for row in order:
         if sweep.league:
-            cells = [str(_rank(row, rows)) if row.get("reference_error") is not None else "-",
+            cells = [str(_rank(row, rows)) if _has_rank(row) else "-",
                      coordinator_name(row), _variant(sweep, row)]
         else:
             cells = [f"{row['id']} ({row['label']})", coordinator_name(row)]
         cells += _metric_cells(row)
+        if sweep.league:
+            worst = row.get("reference_error_worst_dof")
+            cells += [format_cell(row.get(RANK_COLUMN)),
+                      f"{worst} {format_cell(row.get('reference_error_worst_dof_value'))}"
+                      if worst else "-"]
         if sweep.paper:
             j2, j3 = sweep.paper.get(row["id"], (None, None))
             cells += [format_cell(j2), format_cell(j3)]
@@ -192,13 +293,52 @@ def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
         cells += ["yes" if row.get("stable") else "**no**", status]
         lines.append("| " + " | ".join(cells) + " |")
     if sweep.league:
-        lines += ["", *format_coordinator_table(sweep, rows)]
+        lines += ["", *format_coordinator_table(sweep, rows), "",
+                  *format_community_table(sweep, rows)]
     return "\n".join(lines)
+
+
+#: The league's table in the RTHS community's indices: (summary row column, label, scale).
+COMMUNITY_COLUMNS = (
+    ("bench_tracking_nrms_std", "tracking std NRMS [%]", 1.0),
+    ("bench_tracking_peak", "tracking peak [%]", 1.0),
+    ("bench_tracking_delay_ms_worst", "tracking delay, worst [ms]", 1.0),
+    ("bench_truth_nrms_std", "truth std NRMS [%]", 1.0),
+    ("bench_truth_peak", "truth peak [%]", 1.0),
+    ("tracking_indicator_min_translation_m2", "TI min transl. [mm^2]", 1e6),
+    ("tracking_indicator_min_rotation_rad2", "TI min rot. [mrad^2]", 1e6),
+    ("fei_delay_ms_worst", "FEI delay, worst [ms]", 1.0),
+    ("fei_amplitude_worst", "FEI amplitude, worst [-]", 1.0),
+    ("sprague_geers_C", "S&G C", 1.0),
+    ("sprague_geers_M_worst", "S&G M, worst", 1.0),
+)
+
+
+def format_community_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
+    """Markdown lines: every case, in the league's order, in the RTHS community's indices
+    (std NRMS and peak of the vRTHS / maRTHS benchmarks, overall = RMS over the DOFs; the
+    tracking delay and FEI delay of the worst DOF; the smallest tracking indicator; Sprague
+    and Geers)."""
+    head = ["rank", "coordinator", "plant variant", *(label for _, label, _ in COMMUNITY_COLUMNS)]
+    lines = ["In the RTHS community's indices (tracking: measured q_PS against q_NS; truth: "
+             "q_NS against the monolithic truth; overall = RMS over the DOFs, worst = the DOF "
+             "of largest magnitude, signed; TI < 0: the PS lags, damping lost):", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in ranked(rows):
+        cells = [str(_rank(row, rows)) if _has_rank(row) else "-", coordinator_name(row),
+                 _variant(sweep, row)]
+        for column, _, scale in COMMUNITY_COLUMNS:
+            value = row.get(column)
+            cells.append(format_cell(None if value is None else scale * value, 3))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 def format_coordinator_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
     """Markdown lines: per coordinator, the median and worst reference error over the plant
-    variants, its mean rank among the coordinators on each variant, and its stable cases."""
+    variants, its mean rank among the coordinators on each variant (by :data:`RANKED_BY`),
+    its stable cases, and the median and worst unit-free reference error; sorted by the
+    median unit-free reference error (then the median reference error)."""
     by_name: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
         by_name.setdefault(coordinator_name(row), []).append(row)
@@ -208,20 +348,26 @@ def format_coordinator_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[s
     ranks: dict[str, list[int]] = {name: [] for name in by_name}
     for members in variants.values():
         for row in members:
-            if row.get("reference_error") is not None:
+            if _has_rank(row):
                 ranks[coordinator_name(row)].append(_rank(row, members))
     table = []
     for name, members in by_name.items():
         errors = [r["reference_error"] for r in members if r.get("reference_error") is not None]
-        table.append((float(np.median(errors)) if errors else math.inf, name, errors, members))
+        unitless = [r[RANK_COLUMN] for r in members if r.get(RANK_COLUMN) is not None]
+        median = float(np.median(errors)) if errors else math.inf
+        median_unitless = float(np.median(unitless)) if unitless else math.inf
+        table.append(((median_unitless, median), name, errors, unitless, members))
     table.sort(key=lambda item: item[0])
     lines = ["| coordinator | median ref. error [%] | worst ref. error [%] | mean rank per "
-             "variant | stable cases |", "|---|---|---|---|---|"]
-    for median, name, errors, members in table:
+             "variant | stable cases | median unit-free ref. error [%] | worst unit-free ref. "
+             "error [%] |", "|---|---|---|---|---|---|---|"]
+    for (median_unitless, median), name, errors, unitless, members in table:
         mean_rank = f"{np.mean(ranks[name]):.2f}" if ranks[name] else "-"
         lines.append(f"| {name} | {format_cell(median if errors else None)} | "
                      f"{format_cell(max(errors) if errors else None)} | {mean_rank} | "
-                     f"{sum(bool(r.get('stable')) for r in members)}/{len(members)} |")
+                     f"{sum(bool(r.get('stable')) for r in members)}/{len(members)} | "
+                     f"{format_cell(median_unitless if unitless else None)} | "
+                     f"{format_cell(max(unitless) if unitless else None)} |")
     return lines
 
 
@@ -243,7 +389,8 @@ def axis_label(key: str) -> str:
 PLOT_METRICS = (("J2", "tab:blue", "J2 overall [%]"),
                 ("J3_dynamic", "tab:orange", "J3 dynamic overall [%]"))
 #: summary.png of a league: (column, scale, axis label).
-LEAGUE_PANELS = (("reference_error", 1.0, "ref. error overall [%]"),
+LEAGUE_PANELS = (("reference_error_unitless", 1.0, "unit-free ref. error [%] (ranked by)"),
+                 ("reference_error", 1.0, "ref. error overall [%]"),
                  ("reference_error_rms_translation_m", 1e3, "ref. RMS translation [mm]"),
                  ("reference_error_rms_rotation_rad", 1e3, "ref. RMS rotation [mrad]"),
                  ("J2_true", 1.0, "J2 true pose overall [%]"),
@@ -318,8 +465,8 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
 
 
 def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
-    """One panel per index (reference error in %, mm and mrad; J2 on the true and the
-    measured pose; J3 dynamic), the plant variants along x, one colour and marker per
+    """One panel per index (the unit-free reference error the league ranks by; reference
+    error in %, mm and mrad; J2 on the true and the measured pose; J3 dynamic), the plant variants along x, one colour and marker per
     coordinator (legend); a failed or unstable case is a hollow marker at its value (at the
     panel's top edge when it has none)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
