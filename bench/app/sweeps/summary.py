@@ -315,18 +315,18 @@ COMMUNITY_COLUMNS = (
 
 
 def format_community_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
-    """Markdown lines: every case, in the league's order, in the RTHS community's indices
-    (std NRMS and peak of the vRTHS / maRTHS benchmarks, overall = RMS over the DOFs; the
+    """Markdown lines: every case (by its id), in the league's order, in the RTHS community's
+    indices (std NRMS and peak of the vRTHS / maRTHS benchmarks, overall = RMS over the DOFs; the
     tracking delay and FEI delay of the worst DOF; the smallest tracking indicator; Sprague
     and Geers)."""
-    head = ["rank", "coordinator", "plant variant", *(label for _, label, _ in COMMUNITY_COLUMNS)]
+    head = ["rank", "case (variant-coordinator)",
+            *(label for _, label, _ in COMMUNITY_COLUMNS)]
     lines = ["In the RTHS community's indices (tracking: measured q_PS against q_NS; truth: "
              "q_NS against the monolithic truth; overall = RMS over the DOFs, worst = the DOF "
              "of largest magnitude, signed; TI < 0: the PS lags, damping lost):", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in ranked(rows):
-        cells = [str(_rank(row, rows)) if _has_rank(row) else "-", coordinator_name(row),
-                 _variant(sweep, row)]
+        cells = [str(_rank(row, rows)) if _has_rank(row) else "-", str(row.get("id", "?"))]
         for column, _, scale in COMMUNITY_COLUMNS:
             value = row.get(column)
             cells.append(format_cell(None if value is None else scale * value, 3))
@@ -466,7 +466,8 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
 
 def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
     """One panel per index (the unit-free reference error the league ranks by; reference
-    error in %, mm and mrad; J2 on the true and the measured pose; J3 dynamic), the plant variants along x, one colour and marker per
+    error in %, mm and mrad; J2 on the true and the measured pose; J3 dynamic), the plant
+    variants along x, one colour and marker per
     coordinator (legend); a failed or unstable case is a hollow marker at its value (at the
     panel's top edge when it has none)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
