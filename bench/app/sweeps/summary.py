@@ -467,9 +467,8 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
 def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
     """One panel per index (the unit-free reference error the league ranks by; reference
     error in %, mm and mrad; J2 on the true and the measured pose; J3 dynamic), the plant
-    variants along x, one colour and marker per
-    coordinator (legend); a failed or unstable case is a hollow marker at its value (at the
-    panel's top edge when it has none)."""
+    variants along x, one colour and marker per coordinator (legend); a failed or unstable
+    case is a hollow marker at its value (at the panel's top edge when it has none)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
