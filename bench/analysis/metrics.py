@@ -44,6 +44,16 @@ the signals each index uses.
 "Overall" J2/J3 sums numerators and denominators over the channels (NRMS of the stacked
 record). A channel whose denominator is zero, or whose data are not finite, gets None
 (JSON null) and is left out of "overall"; an "overall" with no channel left is None.
+
+The RTHS community's indices (:func:`community_indices`, issue 22; each function's docstring
+gives its formula, its source and where we differ from it): the vRTHS / maRTHS benchmarks'
+std NRMS, peak error and tracking delay (:func:`std_nrms_percent`,
+:func:`peak_error_percent`, :func:`benchmark_delay_steps`), the tracking indicator of Mercan
+and Ricles (:func:`tracking_indicator_series`), the frequency evaluation index of Guo et al.
+(:func:`frequency_evaluation_index`), the magnitude and phase errors of Sprague and Geers
+(:func:`sprague_geers`), and unit-free aggregates that weigh each DOF equally
+(:func:`unitless_aggregate`), beside the stacked "overall" values above, which add m^2 and
+rad^2.
 """
 
 from __future__ import annotations
