@@ -654,7 +654,8 @@ def community_indices(t: np.ndarray, q_ns: np.ndarray, q_ps: np.ndarray | None,
     nulls["fei"] = dict(nulls["benchmark_indices.tracking"])
 
     finite = length >= 2 and _usable(q_ns, q_ps)
-    ti_series = tracking_indicator_series(q_ns, q_ps) if finite else np.zeros((length, 6))
+    ti_series = (tracking_indicator_series(q_ns, q_ps) if finite
+                 else np.zeros((length, len(DOF_NAMES))))
     ti = {name: (float(ti_series[-1, c]) if finite else None)
           for c, name in enumerate(DOF_NAMES)}
     if not finite:
