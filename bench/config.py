@@ -31,7 +31,7 @@ CELL_NAMES = ("1", "2", "3", "4")
 
 #: Built-in coordinators (``controller.kind``), built by bench/coordinators.py.
 COORDINATOR_KINDS = ("regulation", "naive", "horiuchi", "model_based", "tracking_mpc",
-                     "regulation_adaptive")
+                     "regulation_adaptive", "ats", "rls_fir")
 
 
 def param(
@@ -592,8 +592,85 @@ class ControllerConfig(Section):
                                   doc="regulation_adaptive: horizon N of the multi-rate "
                                       "regulation QP (1 = separable, clipped closed form; "
                                       "N > 1 solved by controller.backend)", ge=1, le=50)
+    ats_window: float = param(1.0, unit="s", source="OpenFresco ATS_setup.m (tl = 1.0 s: "
+                              "Nl = 2048 steps at 2048 Hz)",
+                              doc="ats: length of the moving least-squares window", gt=0, le=10)
+    ats_skip: int = param(16, unit="control steps", source="OpenFresco ATS_setup.m (SN = 16)",
+                          doc="ats: every skip-th sample of the window enters the fit", ge=1,
+                          le=1024)
+    ats_threshold_displacement: float = param(2.54e-4, unit="m", source="OpenFresco "
+                                              "ATS_setup.m (0.01 in)",
+                                              doc="ats: |filtered x, y, z| that starts "
+                                                  "adaptation", ge=0)
+    ats_threshold_rotation: float = param(3.49e-5, unit="rad", source="OpenFresco "
+                                          "SCRAMNetGT-xPCTarget-MTS_469D/ATS_setup.m (0.002 "
+                                          "deg)",
+                                          doc="ats: |filtered roll, pitch, yaw| that starts "
+                                              "adaptation", ge=0)
+    ats_initial_a1: float | None = param(None, unit="s", source="OpenFresco ATS_setup.m (a1 "
+                                         "about the expected delay; shipped 0.020 s)",
+                                         doc="ats: initial a1 of every DOF (a0 = 1, a2 = "
+                                             "a1^2 / 2); empty = controller.delay_steps dt "
+                                             "per DOF", ge=0, le=1)
+    ats_a0_range: tuple[float, ...] = param((0.9, 1.1), unit="-", source="OpenFresco "
+                                            "ATS_setup.m (P_range)",
+                                            doc="ats: [min, max] of a0", ge=0, le=10, length=2)
+    ats_a1_range: tuple[float, ...] = param((0.0, 0.060), unit="s", source="OpenFresco "
+                                            "ATS_setup.m (P_range)",
+                                            doc="ats: [min, max] of a1", ge=0, le=1, length=2)
+    ats_a2_range: tuple[float, ...] = param((0.0, 0.0032), unit="s^2", source="OpenFresco "
+                                            "ATS_setup.m (P_range)",
+                                            doc="ats: [min, max] of a2", ge=0, le=1, length=2)
+    ats_rate_limit: tuple[float, ...] = param((0.2, 0.005, 0.0001), unit="1, s, s^2 per "
+                                              "control step", source="OpenFresco ATS_setup.m "
+                                              "(MRC = [2 0.05 0.001] / 10 at 2048 Hz)",
+                                              doc="ats: largest change of a0, a1, a2 per "
+                                                  "step", gt=0, length=3)
+    ats_filter_order: int = param(6, unit="-", source="OpenFresco ATS_setup.m",
+                                  doc="ats: order of the Butterworth filter on the measured "
+                                      "pose and the command", ge=1, le=12)
+    ats_filter_cutoff: float = param(20.0, unit="Hz", source="OpenFresco ATS_setup.m",
+                                     doc="ats: cutoff of that filter", gt=0, lt=1024)
+    ats_target_derivatives: str = param("ns", unit="-", source="OpenFresco ATS compensator "
+                                        "subsystem (switches on the NS-supplied target "
+                                        "velocity and acceleration)",
+                                        doc="ats: the target rate and acceleration: the NS's "
+                                            "(ns) or backward differences (difference)",
+                                        choices=("ns", "difference"))
+    rls_taps: int = param(4, unit="-", source="RoDeAC Offline_calibration.m (4 regressor "
+                          "columns)", doc="rls_fir: taps n of the FIR per DOF", ge=1, le=64)
+    rls_tap_spacing: int = param(2, unit="control steps", source="RoDeAC at fs = 1024 Hz "
+                                 "(one sample = 2 steps at 2048 Hz)",
+                                 doc="rls_fir: steps between the FIR taps", ge=1, le=1024)
+    rls_forgetting: float = param(1.0, unit="-", source="RoDeAC S3_Controller.m (forgfact "
+                                  "= 1)", doc="rls_fir: forgetting factor lambda", gt=0, le=1)
+    rls_filter_order: int = param(4, unit="-", source="RoDeAC S3_Controller.m",
+                                  doc="rls_fir: order of the digital Butterworth noise filter",
+                                  ge=1, le=12)
+    rls_filter_cutoff: float = param(20.0, unit="Hz", source="RoDeAC S3_Controller.m",
+                                     doc="rls_fir: cutoff of that filter", gt=0, lt=1024)
+    rls_initial: str = param("calibrated", unit="-", source="RoDeAC Offline_calibration.m "
+                             "(batch least squares on a calibration run)",
+                             doc="rls_fir: initial FIR and covariance: calibrated on a "
+                                 "delay of controller.delay_steps, or identity (u = q_NS, "
+                                 "P0 = rls_initial_covariance I)",
+                             choices=("calibrated", "identity"))
+    rls_initial_covariance: float = param(1.0e5, unit="1/m^2 or 1/rad^2",
+                                          source="assumed (the order of RoDeAC's "
+                                                 "Initial_parameters.mat P0 diagonal)",
+                                          doc="rls_fir: P0 = this I when rls_initial = "
+                                              "identity", gt=0)
 
     def check(self) -> None:
+        for name in ("ats_a0_range", "ats_a1_range", "ats_a2_range"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ConfigError(f"controller.{name}", f"must be [min, max], got [{lo:g}, "
+                                  f"{hi:g}]")
+        if math.floor(self.ats_window * CONTROL_RATE_HZ) < 3 * self.ats_skip:
+            raise ConfigError("controller.ats_window", f"must hold at least 3 samples of "
+                              f"controller.ats_skip ({self.ats_skip} steps), got "
+                              f"{self.ats_window:g} s")
         kind = self.kind
         if ":" in kind:
             target, _, name = kind.rpartition(":")

@@ -37,7 +37,8 @@ from controllers.base import CoordinatorBase, NSTerms, RunInfo, StepClock
 from controllers.params import RegulationParams
 
 __all__ = ["BUILDERS", "CoordinatorError", "PluginCoordinator", "adaptive_params",
-           "as_coordinator", "make_coordinator", "regulation_params", "run_info"]
+           "as_coordinator", "ats_params", "make_coordinator", "regulation_params",
+           "rls_fir_params", "run_info"]
 
 
 class CoordinatorError(ValueError):
@@ -90,6 +91,48 @@ def _tracking_mpc(scenario: Scenario):
         weight_increment=c.tracking_mpc_weight_increment,
         bound_displacement=c.bound_displacement, bound_rotation=c.bound_rotation,
         height=scenario.ns.height), c.delay_steps)
+def ats_params(cfg: ControllerConfig, dt: float = DT):
+    """The ATS coordinator's parameters from ``controller.ats_*`` (controllers/ats.py)."""
+    import math
+
+    from controllers.ats import ATSParams
+
+    a1 = ((0.0,) * 6 if cfg.ats_initial_a1 is None else (cfg.ats_initial_a1,) * 6)
+    return ATSParams(dt=dt, window=math.floor(cfg.ats_window / dt), skip=cfg.ats_skip,
+                     a_range=(tuple(cfg.ats_a0_range), tuple(cfg.ats_a1_range),
+                              tuple(cfg.ats_a2_range)),
+                     rate_limit=tuple(cfg.ats_rate_limit),
+                     threshold=(cfg.ats_threshold_displacement,) * 3
+                     + (cfg.ats_threshold_rotation,) * 3,
+                     initial_a1=a1, filter_order=cfg.ats_filter_order,
+                     filter_cutoff=cfg.ats_filter_cutoff,
+                     target_derivatives=cfg.ats_target_derivatives)
+
+
+def _ats(scenario: Scenario):
+    from controllers.ats import ATSCoordinator
+
+    c = scenario.controller
+    # empty ats_initial_a1: a1 = the configured delay of each DOF (ATS_setup.m's rule)
+    return ATSCoordinator(ats_params(c), c.delay_steps if c.ats_initial_a1 is None else None)
+
+
+def rls_fir_params(cfg: ControllerConfig, dt: float = DT):
+    """The RLS-FIR coordinator's parameters from ``controller.rls_*`` (controllers/rls_fir.py)."""
+    from controllers.rls_fir import RLSFIRParams
+
+    return RLSFIRParams(dt=dt, taps=cfg.rls_taps, tap_spacing=cfg.rls_tap_spacing,
+                        forgetting=cfg.rls_forgetting, filter_order=cfg.rls_filter_order,
+                        filter_cutoff=cfg.rls_filter_cutoff, initial=cfg.rls_initial,
+                        initial_covariance=cfg.rls_initial_covariance)
+
+
+def _rls_fir(scenario: Scenario):
+    from controllers.rls_fir import RLSFIRCoordinator
+
+    return RLSFIRCoordinator(rls_fir_params(scenario.controller), scenario.controller.delay_steps)
+
+
 def adaptive_params(cfg: ControllerConfig, dt: float = DT):
     """The adaptive regulation coordinator's parameters from ``controller.*``: the TS model
     from ``ts_model_file`` if given, else ``delay_steps`` and ``ts_lag``."""
@@ -137,6 +180,11 @@ BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
     "regulation_adaptive": ("multi-rate regulation with a per-DOF delay + lag TS model and "
                             "online delay and stiffness estimates (controllers/"
                             "regulation_adaptive.py)", _regulation_adaptive),
+    "ats": ("adaptive time series: u_PS = a0 q_NS + a1 qd_NS + a2 qdd_NS per DOF, a0..a2 "
+            "by moving-window least squares (Chae et al. 2013; OpenFresco ATS_setup.m)", _ats),
+    "rls_fir": ("RLS-FIR: an FIR of q_NS per DOF (controller.rls_taps), adapted online by "
+                "recursive least squares (Quiroz, Galmez and Fermandois 2024; RoDeAC "
+                "S3_Controller.m)", _rls_fir),
 }
 
 
