@@ -183,7 +183,7 @@ def regressor(x: np.ndarray, taps: int, spacing: int) -> np.ndarray:
 def calibrate(params: RLSFIRParams, delay_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """(theta0 (n,), P0 (n, n)) of Offline_calibration.m on a delay of ``delay_steps``:
     x_m(k) = x_t(k - d) for the calibration chirp x_t; Gamma = regressor(x_m),
-    P0 = (Gamma^T Gamma)^-1, theta0 = P0 Gamma^T x_t (rows aligned)."""
+    P0 = (Gamma^T Gamma)^-1, theta0 = P0 Gamma^T x_t (rows aligned; solved by lstsq)."""
     p = params
     x_t = chirp(p.calibration_f0, p.calibration_f1, p.calibration_duration, p.dt,
                 p.calibration_amplitude)
@@ -192,8 +192,9 @@ def calibrate(params: RLSFIRParams, delay_steps: int) -> tuple[np.ndarray, np.nd
     gamma = regressor(x_m, p.taps, p.tap_spacing)
     y = x_t[(p.taps - 1) * p.tap_spacing:]
     P0 = np.linalg.inv(gamma.T @ gamma)
-    P0 = 0.5 * (P0 + P0.T)
-    return P0 @ (gamma.T @ y), P0
+    # theta0 = P0 Gamma^T y, solved by lstsq (orthogonal factorization) rather than through the
+    # explicit inverse: the same estimate, without squaring Gamma's condition number
+    return np.linalg.lstsq(gamma, y, rcond=None)[0], 0.5 * (P0 + P0.T)
 
 
 class RLSFIRCoordinator(CoordinatorBase):
