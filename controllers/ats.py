@@ -114,7 +114,7 @@ def butterworth_zoh(order: int, cutoff_hz: float, dt: float) -> tuple[np.ndarray
     from scipy import linalg, signal
 
     b, a = signal.butter(order, 1.0, analog=True)
-    A, B, C, D = signal.tf2ss(b, a)
+    A, B, C, _ = signal.tf2ss(b, a)
     wc = 2.0 * np.pi * cutoff_hz
     n = A.shape[0]
     aug = np.zeros((n + 1, n + 1))

@@ -170,7 +170,7 @@ def rls_fir_step(k, q_ps, q_t, sos, zx, zu, ring_m, ring_t, span, spacing, theta
 
 def chirp(f0: float, f1: float, duration: float, dt: float, amplitude: float) -> np.ndarray:
     """amplitude sin(2 pi (f0 t + (f1 - f0) t^2 / (2 T))), t = 0, dt, .. < T (linear chirp)."""
-    t = np.arange(int(round(duration / dt))) * dt
+    t = np.arange(round(duration / dt)) * dt
     return amplitude * np.sin(2.0 * np.pi * (f0 * t + 0.5 * (f1 - f0) / duration * t ** 2))
 
 

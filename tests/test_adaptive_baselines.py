@@ -26,8 +26,16 @@ from bench import coordinators, scenarios
 from bench.config import COORDINATOR_KINDS, DT
 from bench.errors import ConfigError
 from controllers.ats import ATSCoordinator, ATSParams, butterworth_zoh, normal_solve3
-from controllers.rls_fir import (RLSFIRCoordinator, RLSFIRParams, butterworth_sos, calibrate,
-                                 chirp, regressor, rls_update, sos_step)
+from controllers.rls_fir import (
+    RLSFIRCoordinator,
+    RLSFIRParams,
+    butterworth_sos,
+    calibrate,
+    chirp,
+    regressor,
+    rls_update,
+    sos_step,
+)
 
 ZERO6 = np.zeros(6)
 
@@ -298,7 +306,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _cli(*args, cwd):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
-    return subprocess.run([sys.executable, "-m", "bench", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "bench", *args], check=False, capture_output=True,
                           text=True, cwd=cwd, env=env, timeout=900)
 
 
