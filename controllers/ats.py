@@ -5,10 +5,13 @@ compensation of servo-hydraulic actuator systems for real-time hybrid simulation
 Earthquake Engng Struct. Dyn. 42(11), 1697-1715. The form and numbers below are those
 shipped with OpenFresco (aschellenberg74/OpenFresco): the parameters in
 ``SRC/experimentalControl/Simulink/RTActualTestModels/SimulinkRT-MTS_469D/ATS_setup.m``
-(identical in the other 2048 Hz set-ups of that folder) and the block diagram of the "ATS
-compensator" subsystem of ``RT_TestMV_ATS.slx`` beside it (the same subsystem as in
-``EXAMPLES/OneBayFrame/ControlSystem/HybridControllerD2D2.slx``). Re-implemented here from
-that published form.
+(the same numbers in four more of that folder's set-ups; the two SCRAMNetGT-MTS_469D ones
+widen P_range to a0 in [0.7, 1.3], a1 in [0, 0.08] s and leave MRC undivided, and start a1
+at 25 or 30 ms) and the block diagram of the "ATS compensator" subsystem of
+``RT_TestMV_ATS.slx`` beside it, which is that of
+``EXAMPLES/OneBayFrame/ControlSystem/HybridControllerD2D2.slx`` plus a 10-sample moving
+average on its output; the moving average, a lab's addition, is left out here.
+Re-implemented from that published form.
 
 Per DOF i, with the target x_t = q_NS,i (the NS pose) and its rate and acceleration from
 the NS integrator (the subsystem's manual switches are set to the NS-supplied target
