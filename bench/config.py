@@ -32,9 +32,27 @@ from bench.rig import CONTROL_RATE_HZ, DOF_NAMES, DT, LINK_LAWS, MAX_LINKS, PLAN
 CELL_NAMES = rig.PAPER_LINK_NAMES
 
 
-#: Built-in coordinators (``controller.kind``), built by bench/coordinators.py.
-COORDINATOR_KINDS = ("regulation", "naive", "horiuchi", "model_based", "tracking_mpc",
-                     "regulation_adaptive", "ats", "rls_fir")
+#: Built-in coordinators (``controller.kind``): the one list of their names, with the line
+#: ``rtht list`` gives each; bench/coordinators.py maps each to its builder.
+COORDINATOR_KINDS: dict[str, str] = {
+    "regulation": "the paper's regulation MPC, eq. (27) (controller.backend = osqp, daqp) or "
+        "its closed form, eq. (46) (closed_form)",
+    "naive": "no delay compensation: u_PS = q_NS, u_NS = -lam_PS (the lower bound)",
+    "horiuchi": "polynomial extrapolation of q_NS over controller.delay_steps (Horiuchi et "
+        "al. 1999, paper ref. [19])",
+    "model_based": "the NS model predicts q_NS over controller.delay_steps, known load "
+        "included (Carrion and Spencer 2007, paper ref. [21])",
+    "tracking_mpc": "trajectory-tracking MPC of the table towards the predicted NS pose "
+        "(Tsokanas et al., paper ref. [27])",
+    "regulation_adaptive": "multi-rate regulation with a per-DOF delay + lag TS model and "
+        "online delay and stiffness estimates (controllers/"
+        "regulation_adaptive.py)",
+    "ats": "adaptive time series: u_PS = a0 q_NS + a1 qd_NS + a2 qdd_NS per DOF, a0..a2 "
+        "by moving-window least squares (Chae et al. 2013; OpenFresco ATS_setup.m)",
+    "rls_fir": "RLS-FIR: an FIR of q_NS per DOF (controller.rls_taps), adapted online by "
+        "recursive least squares (Quiroz, Galmez and Fermandois 2024; RoDeAC "
+        "S3_Controller.m)",
+}
 
 
 def param(

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.config import DT, ControllerConfig, Scenario
+from bench.config import COORDINATOR_KINDS, DT, ControllerConfig, Scenario
 from bench.errors import ConfigError
 from controllers.base import CoordinatorBase, NSTerms, RunInfo, StepClock
 from controllers.params import RegulationParams
@@ -165,27 +165,25 @@ def _regulation_adaptive(scenario: Scenario):
     return RegulationAdaptive(adaptive_params(scenario.controller))
 
 
-#: Built-in kinds: name -> (one line for ``rtht list``, builder(scenario)). Keep in step with
-#: config.COORDINATOR_KINDS (a test checks).
-BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
-    "regulation": ("the paper's regulation MPC, eq. (27) (controller.backend = osqp, daqp) or "
-                   "its closed form, eq. (46) (closed_form)", _regulation),
-    "naive": ("no delay compensation: u_PS = q_NS, u_NS = -lam_PS (the lower bound)", _naive),
-    "horiuchi": ("polynomial extrapolation of q_NS over controller.delay_steps (Horiuchi et "
-                 "al. 1999, paper ref. [19])", _horiuchi),
-    "model_based": ("the NS model predicts q_NS over controller.delay_steps, known load "
-                    "included (Carrion and Spencer 2007, paper ref. [21])", _model_based),
-    "tracking_mpc": ("trajectory-tracking MPC of the table towards the predicted NS pose "
-                     "(Tsokanas et al., paper ref. [27])", _tracking_mpc),
-    "regulation_adaptive": ("multi-rate regulation with a per-DOF delay + lag TS model and "
-                            "online delay and stiffness estimates (controllers/"
-                            "regulation_adaptive.py)", _regulation_adaptive),
-    "ats": ("adaptive time series: u_PS = a0 q_NS + a1 qd_NS + a2 qdd_NS per DOF, a0..a2 "
-            "by moving-window least squares (Chae et al. 2013; OpenFresco ATS_setup.m)", _ats),
-    "rls_fir": ("RLS-FIR: an FIR of q_NS per DOF (controller.rls_taps), adapted online by "
-                "recursive least squares (Quiroz, Galmez and Fermandois 2024; RoDeAC "
-                "S3_Controller.m)", _rls_fir),
+#: The builder of each built-in kind (config.COORDINATOR_KINDS names them, once).
+_BUILD: dict[str, Callable[[Scenario], Any]] = {
+    "regulation": _regulation,
+    "naive": _naive,
+    "horiuchi": _horiuchi,
+    "model_based": _model_based,
+    "tracking_mpc": _tracking_mpc,
+    "regulation_adaptive": _regulation_adaptive,
+    "ats": _ats,
+    "rls_fir": _rls_fir,
 }
+_missing = set(COORDINATOR_KINDS) ^ set(_BUILD)
+if _missing:
+    raise ImportError(f"coordinator kinds without a builder, or builders of no kind: "
+                      f"{sorted(_missing)}")
+#: Built-in kinds: name -> (one line for ``rtht list``, builder(scenario)), in the order of
+#: config.COORDINATOR_KINDS.
+BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
+    name: (description, _BUILD[name]) for name, description in COORDINATOR_KINDS.items()}
 
 
 def run_info(scenario: Scenario, clock: StepClock | None = None) -> RunInfo:
