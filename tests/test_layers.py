@@ -16,15 +16,20 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def imported_modules(path: Path) -> set[str]:
-    """Every module an ``import`` or ``from ... import`` in ``path`` names (absolute names)."""
+def imported_modules(path: Path, with_names: bool = False) -> set[str]:
+    """Every module an ``import`` or ``from ... import`` in ``path`` names (absolute names);
+    ``with_names``: ``from a import b`` gives ``a.b`` instead of ``a`` (a submodule, or a name
+    of ``a`` that :func:`_resolve` maps back to it)."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module)
+            if with_names:
+                names.update(f"{node.module}.{alias.name}" for alias in node.names)
+            else:
+                names.add(node.module)
     return names
 
 
@@ -136,22 +141,9 @@ def import_graph(sources: list[Path]) -> dict[str, set[str]]:
     graph: dict[str, set[str]] = {}
     for path in sources:
         name = module_name(path)
-        targets = {_resolve(m, modules) for m in imported_names(path)}
+        targets = {_resolve(m, modules) for m in imported_modules(path, with_names=True)}
         graph[name] = {t for t in targets if t is not None and t != name}
     return graph
-
-
-def imported_names(path: Path) -> set[str]:
-    """Every dotted name an import of ``path`` brings in: ``import a.b`` gives ``a.b``,
-    ``from a import b`` gives ``a.b`` (a submodule, or a name :func:`_resolve` maps to ``a``)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    names: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.update(f"{node.module}.{alias.name}" for alias in node.names)
-    return names
 
 
 def cycles_within_layers(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -213,7 +205,7 @@ def test_the_circle_check_sees_a_circle(tmp_path):
     assert cycles_within_layers(graph) == [["bench.app.a", "bench.app.b"]]
     sources = sorted(package.glob("*.py"))
     modules = {module_name_in(p, tmp_path) for p in sources}
-    read = {module_name_in(p, tmp_path): {_resolve(m, modules) for m in imported_names(p)}
+    read = {module_name_in(p, tmp_path): {_resolve(m, modules) for m in imported_modules(p, with_names=True)}
             for p in sources}
     assert read == graph
     assert cycles_within_layers(read) == [["bench.app.a", "bench.app.b"]]
