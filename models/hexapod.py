@@ -1,18 +1,21 @@
-"""The mujoco plant's MJCF: a Stewart-platform hexapod table carrying the test bench, four load
-cells, four bungee cords up to the support point O, and the scene around it.
+"""The mujoco plant's MJCF: a Stewart-platform hexapod table carrying the test bench, a load
+cell per link of the specimen (bench/rig.py; the paper's four bungee cords up to the support
+point O by default), the links to their fixed anchors, and the scene around it.
 
 The MJCF text is the package-data template ``models/hexapod.xml.template`` (with the lab and
 cords it shares with the twin, ``models/shared.xml.template``, spliced in by
 :mod:`models.scene`); this module fills in what varies with the :class:`bench.config.Scenario`
-(geometry, masses, servo gains, timestep, solref, cord law, the leg drive), so each of those
+(geometry, masses, servo gains, timestep, solref, the specimen's layout and laws from
+``scenario.links``, the leg drive), so each of those
 numbers lives in one place, the configuration. The fixed numbers that code uses are the named
 constants below; ``models/README.md`` says where each number comes from. The layout (z up,
 x longitudinal)::
 
                     O  support_point (ns.support_height above the table surface)
-               .´ /   \\ `.          cords: tendons cord_i from cord_anchor_i up to O,
-             .´  /     \\  `.        driven by the cord_i actuators (the cord law's force)
-    P4 ---- P1 ------------- P2 ---- P3     load_cell_i bodies on the test bench, force sensors
+               .´ /   \\ `.          links: tendons cord_<link> from cord_anchor_<link> to O
+             .´  /     \\  `.        (or to a world site fixed_anchor_<link>), driven by the
+    P4 ---- P1 ------------- P2 ---- P3     cord_<link> actuators (the law's force); load_cell_<link>
+                                            bodies on the test bench at the bench anchors, force sensors
     ========= table (free body, origin at the table-surface centre) =========
         \\    /         \\      /      six legs: universal joint at the base (two hinges),
          \\  /           \\    /       prismatic stroke with a PID position servo, spherical
@@ -35,9 +38,10 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from bench.config import CELL_NAMES, HexapodConfig, Scenario
+from bench.config import HexapodConfig, Scenario
 from bench.errors import ConfigError
-from models.scene import cord_anchor_points, fmt, fmt_vec, look_at, render, scene_values
+from bench.rig import LEG_NAMES, N_DOF, N_LEGS
+from models.scene import Item, compile_model, fmt, fmt_vec, look_at, render, scene_values
 
 #: Largest leg stroke as a share of the shortest neutral leg length (assumed, see
 #: hexapod_geometry).
@@ -46,8 +50,6 @@ MAX_STROKE_SHARE = 0.4
 #: the default layout has 1.8).
 MAX_JACOBIAN_CONDITION = 1e3
 
-#: Leg names, in the order of the leg arrays everywhere (leg lengths, servos, joints).
-LEG_NAMES = ("1", "2", "3", "4", "5", "6")
 #: Name of the packaged scene of the default scenario.
 SCENE_FILE = "scene.xml"
 #: The rig's MJCF template (package data of ``models``), filled in by :func:`hexapod_values`.
@@ -126,11 +128,11 @@ def euler_rate_matrix(angles: np.ndarray) -> np.ndarray:
 class HexapodGeometry:
     """Joint positions of the hexapod, in metres.
 
-    ``base_points`` (6, 3): base (universal) joint centres in the world frame.
-    ``platform_points`` (6, 3): platform (spherical) joint centres in the table frame, whose
+    ``base_points`` (N_LEGS, 3): base (universal) joint centres in the world frame.
+    ``platform_points`` (N_LEGS, 3): platform (spherical) joint centres in the table frame, whose
     origin is the table-surface centre and whose axes are the world axes at the neutral pose.
     ``surface_centre`` (3,): the table-surface centre in the world at the neutral pose.
-    ``neutral_lengths`` (6,): leg lengths (joint centre to joint centre) at the neutral pose.
+    ``neutral_lengths`` (N_LEGS,): leg lengths (joint centre to joint centre) at the neutral pose.
     """
 
     base_points: np.ndarray
@@ -167,7 +169,7 @@ def hexapod_geometry(cfg: HexapodConfig) -> HexapodGeometry:
     for a in (base_points, platform_points, surface_centre, lengths):
         a.setflags(write=False)
     geometry = HexapodGeometry(base_points, platform_points, surface_centre, lengths, cfg.stroke)
-    condition = np.linalg.cond(HexapodKinematics(geometry).jacobian(np.zeros(6)))
+    condition = np.linalg.cond(HexapodKinematics(geometry).jacobian(np.zeros(N_DOF)))
     if not condition < MAX_JACOBIAN_CONDITION:
         raise ConfigError("hexapod.base_spread", f"the leg layout is (nearly) singular at the "
                           f"neutral pose (Jacobian condition number {condition:.3g}); change the "
@@ -179,15 +181,15 @@ class HexapodKinematics:
     """Leg inverse and forward kinematics of the table pose q = [x y z roll pitch yaw]
     (table-surface centre relative to its neutral position, space-fixed X-Y-Z Euler angles).
 
-    ``inverse(q) -> (6,)`` leg lengths; ``extension(q) -> (6,)`` lengths minus neutral
-    lengths (the servo setpoints); ``jacobian(q) -> (6, 6)`` d lengths / d q;
-    ``forward(lengths, guess) -> (6,)`` the pose by Newton iteration.
+    ``inverse(q) -> (N_LEGS,)`` leg lengths; ``extension(q) -> (N_LEGS,)`` lengths minus
+    neutral lengths (the servo setpoints); ``jacobian(q) -> (N_LEGS, N_DOF)`` d lengths / d q;
+    ``forward(lengths, guess) -> (N_DOF,)`` the pose by Newton iteration.
     """
 
     def __init__(self, geometry: HexapodGeometry) -> None:
         self.geometry = geometry
-        self._legs = np.empty((6, 3))
-        self._lengths = np.empty(6)
+        self._legs = np.empty((N_LEGS, 3))
+        self._lengths = np.empty(N_LEGS)
 
     def _leg_vectors(self, q: np.ndarray) -> np.ndarray:
         g = self.geometry
@@ -197,34 +199,34 @@ class HexapodKinematics:
         return rot
 
     def inverse(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Leg lengths (6,), m, of the pose ``q`` (6,)."""
+        """Leg lengths (N_LEGS,), m, of the pose ``q`` (N_DOF,)."""
         self._leg_vectors(q)
-        out = np.empty(6) if out is None else out
+        out = np.empty(N_LEGS) if out is None else out
         np.sqrt(np.einsum("ij,ij->i", self._legs, self._legs), out=out)
         return out
 
     def extension(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Leg extensions (6,), m: lengths minus the neutral lengths."""
+        """Leg extensions (N_LEGS,), m: lengths minus the neutral lengths."""
         out = self.inverse(q, out)
         out -= self.geometry.neutral_lengths
         return out
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """d lengths / d q (6, 6): row j is n_j^T [I, ((R p_j) x n_j)^T E(q)], n_j the unit leg."""
+        """d lengths / d q (N_LEGS, N_DOF): row j is n_j^T [I, ((R p_j) x n_j)^T E(q)], n_j the unit leg."""
         rot = self._leg_vectors(q)
         lengths = np.linalg.norm(self._legs, axis=1)
         n = self._legs / lengths[:, None]
         arm = self.geometry.platform_points @ rot.T
-        jac = np.empty((6, 6))
+        jac = np.empty((N_LEGS, N_DOF))
         jac[:, :3] = n
         jac[:, 3:] = np.cross(arm, n) @ euler_rate_matrix(q[3:6])
         return jac
 
     def forward(self, lengths: np.ndarray, guess: np.ndarray | None = None, tol: float = 1e-13,
                 max_iter: int = 30) -> np.ndarray:
-        """Pose (6,) whose leg lengths are ``lengths`` (6,), by Newton iteration from ``guess``
-        (the neutral pose by default). Raises RuntimeError if it does not converge."""
-        q = np.zeros(6) if guess is None else np.array(guess, dtype=float)
+        """Pose (N_DOF,) whose leg lengths are ``lengths`` (N_LEGS,), by Newton iteration from
+        ``guess`` (the neutral pose by default). Raises RuntimeError if it does not converge."""
+        q = np.zeros(N_DOF) if guess is None else np.array(guess, dtype=float)
         for _ in range(max_iter):
             residual = self.inverse(q) - lengths
             step = np.linalg.solve(self.jacobian(q), residual)
@@ -252,7 +254,7 @@ def servo_gains(hx: HexapodConfig) -> tuple[float, float, float]:
     The effective mass a leg moves is its rod plus a sixth of the table (assumed, the legs
     share the table about equally): kp = m w^2, kv = 2 zeta m w, ki = kp * servo_integral.
     """
-    leg_mass = hx.rod_mass + hx.table_mass / len(LEG_NAMES)
+    leg_mass = hx.rod_mass + hx.table_mass / N_LEGS
     omega = 2 * math.pi * hx.servo_frequency
     kp = leg_mass * omega ** 2
     return kp, 2 * hx.servo_damping * leg_mass * omega, kp * hx.servo_integral
@@ -311,33 +313,37 @@ def hexapod_values(scenario: Scenario) -> dict[str, str]:
         "rod_size": fmt_vec((ROD_RADIUS, part / 2)),
         "leg_actuator": "general" if hx.actuator == "hydraulic" else "pid",
         "leg_class": "leg_hydraulic" if hx.actuator == "hydraulic" else "leg_servo",
-        "home_ctrl": fmt_vec([0.0] * len(LEG_NAMES) + [-scenario.pretension] * len(CELL_NAMES)),
+        "home_ctrl": fmt_vec([0.0] * N_LEGS + [-t for t in scenario.links.pretension]),
+        "leg": [_leg_item(name, j, geo, part) for j, name in enumerate(LEG_NAMES)],
     }
-    for j, name in enumerate(LEG_NAMES):
-        base = geo.base_points[j]
-        length = float(geo.neutral_lengths[j])
-        values[f"base_mount_{name}_size"] = fmt_vec((BASE_MOUNT_RADIUS, base[2] / 2))
-        values[f"base_mount_{name}"] = fmt_vec((base[0], base[1], base[2] / 2))
-        values[f"table_joint_{name}"] = fmt_vec(geo.platform_points[j])
-        values[f"leg_{name}_base"] = fmt_vec(base)
-        values[f"leg_{name}_quat"] = fmt_vec(_quat_z_to(surface + geo.platform_points[j] - base))
-        values[f"leg_{name}_rod_com"] = fmt_vec((0.0, 0.0, length - part / 2))
-        values[f"leg_{name}_tip"] = fmt_vec((0.0, 0.0, length))
-    for i, name in enumerate(CELL_NAMES):
-        values[f"cord_anchor_{name}"] = fmt_vec(cord_anchor_points(scenario)[i])
-    values.update(scene_values(scenario, o_point, *OVERVIEW_CAMERA))
+    values.update(scene_values(scenario, surface, *OVERVIEW_CAMERA))
     return values
 
 
+def _leg_item(name: str, j: int, geo: HexapodGeometry, part: float) -> Item:
+    """The numbers of leg ``j`` (named ``name``) in the template's ``leg`` blocks."""
+    base = geo.base_points[j]
+    length = float(geo.neutral_lengths[j])
+    return Item(name, {
+        "mount_size": fmt_vec((BASE_MOUNT_RADIUS, base[2] / 2)),
+        "mount": fmt_vec((base[0], base[1], base[2] / 2)),
+        "joint": fmt_vec(geo.platform_points[j]),
+        "base": fmt_vec(base),
+        "quat": fmt_vec(_quat_z_to(geo.surface_centre + geo.platform_points[j] - base)),
+        "rod_com": fmt_vec((0.0, 0.0, length - part / 2)),
+        "tip": fmt_vec((0.0, 0.0, length))})
+
+
 def hexapod_xml(scenario: Scenario) -> str:
-    """The whole MJCF (hexapod, bench, load cells, cords, support, scene) of ``scenario``:
+    """The whole MJCF (hexapod, bench, load cells, links, support, scene) of ``scenario``:
     ``hexapod.xml.template`` filled in by :func:`hexapod_values`."""
     return render(TEMPLATE, hexapod_values(scenario))
 
 
 def build_model(scenario: Scenario) -> mujoco.MjModel:
-    """Compile the hexapod rig of ``scenario``."""
-    return mujoco.MjModel.from_xml_string(hexapod_xml(scenario))
+    """Compile the hexapod rig of ``scenario`` (ConfigError naming the link for a layout the
+    MJCF cannot represent, :func:`models.scene.compile_model`)."""
+    return compile_model(hexapod_xml(scenario), scenario.links)
 
 
 def packaged_scene() -> str:

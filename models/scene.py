@@ -4,17 +4,29 @@ The MJCF text lives in package-data templates next to this module (dm_control's 
 model is a file, code edits only what varies):
 
 - ``shared.xml.template``: the lab both models stand in (floor, key light, overview camera,
-  support frame with the support point O) and the four cords (tendons ``cord_i`` from the
-  cord anchors up to O, their ``cord`` default class and ``cord_i`` actuators);
+  support frame with the support point O) and the specimen's links (tendons ``cord_<link>``
+  from the cord anchors to their fixed anchors, their ``cord`` default class and ``cord_<link>``
+  actuators, a world site ``fixed_anchor_<link>`` for a fixed anchor other than O);
 - ``hexapod.xml.template`` (models/hexapod.py) and ``twin.xml.template`` (models/twin.py):
   the two models, each a whole MJCF file in MuJoCo Menagerie's layout.
 
 A model template takes a section of the shared template where a line holds only
-``${scene_<section>}`` (``scene_worldbody``, ``scene_asset``, ...), indented like that line;
-then every ``${name}`` is filled in from the values the model's module computes from the
-:class:`bench.config.Scenario` (numbers as MJCF text, 10 significant digits). Every
-placeholder must get a value and every value must have a placeholder (KeyError/ValueError
-otherwise), so a template and its module cannot drift apart silently.
+``${scene_<section>}`` (``scene_worldbody``, ``scene_asset``, ...), indented like that line.
+Then every repeated block is expanded: the lines between a line holding only ``${each KIND}``
+and one holding only ``${end KIND}`` are written once per item of ``values[KIND]`` (a list of
+:class:`Item`), in order, with ``${KIND}`` the item's name and ``${KIND.field}`` one of its
+fields (six legs, the links, the support posts: one block each instead of hand-unrolled
+copies). Last every ``${name}`` is filled in from the values the model's module computes from
+the :class:`bench.config.Scenario` (numbers as MJCF text, 10 significant digits; positions of
+the specimen exactly, :func:`fmt_exact`). Every placeholder must get a value and every value,
+and every field of an item, must have a placeholder (KeyError/ValueError otherwise), so a
+template and its module cannot drift apart silently.
+
+Why text blocks and not ``mujoco.MjSpec``: the templates stay the readable MJCF files they
+are (Menagerie's layout, diffable, ``scene.xml`` packaged for viewing), the compiled models of
+the default scenarios stay identical element for element (tests/test_models.py's fingerprint),
+and a block keeps the order of the elements it repeats, which fixes the compiled ids (legs
+1..6, then the links in the specimen's order).
 
 The shared template is spliced as text rather than by MuJoCo's ``<include>``: its numbers
 (the support frame's height, the cord law) vary with the scenario, and the rig's own
@@ -27,12 +39,16 @@ import math
 import re
 import string
 import textwrap
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from importlib import resources
 
+import mujoco
 import numpy as np
 
 from bench.config import Scenario
+from bench.errors import ConfigError
+from bench.rig import TENSION_ONLY_LAWS, Specimen
 
 #: The shared template (package data of ``models``).
 SHARED_TEMPLATE = "shared.xml.template"
@@ -40,13 +56,29 @@ SHARED_TEMPLATE = "shared.xml.template"
 CORD_FORCE_BOUND = 1.0e6
 #: Support posts stand at (+-x, +-y) with x = y = this, m (assumed: clear of the table plate).
 SUPPORT_POST_OFFSET = 0.95
+#: Corners of the support frame's posts, (sign x, sign y) of SUPPORT_POST_OFFSET (assumed).
+SUPPORT_POST_SIGNS = ((-1, -1), (1, -1), (1, 1), (-1, 1))
 #: Half width of a post's and a beam's square section, m (assumed).
 SUPPORT_HALF_SECTION = 0.05
 #: Height of the posts' tops above O, m (assumed: room for the hanger above O).
 SUPPORT_TOP_ABOVE_O = 0.12
+#: The site of the support point O, where a link whose fixed anchor is O ends.
+SUPPORT_SITE = "support_point"
+#: Characters an MJCF name of a link may carry (the link name is part of element names).
+_MJCF_NAME = re.compile(r"[A-Za-z0-9_-]+")
 
 _BLOCK = re.compile(r"^( *)\$\{scene_(\w+)\}\n", re.M)
 _SECTION = re.compile(r"^  <(\w+)>\n(.*?)^  </\1>\n", re.M | re.S)
+_EACH = re.compile(r"^ *\$\{each (\w+)\}\n(.*?)^ *\$\{end \1\}\n", re.M | re.S)
+
+
+@dataclass(frozen=True)
+class Item:
+    """One item of a repeated template block: ``${KIND}`` is ``name``, ``${KIND.f}`` is
+    ``fields["f"]`` (MJCF text)."""
+
+    name: str
+    fields: Mapping[str, str] = field(default_factory=dict)
 
 
 def fmt(x: float) -> str:
@@ -59,6 +91,18 @@ def fmt_vec(values) -> str:
     return " ".join(fmt(float(x)) for x in values)
 
 
+def fmt_exact(values) -> str:
+    """A vector as MJCF text that reads back as the same floats: 10 significant digits where
+    they do (the text of :func:`fmt_vec`), the shortest round-trip form otherwise (a link's
+    anchors, so that a tendon's length at q = 0 is the specimen's rest length)."""
+    out = []
+    for x in values:
+        x = float(x)
+        text = fmt(x)
+        out.append(text if float(text) == x else repr(x))
+    return " ".join(out)
+
+
 def look_at(pos, target) -> str:
     """xyaxes of a camera at ``pos`` looking at ``target`` with z up."""
     fwd = np.asarray(target, float) - np.asarray(pos, float)
@@ -69,48 +113,93 @@ def look_at(pos, target) -> str:
     return fmt_vec(np.concatenate([x, y]))
 
 
-def cord_anchor_points(scenario: Scenario) -> np.ndarray:
-    """P1..P4 (4, 3) relative to the table-surface centre (paper eqs (A.3)-(A.4))."""
-    w, b = scenario.ns.width, scenario.ns.depth
-    return np.array([[-w / 2, b / 2, 0.0], [w / 2, b / 2, 0.0], [w / 2, -b / 2, 0.0],
-                     [-w / 2, -b / 2, 0.0]])
+def _link_key(i: int, name: str) -> str:
+    return f"specimen.links[{i}].{name}"
 
 
-def cord_values(scenario: Scenario) -> dict[str, str]:
-    """The ``cord`` default class's numbers.
+def check_links(links: Specimen) -> None:
+    """ConfigError naming ``specimen.links[i].<field>`` for a link the MJCF cannot carry: a
+    name that is not a valid part of an MJCF element name, a non-finite anchor."""
+    for i, name in enumerate(links.names):
+        if not _MJCF_NAME.fullmatch(name):
+            raise ConfigError(_link_key(i, "name"), f"link {name!r:.40} cannot name MJCF "
+                              "elements (letters, digits, '_' and '-' only)")
+        for what, points in (("anchor", links.anchors), ("fixed", links.fixed)):
+            if not np.all(np.isfinite(points[i])):
+                raise ConfigError(_link_key(i, what), f"link {name!r} has a non-finite {what}")
+
+
+def fixed_at_support(links: Specimen, support_height: float) -> np.ndarray:
+    """(n,) bool: which links end at the support point O (their fixed anchor is exactly O,
+    ``support_height`` above the table surface), and so at the site ``support_point``."""
+    o_point = np.array([0.0, 0.0, support_height])
+    return np.array([np.array_equal(f, o_point) for f in links.fixed], dtype=bool)
+
+
+def fixed_site_names(links: Specimen, support_height: float) -> tuple[str, ...]:
+    """The site each link's tendon ends at: ``support_point`` (O) or ``fixed_anchor_<link>``."""
+    at_o = fixed_at_support(links, support_height)
+    return tuple(SUPPORT_SITE if o else f"fixed_anchor_{name}"
+                 for name, o in zip(links.names, at_o))
+
+
+def _law_attributes(k: float, l0: float, c: float, law: str) -> str:
+    """The cord actuator's law attributes: force ctrl + k l0 - k L - c dL/dt, clamped to <= 0
+    for the tension-only laws."""
+    return (f'biasprm="{fmt_vec((k * l0, -k, -c))}" forcelimited='
+            f'"{"true" if law in TENSION_ONLY_LAWS else "false"}"')
+
+
+def cord_values(scenario: Scenario) -> dict[str, object]:
+    """The links' numbers: the ``cord`` default class and the ``link`` items.
 
     A cord actuator is a ``general`` actuator on the cord tendon with force
     ``ctrl + k l0 - k L - c dL/dt`` (L the tendon length): the elastic and viscous parts of the
-    cord law act at every physics step, and ``ctrl`` carries the rest (pretension, hysteresis,
-    clamp), set once per control step by :class:`bench.ps.cordlaw.CordLaw`. A positive tendon force
-    pushes, so the tension is minus the actuator force. Tension-only laws clamp the force to
-    ``<= 0`` (never pushes when slack, at every physics step).
+    link's law act at every physics step, and ``ctrl`` carries the rest (pretension,
+    hysteresis), set once per control step by :class:`bench.ps.cordlaw.CordLaw`. A positive
+    tendon force pushes, so the tension is minus the actuator force. Tension-only laws clamp
+    the force to ``<= 0`` (never pushes when slack, at every physics step). The law's numbers
+    (k l0, -k, -c and the clamp) sit in the ``cord`` class when every link shares them (the
+    paper's cords), on each actuator otherwise.
     """
-    cords = scenario.cords
-    k = cords.stiffness
-    c = 0.0 if cords.law == "linear" else cords.damping
-    l0 = scenario.cord_rest_length
-    return {"cord_biasprm": fmt_vec((k * l0, -k, -c)),
-            "cord_forcelimited": "false" if cords.law == "linear" else "true",
-            "cord_forcerange": fmt_vec((-CORD_FORCE_BOUND, 0.0))}
+    links = scenario.links
+    check_links(links)
+    laws = []
+    for i, law in enumerate(links.laws):
+        c = 0.0 if law == "linear" else float(links.damping[i])
+        laws.append(_law_attributes(float(links.stiffness[i]), float(links.rest_length[i]), c,
+                                    law))
+    shared = all(a == laws[0] for a in laws)
+    sites = fixed_site_names(links, scenario.ns.support_height)
+    items = [Item(name, {"anchor": fmt_exact(links.anchors[i]), "fixed_site": sites[i],
+                         "law": "" if shared else " " + laws[i]})
+             for i, name in enumerate(links.names)]
+    return {"cord_law": " " + laws[0] if shared else "",
+            "cord_forcerange": fmt_vec((-CORD_FORCE_BOUND, 0.0)), "link": items}
 
 
-def scene_values(scenario: Scenario, support_point: np.ndarray, overview_pos, overview_target
-                 ) -> dict[str, str]:
-    """Every number of the shared template: the support frame around ``support_point`` (O,
-    world frame), the overview camera at ``overview_pos`` looking at ``overview_target``, and
-    the cords."""
+def scene_values(scenario: Scenario, surface: np.ndarray, overview_pos, overview_target
+                 ) -> dict[str, object]:
+    """Every number of the shared template: the support frame around O (``ns.support_height``
+    above ``surface``, the world position of the table surface / top face at q = 0), the
+    overview camera at ``overview_pos`` looking at ``overview_target``, the links and the
+    world sites of their fixed anchors other than O."""
+    support_point = surface + np.array([0.0, 0.0, scenario.ns.support_height])
     top = float(support_point[2]) + SUPPORT_TOP_ABOVE_O
     half = SUPPORT_HALF_SECTION
     post = SUPPORT_POST_OFFSET
+    links = scenario.links
+    at_o = fixed_at_support(links, scenario.ns.support_height)
     values = {"overview_pos": fmt_vec(overview_pos),
               "overview_xyaxes": look_at(overview_pos, overview_target),
               "support_point": fmt_vec(support_point),
               "support_post_size": fmt_vec((half, half, top / 2)),
               "support_beam_size": fmt_vec((math.hypot(post, post), half, half)),
-              "support_beam_pos": fmt_vec((0.0, 0.0, top + half))}
-    for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1)), start=1):
-        values[f"support_post_{i}"] = fmt_vec((sx * post, sy * post, top / 2))
+              "support_beam_pos": fmt_vec((0.0, 0.0, top + half)),
+              "post": [Item(str(i), {"pos": fmt_vec((sx * post, sy * post, top / 2))})
+                       for i, (sx, sy) in enumerate(SUPPORT_POST_SIGNS, start=1)],
+              "fixed": [Item(name, {"pos": fmt_exact(surface + links.fixed[i])})
+                        for i, name in enumerate(links.names) if not at_o[i]]}
     values.update(cord_values(scenario))
     return values
 
@@ -127,15 +216,66 @@ def shared_sections() -> dict[str, str]:
             for tag, body in _SECTION.findall(read_template(SHARED_TEMPLATE))}
 
 
-def render(template: str, values: Mapping[str, str]) -> str:
-    """The model template ``template`` with the shared sections spliced in and ``values``
-    filled in. Raises KeyError for a placeholder without a value, ValueError for a value
-    without a placeholder."""
+def _expand(template: str, text: str, items: Mapping[str, Sequence[Item]]) -> str:
+    """Every ``${each KIND}`` block of ``text`` written once per item of ``items[KIND]``."""
+    used: dict[str, set[str]] = {kind: set() for kind in items}
+    item_field = {}
+
+    def block(match: re.Match) -> str:
+        kind, body = match.group(1), match.group(2)
+        if kind not in items:
+            raise KeyError(f"{template}: no items for the block {kind!r}")
+        pattern = re.compile(r"\$\{" + kind + r"(?:\.(\w+))?\}")
+        item_field[kind] = {m.group(1) for m in pattern.finditer(body) if m.group(1)}
+        used[kind] |= item_field[kind]
+        out = []
+        for item in items[kind]:
+            def one(m: re.Match, item=item) -> str:
+                return item.name if m.group(1) is None else item.fields[m.group(1)]
+            out.append(pattern.sub(one, body))
+        return "".join(out)
+
+    text = _EACH.sub(block, text)
+    for kind, kind_items in items.items():
+        if kind not in item_field:
+            raise ValueError(f"{template}: no block for the items {kind!r}")
+        for item in kind_items:
+            unused = set(item.fields) - used[kind]
+            if unused:
+                raise ValueError(f"{template}: no placeholder for {kind}.{sorted(unused)}")
+    return text
+
+
+def render(template: str, values: Mapping[str, object]) -> str:
+    """The model template ``template`` with the shared sections spliced in, its repeated blocks
+    expanded (a value that is a list of :class:`Item` feeds the block of its name) and the
+    other ``values`` (str) filled in. Raises KeyError for a placeholder or a block without a
+    value, ValueError for a value or an item field without a placeholder."""
     sections = shared_sections()
     text = _BLOCK.sub(lambda m: textwrap.indent(sections[m.group(2)], m.group(1)),
                       read_template(template))
+    items = {k: v for k, v in values.items() if isinstance(v, list)}
+    text = _expand(template, text, items)
     filled = string.Template(text)
-    unused = set(values) - set(filled.get_identifiers())
+    scalars = {k: v for k, v in values.items() if k not in items}
+    unused = set(scalars) - set(filled.get_identifiers())
     if unused:
         raise ValueError(f"{template}: no placeholder for {sorted(unused)}")
-    return filled.substitute(values)
+    return filled.substitute(scalars)
+
+
+def compile_model(text: str, links: Specimen) -> mujoco.MjModel:
+    """Compile the MJCF ``text`` of a model carrying ``links``; a compiler error on an element
+    of a link (``cord_<link>``, ``load_cell_<link>``, ``cord_anchor_<link>``,
+    ``fixed_anchor_<link>``) is a ConfigError naming ``specimen.links[i]``, not a traceback."""
+    try:
+        return mujoco.MjModel.from_xml_string(text)
+    except ValueError as error:
+        message = str(error)
+        for i, name in enumerate(links.names):
+            if re.search(r"(cord|load_cell|cord_anchor|fixed_anchor)_" + re.escape(name)
+                         + r"(?![A-Za-z0-9_-])", message):
+                first = message.strip().splitlines()[0] if message.strip() else "error"
+                raise ConfigError(f"specimen.links[{i}]", f"link {name!r}: the MJCF cannot "
+                                  f"represent it (MuJoCo: {first})") from None
+        raise

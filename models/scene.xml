@@ -1,8 +1,9 @@
 <mujoco model="hexapod_rig">
-  <!-- The mujoco plant: a Stewart-platform hexapod table carrying the test bench, four load
-    cells, four cords up to the support point O (models/README.md). models/hexapod.py
-    fills in the numbers that vary with the scenario and, at the scene_ lines, the
-    sections shared with the twin (shared.xml.template). -->
+  <!-- The mujoco plant: a Stewart-platform hexapod table carrying the test bench, a load
+    cell per link of the specimen, the links to their fixed anchors (the paper's: four cords
+    up to the support point O; models/README.md). models/hexapod.py fills in the numbers
+    that vary with the scenario and, at the scene_ lines, the sections shared with the twin
+    (shared.xml.template); each "each" block is written once per leg or link. -->
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.00048828125" integrator="implicitfast" gravity="0 0 -9.81">
     <flag contact="disable"/>
@@ -24,12 +25,13 @@
       <default class="collision">
         <geom group="3" contype="1" conaffinity="1"/>
       </default>
-      <!-- A cord: a spatial tendon from its anchor up to O, driven by a general actuator of
-        force ctrl + k l0 - k L - c dL/dt (models/README.md, the cords). -->
+      <!-- A cord: a spatial tendon from its anchor to its fixed anchor, driven by a general
+        actuator of force ctrl + k l0 - k L - c dL/dt (models/README.md, the cords); the law's
+        numbers here when every link shares them, on each actuator otherwise. -->
       <default class="cord">
         <tendon width="0.012" rgba="0.1 0.1 0.1 1"/>
-        <general gainprm="1" biastype="affine" biasprm="11749.89362 -10000 -40" ctrllimited="false"
-          forcelimited="true" forcerange="-1000000 0"/>
+        <general gainprm="1" biastype="affine" biasprm="11749.89362 -10000 -40" forcelimited="true" ctrllimited="false"
+          forcerange="-1000000 0"/>
       </default>
       <!-- The two hinges of a leg's universal joint at the base. -->
       <default class="universal">
@@ -75,7 +77,8 @@
     <camera name="overview" pos="5.2 -2.1 2.9" xyaxes="0.3744630496 0.9272418371 -0 -0.2543956527 0.1027367059 0.9616277976"/>
     <geom name="floor" class="collision" group="0" type="plane" size="0 0 0.05" material="floor"/>
     <site name="support_point" pos="0 0 2.36" size="0.03" rgba="0.9 0.9 0.2 1"/>
-    <!-- Four posts at the corners of a square and two diagonal beams across their tops. -->
+    <!-- The fixed anchors other than O (the floor, a wall), one world site per such link. -->
+    <!-- Posts at the corners of a square and two diagonal beams across their tops. -->
     <geom name="support_post_1" class="support_frame" size="0.05 0.05 1.24" pos="-0.95 -0.95 1.24"/>
     <geom name="support_post_2" class="support_frame" size="0.05 0.05 1.24" pos="0.95 -0.95 1.24"/>
     <geom name="support_post_3" class="support_frame" size="0.05 0.05 1.24" pos="0.95 0.95 1.24"/>
@@ -102,7 +105,7 @@
     <geom name="base_mount_6" class="visual" type="cylinder" material="cylinder" size="0.1 0.125"
       pos="-0.4269764991 -1.174815334 0.125"/>
     <!-- The table: a free body whose frame is the table surface (origin at its centre, the
-      plane of the cord anchors P1..P4). -->
+      plane of the paper's cord anchors P1..P4), the frame of the links' bench anchors. -->
     <body name="table" pos="0 0 1.45">
       <freejoint name="table"/>
       <inertial pos="0 0 -0.15" mass="900" diaginertia="198.75 198.75 384"/>
@@ -127,7 +130,8 @@
       <geom name="table_clevis_5" class="visual" type="sphere" size="0.06" pos="-0.8370175581 -0.147991917 -0.2"/>
       <site name="table_joint_6" pos="0.2903440194 -0.7988744272 -0.2" size="0.03" group="4"/>
       <geom name="table_clevis_6" class="visual" type="sphere" size="0.06" pos="0.2903440194 -0.7988744272 -0.2"/>
-      <!-- Load cells at P1..P4, each carrying its cord's anchor. -->
+      <!-- A load cell at each link's bench anchor (the paper's: P1..P4), carrying the link's
+        anchor. -->
       <body name="load_cell_1" pos="-0.5 0.55 0">
         <inertial pos="0 0 0" mass="0.1" diaginertia="8e-05 8e-05 8e-05"/>
         <geom name="load_cell_1" class="visual" type="cylinder" size="0.045 0.03" pos="0 0 -0.03"

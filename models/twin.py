@@ -1,6 +1,8 @@
 """MJCF of the twin: the monolithic truth of the mujoco plant (docs/design.md §1, plant 3).
 
-The NS box itself hangs from the same four cords up to O: no table, no delay, no noise::
+The NS box itself hangs from the plant's specimen (``scenario.links``: the same links, bench
+anchors on its top face, fixed anchors in the world; the paper's four cords up to O by
+default): no table, no delay, no noise::
 
                  O  support_point, ns.support_height above the top face at q = 0
               .´/ \\`.
@@ -10,9 +12,9 @@ The NS box itself hangs from the same four cords up to O: no table, no delay, no
     +-------------------------+   w (x) = ns.width, b (y) = ns.depth, h = ns.height
 
 Mass ns.mass, inertia about C m/12 diag(b^2 + h^2, w^2 + h^2, w^2 + b^2) (the physical box,
-docs/design.md §4). The MJCF text is ``models/twin.xml.template``; the cords (tendons, their
-actuators and the ``cord`` default class), the floor, light, camera and support frame are the
-ones the rig draws too (``models/shared.xml.template``, :mod:`models.scene`). Damping, the yaw
+docs/design.md §4). The MJCF text is ``models/twin.xml.template``; the links (tendons, their
+actuators, the ``cord`` default class and the fixed anchors' sites), the floor, light, camera
+and support frame are the ones the rig draws too (``models/shared.xml.template``, :mod:`models.scene`). Damping, the yaw
 spring and the pulse load of paper eq. (5) are applied by bench/plants/twin.py.
 """
 
@@ -21,8 +23,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from bench.config import CELL_NAMES, DT, Scenario
-from models.scene import cord_anchor_points, fmt, fmt_vec, render, scene_values
+from bench.config import DT, Scenario
+from models.scene import compile_model, fmt, fmt_vec, render, scene_values
 
 #: Physics steps of the twin per control step (assumed; the twin is cheap, so it is stepped
 #: finer than the plant: DT / 4).
@@ -40,7 +42,6 @@ def twin_values(scenario: Scenario) -> dict[str, str]:
     ns = scenario.ns
     m, w, b, h = ns.mass, ns.width, ns.depth, ns.height
     top = np.array([0.0, 0.0, TOP_FACE_HEIGHT])
-    o_point = top + np.array([0.0, 0.0, ns.support_height])
     values = {
         "timestep": fmt(DT / TWIN_SUBSTEPS),
         "gravity": fmt_vec((0.0, 0.0, -ns.gravity)),
@@ -50,11 +51,9 @@ def twin_values(scenario: Scenario) -> dict[str, str]:
         "box_inertia": fmt_vec((m / 12 * (b * b + h * h), m / 12 * (w * w + h * h),
                                 m / 12 * (w * w + b * b))),
         "box_size": fmt_vec((w / 2, b / 2, h / 2)),
-        "home_ctrl": fmt_vec([-scenario.pretension] * len(CELL_NAMES)),
+        "home_ctrl": fmt_vec([-t for t in scenario.links.pretension]),
     }
-    for i, name in enumerate(CELL_NAMES):
-        values[f"cord_anchor_{name}"] = fmt_vec(cord_anchor_points(scenario)[i])
-    values.update(scene_values(scenario, o_point, *OVERVIEW_CAMERA))
+    values.update(scene_values(scenario, top, *OVERVIEW_CAMERA))
     return values
 
 
@@ -64,5 +63,6 @@ def twin_xml(scenario: Scenario) -> str:
 
 
 def build_twin(scenario: Scenario) -> mujoco.MjModel:
-    """Compile the twin of ``scenario``."""
-    return mujoco.MjModel.from_xml_string(twin_xml(scenario))
+    """Compile the twin of ``scenario`` (ConfigError naming the link for a layout the MJCF
+    cannot represent, :func:`models.scene.compile_model`)."""
+    return compile_model(twin_xml(scenario), scenario.links)
