@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from bench import scenarios
-from bench.config import DT, FaultsConfig
+from bench.config import CELL_NAMES, DT, FaultsConfig
 from bench.loop.hybrid import make_plant, run_hybrid
 from bench.ps.faults import SensorFault
 
@@ -68,7 +68,7 @@ def _tripped(plant, limit: str, channel: str, *overrides: str):
 def _fault(kind: str, channel: str = "load_cell_2", magnitude: float = 0.0, start: float = 10 * DT,
            duration: float = 5 * DT) -> SensorFault:
     return SensorFault(FaultsConfig(kind=kind, channel=channel, start=start, duration=duration,
-                                    magnitude=magnitude))
+                                    magnitude=magnitude), CELL_NAMES)
 
 
 def _drive(fault: SensorFault, steps: int = 20):

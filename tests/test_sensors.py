@@ -11,7 +11,9 @@ from bench.config import CONTROL_RATE_HZ, DT, SensorsConfig
 from bench.ps.filters import ChebyshevLowpass
 from bench.ps.sensors import NOISE_BLOCK_STEPS, LoadCells, PoseSensor
 
-F0 = np.full(4, 1742.0)  # about the pretension of paper eq. (8), N
+#: The paper's four load cells (the default specimen).
+CELLS = 4
+F0 = np.full(CELLS, 1742.0)  # about the pretension of paper eq. (8), N
 #: Steps read in the statistical tests: 5 s, crossing two noise blocks.
 STEPS = 5 * CONTROL_RATE_HZ
 
@@ -44,7 +46,7 @@ def _moving_pose(steps: int) -> np.ndarray:
 def test_same_seed_is_bit_identical_and_another_seed_differs():
     cfg = SensorsConfig()
     steps = NOISE_BLOCK_STEPS + 100
-    a, b, c = LoadCells(cfg, 3), LoadCells(cfg, 3), LoadCells(cfg, 4)
+    a, b, c = (LoadCells(cfg, seed, n_cells=CELLS) for seed in (3, 3, 4))
     a.reset(3, F0)
     b.reset(3, F0)
     c.reset(4, F0)
@@ -65,9 +67,9 @@ def test_same_seed_is_bit_identical_and_another_seed_differs():
 
 def test_noise_is_a_function_of_the_step_and_the_streams_are_independent():
     cfg = _cfg(filter=False, hum_amplitude=0.0, force_resolution=0.0)
-    sequential = LoadCells(cfg, 5)
+    sequential = LoadCells(cfg, 5, n_cells=CELLS)
     noise = _forces(sequential, NOISE_BLOCK_STEPS + 10) - F0
-    direct = LoadCells(cfg, 5)
+    direct = LoadCells(cfg, 5, n_cells=CELLS)
     k = NOISE_BLOCK_STEPS + 7
     np.testing.assert_array_equal(direct.read(k, F0) - F0, noise[k])
     np.testing.assert_array_equal(direct.read(3, F0) - F0, noise[3])
@@ -80,7 +82,7 @@ def test_noise_is_a_function_of_the_step_and_the_streams_are_independent():
 
 def test_force_noise_std_is_right():
     cfg = _cfg(filter=False, hum_amplitude=0.0, force_resolution=0.0, force_noise=2.5)
-    noise = _forces(LoadCells(cfg, 11), STEPS) - F0
+    noise = _forces(LoadCells(cfg, 11, n_cells=CELLS), STEPS) - F0
     # 40960 samples: the relative std error of the std estimate is 1/sqrt(2 n) = 0.35 %, so
     # 1.5 % is 4.3 of those (a seeded draw: bounds of a few sampling errors, not of the draw)
     assert noise.std() == pytest.approx(2.5, rel=0.015, abs=0)  # measured: 0.13 %
@@ -101,7 +103,7 @@ def test_pose_noise_std_is_right():
 
 def test_hum_amplitude_and_frequency_before_filtering():
     cfg = _cfg(filter=False, force_noise=0.0, force_resolution=0.0, hum_amplitude=5.0)
-    cells = LoadCells(cfg, 1)
+    cells = LoadCells(cfg, 1, n_cells=CELLS)
     hum = _forces(cells, CONTROL_RATE_HZ) - F0  # 1 s = exactly 50 periods
     t = np.arange(CONTROL_RATE_HZ) * DT
     for c in range(4):
@@ -116,7 +118,7 @@ def test_hum_amplitude_and_frequency_before_filtering():
 
 def test_filter_removes_the_hum():
     cfg = _cfg(force_noise=0.0, force_resolution=0.0, hum_amplitude=5.0)
-    cells = LoadCells(cfg, 1)
+    cells = LoadCells(cfg, 1, n_cells=CELLS)
     cells.reset(1, F0)
     out = _forces(cells, 3 * CONTROL_RATE_HZ)[CONTROL_RATE_HZ:] - F0
     assert np.abs(out).max() < 5.0 * 10 ** (-40 / 20)
@@ -124,20 +126,20 @@ def test_filter_removes_the_hum():
 
 def test_quantization_step():
     cfg = _cfg(filter=False, force_noise=0.0, hum_amplitude=0.0, force_resolution=0.1)
-    cells = LoadCells(cfg, 0)
+    cells = LoadCells(cfg, 0, n_cells=CELLS)
     truth = np.array([1742.04, 1742.06, -3.149, 0.0])
     reading = cells.read(0, truth)
     np.testing.assert_allclose(reading, [1742.0, 1742.1, -3.1, 0.0], rtol=0, atol=1e-9)
     # with noise, every reading is a multiple of the resolution, within half a step of truth
     cfg = _cfg(filter=False, hum_amplitude=0.0, force_resolution=0.1, force_noise=2.0)
-    raw = _forces(LoadCells(cfg, 9), 2000)
+    raw = _forces(LoadCells(cfg, 9, n_cells=CELLS), 2000)
     steps = raw / 0.1
     np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-6)
 
 
 def test_disabled_sensors_pass_the_truth_exactly():
     cfg = _cfg(enabled=False, filter=False)
-    cells = LoadCells(cfg, 0)
+    cells = LoadCells(cfg, 0, n_cells=CELLS)
     rng = np.random.default_rng(0)
     for k in range(50):
         truth = F0 + rng.standard_normal(4)
@@ -152,7 +154,7 @@ def test_disabled_sensors_pass_the_truth_exactly():
 def test_enabled_off_filter_on_is_the_filtered_truth():
     cfg = _cfg(enabled=False)
     truth = F0 + 50.0 * np.sin(2 * np.pi * 2.0 * np.arange(3000) * DT)[:, None]
-    cells = LoadCells(cfg, 0)
+    cells = LoadCells(cfg, 0, n_cells=CELLS)
     cells.reset(0, truth[0])
     out = np.array([cells.read(k, row).copy() for k, row in enumerate(truth)])
     expected = ChebyshevLowpass(cfg, 4).apply(truth)
@@ -179,7 +181,7 @@ def test_velocity_noise_with_the_default_filter():
 
 
 def test_reads_reuse_their_buffers_and_check_shapes():
-    cells = LoadCells(SensorsConfig(), 0)
+    cells = LoadCells(SensorsConfig(), 0, n_cells=CELLS)
     assert cells.read(0, F0) is cells.read(1, F0)
     sensor = PoseSensor(SensorsConfig(), 0)
     first = sensor.read(0, np.zeros(6))

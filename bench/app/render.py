@@ -5,9 +5,10 @@ What a frame shows:
 - the **physical substructure** as the plant has it: for the ``mujoco`` plant the whole rig of
   models/hexapod.py (legs, table, test bench, load cells, cords, support); for the ``ideal``
   plant, which has no MuJoCo model, the twin's box (models/twin.py) posed kinematically at the
-  table pose q_PS, with its cords up to O;
-- the **numerical substructure** as a translucent green ghost box (and its four cords to O),
-  drawn as scene user geoms at the NS pose mapped onto the table frame: its top face sits at
+  table pose q_PS, with its links to their fixed anchors;
+- the **numerical substructure** as a translucent green ghost box (and a line per link of the
+  specimen, from its bench anchor to its fixed anchor, whatever links the model has), drawn
+  as scene user geoms at the NS pose mapped onto the table frame: its top face sits at
   the neutral table-surface centre moved by the NS q (space-fixed XYZ Euler angles);
 - optionally a bottom panel with the residual eps_q = q_PS - q_NS drawn up to the frame's
   time (translations in mm, rotations in mrad, both axes sharing their zero), plus a text
@@ -51,6 +52,7 @@ import numpy as np  # noqa: E402
 
 from bench.config import DOF_NAMES, DT, Scenario  # noqa: E402
 from bench.errors import ConfigError  # noqa: E402
+from bench.rig import N_DOF, N_TRANSLATIONS  # noqa: E402
 
 VIDEO_FILE = "video.mp4"
 DEFAULT_FPS = 30
@@ -63,7 +65,7 @@ GHOST_RGBA = np.array([0.1, 0.95, 0.2, 0.4], dtype=np.float32)
 #: The ghost is drawn this much larger than the NS box (m per half extent), so that it wraps a
 #: PS body in the same pose instead of fighting it for the same pixels.
 GHOST_MARGIN = 0.006
-#: Width of the ghost's cord lines, m.
+#: Width of the ghost's link lines, m.
 GHOST_CORD_WIDTH = 0.008
 #: Share of the frame height given to the eps_q panel.
 PANEL_SHARE = 0.3
@@ -88,7 +90,7 @@ def camera_names(model: mujoco.MjModel) -> list[str]:
 class Frames:
     """States of the recorded frames: ``t`` (F,) s, ``qpos`` (F, nq) the scene's MuJoCo qpos
     (empty columns for the ideal plant), ``q_ns``, ``q_ps`` (the true table pose) and
-    ``q_ps_measured`` (the pose the coordinator and the metrics see) (F, 6) relative to the
+    ``q_ps_measured`` (the pose the coordinator and the metrics see) (F, N_DOF) relative to the
     neutral pose [x y z roll pitch yaw] (m, rad); ``count`` frames are filled."""
 
     t: np.ndarray
@@ -100,12 +102,12 @@ class Frames:
 
     @property
     def eps_q(self) -> np.ndarray:
-        """Residual on the measured pose, q_PS - q_NS (count, 6), as J1 and J2 use it."""
+        """Residual on the measured pose, q_PS - q_NS (count, N_DOF), as J1 and J2 use it."""
         return self.q_ps_measured[: self.count] - self.q_ns[: self.count]
 
     @property
     def eps_q_true(self) -> np.ndarray:
-        """Residual on the true table pose (count, 6): the offset a frame shows."""
+        """Residual on the true table pose (count, N_DOF): the offset a frame shows."""
         return self.q_ps[: self.count] - self.q_ns[: self.count]
 
 
@@ -138,8 +140,8 @@ class FrameRecorder:
             nq = 0 if data is None else data.qpos.shape[0]
             n = self.frame_steps.shape[0]
             frames = self.frames = Frames(t=self.frame_steps * DT, qpos=np.zeros((n, nq)),
-                                          q_ns=np.zeros((n, 6)), q_ps=np.zeros((n, 6)),
-                                          q_ps_measured=np.zeros((n, 6)))
+                                          q_ns=np.zeros((n, N_DOF)), q_ps=np.zeros((n, N_DOF)),
+                                          q_ps_measured=np.zeros((n, N_DOF)))
         i = frames.count
         while i < self.frame_steps.shape[0] and self.frame_steps[i] == k + 1:
             if frames.qpos.shape[1]:
@@ -191,7 +193,29 @@ def check_camera(scenario: Scenario, camera: str) -> None:
 
 
 # -- the scenes -----------------------------------------------------------------------------
-class _RigScene:
+def fixed_anchor_sites(model: mujoco.MjModel, scenario: Scenario) -> np.ndarray:
+    """Site ids (n,) of the fixed anchors of the specimen's links in ``model`` (the rig's or
+    the twin's): ``support_point`` (O) or the link's own ``fixed_anchor_<link>``."""
+    from models.scene import fixed_site_names
+
+    names = fixed_site_names(scenario.links, scenario.ns.support_height)
+    return np.array([model.site(name).id for name in names], dtype=int)
+
+
+class _Scene:
+    """What both scenes share: the model, its data and the links' fixed anchors."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    neutral_top: np.ndarray
+    _fixed: np.ndarray
+
+    def fixed_points(self) -> np.ndarray:
+        """World positions (n, 3) of the links' fixed anchors, m."""
+        return self.data.site_xpos[self._fixed]
+
+
+class _RigScene(_Scene):
     """The mujoco plant's rig; a frame sets the whole qpos the plant had."""
 
     def __init__(self, scenario: Scenario) -> None:
@@ -200,17 +224,14 @@ class _RigScene:
         self.model = build_model(scenario)
         self.data = mujoco.MjData(self.model)
         self.neutral_top = np.array(hexapod_geometry(scenario.hexapod).surface_centre, float)
-        self._support = self.model.site("support_point").id
+        self._fixed = fixed_anchor_sites(self.model, scenario)
 
     def pose(self, frames: Frames, i: int) -> None:
         self.data.qpos[:] = frames.qpos[i]
         mujoco.mj_fwdPosition(self.model, self.data)
 
-    def support_point(self) -> np.ndarray:
-        return self.data.site_xpos[self._support]
 
-
-class _TwinScene:
+class _TwinScene(_Scene):
     """For the ideal plant: the twin's box posed kinematically at the table pose q_PS."""
 
     def __init__(self, scenario: Scenario) -> None:
@@ -220,7 +241,7 @@ class _TwinScene:
         self.data = mujoco.MjData(self.model)
         self.neutral_top = np.array([0.0, 0.0, TOP_FACE_HEIGHT])
         self._adr = int(self.model.jnt_qposadr[self.model.joint("box").id])
-        self._support = self.model.site("support_point").id
+        self._fixed = fixed_anchor_sites(self.model, scenario)
         self._quat = np.zeros(4)
 
     def pose(self, frames: Frames, i: int) -> None:
@@ -232,9 +253,6 @@ class _TwinScene:
         mujoco.mju_mat2Quat(self._quat, rotation_xyz(q[3:]).reshape(9))
         self.data.qpos[a + 3:a + 7] = self._quat
         mujoco.mj_fwdPosition(self.model, self.data)
-
-    def support_point(self) -> np.ndarray:
-        return self.data.site_xpos[self._support]
 
 
 def _gl_context(width: int, height: int):
@@ -264,8 +282,6 @@ class VideoRenderer:
         check_size(width, height)
         check_exaggerate(exaggerate)
         self.exaggerate = float(exaggerate)
-        from models.hexapod import cord_anchor_points
-
         self.scenario = scenario
         self.frames = frames
         self.scene = _RigScene(scenario) if scenario.run.plant == "mujoco" else _TwinScene(scenario)
@@ -294,7 +310,8 @@ class VideoRenderer:
         self._out = np.empty((height, width, 3), dtype=np.uint8)
         ns = scenario.ns
         self._half = np.array([ns.width / 2, ns.depth / 2, ns.height / 2]) + GHOST_MARGIN
-        self._anchors = cord_anchor_points(scenario)
+        #: Bench anchors (n, 3) of the specimen's links in the table (and NS top-face) frame.
+        self._anchors = np.array(scenario.links.anchors)
         self._panel = self._panel_image() if panel else None
 
     @staticmethod
@@ -329,7 +346,7 @@ class VideoRenderer:
         from models.hexapod import rotation_xyz
 
         scn = self._scn
-        if scn.ngeom + 5 > scn.maxgeom:
+        if scn.ngeom + 1 + len(self._anchors) > scn.maxgeom:
             return
         rot = rotation_xyz(q_ns[3:])
         top = self.scene.neutral_top + q_ns[:3]
@@ -338,13 +355,12 @@ class VideoRenderer:
         mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_BOX, self._half, centre,
                             rot.reshape(9), GHOST_RGBA)
         scn.ngeom += 1
-        support = self.scene.support_point()
-        for anchor in self._anchors:
+        for anchor, fixed in zip(self._anchors, self.scene.fixed_points()):
             geom = scn.geoms[scn.ngeom]
             mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
                                 np.eye(3).reshape(9), GHOST_RGBA)
             mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, GHOST_CORD_WIDTH,
-                                 top + rot @ anchor, support)
+                                 top + rot @ anchor, fixed)
             scn.ngeom += 1
 
     def _panel_image(self) -> np.ndarray:
@@ -362,14 +378,17 @@ class VideoRenderer:
         frames = self.frames
         t = frames.t[: frames.count]
         eps = frames.eps_q * 1e3
-        colours = ("#ff6b6b", "#ffd93d", "#6bcbff", "#ff6b6b", "#ffd93d", "#6bcbff")
+        axis_colours = ("#ff6b6b", "#ffd93d", "#6bcbff")
+        nt = N_TRANSLATIONS
         lines = []
         for i, name in enumerate(DOF_NAMES):
             # One colour per axis: x and roll, y and pitch, z and yaw.
-            target, style = (ax, "-") if i < 3 else (ax2, ":")
-            label = f"{name} / {DOF_NAMES[i + 3]}" if i < 3 else "_"
-            lines += target.plot(t, eps[:, i], style, color=colours[i], lw=1.2, label=label)
-        for a, label, part in ((ax, "mm (solid)", eps[:, :3]), (ax2, "mrad (dotted)", eps[:, 3:])):
+            target, style = (ax, "-") if i < nt else (ax2, ":")
+            label = f"{name} / {DOF_NAMES[i + nt]}" if i < nt else "_"
+            lines += target.plot(t, eps[:, i], style, color=axis_colours[i % nt], lw=1.2,
+                                 label=label)
+        for a, label, part in ((ax, "mm (solid)", eps[:, :nt]),
+                               (ax2, "mrad (dotted)", eps[:, nt:])):
             a.set_facecolor("#1b1e22")
             a.tick_params(colors="#d0d0d0", labelsize=PANEL_FONT, length=2)
             a.yaxis.get_offset_text().set(color="#d0d0d0", fontsize=PANEL_FONT)
@@ -416,11 +435,13 @@ class VideoRenderer:
         mujoco.mjr_render(self._rect, self._scn, self._con)
         true = frames.q_ps[i] - frames.q_ns[i]
         measured = frames.q_ps_measured[i] - frames.q_ns[i]
+        nt = N_TRANSLATIONS
         left = "t\n|eps_q| true\n|eps_q| measured"
         right = (f"{frames.t[i]:.2f} s\n"
-                 f"{np.linalg.norm(true[:3]) * 1e3:.3f} mm, {np.linalg.norm(true[3:]) * 1e3:.3f} mrad\n"
-                 f"{np.linalg.norm(measured[:3]) * 1e3:.3f} mm, "
-                 f"{np.linalg.norm(measured[3:]) * 1e3:.3f} mrad")
+                 f"{np.linalg.norm(true[:nt]) * 1e3:.3f} mm, "
+                 f"{np.linalg.norm(true[nt:]) * 1e3:.3f} mrad\n"
+                 f"{np.linalg.norm(measured[:nt]) * 1e3:.3f} mm, "
+                 f"{np.linalg.norm(measured[nt:]) * 1e3:.3f} mrad")
         if self.exaggerate != 1.0:
             left += "\nghost offset"
             right += f"\nx {self.exaggerate:g} (exaggerated)"

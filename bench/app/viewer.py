@@ -3,7 +3,8 @@
 The loop runs in this process; its ``on_step`` hook paces it to ``speed`` simulated seconds
 per wall-clock second (an explicit real-time mode, never used by batch runs), redraws the
 viewer at about 60 frames per simulated second, and draws the NS ghost (as in
-:mod:`bench.app.render`) into the viewer's user scene. Closing the window ends the test like a
+:mod:`bench.app.render`: the box and a line per link of the specimen to its fixed anchor)
+into the viewer's user scene. Closing the window ends the test like a
 Ctrl-C: the loop returns "aborted: interrupted ...".
 
 The window opens on the whole rig (the ``close`` free camera of :mod:`bench.app.render`); the
@@ -22,6 +23,7 @@ import numpy as np
 
 from bench.config import DT, Scenario
 from bench.errors import ConfigError
+from bench.rig import N_TRANSLATIONS
 
 #: Viewer redraws per simulated second.
 VIEW_FPS = 60
@@ -58,7 +60,7 @@ class _ViewerHook:
     def __init__(self, handle, scenario: Scenario, speed: float, printer=None) -> None:
         import mujoco
 
-        from models.hexapod import cord_anchor_points, hexapod_geometry
+        from models.hexapod import hexapod_geometry
 
         self.handle = handle
         self.speed = speed
@@ -67,7 +69,11 @@ class _ViewerHook:
         self.top = np.array(hexapod_geometry(scenario.hexapod).surface_centre, float)
         ns = scenario.ns
         self.half = np.array([ns.width / 2, ns.depth / 2, ns.height / 2])
-        self.anchors = cord_anchor_points(scenario)
+        #: Bench anchors (n, 3) of the specimen's links in the table frame; their fixed anchors'
+        #: sites in the rig are resolved on the first ghost (``fixed_sites``).
+        self.anchors = np.array(scenario.links.anchors)
+        self.scenario = scenario
+        self.fixed_sites: np.ndarray | None = None
         self.mujoco = mujoco
         self.printer = printer
         self.status_every = max(1, round(STATUS_EVERY / DT))
@@ -81,7 +87,11 @@ class _ViewerHook:
         scn = self.handle.user_scn
         rot = rotation_xyz(ns.q[3:])
         top = self.top + ns.q[:3]
-        support = plant.data.site_xpos[plant.model.site("support_point").id]
+        if self.fixed_sites is None:
+            from bench.app.render import fixed_anchor_sites
+
+            self.fixed_sites = fixed_anchor_sites(plant.model, self.scenario)
+        fixed = plant.data.site_xpos[self.fixed_sites]
         scn.ngeom = 0
         mj.mjv_initGeom(scn.geoms[0], mj.mjtGeom.mjGEOM_BOX, self.half,
                         top + rot @ np.array([0.0, 0.0, -self.half[2]]), rot.reshape(9), GHOST_RGBA)
@@ -90,17 +100,18 @@ class _ViewerHook:
             mj.mjv_initGeom(geom, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
                             np.eye(3).reshape(9), GHOST_RGBA)
             mj.mjv_connector(geom, mj.mjtGeom.mjGEOM_CAPSULE, GHOST_CORD_WIDTH, top + rot @ anchor,
-                             support)
+                             fixed[i - 1])
         scn.ngeom = 1 + len(self.anchors)
 
     def __call__(self, k: int, plant, ns) -> None:
         if self.printer is not None and (k + 1) % self.status_every == 0:
             eps = plant.q - ns.q
+            nt = N_TRANSLATIONS
             wall = time.perf_counter() - self.start
             self.printer(f"  t = {(k + 1) * DT:6.2f} / {self.duration:g} s, "
                          f"{(k + 1) * DT / wall if wall > 0 else 0.0:4.2f}x real time, "
-                         f"|eps_q| {np.linalg.norm(eps[:3]) * 1e3:.3f} mm, "
-                         f"{np.linalg.norm(eps[3:]) * 1e3:.3f} mrad (measured pose)")
+                         f"|eps_q| {np.linalg.norm(eps[:nt]) * 1e3:.3f} mm, "
+                         f"{np.linalg.norm(eps[nt:]) * 1e3:.3f} mrad (measured pose)")
         if (k + 1) % self.every:
             return
         if not self.handle.is_running():

@@ -177,7 +177,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
     log = RunLog(steps)
     guard = Interlocks(scenario, plant)
-    fault = make_fault(scenario.faults)
+    fault = make_fault(scenario.faults, scenario.links.cell_names)
     limits = scenario.interlocks
     energy = EnergyMonitor(steps, limits.max_spurious_energy if limits.enabled else None)
 

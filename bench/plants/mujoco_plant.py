@@ -1,17 +1,20 @@
-"""The mujoco plant: the hexapod table, test bench, cords and load cells of models/hexapod.py,
-behind the transfer system and the measurement chains (docs/design.md §1, plant 2).
+"""The mujoco plant: the hexapod table, test bench, the specimen's links and their load cells of
+models/hexapod.py, behind the transfer system and the measurement chains (docs/design.md §1,
+plant 2). Everything per link (cords, cells, fixed anchors) is sized and named from
+``scenario.links`` (bench/rig.py): n links, n load cells ``load_cell_<link>``.
 
 One control step (DT) of :meth:`MujocoPlant.step`, in this order:
 
-1. transport delay: the commanded pose u_ps (6,) enters a ring buffer; DOF i leaves it
+1. transport delay: the commanded pose u_ps (N_DOF,) enters a ring buffer; DOF i leaves it
    ``transfer.delay_steps[i]`` control steps later (zero-order held in between);
 2. leg inverse kinematics turn the delayed pose into leg extensions, clamped to the stroke
    (``stroke_clamped`` counts the clamped legs) and sent to the six PID leg servos;
-3. the cord law (bench/ps/cordlaw.py) is stepped on the cord elongations and sets the cord
+3. the links' laws (bench/ps/cordlaw.py) are stepped on the link elongations and set the cord
    actuators' controls;
 4. ``hexapod.substeps`` MuJoCo steps;
-5. truth: ``q_true`` the table pose from its free joint, ``lam_true`` the load cells' axial
-   force (positive in tension) from the MuJoCo force sensors, tared for the cells' own weight;
+5. truth: ``q_true`` the table pose from its free joint, ``lam_true`` (n,) the load cells'
+   axial force (positive in tension) from the MuJoCo force sensors, tared for the cells' own
+   weight and projected on each link's direction (from its bench anchor to its fixed anchor);
 6. measurement: the table pose ``q_legs`` from the leg lengths by forward kinematics (Newton
    iteration, warm-started; ``hexapod.pose_from = "plate"`` takes the plate's pose instead),
    then ``q``, ``qd`` through :class:`bench.ps.sensors.PoseSensor`; ``lam`` through
@@ -48,15 +51,17 @@ import numpy as np
 from numba.core import types
 from numba.experimental import structref
 
-from bench.config import CELL_NAMES, DT, Scenario
+from bench.config import DT, Scenario
 from bench.plants import hydraulics, nonlinearities
 from bench.plants.hydraulics import step_legs
 from bench.plants.nonlinearities import current_delays, leg_setpoints
 from bench.ps.cordlaw import CordLaw, cord_step_into
 from bench.ps.sensors import (NOISE_BLOCK_STEPS, LoadCells, PoseSensor, read_forces_into,
                               read_pose_into)
-from models.hexapod import (LEG_NAMES, HexapodKinematics, build_model, euler_xyz, hexapod_geometry,
+from bench.rig import LEG_NAMES, N_DOF, N_LEGS
+from models.hexapod import (HexapodKinematics, build_model, euler_xyz, hexapod_geometry,
                             rotation_entries)
+from models.scene import fixed_site_names
 
 #: Simulated time the rig settles at construction, from the home keyframe to the rest state
 #: (the leg servos' integrators take up the table weight), s (assumed; leaves < 1 um of sag).
@@ -70,14 +75,14 @@ FK_ITERATIONS = 2
 
 @numba.njit(cache=True, nogil=True)
 def _cord_controls(b):
-    """Step 3: the cord law (bench/ps/cordlaw.py) on the cord elongations, its rest force into
-    the cord controls."""
+    """Step 3: the links' laws (bench/ps/cordlaw.py) on the link elongations (n,), their rest
+    force into the cord controls."""
     ctrl, cord0, ten0 = b.ctrl, b.cord_ctrl_start, b.cord_tendon_start
     ten_length, rest_length = b.ten_length, b.cord_rest_length
     delta, offset = b.cord_elongation, b.cord_offset
     n = delta.shape[0]
     for i in range(n):
-        delta[i] = ten_length[ten0 + i] - rest_length
+        delta[i] = ten_length[ten0 + i] - rest_length[i]
     cord_step_into(b, b.ten_velocity[ten0:ten0 + n])
     for i in range(n):
         ctrl[cord0 + i] = -offset[i]
@@ -87,22 +92,22 @@ def _cord_controls(b):
 def _command(b, k, u, delays):
     """Steps 1-2 of a control step: delay line, leg inverse kinematics, stroke clamp.
 
-    Writes ``u`` (6,) into row k of ``b.delay_ring`` (R, 6), reads DOF i from row
-    k - delays[i] into ``b.u_applied``; leg extensions (6,) of that pose into
+    Writes ``u`` (N_DOF,) into row k of ``b.delay_ring`` (R, N_DOF), reads DOF i from row
+    k - delays[i] into ``b.u_applied``; leg extensions (N_LEGS,) of that pose into
     ``b.leg_setpoint``, clamped to +-``b.stroke``. Returns the number of clamped legs.
     """
     ring, u_applied, ext = b.delay_ring, b.u_applied, b.leg_setpoint
     base, plat, surface = b.base_points, b.platform_points, b.surface_centre
     neutral, stroke = b.neutral_lengths, b.stroke
     n = ring.shape[0]
-    for i in range(6):
+    for i in range(N_DOF):
         ring[k % n, i] = u[i]
-    for i in range(6):
+    for i in range(N_DOF):
         u_applied[i] = ring[(k - delays[i]) % n, i]
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(u_applied[3], u_applied[4],
                                                                    u_applied[5])
     clamped = 0
-    for j in range(6):
+    for j in range(N_LEGS):
         px, py, pz = plat[j, 0], plat[j, 1], plat[j, 2]
         lx = r00 * px + r01 * py + r02 * pz + surface[0] + u_applied[0] - base[j, 0]
         ly = r10 * px + r11 * py + r12 * pz + surface[1] + u_applied[1] - base[j, 1]
@@ -120,17 +125,18 @@ def _command(b, k, u, delays):
 
 @numba.njit(cache=True, nogil=True)
 def _truth(b):
-    """Step 5: table pose ``b.q_true`` (6,) from the free joint; axial load-cell forces
-    ``b.lam_true`` (4,).
+    """Step 5: table pose ``b.q_true`` (N_DOF,) from the free joint; axial load-cell forces
+    ``b.lam_true`` (n,).
 
     The force sensor gives the force of the table on a cell in the cell's site frame; rotated
-    to the world, minus the tare (the cell's weight), projected on the unit cord direction from
-    the anchor to O and negated, it is the cord tension.
+    to the world, minus the tare (the cell's weight), projected on the unit direction of the
+    cell's link from its bench anchor to its fixed anchor (site ``b.fixed_sites[i]``: O or the
+    link's own) and negated, it is the link's tension.
     """
     qpos, adr, surface = b.qpos, b.table_qpos_start, b.surface_centre
     sensordata, sensor_adr = b.sensordata, b.cell_sensor_start
     site_xmat, site_xpos = b.site_xmat, b.site_xpos
-    cell_sites, anchor_sites, support_site = b.cell_sites, b.anchor_sites, b.support_site
+    cell_sites, anchor_sites, fixed_sites = b.cell_sites, b.anchor_sites, b.fixed_sites
     tare, q, lam = b.cell_tare, b.q_true, b.lam_true
     q[0] = qpos[adr] - surface[0]
     q[1] = qpos[adr + 1] - surface[1]
@@ -151,16 +157,16 @@ def _truth(b):
         fx = site_xmat[s, 0] * f0 + site_xmat[s, 1] * f1 + site_xmat[s, 2] * f2 - tare[i, 0]
         fy = site_xmat[s, 3] * f0 + site_xmat[s, 4] * f1 + site_xmat[s, 5] * f2 - tare[i, 1]
         fz = site_xmat[s, 6] * f0 + site_xmat[s, 7] * f1 + site_xmat[s, 8] * f2 - tare[i, 2]
-        an = anchor_sites[i]
-        dx = site_xpos[support_site, 0] - site_xpos[an, 0]
-        dy = site_xpos[support_site, 1] - site_xpos[an, 1]
-        dz = site_xpos[support_site, 2] - site_xpos[an, 2]
+        an, fx_site = anchor_sites[i], fixed_sites[i]
+        dx = site_xpos[fx_site, 0] - site_xpos[an, 0]
+        dy = site_xpos[fx_site, 1] - site_xpos[an, 1]
+        dz = site_xpos[fx_site, 2] - site_xpos[an, 2]
         lam[i] = -(fx * dx + fy * dy + fz * dz) / math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @numba.njit(cache=True, nogil=True)
 def _leg_pose(b):
-    """Table pose ``b.q_legs`` (6,) from the leg lengths (the stroke joints), by Newton
+    """Table pose ``b.q_legs`` (N_DOF,) from the leg lengths (the stroke joints), by Newton
     iteration from its value, updated in place: ``b.fk_iterations`` steps of
     q -= J^-1 (l(q) - l_measured), J = d l / d q (rows n_j^T [I, ((R p_j) x n_j)^T E(q)], as
     :meth:`models.hexapod.HexapodKinematics.jacobian`).
@@ -175,7 +181,7 @@ def _leg_pose(b):
         e00, e01 = r00, -sp
         e10, e11 = r10, cp
         e20 = r20
-        for j in range(6):
+        for j in range(N_LEGS):
             px, py, pz = plat[j, 0], plat[j, 1], plat[j, 2]
             ax = r00 * px + r01 * py + r02 * pz
             ay = r10 * px + r11 * py + r12 * pz
@@ -194,7 +200,7 @@ def _leg_pose(b):
             jac[j, 4] = cx * e01 + cy * e11
             jac[j, 5] = cz
         _solve6(jac, res)
-        for i in range(6):
+        for i in range(N_DOF):
             q[i] -= res[i]
 
 
@@ -253,7 +259,7 @@ _PLANT_FIELDS = (
     # MjData views and the ids into them
     "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "ten_length", "ten_velocity",
     "leg_ctrl_start", "cord_ctrl_start", "cord_tendon_start", "table_qpos_start",
-    "cell_sensor_start", "cell_sites", "anchor_sites", "support_site", "leg_qpos",
+    "cell_sensor_start", "cell_sites", "anchor_sites", "fixed_sites", "leg_qpos",
     # truth and forward kinematics
     "cell_tare", "q_true", "lam_true", "pose_from_legs", "q_legs", "fk_jacobian",
     "fk_residual", "fk_iterations",
@@ -279,11 +285,11 @@ def _new_step_buffers(*fields):
 
 @numba.njit(cache=True, nogil=True)
 def _pre(b, k, u):
-    """Steps 1-3 of control step k with the command ``u`` (6,), on the StepBuffers ``b``.
+    """Steps 1-3 of control step k with the command ``u`` (N_DOF,), on the StepBuffers ``b``.
     Returns the number of clamped legs."""
     n_clamped = _command(b, k, u, b.delay_steps)
     ctrl, leg0, ext = b.ctrl, b.leg_ctrl_start, b.leg_setpoint
-    for j in range(6):
+    for j in range(N_LEGS):
         ctrl[leg0 + j] = ext[j]
     _cord_controls(b)
     return n_clamped
@@ -303,14 +309,14 @@ def _pre_general(b, k, u):
     if b.hydraulic:
         previous, setpoint_rate, acceleration = (b.setpoint_previous, b.setpoint_rate,
                                                  b.setpoint_acceleration)
-        for j in range(6):
+        for j in range(N_LEGS):
             rate = (ext[j] - previous[j]) / DT
             acceleration[j] = (rate - setpoint_rate[j]) / DT
             setpoint_rate[j] = rate
             previous[j] = ext[j]
     else:
         ctrl, leg0 = b.ctrl, b.leg_ctrl_start
-        for j in range(6):
+        for j in range(N_LEGS):
             ctrl[leg0 + j] = ext[j]
     _cord_controls(b)
     return n_clamped
@@ -345,20 +351,24 @@ def _post(b, k, pose_row, force_row):
 
 
 def _is_command(u) -> bool:
-    """Whether ``u`` has the type the step kernels are compiled for: float64 (6,), C order."""
-    return (isinstance(u, np.ndarray) and u.dtype == np.float64 and u.shape == (6,)
+    """Whether ``u`` has the type the step kernels are compiled for: float64 (N_DOF,), C order."""
+    return (isinstance(u, np.ndarray) and u.dtype == np.float64 and u.shape == (N_DOF,)
             and u.flags.c_contiguous)
 
 
 class MujocoPlant:
     """PS + TS stand-in on the MuJoCo hexapod; implements :class:`bench.plants.base.Plant`.
 
-    Attributes (updated in place): ``q`` (6,), ``qd`` (6,), ``lam`` (4,) the measurement;
-    ``q_true`` (6,), ``lam_true`` (4,) the truth; ``q_legs`` (6,) the pose from the leg lengths
-    (before noise and filter); ``u_applied`` (6,) the delayed command;
-    ``leg_setpoint`` (6,) the servo setpoints (m, about the neutral lengths); ``stroke_clamped``
-    the number of leg setpoints clamped to the stroke so far; ``k`` the control step index.
-    ``model`` and ``data`` are the MuJoCo model and data.
+    Attributes (updated in place; n = ``links.n``, the specimen's links and load cells, in
+    the order of ``cell_names``): ``q`` (N_DOF,), ``qd`` (N_DOF,), ``lam`` (n,) the
+    measurement; ``q_true`` (N_DOF,), ``lam_true`` (n,) the truth; ``q_legs`` (N_DOF,) the pose
+    from the leg lengths (before noise and filter); ``u_applied`` (N_DOF,) the delayed
+    command; ``leg_setpoint`` (N_LEGS,) the servo setpoints (m, about the neutral lengths);
+    ``stroke_clamped`` the number of leg setpoints clamped to the stroke so far; ``k`` the
+    control step index. ``links`` is the specimen (``scenario.links``), ``cell_names`` its
+    load cells' names, ``rest_length`` (n,) m its links' lengths at q = 0, ``cord_law`` the
+    links' laws (:class:`bench.ps.cordlaw.CordLaw`), ``load_cells`` and ``pose_sensor`` the
+    measurement chains; ``model`` and ``data`` are the MuJoCo model and data.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -373,35 +383,40 @@ class MujocoPlant:
         self.geometry = hexapod_geometry(hx)
         self.pose_from_legs = hx.pose_from == "legs"
         self.kinematics = HexapodKinematics(self.geometry)
-        self.cord_law = CordLaw(scenario, len(CELL_NAMES))
-        self.rest_length = scenario.cord_rest_length
+        self.links = links = scenario.links
+        self.cell_names = links.cell_names
+        n = links.n
+        self.cord_law = CordLaw(scenario)
+        self.rest_length = self.cord_law.rest_length
 
         # Ids, resolved once.
         self._table_qpos = int(m.jnt_qposadr[m.joint("table").id])
         self._leg_qpos = np.array([m.jnt_qposadr[m.joint(f"leg_{n}_stroke").id] for n in LEG_NAMES])
         self._leg_act = np.array([m.actuator(f"leg_{n}").id for n in LEG_NAMES])
-        self._cord_act = np.array([m.actuator(f"cord_{n}").id for n in CELL_NAMES])
-        self._cord_ten = np.array([m.tendon(f"cord_{n}").id for n in CELL_NAMES])
+        self._cord_act = np.array([m.actuator(f"cord_{c}").id for c in self.cell_names])
+        self._cord_ten = np.array([m.tendon(f"cord_{c}").id for c in self.cell_names])
         if not (np.all(np.diff(self._leg_act) == 1) and np.all(np.diff(self._cord_act) == 1)
                 and np.all(np.diff(self._cord_ten) == 1)):
             raise RuntimeError("leg and cord actuators / tendons must be contiguous in the model")
         self._leg_slice = slice(int(self._leg_act[0]), int(self._leg_act[-1]) + 1)
         self._cord_slice = slice(int(self._cord_act[0]), int(self._cord_act[-1]) + 1)
         self._ten_slice = slice(int(self._cord_ten[0]), int(self._cord_ten[-1]) + 1)
-        sens = [m.sensor(f"load_cell_{n}") for n in CELL_NAMES]
+        sens = [m.sensor(f"load_cell_{c}") for c in self.cell_names]
         adr = [int(m.sensor_adr[s.id]) for s in sens]
         if adr != list(range(adr[0], adr[0] + 3 * len(adr), 3)):
             raise RuntimeError("load-cell force sensors must be contiguous in the model")
         self._sens_slice = slice(adr[0], adr[0] + 3 * len(adr))
-        self._cell_site = np.array([m.site(f"load_cell_{n}").id for n in CELL_NAMES])
-        self._anchor_site = np.array([m.site(f"cord_anchor_{n}").id for n in CELL_NAMES])
-        self._support_site = int(m.site("support_point").id)
+        self._cell_site = np.array([m.site(f"load_cell_{c}").id for c in self.cell_names])
+        self._anchor_site = np.array([m.site(f"cord_anchor_{c}").id for c in self.cell_names])
+        # Each link's fixed anchor: the support point O or the link's own world site.
+        self._fixed_site = np.array([m.site(name).id for name in
+                                     fixed_site_names(links, scenario.ns.support_height)])
         self._tip_site = np.array([m.site(f"leg_{n}_tip").id for n in LEG_NAMES])
         self._joint_site = np.array([m.site(f"table_joint_{n}").id for n in LEG_NAMES])
         self._table_body = m.body("table").id
-        cell_bodies = [m.body(f"load_cell_{n}").id for n in CELL_NAMES]
+        cell_bodies = [m.body(f"load_cell_{c}").id for c in self.cell_names]
         # Tare: the cells' own weight, as the world-frame force the table exerts on them at rest.
-        self._tare = np.zeros((len(CELL_NAMES), 3))
+        self._tare = np.zeros((n, 3))
         self._tare[:, 2] = -m.body_mass[cell_bodies] * m.opt.gravity[2]
 
         # Views of the MjData buffers used every step (MjData never reallocates them).
@@ -415,7 +430,7 @@ class MujocoPlant:
         self.delay_steps = np.array(tr.delay_steps, dtype=np.int64)
         self._max_delay = int(self.delay_steps.max()) + tr.delay_jitter + math.ceil(tr.delay_drift)
         self._ring_len = self._max_delay + 1
-        self._ring = np.zeros((self._ring_len, 6))
+        self._ring = np.zeros((self._ring_len, N_DOF))
         # Leg actuators and the command-path nonlinearities: the original step unless needed.
         self.hydraulic = hx.actuator == "hydraulic"
         knobs = (tr.delay_jitter > 0 or tr.delay_drift > 0 or tr.dead_band > 0
@@ -423,31 +438,31 @@ class MujocoPlant:
         self.general_step = self.hydraulic or knobs
         self.delays_now = self.delay_steps.copy()
         self._rng = nonlinearities.seed_state(scenario.run.seed)
-        self._rate_state = np.zeros(6)
-        self._play_state = np.zeros(6)
+        self._rate_state = np.zeros(N_LEGS)
+        self._play_state = np.zeros(N_LEGS)
         self.hydraulic_params = hydraulics.leg_params(scenario.hydraulic, hx.stroke)
         self.hydraulic_state = hydraulics.initial_state(self.hydraulic_params)
-        self.leg_force = np.zeros(6)
-        self._setpoint_previous = np.zeros(6)
-        self._setpoint_rate = np.zeros(6)
-        self._setpoint_acceleration = np.zeros(6)
+        self.leg_force = np.zeros(N_LEGS)
+        self._setpoint_previous = np.zeros(N_LEGS)
+        self._setpoint_rate = np.zeros(N_LEGS)
+        self._setpoint_acceleration = np.zeros(N_LEGS)
         self._leg_dof = np.array([m.jnt_dofadr[m.joint(f"leg_{n}_stroke").id] for n in LEG_NAMES])
 
         # Preallocated buffers.
-        self.q = np.zeros(6)
-        self.qd = np.zeros(6)
-        self.lam = np.zeros(4)
-        self.q_true = np.zeros(6)
-        self.q_legs = np.zeros(6)
-        self._fk_jacobian = np.zeros((6, 6))
-        self._fk_residual = np.zeros(6)
-        self.lam_true = np.zeros(4)
-        self.u_applied = np.zeros(6)
-        self.leg_setpoint = np.zeros(6)
+        self.q = np.zeros(N_DOF)
+        self.qd = np.zeros(N_DOF)
+        self.lam = np.zeros(n)
+        self.q_true = np.zeros(N_DOF)
+        self.q_legs = np.zeros(N_DOF)
+        self._fk_jacobian = np.zeros((N_LEGS, N_DOF))
+        self._fk_residual = np.zeros(N_LEGS)
+        self.lam_true = np.zeros(n)
+        self.u_applied = np.zeros(N_DOF)
+        self.leg_setpoint = np.zeros(N_LEGS)
         self.stroke_clamped = 0
         self.k = 0
 
-        self.load_cells = LoadCells(scenario.sensors, scenario.run.seed)
+        self.load_cells = LoadCells(scenario.sensors, scenario.run.seed, n_cells=n)
         self.pose_sensor = PoseSensor(scenario.sensors, scenario.run.seed)
         self._bufs = self._step_buffers()
         # Load the step kernels this plant uses now, not in the first step, as compiled entry
@@ -464,7 +479,7 @@ class MujocoPlant:
         #: the first step at or past ``_noise_next`` has them draw the next one.
         self._noisy = bool(scenario.sensors.enabled)
         self._noise_next = 0
-        self._fk_residualt_state = self._settle()
+        self._rest_state = self._settle()
         self.reset(scenario.run.seed)
 
     def _step_buffers(self) -> StepBuffers:
@@ -483,7 +498,7 @@ class MujocoPlant:
             cord_tendon_start=int(self._ten_slice.start),
             table_qpos_start=int(self._table_qpos),
             cell_sensor_start=int(self._sens_slice.start), cell_sites=self._cell_site,
-            anchor_sites=self._anchor_site, support_site=int(self._support_site),
+            anchor_sites=self._anchor_site, fixed_sites=self._fixed_site,
             leg_qpos=self._leg_qpos,
             cell_tare=self._tare, q_true=self.q_true, lam_true=self.lam_true,
             pose_from_legs=bool(self.pose_from_legs), q_legs=self.q_legs,
@@ -550,8 +565,8 @@ class MujocoPlant:
         for _ in range(round(SETTLE_TIME / m.opt.timestep)):
             _legs(b)
             mujoco.mj_step(m, d)
-        self._fk_residualt_hydraulic = self.hydraulic_state.copy()
-        self._fk_residualt_ctrl = d.ctrl[self._leg_slice].copy()
+        self._rest_hydraulic = self.hydraulic_state.copy()
+        self._rest_ctrl = d.ctrl[self._leg_slice].copy()
         spec = mujoco.mjtState.mjSTATE_PHYSICS
         state = np.empty(mujoco.mj_stateSize(m, spec))
         d.qvel[:] = 0.0
@@ -563,14 +578,14 @@ class MujocoPlant:
         """Rest at the neutral pose, t = 0, empty delay line, reseeded sensors."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        mujoco.mj_setState(m, d, self._fk_residualt_state, mujoco.mjtState.mjSTATE_PHYSICS)
+        mujoco.mj_setState(m, d, self._rest_state, mujoco.mjtState.mjSTATE_PHYSICS)
         d.time = 0.0
         self.cord_law.reset()
         d.ctrl[self._leg_slice] = 0.0
         if self.hydraulic:
-            self.hydraulic_state[:] = self._fk_residualt_hydraulic
-            d.ctrl[self._leg_slice] = self._fk_residualt_ctrl
-            self.leg_force[:] = self._fk_residualt_ctrl
+            self.hydraulic_state[:] = self._rest_hydraulic
+            d.ctrl[self._leg_slice] = self._rest_ctrl
+            self.leg_force[:] = self._rest_ctrl
         d.ctrl[self._cord_slice] = -self.cord_law.offset
         mujoco.mj_forward(m, d)
         self._rng[:] = nonlinearities.seed_state(seed)
@@ -596,7 +611,7 @@ class MujocoPlant:
         self.lam[:] = self.lam_true
 
     def step(self, u_ps: np.ndarray) -> None:
-        """Advance one control period DT holding the command ``u_ps`` (6,)."""
+        """Advance one control period DT holding the command ``u_ps`` (N_DOF,)."""
         b, k = self._bufs, self.k
         if u_ps is self._command_seen or self._takes(u_ps):
             clamped = self._pre_entry(b, k, u_ps)
@@ -645,36 +660,36 @@ class MujocoPlant:
 
     # -- named accessors (rendering, tests) ------------------------------------------------
     def table_pose(self) -> np.ndarray:
-        """True table pose (6,) [x y z roll pitch yaw] relative to the neutral pose (a copy)."""
+        """True table pose (N_DOF,) [x y z roll pitch yaw] relative to the neutral pose (a copy)."""
         return self.q_true.copy()
 
     def table_pose_from_body(self) -> np.ndarray:
-        """Table pose (6,) from the table body's xpos / xmat (MuJoCo's kinematics, a copy)."""
+        """Table pose (N_DOF,) from the table body's xpos / xmat (MuJoCo's kinematics, a copy)."""
         d = self.data
         b = self._table_body
-        out = np.empty(6)
+        out = np.empty(N_DOF)
         out[:3] = d.xpos[b] - self.geometry.surface_centre
         out[3:] = euler_xyz(d.xmat[b])
         return out
 
     def leg_lengths(self) -> np.ndarray:
-        """Leg lengths (6,), m: neutral lengths plus the stroke joints' positions."""
+        """Leg lengths (N_LEGS,), m: neutral lengths plus the stroke joints' positions."""
         return self.geometry.neutral_lengths + self.data.qpos[self._leg_qpos]
 
     def leg_extensions(self) -> np.ndarray:
-        """Stroke joint positions (6,), m, about the neutral leg lengths."""
+        """Stroke joint positions (N_LEGS,), m, about the neutral leg lengths."""
         return self.data.qpos[self._leg_qpos].copy()
 
     def cord_lengths(self) -> np.ndarray:
-        """Cord (tendon) lengths (4,), m, at the last physics step."""
+        """Link (tendon) lengths (n,), m, at the last physics step."""
         return self.data.ten_length[self._ten_slice].copy()
 
     def cord_elongations(self) -> np.ndarray:
-        """Cord elongations delta (4,) = L - l0, m, at the last physics step (paper eq. (9))."""
+        """Link elongations delta (n,) = L - l0, m, at the last physics step (paper eq. (9))."""
         return self.data.ten_length[self._ten_slice] - self.rest_length
 
     def cord_tensions(self) -> np.ndarray:
-        """Cord tensions (4,), N, from the cord actuators (minus their force), last physics step."""
+        """Link tensions (n,), N, from the cord actuators (minus their force), last physics step."""
         return -self.data.actuator_force[self._cord_slice]
 
     def loop_gap(self) -> float:
@@ -705,7 +720,7 @@ def benchmark(scenario: Scenario, calls: int = 3000, warmup: int = 500) -> dict[
 
     plant = MujocoPlant(scenario)
     rng = np.random.default_rng(0)
-    commands = rng.normal(0.0, 1e-3, (warmup + calls, 6))
+    commands = rng.normal(0.0, 1e-3, (warmup + calls, N_DOF))
     for k in range(warmup):
         plant.step(commands[k])
     times = np.empty(calls)

@@ -1,7 +1,7 @@
 """The twin: the monolithic truth of the mujoco plant, simulated in MuJoCo (models/twin.py).
 
-The NS box hangs from the plant's cords (the same :class:`bench.ps.cordlaw.CordLaw`) under the NS
-loads of paper eq. (5): gravity; translational damping -c_t v^C at C; rotational damping
+The NS box hangs from the plant's specimen (``scenario.links``: the same links, laws and
+:class:`bench.ps.cordlaw.CordLaw` as the rig, models/twin.py) under the NS loads of paper eq. (5): gravity; translational damping -c_t v^C at C; rotational damping
 -c_r omega; the yaw spring -k_psi q_psi a_z (q_psi the space-fixed X-Y-Z yaw angle, a_z the
 body's z axis); and the external load (f_x, f_y) at C of :mod:`bench.ns.loads` (by default the
 pulse f_x = ns.load_x Gamma(t), f_y = ns.load_y Gamma(t), Gamma(t) = exp(-1/2 ((t -
@@ -21,9 +21,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from bench.config import CELL_NAMES, DT, Scenario
+from bench.config import DT, Scenario
 from bench.ns.loads import external_load, load_vector
 from bench.ps.cordlaw import CordLaw
+from bench.rig import N_DOF
 from models.hexapod import euler_rate_matrix, euler_xyz
 from models.twin import TOP_FACE_HEIGHT, TWIN_SUBSTEPS, build_twin
 
@@ -31,12 +32,13 @@ from models.twin import TOP_FACE_HEIGHT, TWIN_SUBSTEPS, build_twin
 def simulate_twin(scenario: Scenario, steps: int | None = None,
                   q0: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Simulate the twin for ``steps`` control steps (``scenario.steps`` by default) from rest at
-    pose ``q0`` (6,) (the neutral pose by default).
+    pose ``q0`` (N_DOF,) (the neutral pose by default).
 
-    Returns ``t`` (T,) s, ``q`` (T, 6) the top-face pose relative to its neutral pose (0, 0, -l
-    below O; m, rad, space-fixed X-Y-Z), ``qd`` (T, 6) its time derivative, ``lam`` (T, 4) the
-    cord tensions (N, positive), all at t = k DT, k = 0..T-1, and ``warnings`` the count of
-    MuJoCo warnings.
+    Returns ``t`` (T,) s, ``q`` (T, N_DOF) the top-face pose relative to its neutral pose
+    (0, 0, -l below O; m, rad, space-fixed X-Y-Z), ``qd`` (T, N_DOF) its time derivative,
+    ``lam`` (T, n) the tensions of the specimen's n links (N, positive; in the order of
+    ``scenario.links.names``), all at t = k DT, k = 0..T-1, and ``warnings`` the count of MuJoCo
+    warnings.
     """
     steps = scenario.steps if steps is None else steps
     ns = scenario.ns
@@ -46,28 +48,29 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
     adr = int(model.jnt_qposadr[model.joint("box").id])
     vadr = int(model.jnt_dofadr[model.joint("box").id])
     body = model.body("box").id
-    ten = np.array([model.tendon(f"cord_{n}").id for n in CELL_NAMES])
-    act = np.array([model.actuator(f"cord_{n}").id for n in CELL_NAMES])
+    links = scenario.links
+    ten = np.array([model.tendon(f"cord_{name}").id for name in links.names])
+    act = np.array([model.actuator(f"cord_{name}").id for name in links.names])
     top = np.array([0.0, 0.0, TOP_FACE_HEIGHT])
     if q0 is not None:
         from models.hexapod import rotation_xyz
 
         data.qpos[adr:adr + 3] = top + q0[:3]
         mujoco.mju_mat2Quat(data.qpos[adr + 3:adr + 7], rotation_xyz(q0[3:6]).ravel())
-    law = CordLaw(scenario, len(CELL_NAMES))
+    law = CordLaw(scenario)
     law.reset()
-    l0 = scenario.cord_rest_length
+    l0 = law.rest_length
     c_t, c_r, k_psi = ns.damping_translational, ns.damping_rotational, ns.yaw_stiffness
     arm_local = np.array([0.0, 0.0, -ns.height / 2])
     lp = load_vector(scenario)
 
     t = np.arange(steps) * DT
-    q = np.empty((steps, 6))
-    qd = np.empty((steps, 6))
-    lam = np.empty((steps, 4))
+    q = np.empty((steps, N_DOF))
+    qd = np.empty((steps, N_DOF))
+    lam = np.empty((steps, links.n))
     omegas = np.empty((steps, 3))
     rot = np.empty(9)
-    delta = np.empty(4)
+    delta = np.empty(links.n)
     xfrc = data.xfrc_applied[body]
     qpos, qvel = data.qpos, data.qvel
     ten_length, ten_velocity, ctrl = data.ten_length, data.ten_velocity, data.ctrl

@@ -5,7 +5,8 @@ The plant's own arrays are never written: with a fault the loop reads copies hel
 One fault acts on one channel (``faults.channel``) during the control steps
 [start_step, start_step + duration_steps):
 
-- a load cell ``load_cell_i``: the measured force lam_PS,i (N);
+- a load cell ``load_cell_<link>`` (a name of ``scenario.links.cell_names``; ``load_cell_1``
+  .. ``load_cell_4`` for the paper's cords): the measured force of that cell (N);
 - a DOF of the table pose (x .. yaw): the measured q_PS,i (m, rad) and, for the faults that
   replace the value (dropout, stuck, stale, delay_step), the measured velocity qd_PS,i with
   it (the pose sensor's velocity is derived from the same reading).
@@ -26,37 +27,50 @@ Faults are deterministic (no random draws): a run with a fault is as repeatable 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
-from bench.config import CELL_NAMES, DOF_NAMES, FaultsConfig
+from bench.config import DOF_NAMES, FaultsConfig
+from bench.rig import N_DOF
+
+#: Prefix of a load cell's channel name: ``load_cell_<link>``.
+CELL_CHANNEL_PREFIX = "load_cell_"
 
 
 class SensorFault:
-    """One fault of ``cfg`` (kind other than "none"); ``apply`` once per control step.
+    """One fault of ``cfg`` (kind other than "none") on a rig whose load cells are
+    ``cell_names`` (``scenario.links.cell_names``, in the order of the force arrays);
+    ``apply`` once per control step.
 
     ``samples`` counts the steps at which the fault altered the reading's source (the
     steps inside its window).
     """
 
-    def __init__(self, cfg: FaultsConfig) -> None:
+    def __init__(self, cfg: FaultsConfig, cell_names: Sequence[str]) -> None:
         if cfg.kind == "none":
             raise ValueError("SensorFault needs a fault kind other than 'none'")
         self.cfg = cfg
         self.kind = cfg.kind
-        self.on_load_cell = cfg.channel.startswith("load_cell_")
+        self.cell_names = tuple(cell_names)
+        cells = [CELL_CHANNEL_PREFIX + name for name in self.cell_names]
+        self.on_load_cell = cfg.channel in cells
         if self.on_load_cell:
-            self.index = CELL_NAMES.index(cfg.channel.removeprefix("load_cell_"))
-        else:
+            self.index = cells.index(cfg.channel)
+        elif cfg.channel in DOF_NAMES:
             self.index = DOF_NAMES.index(cfg.channel)
+        else:
+            raise ValueError(f"fault channel {cfg.channel!r} is neither a load cell of "
+                             f"{', '.join(cells)} nor a DOF")
         self.k0 = cfg.start_step
         self.k1 = cfg.start_step + cfg.duration_steps
         self.magnitude = cfg.magnitude
         self.lag = int(cfg.magnitude) if cfg.kind == "delay_step" else 0
         self.every = int(cfg.magnitude) if cfg.kind == "stale" else 1
         # What the coordinator sees while the fault is active (copies of the plant's arrays).
-        self.q = np.zeros(6)
-        self.qd = np.zeros(6)
-        self.lam = np.zeros(4)
+        self.q = np.zeros(N_DOF)
+        self.qd = np.zeros(N_DOF)
+        self.lam = np.zeros(len(self.cell_names))
         # History of the channel (value, velocity) for delay_step: a ring of lag + 1 samples.
         self._ring = np.zeros((self.lag + 1, 2))
         self._held = np.zeros(2)
@@ -69,8 +83,8 @@ class SensorFault:
 
     def apply(self, k: int, q: np.ndarray, qd: np.ndarray, lam: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The (q (6,), qd (6,), lam (4,)) the coordinator sees at step k (the plant's own
-        arrays outside the fault's window, this object's buffers inside it)."""
+        """The (q (N_DOF,), qd (N_DOF,), lam (n_cells,)) the coordinator sees at step k (the
+        plant's own arrays outside the fault's window, this object's buffers inside it)."""
         i = self.index
         value = lam[i] if self.on_load_cell else q[i]
         rate = 0.0 if self.on_load_cell else qd[i]
@@ -120,6 +134,7 @@ class SensorFault:
                 "samples": self.samples}
 
 
-def make_fault(cfg: FaultsConfig) -> SensorFault | None:
-    """The fault of ``cfg``, or None for ``kind = "none"``."""
-    return None if cfg.kind == "none" else SensorFault(cfg)
+def make_fault(cfg: FaultsConfig, cell_names: Sequence[str]) -> SensorFault | None:
+    """The fault of ``cfg`` on the load cells ``cell_names`` (``scenario.links.cell_names``),
+    or None for ``kind = "none"``."""
+    return None if cfg.kind == "none" else SensorFault(cfg, cell_names)

@@ -3,11 +3,11 @@
 Each chain turns the plant's noise-free truth into what the coordinator sees, once per
 control step k (time t = k DT, from the integer k):
 
-- :class:`LoadCells` (4 channels, newtons): white noise (``force_noise``), 50 Hz mains hum
+- :class:`LoadCells` (one channel per load cell, newtons: the specimen's n links): white noise (``force_noise``), 50 Hz mains hum
   (``hum_amplitude`` sin(2 pi ``hum_frequency`` t + phi_i), phi_i drawn per cell from the
   seed), quantization to ``force_resolution`` (mid-tread), then the Chebyshev II
   conditioning filter of paper Sec. 5.1 when ``filter`` is set.
-- :class:`PoseSensor` (6 channels, metres and radians): white noise (``pose_noise``), then
+- :class:`PoseSensor` (N_DOF channels, metres and radians): white noise (``pose_noise``), then
   the same filter. The velocity is the backward difference of the conditioned pose,
   (p[k] - p[k-1]) / DT, with no further filtering: the 20 Hz low-pass already bounds the
   bandwidth (with the defaults the difference's noise is about 3e-4 m/s rms; see
@@ -20,7 +20,10 @@ With ``enabled`` false there is no noise, hum or quantization (the filter still 
 Noise is pregenerated in blocks of :data:`NOISE_BLOCK_STEPS` steps. Block b of a stream is
 drawn from its own ``np.random.SeedSequence(seed, spawn_key=(SPAWN_TAG, stream, b))``, so
 a sample is a pure function of (seed, stream, k): runs are bit-identical for a seed, the
-load-cell and pose streams are independent, and reading steps out of order is allowed.
+load-cell and pose streams are independent, and reading steps out of order is allowed. A
+block of n channels is n standard normals per step, drawn row by row, so the first n' < n
+channels of a larger set are not those of a smaller one; the paper's four cells draw the
+same numbers as before the channel count became a parameter.
 ``read`` returns buffers owned by the sensor (overwritten by the next call; copy to keep).
 
 A plant that steps its chains from its own compiled kernel (bench/plants/mujoco_plant.py)
@@ -38,6 +41,7 @@ import numpy as np
 
 from bench.config import CONTROL_RATE_HZ, DT, SensorsConfig
 from bench.ps.filters import ChebyshevLowpass, sos_step
+from bench.rig import MAX_LINKS, N_DOF
 
 #: Steps of noise pregenerated at a time (2 s at 2048 Hz).
 NOISE_BLOCK_STEPS = 4096
@@ -49,8 +53,8 @@ STREAM_FORCE_NOISE = 1
 STREAM_HUM_PHASE = 2
 STREAM_POSE_NOISE = 3
 
-N_CELLS = 4
-N_POSE = 6
+#: Channels of the pose sensor: the table pose's DOFs.
+N_POSE = N_DOF
 
 
 def _generator(seed: int, *key: int) -> np.random.Generator:
@@ -123,7 +127,7 @@ def _read_pose(true_pose, noise, row, enabled, noise_std, rate, sos, zi, raw, pr
 @numba.njit(cache=True, nogil=True)
 def read_forces_into(b, k, row):
     """The load-cell chain of step k on the fields ``force_*`` of the structref ``b`` (from
-    :meth:`LoadCells.kernel_fields`), input ``b.lam_true`` (4,); the reading is in
+    :meth:`LoadCells.kernel_fields`), input ``b.lam_true`` (n,); the reading is in
     ``b.force_reading``."""
     _read_forces(b.lam_true, b.force_noise_block, row, b.force_enabled, b.force_noise_std,
                  b.force_hum_amplitude, b.force_hum_cycles_per_step, k, b.force_hum_phase,
@@ -134,8 +138,8 @@ def read_forces_into(b, k, row):
 @numba.njit(cache=True, nogil=True)
 def read_pose_into(b, row):
     """The pose chain of one step on the fields ``pose_*`` of the structref ``b`` (from
-    :meth:`PoseSensor.kernel_fields`), input ``b.q_legs`` (6,); the reading is in
-    ``b.pose_reading``, ``b.pose_velocity_reading``."""
+    :meth:`PoseSensor.kernel_fields`), input ``b.q_legs`` (N_POSE,); the reading is in
+    ``b.pose_reading``, ``b.pose_velocity_reading`` (N_POSE,)."""
     _read_pose(b.q_legs, b.pose_noise_block, row, b.pose_enabled, b.pose_noise_std,
                b.pose_difference_rate, b.pose_filter_sos, b.pose_filter_state, b.pose_raw,
                b.pose_previous, b.pose_reading, b.pose_velocity_reading)
@@ -177,10 +181,12 @@ class _Chain:
 
 
 class LoadCells(_Chain):
-    """The four load cells at P1..P4: axial cord force in newtons, positive in tension.
+    """The load cells of the specimen's ``n_cells`` links (``scenario.links.n``; the paper's
+    four at P1..P4): axial link force in newtons, positive in tension.
 
-    ``read(k, true_force)`` returns the conditioned reading (4,) at step k; ``raw`` holds
-    the last reading before the filter (noise, hum and quantization included).
+    ``read(k, true_force)`` returns the conditioned reading (n_cells,) at step k; ``raw``
+    holds the last reading before the filter (noise, hum and quantization included);
+    ``hum_phase`` (n_cells,) rad the hum's phase per cell.
     """
 
     #: Names of :meth:`kernel_fields`, in order.
@@ -189,22 +195,27 @@ class LoadCells(_Chain):
                      "force_resolution", "force_filter_sos", "force_filter_state", "force_raw",
                      "force_reading")
 
-    def __init__(self, cfg: SensorsConfig, seed: int = 0) -> None:
+    def __init__(self, cfg: SensorsConfig, seed: int = 0, *, n_cells: int) -> None:
+        if not (isinstance(n_cells, int) and 1 <= n_cells <= MAX_LINKS):
+            raise ValueError(f"n_cells must be a whole number in [1, {MAX_LINKS}], got "
+                             f"{n_cells!r}")
         self.cfg = cfg
-        self._filter, self._sos, self._zi = _filter_arrays(cfg, N_CELLS)
-        self._noise = _NoiseBlocks(N_CELLS, STREAM_FORCE_NOISE)
+        self.n_cells = n_cells
+        self._filter, self._sos, self._zi = _filter_arrays(cfg, n_cells)
+        self._noise = _NoiseBlocks(n_cells, STREAM_FORCE_NOISE)
         self._hum_cycles_per_step = cfg.hum_frequency * DT
-        self.hum_phase = np.zeros(N_CELLS)
-        self.raw = np.zeros(N_CELLS)
-        self._out = np.zeros(N_CELLS)
+        self.hum_phase = np.zeros(n_cells)
+        self.raw = np.zeros(n_cells)
+        self._out = np.zeros(n_cells)
         self.read(0, self._out)  # load the compiled kernel now, not in the first step
         self.reset(seed)
 
     def reset(self, seed: int, initial: np.ndarray | None = None) -> None:
-        """Reseed, draw the hum phases, and settle the filter at ``initial`` (4,) N."""
-        start = _initial(initial, N_CELLS, "load-cell")
+        """Reseed, draw the hum phases, and settle the filter at ``initial`` (n_cells,) N."""
+        n = self.n_cells
+        start = _initial(initial, n, "load-cell")
         self._noise.reset(seed)
-        self.hum_phase[:] = _generator(seed, STREAM_HUM_PHASE).uniform(0.0, 2.0 * np.pi, N_CELLS)
+        self.hum_phase[:] = _generator(seed, STREAM_HUM_PHASE).uniform(0.0, 2.0 * np.pi, n)
         if self._filter is not None:
             self._filter.reset(start)
         self.raw[:] = start
@@ -224,12 +235,13 @@ class LoadCells(_Chain):
                 "force_raw": self.raw, "force_reading": self._out}
 
     def read(self, k: int, true_force: np.ndarray) -> np.ndarray:
-        """Reading (4,) N at step k >= 0 of the noise-free forces ``true_force`` (4,) N."""
+        """Reading (n_cells,) N at step k >= 0 of the noise-free forces ``true_force``
+        (n_cells,) N."""
         if k < 0:
             raise ValueError(f"step k must be >= 0, got {k}")
         cfg = self.cfg
         row = self.noise_row(k)
-        _read_forces(_as_input(true_force, N_CELLS, "true_force"), self._noise.block, row,
+        _read_forces(_as_input(true_force, self.n_cells, "true_force"), self._noise.block, row,
                      cfg.enabled, cfg.force_noise, cfg.hum_amplitude, self._hum_cycles_per_step,
                      k, self.hum_phase, cfg.force_resolution, self._sos, self._zi, self.raw,
                      self._out)
@@ -239,7 +251,8 @@ class LoadCells(_Chain):
 class PoseSensor(_Chain):
     """The measured table pose [x, y, z, roll, pitch, yaw] (m, rad) and its velocity.
 
-    ``read(k, true_pose)`` returns (pose (6,), velocity (6,)), buffers owned by the sensor;
+    ``read(k, true_pose)`` returns (pose (N_POSE,), velocity (N_POSE,)), buffers owned by the
+    sensor;
     ``raw`` holds the last pose before the filter.
     """
 
@@ -261,7 +274,7 @@ class PoseSensor(_Chain):
         self.reset(seed)
 
     def reset(self, seed: int, initial: np.ndarray | None = None) -> None:
-        """Reseed and settle the filter at ``initial`` (6,) at rest (velocity zero)."""
+        """Reseed and settle the filter at ``initial`` (N_POSE,) at rest (velocity zero)."""
         start = _initial(initial, N_POSE, "pose")
         self._noise.reset(seed)
         if self._filter is not None:
@@ -283,7 +296,8 @@ class PoseSensor(_Chain):
                 "pose_velocity_reading": self._velocity}
 
     def read(self, k: int, true_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(pose (6,) m/rad, velocity (6,) m/s, rad/s) at step k >= 0 of ``true_pose`` (6,)."""
+        """(pose (N_POSE,) m/rad, velocity (N_POSE,) m/s, rad/s) at step k >= 0 of
+        ``true_pose`` (N_POSE,)."""
         if k < 0:
             raise ValueError(f"step k must be >= 0, got {k}")
         cfg = self.cfg
