@@ -264,18 +264,45 @@ def render(template: str, values: Mapping[str, object]) -> str:
     return filled.substitute(scalars)
 
 
+#: Prefixes of the MJCF elements of a link (longest first): its cord anchor site, fixed anchor
+#: site, load cell (body, geom, site, sensor) and cord (tendon, actuator).
+LINK_ELEMENT_PREFIXES = ("cord_anchor_", "fixed_anchor_", "load_cell_", "cord_")
+
+
+def link_of_element(name: str, links: Specimen) -> int | None:
+    """Index of the link whose MJCF element is named ``name``, or None."""
+    for prefix in LINK_ELEMENT_PREFIXES:
+        if name.startswith(prefix) and name[len(prefix):] in links.names:
+            return links.names.index(name[len(prefix):])
+    return None
+
+
+def _elements_named_in(message: str, text: str) -> list[str]:
+    """The element names a MuJoCo compiler message points at: the one it names, and the
+    nearest named element at or above the line it gives."""
+    names = re.findall(r"Element name '([^']*)'", message)
+    line = re.search(r"line (\d+)", message)
+    if line:
+        for row in reversed(text.splitlines()[:int(line.group(1))]):
+            found = re.search(r' name="([^"]+)"', row)
+            if found:
+                names.append(found.group(1))
+                break
+    return names
+
+
 def compile_model(text: str, links: Specimen) -> mujoco.MjModel:
     """Compile the MJCF ``text`` of a model carrying ``links``; a compiler error on an element
-    of a link (``cord_<link>``, ``load_cell_<link>``, ``cord_anchor_<link>``,
-    ``fixed_anchor_<link>``) is a ConfigError naming ``specimen.links[i]``, not a traceback."""
+    of a link (:data:`LINK_ELEMENT_PREFIXES` + its name) is a ConfigError naming
+    ``specimen.links[i]``, not a traceback; any other error is raised as it is."""
     try:
         return mujoco.MjModel.from_xml_string(text)
     except ValueError as error:
-        message = str(error)
-        for i, name in enumerate(links.names):
-            if re.search(r"(cord|load_cell|cord_anchor|fixed_anchor)_" + re.escape(name)
-                         + r"(?![A-Za-z0-9_-])", message):
-                first = message.strip().splitlines()[0] if message.strip() else "error"
-                raise ConfigError(f"specimen.links[{i}]", f"link {name!r}: the MJCF cannot "
-                                  f"represent it (MuJoCo: {first})") from None
+        message = str(error).strip()
+        for element in _elements_named_in(message, text):
+            i = link_of_element(element, links)
+            if i is not None:
+                first = message.splitlines()[0] if message else "error"
+                raise ConfigError(f"specimen.links[{i}]", f"link {links.names[i]!r}: the MJCF "
+                                  f"cannot represent it (MuJoCo: {first})") from None
         raise

@@ -688,6 +688,10 @@ class MujocoPlant:
         """Link elongations delta (n,) = L - l0, m, at the last physics step (paper eq. (9))."""
         return self.data.ten_length[self._ten_slice] - self.rest_length
 
+    def cord_elongation_rates(self) -> np.ndarray:
+        """Link elongation rates d(delta)/dt (n,), m/s, at the last physics step (a copy)."""
+        return self.data.ten_velocity[self._ten_slice].copy()
+
     def cord_tensions(self) -> np.ndarray:
         """Link tensions (n,), N, from the cord actuators (minus their force), last physics step."""
         return -self.data.actuator_force[self._cord_slice]
