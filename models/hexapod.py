@@ -14,8 +14,9 @@ x longitudinal)::
                     O  support_point (ns.support_height above the table surface)
                .´ /   \\ `.          links: tendons cord_<link> from cord_anchor_<link> to O
              .´  /     \\  `.        (or to a world site fixed_anchor_<link>), driven by the
-    P4 ---- P1 ------------- P2 ---- P3     cord_<link> actuators (the law's force); load_cell_<link>
-                                            bodies on the test bench at the bench anchors, force sensors
+    P4 ---- P1 ------------- P2 ---- P3     cord_<link> actuators (the law's force);
+                                            load_cell_<link> bodies at the bench anchors,
+                                            force sensors
     ========= table (free body, origin at the table-surface centre) =========
         \\    /         \\      /      six legs: universal joint at the base (two hinges),
          \\  /           \\    /       prismatic stroke with a PID position servo, spherical
@@ -212,7 +213,8 @@ class HexapodKinematics:
         return out
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """d lengths / d q (N_LEGS, N_DOF): row j is n_j^T [I, ((R p_j) x n_j)^T E(q)], n_j the unit leg."""
+        """d lengths / d q (N_LEGS, N_DOF): row j is n_j^T [I, ((R p_j) x n_j)^T E(q)], n_j the
+        unit leg."""
         rot = self._leg_vectors(q)
         lengths = np.linalg.norm(self._legs, axis=1)
         n = self._legs / lengths[:, None]

@@ -14,8 +14,9 @@ default): no table, no delay, no noise::
 Mass ns.mass, inertia about C m/12 diag(b^2 + h^2, w^2 + h^2, w^2 + b^2) (the physical box,
 docs/design.md §4). The MJCF text is ``models/twin.xml.template``; the links (tendons, their
 actuators, the ``cord`` default class and the fixed anchors' sites), the floor, light, camera
-and support frame are the ones the rig draws too (``models/shared.xml.template``, :mod:`models.scene`). Damping, the yaw
-spring and the pulse load of paper eq. (5) are applied by bench/plants/twin.py.
+and support frame are the ones the rig draws too (``models/shared.xml.template``,
+:mod:`models.scene`). Damping, the yaw spring and the pulse load of paper eq. (5) are applied
+by bench/plants/twin.py.
 """
 
 from __future__ import annotations

@@ -101,7 +101,8 @@ def test_rig_and_twin_carry_every_link_at_its_rest_length(layout):
                                    np.column_stack([k * l0, -k, -c]), rtol=1e-9, atol=0)
         clamped = [law in TENSION_ONLY_LAWS for law in links.laws]
         assert list(model.actuator_forcelimited[act].astype(bool)) == clamped
-    assert sum(s != "support_point" for s in sites) == {"three": 0, "hexagon": 6, "eight": 4}[layout]
+    own_sites = {"three": 0, "hexagon": 6, "eight": 4}[layout]
+    assert sum(s != "support_point" for s in sites) == own_sites
 
 
 @pytest.mark.parametrize("layout", LAYOUTS)
@@ -156,7 +157,8 @@ def _small_command(steps: int) -> np.ndarray:
     u = np.zeros((steps, 6))
     for i in range(6):
         p = rng.uniform(0, 2 * np.pi, 2)
-        u[:, i] = amp[i] * 0.5 * (np.sin(2 * np.pi * 0.7 * t + p[0]) + np.sin(2 * np.pi * 2.3 * t + p[1]))
+        u[:, i] = amp[i] * 0.5 * (np.sin(2 * np.pi * 0.7 * t + p[0])
+                                  + np.sin(2 * np.pi * 2.3 * t + p[1]))
     return u * np.minimum(t / 0.25, 1.0)[:, None]
 
 
@@ -236,7 +238,8 @@ def test_mixed_laws_are_each_links_own():
     rate = np.gradient(delta, DT, axis=0)
     got = np.array([mixed.step(d, r).copy() for d, r in zip(delta, rate)])
     for i, law in enumerate(sc.links.laws):
-        one = load("mujoco", [f"cords.law={law}", f"cords.stiffness={float(sc.links.stiffness[i])!r}",
+        one = load("mujoco", [f"cords.law={law}",
+                              f"cords.stiffness={float(sc.links.stiffness[i])!r}",
                               f"cords.pretension={float(sc.links.pretension[i])!r}"])
         alone = CordLaw(one)
         want = np.array([alone.step(np.full(4, d[i]), np.full(4, r[i]))[0].copy()

@@ -1,9 +1,10 @@
 """The twin: the monolithic truth of the mujoco plant, simulated in MuJoCo (models/twin.py).
 
 The NS box hangs from the plant's specimen (``scenario.links``: the same links, laws and
-:class:`bench.ps.cordlaw.CordLaw` as the rig, models/twin.py) under the NS loads of paper eq. (5): gravity; translational damping -c_t v^C at C; rotational damping
--c_r omega; the yaw spring -k_psi q_psi a_z (q_psi the space-fixed X-Y-Z yaw angle, a_z the
-body's z axis); and the external load (f_x, f_y) at C of :mod:`bench.ns.loads` (by default the
+:class:`bench.ps.cordlaw.CordLaw` as the rig, models/twin.py) under the NS loads of paper
+eq. (5): gravity; translational damping -c_t v^C at C; rotational damping -c_r omega; the
+yaw spring -k_psi q_psi a_z (q_psi the space-fixed X-Y-Z yaw angle, a_z the body's z axis);
+and the external load (f_x, f_y) at C of :mod:`bench.ns.loads` (by default the
 pulse f_x = ns.load_x Gamma(t), f_y = ns.load_y Gamma(t), Gamma(t) = exp(-1/2 ((t -
 ns.pulse_center) / ns.pulse_width)^2), evaluated analytically; the other load kinds through
 the run's load table, whose DT/2 grid holds the step midpoints), read by the NS's own
@@ -16,7 +17,6 @@ at C, and ``TWIN_SUBSTEPS`` physics steps taken.
 """
 
 from __future__ import annotations
-
 
 import mujoco
 import numpy as np

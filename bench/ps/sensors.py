@@ -3,10 +3,11 @@
 Each chain turns the plant's noise-free truth into what the coordinator sees, once per
 control step k (time t = k DT, from the integer k):
 
-- :class:`LoadCells` (one channel per load cell, newtons: the specimen's n links): white noise (``force_noise``), 50 Hz mains hum
-  (``hum_amplitude`` sin(2 pi ``hum_frequency`` t + phi_i), phi_i drawn per cell from the
-  seed), quantization to ``force_resolution`` (mid-tread), then the Chebyshev II
-  conditioning filter of paper Sec. 5.1 when ``filter`` is set.
+- :class:`LoadCells` (one channel per load cell, the specimen's n links; newtons): white
+  noise (``force_noise``), 50 Hz mains hum (``hum_amplitude`` sin(2 pi ``hum_frequency`` t +
+  phi_i), phi_i drawn per cell from the seed), quantization to ``force_resolution``
+  (mid-tread), then the Chebyshev II conditioning filter of paper Sec. 5.1 when ``filter`` is
+  set.
 - :class:`PoseSensor` (N_DOF channels, metres and radians): white noise (``pose_noise``), then
   the same filter. The velocity is the backward difference of the conditioned pose,
   (p[k] - p[k-1]) / DT, with no further filtering: the 20 Hz low-pass already bounds the
