@@ -154,6 +154,12 @@ def test_infeasible_hexapod_geometry_is_refused(overrides, key):
 
 # -- the compiled models against a stored fingerprint ---------------------------------------
 FINGERPRINT = Path(__file__).resolve().parent / "data" / "model_fingerprint.npz"
+#: Fingerprints of the same models compiled by other MuJoCo versions, made from the code of
+#: commit 90c8dd5 (the hand-unrolled templates, before the rig's blocks), one file per version:
+#: ``model_fingerprint_mujoco-<version>.npz`` (python -c "from tests.test_models import *;
+#: save_fingerprint(Path('tests/data/model_fingerprint_mujoco-' + mujoco.__version__ +
+#: '.npz'), fingerprint())" at that commit).
+FINGERPRINTS = (FINGERPRINT, *sorted(FINGERPRINT.parent.glob("model_fingerprint_mujoco-*.npz")))
 #: The compiled models the fingerprint holds: (builder, scenario overrides of ``mujoco``).
 FINGERPRINT_CASES = {"mujoco": (build_model, []),
                      "hydraulic": (build_model, ["hexapod.actuator=hydraulic"]),
@@ -218,14 +224,20 @@ def load_fingerprint(path: Path) -> tuple[str, dict[str, np.ndarray]]:
 def test_compiled_models_match_the_fingerprint(tmp_path):
     """Every physics array of the compiled rig (servo and hydraulic legs) and twin against
     tests/data/model_fingerprint.npz, made from the MJCF generator before the templates
-    (commit 085ffd5): equal to 1e-12 (measured: bit-identical). A change of the model that is
-    meant shows here; then replace the stored file with the one this test writes."""
-    version, stored = load_fingerprint(FINGERPRINT)
-    if version != mujoco.__version__:
-        pytest.skip(f"fingerprint made with MuJoCo {version}")
+    (commit 085ffd5), or the fingerprint of this MuJoCo version made from the hand-unrolled
+    templates (:data:`FINGERPRINTS`): equal to 1e-12 (measured: bit-identical). A change of the
+    model that is meant shows here; then replace the stored file with the one this test
+    writes."""
+    versions = {}
+    for path in FINGERPRINTS:
+        version, fields = load_fingerprint(path)
+        versions[version] = (path, fields)
+    if mujoco.__version__ not in versions:
+        pytest.skip(f"fingerprints made with MuJoCo {', '.join(sorted(versions))}")
+    path, stored = versions[mujoco.__version__]
     current = fingerprint()
     save_fingerprint(tmp_path / FINGERPRINT.name, current)
-    hint = f"if the change is meant, copy {tmp_path / FINGERPRINT.name} to {FINGERPRINT}"
+    hint = f"if the change is meant, copy {tmp_path / FINGERPRINT.name} to {path}"
     assert sorted(current) == sorted(stored), hint
     for key, b in stored.items():
         a = current[key]
