@@ -158,3 +158,35 @@ def test_bad_video_options_exit_2_before_running(tmp_path, args, key):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0], proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("plant", ["ideal", "mujoco"])
+def test_ghost_draws_a_line_per_link_to_its_fixed_anchor(plant):
+    """A hexagon of six links, each to a fixed point of its own (not O): the ghost is the box
+    and six lines, each from the ghost's bench anchor to its link's fixed anchor in the scene
+    (the twin's for the ideal plant, the rig's for the mujoco plant)."""
+    from test_layouts import LAYOUTS
+
+    scenario = scenarios.load(plant, [LAYOUTS["hexagon"], "run.duration=0.5"])
+    links = scenario.links
+    nq = 0
+    if plant == "mujoco":
+        from models.hexapod import build_model
+
+        nq = build_model(scenario).nq
+    frames = render.Frames(t=np.array([0.1]), qpos=np.zeros((1, nq)), q_ns=np.zeros((1, 6)),
+                           q_ps=np.zeros((1, 6)), q_ps_measured=np.zeros((1, 6)), count=1)
+    with render.VideoRenderer(scenario, frames, width=128, height=96, panel=False) as renderer:
+        if plant == "mujoco":
+            frames.qpos[0] = renderer.scene.model.qpos0
+        renderer.frame(0, ghost=False)
+        before = renderer._scn.ngeom
+        renderer._add_ghost(np.zeros(6))
+        assert renderer._scn.ngeom == before + 1 + links.n
+        fixed = renderer.scene.fixed_points()
+        np.testing.assert_allclose(fixed - renderer.scene.neutral_top, links.fixed, atol=1e-12)
+        for i in range(links.n):
+            line = renderer._scn.geoms[before + 1 + i]
+            # A connector capsule sits at the midpoint of its two ends.
+            ends = renderer.scene.neutral_top + links.anchors[i], fixed[i]
+            np.testing.assert_allclose(line.pos, (ends[0] + ends[1]) / 2, atol=1e-6)

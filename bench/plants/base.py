@@ -6,14 +6,16 @@ Conventions (used by every plant, the NS, the controllers and the metrics):
   face (NS) relative to its neutral pose, x/y/z in metres along the space-fixed axes, the
   angles a space-fixed X-Y-Z Euler sequence in radians (paper eq. (1), App. A). The cord
   support point O sits ``ns.support_height`` above the neutral top face / table surface.
-- ``lam_ps`` (4,) is what the load cells read: the axial cord force in newtons, positive in
-  tension, cord i running from P_i up to O (P1..P4 as in paper eqs (A.3)-(A.4)).
-- ``lam_ns`` (4,) is the NS interface force with the paper's sign: the NS feels the
+- ``lam_ps`` (n,) is what the load cells read, one per link of the specimen
+  (``scenario.links``, in the order of ``links.cell_names``): the axial link force in
+  newtons, positive in tension, link i running from its bench anchor to its fixed anchor (the
+  paper's cord i from P_i up to O, P1..P4 as in paper eqs (A.3)-(A.4)).
+- ``lam_ns`` (n,) is the NS interface force with the paper's sign: the NS feels the
   generalized force ``-J(q)^T lam_ns``, so ``M qdd + f + J^T lam_ns = 0`` (eq. (14)) and the
   coupled system has ``lam_ps + lam_ns = 0`` (eq. (18)), i.e. ``lam_ns = -tension``.
 
-A plant is stepped at the control period DT with a zero-order-held command ``u_ps`` (6,), the
-commanded table pose in the same coordinates as ``q``.
+A plant is stepped at the control period DT with a zero-order-held command ``u_ps`` (N_DOF,),
+the commanded table pose in the same coordinates as ``q`` (N_DOF = ``bench.rig.N_DOF``).
 """
 
 from __future__ import annotations
@@ -28,9 +30,9 @@ class Plant(Protocol):
 
     After ``reset()`` and after every ``step()``, the attributes hold the measurement the
     coordinator sees at the current control instant (arrays updated in place, never
-    reallocated): ``q`` (6,) pose, ``qd`` (6,) velocity, ``lam`` (4,) load-cell forces, all
-    after noise and conditioning; and the noise-free truth ``q_true`` (6,), ``lam_true`` (4,)
-    for logging and metrics.
+    reallocated): ``q`` (N_DOF,) pose, ``qd`` (N_DOF,) velocity, ``lam`` (n,) load-cell forces
+    (n = ``scenario.links.n``), all after noise and conditioning; and the noise-free truth
+    ``q_true`` (N_DOF,), ``lam_true`` (n,) for logging and metrics.
     """
 
     q: np.ndarray
@@ -43,4 +45,4 @@ class Plant(Protocol):
         """Return to the neutral pose at rest, t = 0, and reseed every noise stream."""
 
     def step(self, u_ps: np.ndarray) -> None:
-        """Advance one control period DT holding the command ``u_ps`` (6,)."""
+        """Advance one control period DT holding the command ``u_ps`` (N_DOF,)."""
