@@ -282,3 +282,27 @@ def test_shared_scene_is_drawn_by_both_models():
     for field in ("tendon_width", "actuator_biasprm", "actuator_forcerange", "actuator_gainprm"):
         np.testing.assert_array_equal(getattr(rig, field)[-4:], getattr(twin, field)[-4:],
                                       err_msg=field)
+
+
+def test_repeated_blocks_are_checked_like_placeholders():
+    """A block without items, an item field without a placeholder and items without a block
+    are refused, as a placeholder without a value is."""
+    from models.scene import Item
+
+    values = hexapod_values(SCENARIO)
+    text = render("hexapod.xml.template", values)
+    # One block per leg and link, written once per item, in order.
+    assert text.count('<connect name="leg_') == 6
+    assert [m for m in re.findall(r'<force name="(\w+)"', text)] == [
+        f"load_cell_{i}" for i in "1234"]
+    with pytest.raises(KeyError, match="leg"):
+        render("hexapod.xml.template", {k: v for k, v in values.items() if k != "leg"})
+    legs = [Item(item.name, {**item.fields, "unused": "0"}) for item in values["leg"]]
+    with pytest.raises(ValueError, match="unused"):
+        render("hexapod.xml.template", {**values, "leg": legs})
+    with pytest.raises(ValueError, match="no block"):
+        render("hexapod.xml.template", {**values, "spare": [Item("x")]})
+    with pytest.raises(KeyError):
+        render("hexapod.xml.template",
+               {**values, "leg": [Item(i.name, {k: v for k, v in i.fields.items() if k != "tip"})
+                                  for i in values["leg"]]})

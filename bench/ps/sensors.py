@@ -197,11 +197,12 @@ class LoadCells(_Chain):
                      "force_reading")
 
     def __init__(self, cfg: SensorsConfig, seed: int = 0, *, n_cells: int) -> None:
-        if not (isinstance(n_cells, int) and 1 <= n_cells <= MAX_LINKS):
+        if isinstance(n_cells, bool) or not (isinstance(n_cells, (int, np.integer))
+                                             and 1 <= n_cells <= MAX_LINKS):
             raise ValueError(f"n_cells must be a whole number in [1, {MAX_LINKS}], got "
                              f"{n_cells!r}")
         self.cfg = cfg
-        self.n_cells = n_cells
+        self.n_cells = n_cells = int(n_cells)
         self._filter, self._sos, self._zi = _filter_arrays(cfg, n_cells)
         self._noise = _NoiseBlocks(n_cells, STREAM_FORCE_NOISE)
         self._hum_cycles_per_step = cfg.hum_frequency * DT
