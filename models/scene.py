@@ -218,26 +218,25 @@ def shared_sections() -> dict[str, str]:
 
 def _expand(template: str, text: str, items: Mapping[str, Sequence[Item]]) -> str:
     """Every ``${each KIND}`` block of ``text`` written once per item of ``items[KIND]``."""
-    used: dict[str, set[str]] = {kind: set() for kind in items}
-    item_field = {}
+    used: dict[str, set[str]] = {}  # the fields each kind's blocks use
 
     def block(match: re.Match) -> str:
         kind, body = match.group(1), match.group(2)
         if kind not in items:
             raise KeyError(f"{template}: no items for the block {kind!r}")
         pattern = re.compile(r"\$\{" + kind + r"(?:\.(\w+))?\}")
-        item_field[kind] = {m.group(1) for m in pattern.finditer(body) if m.group(1)}
-        used[kind] |= item_field[kind]
-        out = []
-        for item in items[kind]:
-            def one(m: re.Match, item=item) -> str:
-                return item.name if m.group(1) is None else item.fields[m.group(1)]
-            out.append(pattern.sub(one, body))
-        return "".join(out)
+        used.setdefault(kind, set()).update(m.group(1) for m in pattern.finditer(body)
+                                            if m.group(1))
+
+        def one(m: re.Match, item: Item) -> str:
+            return item.name if m.group(1) is None else item.fields[m.group(1)]
+
+        return "".join(pattern.sub(lambda m, item=item: one(m, item), body)
+                       for item in items[kind])
 
     text = _EACH.sub(block, text)
     for kind, kind_items in items.items():
-        if kind not in item_field:
+        if kind not in used:
             raise ValueError(f"{template}: no block for the items {kind!r}")
         for item in kind_items:
             unused = set(item.fields) - used[kind]
