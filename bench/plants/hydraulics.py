@@ -50,8 +50,9 @@ import numba
 import numpy as np
 
 from bench.config import HydraulicConfig
+from bench.rig import N_LEGS
 
-#: Columns of a leg's hydraulic state (the rows of the (6, N_STATE) state array).
+#: Columns of a leg's hydraulic state (the rows of the (N_LEGS, N_STATE) state array).
 P_A, P_B, SPOOL, SPOOL_RATE, INTEGRAL = range(5)
 N_STATE = 5
 
@@ -118,7 +119,7 @@ def no_load_velocity(p: LegParams) -> float:
             * math.sqrt((p.supply_pressure - p.return_pressure) / 2) / p.area)
 
 
-def initial_state(p: LegParams, legs: int = 6) -> np.ndarray:
+def initial_state(p: LegParams, legs: int = N_LEGS) -> np.ndarray:
     """State (legs, N_STATE): both chambers at (P_s + P_r) / 2, spool centred."""
     state = np.zeros((legs, N_STATE))
     state[:, P_A] = state[:, P_B] = 0.5 * (p.supply_pressure + p.return_pressure)
@@ -199,7 +200,7 @@ def valve_cylinder(p, st, j, u, x, v, dt):
 def step_legs(p, st, qpos, qpos_adr, qvel, qacc, dof_adr, ref, ref_v, ref_a, ctrl, leg0, force,
               dt):
     """One physics step of the six legs: controller, valve and chambers over ``dt``; the rod
-    forces into ``force`` (6,) and the leg actuators' ``ctrl[leg0 + j]``."""
+    forces into ``force`` (N_LEGS,) and the leg actuators' ``ctrl[leg0 + j]``."""
     for j in range(ref.shape[0]):
         x = qpos[qpos_adr[j]]
         v = qvel[dof_adr[j]]
