@@ -65,6 +65,14 @@ LAYOUTS = {
         _link("side_s", (0, -0.45, 0), fixed=(0, -1.2, 0.6), law="linear", stiffness=5000.0)),
 }
 SIZES = {"three": 3, "hexagon": 6, "eight": 8}
+#: The smallest and the largest specimen bench/rig.py admits: one cord straight up to O, and
+#: sixteen up to O on a ring of 0.6 m.
+BOUNDS = {
+    "one": _specimen(_link("solo", (0.0, 0.0, 0.0))),
+    "sixteen": _specimen(*(_link(f"r{i:02d}", (0.6 * math.cos(i * math.pi / 8),
+                                               0.6 * math.sin(i * math.pi / 8), 0.0))
+                           for i in range(16))),
+}
 
 
 def scenario_of(layout: str, *extra: str, base: str = "mujoco"):
@@ -304,3 +312,23 @@ def test_a_link_the_mjcf_cannot_carry_is_a_config_error_naming_it():
     with pytest.raises(ConfigError) as info:
         build_twin(sc)
     assert info.value.key == "specimen.links[1].name"
+
+
+@pytest.mark.parametrize("layout", BOUNDS)
+def test_one_and_sixteen_links(layout):
+    """The bounds of MAX_LINKS: the plant steps a small command without warnings, each cell
+    reads its cord, and the twin rests at q = 0."""
+    sc = load("mujoco", [BOUNDS[layout]])
+    plant = MujocoPlant(sc)
+    u = _small_command(512)
+    worst = 0.0
+    for k in range(len(u)):
+        plant.step(u[k])
+        worst = max(worst, float(np.abs(plant.lam_true - plant.cord_tensions()).max()))
+    twin = simulate_twin(load("twin", [BOUNDS[layout], "run.duration=0.5", "ns.load_x=0",
+                                       "ns.load_y=0"]))
+    drift = float(np.abs(twin["q"]).max())
+    print(f"{layout}: cells against the cord actuators {worst:.3f} N; twin drift {drift:.1e}")
+    assert plant.lam.shape == (sc.links.n,) and plant.warnings() == {}
+    assert worst < 0.1  # measured: 0.020 N (one), 0.037 N (sixteen); the cells' live mass
+    assert drift < 1e-9  # measured: 0 (one), 1.9e-16 (sixteen)
