@@ -5,7 +5,7 @@ The layouts: three cords up to O on a triangle (the README's example); six on a 
 to a fixed point of its own above the table (not O) with alternating stiffness (the law's
 numbers per actuator); eight: the paper's four cords up to O, two tension-only links straight
 down to the floor and two linear links out to side walls, one with a name of capitals and a
-hyphen.
+hyphen. And the bounds of MAX_LINKS: one cord straight up to O, sixteen on a ring.
 """
 
 from __future__ import annotations
