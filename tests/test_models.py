@@ -154,6 +154,12 @@ def test_infeasible_hexapod_geometry_is_refused(overrides, key):
 
 # -- the compiled models against a stored fingerprint ---------------------------------------
 FINGERPRINT = Path(__file__).resolve().parent / "data" / "model_fingerprint.npz"
+#: Fingerprints of the same models compiled by other MuJoCo versions, made from the code of
+#: commit 90c8dd5 (the hand-unrolled templates, before the rig's blocks), one file per version:
+#: ``model_fingerprint_mujoco-<version>.npz`` (python -c "from tests.test_models import *;
+#: save_fingerprint(Path('tests/data/model_fingerprint_mujoco-' + mujoco.__version__ +
+#: '.npz'), fingerprint())" at that commit).
+FINGERPRINTS = (FINGERPRINT, *sorted(FINGERPRINT.parent.glob("model_fingerprint_mujoco-*.npz")))
 #: The compiled models the fingerprint holds: (builder, scenario overrides of ``mujoco``).
 FINGERPRINT_CASES = {"mujoco": (build_model, []),
                      "hydraulic": (build_model, ["hexapod.actuator=hydraulic"]),
@@ -218,14 +224,20 @@ def load_fingerprint(path: Path) -> tuple[str, dict[str, np.ndarray]]:
 def test_compiled_models_match_the_fingerprint(tmp_path):
     """Every physics array of the compiled rig (servo and hydraulic legs) and twin against
     tests/data/model_fingerprint.npz, made from the MJCF generator before the templates
-    (commit 085ffd5): equal to 1e-12 (measured: bit-identical). A change of the model that is
-    meant shows here; then replace the stored file with the one this test writes."""
-    version, stored = load_fingerprint(FINGERPRINT)
-    if version != mujoco.__version__:
-        pytest.skip(f"fingerprint made with MuJoCo {version}")
+    (commit 085ffd5), or the fingerprint of this MuJoCo version made from the hand-unrolled
+    templates (:data:`FINGERPRINTS`): equal to 1e-12 (measured: bit-identical). A change of the
+    model that is meant shows here; then replace the stored file with the one this test
+    writes."""
+    versions = {}
+    for path in FINGERPRINTS:
+        version, fields = load_fingerprint(path)
+        versions[version] = (path, fields)
+    if mujoco.__version__ not in versions:
+        pytest.skip(f"fingerprints made with MuJoCo {', '.join(sorted(versions))}")
+    path, stored = versions[mujoco.__version__]
     current = fingerprint()
     save_fingerprint(tmp_path / FINGERPRINT.name, current)
-    hint = f"if the change is meant, copy {tmp_path / FINGERPRINT.name} to {FINGERPRINT}"
+    hint = f"if the change is meant, copy {tmp_path / FINGERPRINT.name} to {path}"
     assert sorted(current) == sorted(stored), hint
     for key, b in stored.items():
         a = current[key]
@@ -270,3 +282,27 @@ def test_shared_scene_is_drawn_by_both_models():
     for field in ("tendon_width", "actuator_biasprm", "actuator_forcerange", "actuator_gainprm"):
         np.testing.assert_array_equal(getattr(rig, field)[-4:], getattr(twin, field)[-4:],
                                       err_msg=field)
+
+
+def test_repeated_blocks_are_checked_like_placeholders():
+    """A block without items, an item field without a placeholder and items without a block
+    are refused, as a placeholder without a value is."""
+    from models.scene import Item
+
+    values = hexapod_values(SCENARIO)
+    text = render("hexapod.xml.template", values)
+    # One block per leg and link, written once per item, in order.
+    assert text.count('<connect name="leg_') == 6
+    assert [m for m in re.findall(r'<force name="(\w+)"', text)] == [
+        f"load_cell_{i}" for i in "1234"]
+    with pytest.raises(KeyError, match="leg"):
+        render("hexapod.xml.template", {k: v for k, v in values.items() if k != "leg"})
+    legs = [Item(item.name, {**item.fields, "unused": "0"}) for item in values["leg"]]
+    with pytest.raises(ValueError, match="unused"):
+        render("hexapod.xml.template", {**values, "leg": legs})
+    with pytest.raises(ValueError, match="no block"):
+        render("hexapod.xml.template", {**values, "spare": [Item("x")]})
+    with pytest.raises(KeyError):
+        render("hexapod.xml.template",
+               {**values, "leg": [Item(i.name, {k: v for k, v in i.fields.items() if k != "tip"})
+                                  for i in values["leg"]]})
