@@ -25,7 +25,8 @@ from bench import limits, rig
 from bench.errors import ConfigError
 # The rig's one home (bench/rig.py): the control period and the DOFs' names, re-exported here
 # for the modules that read the configuration.
-from bench.rig import CONTROL_RATE_HZ, DOF_NAMES, DT, LINK_LAWS, MAX_LINKS, PLANTS, Specimen
+from bench.rig import (CONTROL_RATE_HZ, CORD_LAWS, DOF_NAMES, DT, LINK_LAWS, MAX_LINKS,
+                       MR_VOLTAGE_MAX, PLANTS, Specimen)
 
 #: The paper's load cells, P1..P4 (the default specimen's; a scenario's own are
 #: ``scenario.links.cell_names``).
@@ -276,8 +277,9 @@ class CordsConfig(Section):
                                      doc="pretension f0 of one cord; empty = balance gravity at q = 0",
                                      gt=0)
     law: str = param("linear", unit="-", source="assumed",
-                     doc="cord force law of the plant's links",
-                     choices=LINK_LAWS)
+                     doc="cord force law of the plant's links (a damper law is a link's own, "
+                         "specimen.links[i].law)",
+                     choices=CORD_LAWS)
     damping: float = param(0.0, unit="N/(m/s)", source="assumed",
                            doc="axial viscous damping of one cord (tension_only, hysteretic)", ge=0)
     hysteresis: float = param(0.3, unit="-", source="assumed",
@@ -287,11 +289,26 @@ class CordsConfig(Section):
                                     doc="Bouc-Wen characteristic elongation of the hysteretic branch", gt=0)
 
 
+_T1 = "empty = Spencer et al. 1997, Table 1"
+
+
+def _mr(unit: str, table: str, doc: str, **limits_) -> Any:
+    """An MR damper field of a link (empty = Spencer et al.'s Table 1 value, bench/ps/linklaws.py
+    MRDamper; the force fields are multiplied by force_scale)."""
+    return param(None, unit=unit, source=f"{_T1}: {table}", doc=doc, **limits_)
+
+
 @dataclass(frozen=True)
 class LinkConfig(Section):
     """One link of the specimen (bench/rig.py): a load cell on the test bench, the link from it
-    to a fixed anchor, and the link's law. A parameter left empty takes the ``cords`` value
-    (``cords.*`` sets every link that does not set its own)."""
+    to a fixed anchor, and the link's law.
+
+    A cord link (``linear``, ``tension_only``, ``hysteretic``, ``kelvin_voigt``) takes the cord
+    fields; one left empty takes the ``cords`` value (``cords.*`` sets every cord link that
+    does not set its own). A damper link (``viscous``, ``mr_damper``, bench/ps/linklaws.py)
+    takes only its law's fields (a ``viscous`` link's ``damping`` is its c); one left empty
+    takes the law's default there. A field of another law is refused, naming it. Ranges are
+    those of bench/ps/linklaws.py (tests/test_dampers.py holds the two to one another)."""
 
     KEY = "link"
     name: str = param("", unit="-", source="user", doc="the link's and its load cell's name "
@@ -308,18 +325,80 @@ class LinkConfig(Section):
     law: str | None = param(None, unit="-", source="user",
                             doc="the link's law; empty = cords.law", choices=LINK_LAWS)
     stiffness: float | None = param(None, unit="N/m", source="user",
-                                    doc="axial stiffness; empty = cords.stiffness", gt=0)
+                                    doc="cord links: axial stiffness; empty = cords.stiffness",
+                                    gt=0)
     pretension: float | None = param(None, unit="N", source="user",
-                                     doc="tension at q = 0; empty = cords.pretension, else the "
-                                         "share that holds the box at rest at q = 0", gt=0)
-    damping: float | None = param(None, unit="N/(m/s)", source="user",
-                                  doc="axial viscous damping; empty = cords.damping", ge=0)
+                                     doc="cord links: tension at q = 0; empty = "
+                                         "cords.pretension, else the share that holds the box "
+                                         "at rest at q = 0 (a damper's is 0)", gt=0)
+    damping: float | None = param(None, unit="N/(m/s) (viscous: N (s/m)^alpha)", source="user",
+                                  doc="cord links: axial viscous damping, empty = "
+                                      "cords.damping; viscous: the damper's c, empty = 150 "
+                                      "(bench/ps/linklaws.py, assumed)", ge=0)
     hysteresis: float | None = param(None, unit="-", source="user",
-                                     doc="Bouc-Wen share of the stiffness; empty = "
+                                     doc="cord links: Bouc-Wen share of the stiffness; empty = "
                                          "cords.hysteresis", ge=0, le=1)
     yield_elongation: float | None = param(None, unit="m", source="user",
-                                           doc="Bouc-Wen characteristic elongation; empty = "
-                                               "cords.yield_elongation", gt=0)
+                                           doc="cord links: Bouc-Wen characteristic "
+                                               "elongation; empty = cords.yield_elongation",
+                                           gt=0)
+    tension_only: bool | None = param(None, unit="-", source="empty = false (assumed)",
+                                      doc="kelvin_voigt: true = never pushes (a slack cord)")
+    alpha: float | None = param(None, unit="-", source="empty = 1, linear (assumed; fluid "
+                                "viscous dampers 0.3-1, Constantinou and Symans 1992)",
+                                doc="viscous: velocity exponent of T = c |v|^alpha sign(v)",
+                                gt=0, le=2)
+    v_lin: float | None = param(None, unit="m/s", source="empty = 1e-3 (assumed)",
+                                doc="viscous: speed below which the native damping is the "
+                                    "tangent at v_lin (the split only)", gt=0)
+    c0a: float | None = _mr("N s/m", "21.0 N s/cm", "mr_damper: viscous damping at large "
+                            "velocity, at 0 V", ge=0)
+    c0b: float | None = _mr("N s/(m V)", "3.50 N s/(cm V)", "mr_damper: its increase per volt",
+                            ge=0)
+    k0: float | None = _mr("N/m", "46.9 N/cm", "mr_damper: stiffness at large velocity", ge=0)
+    c1a: float | None = _mr("N s/m", "283 N s/cm", "mr_damper: viscous damping for force "
+                            "roll-off at low velocity, at 0 V", gt=0)
+    c1b: float | None = _mr("N s/(m V)", "2.95 N s/(cm V)", "mr_damper: its increase per volt",
+                            ge=0)
+    k1: float | None = _mr("N/m", "5.00 N/cm", "mr_damper: accumulator stiffness", ge=0)
+    x0: float | None = _mr("m", "14.3 cm", "mr_damper: initial displacement of the "
+                           "accumulator spring k1 (the link is installed where k1 is "
+                           "unstrained, bench/ps/cordlaw.py)")
+    alpha_a: float | None = _mr("N/m", "140 N/cm", "mr_damper: Bouc-Wen force gain at 0 V",
+                                ge=0)
+    alpha_b: float | None = _mr("N/(m V)", "695 N/(cm V)", "mr_damper: its increase per volt",
+                                ge=0)
+    gamma: float | None = _mr("1/m^n", "363 cm^-2 (n = 2)", "mr_damper: Bouc-Wen shape "
+                              "parameter on |r|", gt=0)
+    beta: float | None = _mr("1/m^n", "363 cm^-2 (n = 2)", "mr_damper: Bouc-Wen shape "
+                             "parameter on r; |beta| <= gamma")
+    A: float | None = _mr("-", "301", "mr_damper: Bouc-Wen gain", gt=0)
+    n: float | None = _mr("-", "2", "mr_damper: Bouc-Wen exponent", ge=1, le=10)
+    eta: float | None = _mr("1/s", "190 s^-1", "mr_damper: rate of the voltage's first-order "
+                            "filter", gt=0)
+    voltage: float | None = param(None, unit="V", source="empty = 0, passive-off (assumed; "
+                                  "the model holds for 0-2.25 V, Spencer et al. 1997)",
+                                  doc="mr_damper: command voltage from t = 0", ge=0,
+                                  le=MR_VOLTAGE_MAX)
+    voltage_schedule: tuple[tuple[float, ...], ...] | None = param(
+        None, unit="(s, V)", source="user",
+        doc="mr_damper: switches [t_j, v_j]: the command becomes v_j at t_j (times > 0 "
+            "increasing, voltages in 0-2.25 V)")
+    force_scale: float | None = param(None, unit="-", source="empty = 1 (assumed)",
+                                      doc="mr_damper: factor on the force parameters c0a, c0b, "
+                                          "c1a, c1b, k0, k1, alpha_a, alpha_b", gt=0)
+
+    @classmethod
+    def from_table(cls, key: str, value: Any) -> "Section":
+        """As :meth:`Section.from_table`, the link's name (when it has one) in every error."""
+        try:
+            return super().from_table(key, value)
+        except ConfigError as exc:
+            name = value.get("name") if isinstance(value, dict) else None
+            if not isinstance(name, str) or not name:
+                raise
+            message = str(exc).partition(": ")[2]
+            raise ConfigError(exc.key, f"link {name[:40]!r}: {message}") from None
 
 
 @dataclass(frozen=True)

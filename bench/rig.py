@@ -99,11 +99,37 @@ MONOLITHIC_PLANTS = tuple(name for name, kind in PLANTS.items() if not kind.hybr
 #: Most links a specimen may have (assumed: the predictive models' cost grows with the square
 #: of the link count, README "Performance").
 MAX_LINKS = 16
-#: The laws a link may follow (bench/ps/cordlaw.py).
-LINK_LAWS = ("linear", "tension_only", "hysteretic")
-#: Laws whose force is a tension that never pushes (slack at zero), and the laws with a
-#: load-cell slack check (every cord law: the paper's linear cords hang in tension too).
+#: The cord laws (bench/ps/cordlaw.py): links that hang with a pretension and carry the
+#: box's weight at q = 0 (``kelvin_voigt``: a cord-like spring and dashpot in parallel,
+#: bench/ps/linklaws.py). ``cords.law`` is one of them.
+CORD_LAWS = ("linear", "tension_only", "hysteretic", "kelvin_voigt")
+#: The damper laws (bench/ps/linklaws.py): rate-dependent links that carry no static force
+#: (pretension 0; the gravity balance is solved over the cord links).
+DAMPER_LAWS = ("viscous", "mr_damper")
+#: The laws a link may follow.
+LINK_LAWS = CORD_LAWS + DAMPER_LAWS
+#: Laws whose force is a tension that never pushes (slack at zero); a ``kelvin_voigt`` link
+#: with ``tension_only = true`` is one too (:attr:`Specimen.tension_only`). The load-cell
+#: slack check covers every cord law (bench/loop/interlocks.py: the paper's linear cords hang
+#: in tension too), never a damper (its cell reads its force, negative in compression).
 TENSION_ONLY_LAWS = ("tension_only", "hysteretic")
+#: The cord fields of a link (``cords.*`` fills in the ones a cord link leaves empty); a
+#: damper link takes none of them.
+CORD_FIELDS = ("stiffness", "pretension", "damping", "hysteresis", "yield_elongation")
+#: The fields each law takes beyond :data:`CORD_FIELDS` (its own, bench/ps/linklaws.py;
+#: empty = the law's default there). A field of another law is refused on a link.
+LAW_FIELDS: dict[str, tuple[str, ...]] = {
+    "linear": (), "tension_only": (), "hysteretic": (), "kelvin_voigt": ("tension_only",),
+    "viscous": ("damping", "alpha", "v_lin"),
+    "mr_damper": ("c0a", "c0b", "k0", "c1a", "c1b", "k1", "x0", "alpha_a", "alpha_b", "gamma",
+                  "beta", "A", "n", "eta", "voltage", "voltage_schedule", "force_scale"),
+}
+#: Largest MR command voltage, V: the range Spencer et al. (1997) identified their Table 1 on
+#: (0-2.25 V; bench/ps/linklaws.py MR_VOLTAGE_MAX, the same number).
+MR_VOLTAGE_MAX = 2.25
+#: Every field some law takes beyond the cord fields.
+LAW_ONLY_FIELDS = tuple(dict.fromkeys(f for fields in LAW_FIELDS.values() for f in fields
+                                      if f not in CORD_FIELDS))
 #: Names of the paper's four cords and load cells, P1..P4 (paper Fig. 4).
 PAPER_LINK_NAMES = ("1", "2", "3", "4")
 #: Corners of the paper's cords as (sign x, sign y) of (w/2, b/2), P1..P4 (paper eqs
@@ -129,8 +155,13 @@ class Specimen:
     ``anchors`` (n, 3) m: bench anchors in the table frame; ``fixed`` (n, 3) m: fixed anchors
     in the table frame at q = 0; ``fixed_ns`` (n, 3) m: the same in the NS frame (origin O).
     ``laws`` the law of each link; ``stiffness`` N/m, ``damping`` N/(m/s), ``hysteresis`` (-),
-    ``yield_elongation`` m: the law's parameters; ``rest_length`` m: the length at q = 0 (the
-    zero of the elongation, paper eq. (9)); ``pretension`` N: the tension at q = 0.
+    ``yield_elongation`` m: the cord laws' parameters (a damper link has stiffness, damping
+    and pretension 0 here: its law's parameters are ``law_fields``); ``rest_length`` m: the
+    length at q = 0 (the zero of the elongation, paper eq. (9)); ``pretension`` N: the tension
+    at q = 0 (0 for a damper: it carries no static force). ``law_fields`` per link the
+    fields of :data:`LAW_FIELDS` the link gives (a damper's ``damping`` among them; the
+    damper laws' defaults are bench/ps/linklaws.py's, filled in by ``build_law`` there);
+    ``tension_only`` (n,) bool: the links that never push (the actuator clamps them).
     """
 
     names: tuple[str, ...]
@@ -145,6 +176,13 @@ class Specimen:
     rest_length: np.ndarray
     pretension: np.ndarray
     paper_layout: bool
+    law_fields: tuple[dict[str, Any], ...] = ()
+    tension_only: np.ndarray | None = None
+
+    @property
+    def dampers(self) -> tuple[int, ...]:
+        """Indices of the damper links (:data:`DAMPER_LAWS`), in order."""
+        return tuple(i for i, law in enumerate(self.laws) if law in DAMPER_LAWS)
 
     @property
     def n(self) -> int:
@@ -318,9 +356,7 @@ def resolve(links: Sequence[Any], ns, cords) -> Specimen:
                 raise ConfigError(_link_key(i, "law"), f"link {name!r}: unknown law {law!r}; "
                                   f"known: {', '.join(LINK_LAWS)}")
             laws.append(law)
-            per_link.append({f: getattr(link, f) for f in
-                             ("stiffness", "damping", "hysteresis", "yield_elongation",
-                              "pretension") if getattr(link, f) is not None})
+            per_link.append(_link_fields(i, name, law, link))
         names, laws = tuple(names), tuple(laws)
     lengths = _lengths(anchors, fixed)
     for i, length in enumerate(lengths):
@@ -337,24 +373,74 @@ def resolve(links: Sequence[Any], ns, cords) -> Specimen:
     def parameter(field: str, default: float | None) -> list[float | None]:
         return [p.get(field, default) for p in per_link]
 
-    given = parameter("pretension", cords.pretension)
+    dampers = [law in DAMPER_LAWS for law in laws]
+
+    def cord_parameter(field: str, default: float | None) -> list[float | None]:
+        """A cord field per link: a damper's is 0 (its law's parameters are its own)."""
+        return [0.0 if d else v for d, v in zip(dampers, parameter(field, default))]
+
+    given = cord_parameter("pretension", cords.pretension)
     pretension = _gravity_pretensions(anchors, fixed, lengths, given, ns, paper)
-    for i, (law, t) in enumerate(zip(laws, pretension)):
-        if law in TENSION_ONLY_LAWS and not t > 0:
+    law_fields = tuple({f: p[f] for f in LAW_FIELDS[law] if f in p}
+                       for law, p in zip(laws, per_link))
+    tension_only = np.array([law in TENSION_ONLY_LAWS or bool(f.get("tension_only", False))
+                             for law, f in zip(laws, law_fields)], dtype=bool)
+    tension_only.setflags(write=False)
+    for i, (clamped, t) in enumerate(zip(tension_only, pretension)):
+        law = laws[i]
+        if clamped and not t > 0:
             raise ConfigError(_link_key(i, "pretension"), f"link {names[i]!r} ({law}) would hang "
                               f"slack at q = 0 (pretension {t:.4g} N): tension-only links need a "
                               "positive pretension; move the anchors or give it")
     specimen = Specimen(
         names=tuple(names), laws=tuple(laws), anchors=_frozen(anchors), fixed=_frozen(fixed),
         fixed_ns=_frozen([o - np.array([0.0, 0.0, ns.support_height]) for o in fixed]),
-        stiffness=_frozen(parameter("stiffness", cords.stiffness)),
-        damping=_frozen(parameter("damping", cords.damping)),
+        stiffness=_frozen(cord_parameter("stiffness", cords.stiffness)),
+        damping=_frozen(cord_parameter("damping", cords.damping)),
         hysteresis=_frozen(parameter("hysteresis", cords.hysteresis)),
         yield_elongation=_frozen(parameter("yield_elongation", cords.yield_elongation)),
-        rest_length=_frozen(lengths), pretension=_frozen(pretension), paper_layout=paper)
+        rest_length=_frozen(lengths), pretension=_frozen(pretension), paper_layout=paper,
+        law_fields=law_fields if not paper else tuple({} for _ in names),
+        tension_only=tension_only)
     if not paper:
         _check_restrained(specimen, ns)
     return specimen
+
+
+def _link_fields(i: int, name: str, law: str, link) -> dict[str, Any]:
+    """The fields link i gives (not None), checked against its law: a damper takes no cord
+    field but its own ``damping``, a link no field of another law (ConfigError naming
+    ``specimen.links[i].<field>`` and the link). The values are checked for unit and range
+    by bench.config.LinkConfig; the MR damper's voltage schedule must rise in time here."""
+    takes = LAW_FIELDS[law] if law in DAMPER_LAWS else CORD_FIELDS + LAW_FIELDS[law]
+    given = {f: getattr(link, f) for f in CORD_FIELDS + LAW_ONLY_FIELDS
+             if getattr(link, f, None) is not None}
+    for field_name in given:
+        if field_name not in takes:
+            owners = [k for k, fields in LAW_FIELDS.items() if field_name in fields]
+            if field_name in CORD_FIELDS:
+                owners = [*CORD_LAWS, *owners]
+            raise ConfigError(_link_key(i, field_name), f"link {name!r} ({law}) takes no "
+                              f"{field_name}: it is a field of {', '.join(dict.fromkeys(owners))}")
+    last = 0.0
+    for j, pair in enumerate(given.get("voltage_schedule", ())):
+        if len(pair) != 2:
+            raise ConfigError(_link_key(i, f"voltage_schedule[{j}]"), f"link {name!r}: a "
+                              f"switch is a pair (time s, voltage V), got {len(pair)} entries")
+        t, v = pair
+        if not 0.0 <= v <= MR_VOLTAGE_MAX:
+            raise ConfigError(_link_key(i, f"voltage_schedule[{j}]"), f"link {name!r}: the "
+                              f"voltage must be in [0, {MR_VOLTAGE_MAX:g}] V (the range Spencer "
+                              f"et al. 1997 identified), got {v:g} V")
+        if not t > last:
+            raise ConfigError(_link_key(i, f"voltage_schedule[{j}]"), f"link {name!r}: the "
+                              f"switch times must be > 0 and increasing, got {t:g} s after "
+                              f"{last:g} s")
+        last = t
+    if "beta" in given and "gamma" in given and abs(given["beta"]) > given["gamma"]:
+        raise ConfigError(_link_key(i, "beta"), f"link {name!r}: |beta| must not exceed gamma "
+                          f"= {given['gamma']:g} (a bounded Bouc-Wen loop), got {given['beta']:g}")
+    return given
 
 
 def _check_restrained(specimen: Specimen, ns) -> None:

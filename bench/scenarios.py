@@ -61,6 +61,50 @@ def ring_of_links(count: int, radius: float = _PAPER_ANCHOR_RADIUS,
     return tuple(out)
 
 
+def paper_cords() -> tuple[dict[str, Any], ...]:
+    """The paper's four cords P1..P4 as ``specimen.links`` tables (bench/rig.py's default
+    layout: the corners of the 1000 x 1100 mm load-cell rectangle, paper eqs (A.3)-(A.4), up
+    to O, the ``cords.*`` parameters), for a specimen that adds links to them."""
+    return tuple({"name": str(i + 1), "anchor": (sx * 0.5, sy * 0.55, 0.0)}
+                 for i, (sx, sy) in enumerate(((-1, 1), (1, 1), (1, -1), (-1, -1))))
+
+
+#: Bench anchors of the scenario dampers, m from the table-surface centre along x or y
+#: (assumed: outside the load-cell rectangle, on the table plate), and how far beyond them
+#: their fixed anchors (posts standing on the floor) are, m (assumed).
+_DAMPER_ANCHOR = 0.6
+_DAMPER_LENGTH = 1.0
+#: c of each damper of the x pair and of the y pair of ``mujoco-damper``, N s/m: the x and the
+#: y pendulum modes of the true system (the twin: the NS's own damping, paper eq. (5), plus the
+#: dampers) then have the damping ratio 0.20 each (scripts/damper_design.py, from the
+#: linearization at q = 0; tests/test_dampers.py measures it on the twin's free decay). The NS
+#: alone gives them 0.097 and 0.087.
+_DAMPER_C = {"x": 285.13, "y": 288.77}
+
+
+def damper_pairs(c_x: float, c_y: float, law: str = "viscous") -> tuple[dict[str, Any], ...]:
+    """Two horizontal dampers along x and two along y, ``specimen.links`` tables: from the
+    bench anchors (+-_DAMPER_ANCHOR, 0, 0) and (0, +-_DAMPER_ANCHOR, 0) on the table surface to
+    posts _DAMPER_LENGTH further out at the same height, the linear dashpot c_x or c_y."""
+    out = []
+    a, far = _DAMPER_ANCHOR, _DAMPER_ANCHOR + _DAMPER_LENGTH
+    for axis, c in (("x", c_x), ("y", c_y)):
+        for sign, tag in ((1, "p"), (-1, "n")):
+            unit = (sign, 0.0, 0.0) if axis == "x" else (0.0, sign, 0.0)
+            out.append({"name": f"damper_{axis}{tag}", "law": law, "damping": c,
+                        "anchor": tuple(a * u for u in unit),
+                        "fixed": tuple(far * u for u in unit)})
+    return tuple(out)
+
+
+#: The MR damper of ``mujoco-mr``: Spencer et al. (1997) Table 1 (bench/ps/linklaws.py) with
+#: every force parameter scaled by 0.1 (a damper a tenth the size of their prototype: at 1 V
+#: its Bouc-Wen yield force alpha z_max is 54 N and its c0 245 N s/m, so the 300 N pulse moves
+#: the 550 kg box instead of the damper locking it), at a constant 1 V (assumed; the model holds
+#: for 0-2.25 V), along x from the bench anchor (0.6, 0, 0) to a post 1 m further out.
+_MR_DAMPER = {"name": "mr_x", "law": "mr_damper", "voltage": 1.0, "force_scale": 0.1,
+              "anchor": (0.6, 0.0, 0.0), "fixed": (1.6, 0.0, 0.0)}
+
 #: name -> (one-line description, overrides as {section: {field: value}}).
 BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     "mujoco": (
@@ -106,6 +150,20 @@ BUILTIN: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
         "slope) up to O",
         {"run": {"plant": "mujoco"}, "cords": dict(_HYSTERETIC_CORDS),
          "specimen": {"links": ring_of_links(3, phase=math.pi / 2)},
+         "transfer": {"delay_steps": _SERVO_DELAYS}, "controller": dict(_PAPER_REDUCED_FORM)},
+    ),
+    "mujoco-damper": (
+        "the paper's four linear cords plus four viscous dampers, a pair along x and a pair "
+        "along y from the table to posts on the floor, c giving the true system's pendulum "
+        "modes 20 % damping",
+        {"run": {"plant": "mujoco"},
+         "specimen": {"links": paper_cords() + damper_pairs(_DAMPER_C["x"], _DAMPER_C["y"])},
+         "transfer": {"delay_steps": _SERVO_DELAYS}, "controller": dict(_PAPER_REDUCED_FORM)},
+    ),
+    "mujoco-mr": (
+        "the paper's four linear cords plus one MR damper along x (Spencer et al. 1997, "
+        "forces scaled by 0.1, constant 1 V)",
+        {"run": {"plant": "mujoco"}, "specimen": {"links": paper_cords() + (_MR_DAMPER,)},
          "transfer": {"delay_steps": _SERVO_DELAYS}, "controller": dict(_PAPER_REDUCED_FORM)},
     ),
     "ideal": (

@@ -48,7 +48,7 @@ import numpy as np
 
 from bench.config import Scenario
 from bench.errors import ConfigError
-from bench.rig import TENSION_ONLY_LAWS, Specimen
+from bench.rig import DAMPER_LAWS, Specimen
 
 #: The shared template (package data of ``models``).
 SHARED_TEMPLATE = "shared.xml.template"
@@ -143,11 +143,11 @@ def fixed_site_names(links: Specimen, support_height: float) -> tuple[str, ...]:
                  for name, o in zip(links.names, at_o))
 
 
-def _law_attributes(k: float, l0: float, c: float, law: str) -> str:
+def _law_attributes(k: float, l0: float, c: float, clamped: bool) -> str:
     """The cord actuator's law attributes: force ctrl + k l0 - k L - c dL/dt, clamped to <= 0
-    for the tension-only laws."""
+    for the tension-only links."""
     return (f'biasprm="{fmt_vec((k * l0, -k, -c))}" forcelimited='
-            f'"{"true" if law in TENSION_ONLY_LAWS else "false"}"')
+            f'"{"true" if clamped else "false"}"')
 
 
 def cord_values(scenario: Scenario) -> dict[str, object]:
@@ -161,14 +161,22 @@ def cord_values(scenario: Scenario) -> dict[str, object]:
     the force to ``<= 0`` (never pushes when slack, at every physics step). The law's numbers
     (k l0, -k, -c and the clamp) sit in the ``cord`` class when every link shares them (the
     paper's cords), on each actuator otherwise.
+
+    A damper link (``viscous``, ``mr_damper``) is the same actuator with biasprm 0 here: its
+    native stiffness and damping depend on its law's state (bench/ps/linklaws.py's split), so
+    the plant and the twin write them into its biasprm at reset and every control step
+    (bench/ps/cordlaw.py) and its ``ctrl`` carries the rest. Its force is never clamped: a
+    damper pushes in compression.
     """
     links = scenario.links
     check_links(links)
     laws = []
     for i, law in enumerate(links.laws):
-        c = 0.0 if law == "linear" else float(links.damping[i])
-        laws.append(_law_attributes(float(links.stiffness[i]), float(links.rest_length[i]), c,
-                                    law))
+        damper = law in DAMPER_LAWS
+        c = 0.0 if law == "linear" or damper else float(links.damping[i])
+        k = 0.0 if damper else float(links.stiffness[i])
+        laws.append(_law_attributes(k, float(links.rest_length[i]), c,
+                                    bool(links.tension_only[i])))
     shared = all(a == laws[0] for a in laws)
     sites = fixed_site_names(links, scenario.ns.support_height)
     items = [Item(name, {"anchor": fmt_exact(links.anchors[i]), "fixed_site": sites[i],

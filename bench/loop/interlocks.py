@@ -46,7 +46,7 @@ from numba.experimental import structref
 
 from bench.config import DOF_NAMES, DT, InterlocksConfig, Scenario
 from bench.errors import ConfigError
-from bench.rig import LEG_NAMES, LINK_LAWS, N_DOF, N_TRANSLATIONS
+from bench.rig import CORD_LAWS, LEG_NAMES, N_DOF, N_TRANSLATIONS
 
 #: Velocity difference span of the acceleration estimate, control steps (7.8 ms; assumed).
 ACCEL_SPAN = 16
@@ -82,8 +82,10 @@ _N_ROTATIONS = N_DOF - N_TRANSLATIONS
 _POSE_UNITS = ("m",) * N_TRANSLATIONS + ("rad",) * _N_ROTATIONS
 _NS_CHANNELS = tuple(f"q_{n}" for n in DOF_NAMES) + tuple(f"qd_{n}" for n in DOF_NAMES)
 _NS_UNITS = _POSE_UNITS + ("m/s",) * N_TRANSLATIONS + ("rad/s",) * _N_ROTATIONS
-#: Laws whose load cell has the slack check (min_tension): every cord law (bench/rig.py).
-SLACK_CHECKED_LAWS = LINK_LAWS
+#: Laws whose load cell has the slack check (min_tension): every cord law (bench/rig.py), never
+#: a damper (it carries no pretension; its cell reads its force, negative in compression; the
+#: max_tension check still applies to it).
+SLACK_CHECKED_LAWS = CORD_LAWS
 
 
 def _ps_channels(cells: tuple[str, ...]) -> tuple[str, ...]:

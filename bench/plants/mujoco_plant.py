@@ -10,10 +10,12 @@ One control step (DT) of :meth:`MujocoPlant.step`, in this order:
 2. leg inverse kinematics turn the delayed pose into leg extensions, clamped to the stroke
    (``stroke_clamped`` counts the clamped legs) and sent to the six PID leg servos;
 3. the links' laws (bench/ps/cordlaw.py) are stepped on the link elongations and set the cord
-   actuators' controls;
+   actuators' controls (and a damper link's native stiffness and damping, its actuator's
+   biasprm: bench/ps/linklaws.py's split, the rest in its control);
 4. ``hexapod.substeps`` MuJoCo steps;
 5. truth: ``q_true`` the table pose from its free joint, ``lam_true`` (n,) the load cells'
-   axial force (positive in tension) from the MuJoCo force sensors, tared for the cells' own
+   axial force (positive in tension; a damper's cell reads its force, negative in
+   compression) from the MuJoCo force sensors, tared for the cells' own
    weight and projected on each link's direction (from its bench anchor to its fixed anchor);
 6. measurement: the table pose ``q_legs`` from the leg lengths by forward kinematics (Newton
    iteration, warm-started; ``hexapod.pose_from = "plate"`` takes the plate's pose instead),
@@ -86,6 +88,20 @@ def _cord_controls(b):
     cord_step_into(b, b.ten_velocity[ten0:ten0 + n])
     for i in range(n):
         ctrl[cord0 + i] = -offset[i]
+    _damper_natives(b)
+
+
+@numba.njit(cache=True, nogil=True)
+def _damper_natives(b):
+    """A damper link's native stiffness k_n and damping c_n of its last sample into its
+    actuator's biasprm (k_n l0, -k_n, -c_n) (bench/ps/cordlaw.py); nothing without dampers."""
+    bias, cord0, links = b.actuator_biasprm, b.cord_ctrl_start, b.damper_links
+    for j in range(links.shape[0]):
+        i = links[j]
+        k = b.cord_native_k[i]
+        bias[cord0 + i, 0] = k * b.cord_rest_length[i]
+        bias[cord0 + i, 1] = -k
+        bias[cord0 + i, 2] = -b.cord_native_c[i]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -258,6 +274,7 @@ _PLANT_FIELDS = (
     "surface_centre", "neutral_lengths", "stroke", "leg_setpoint",
     # MjData views and the ids into them
     "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "ten_length", "ten_velocity",
+    "actuator_biasprm",
     "leg_ctrl_start", "cord_ctrl_start", "cord_tendon_start", "table_qpos_start",
     "cell_sensor_start", "cell_sites", "anchor_sites", "fixed_sites", "leg_qpos",
     # truth and forward kinematics
@@ -493,7 +510,7 @@ class MujocoPlant:
             stroke=float(g.stroke), leg_setpoint=self.leg_setpoint,
             qpos=self._qpos, ctrl=self._ctrl, sensordata=self._sensordata,
             site_xmat=self._site_xmat, site_xpos=self._site_xpos, ten_length=self._ten_length,
-            ten_velocity=self._ten_velocity, leg_ctrl_start=int(self._leg_slice.start),
+            ten_velocity=self._ten_velocity, actuator_biasprm=self.model.actuator_biasprm, leg_ctrl_start=int(self._leg_slice.start),
             cord_ctrl_start=int(self._cord_slice.start),
             cord_tendon_start=int(self._ten_slice.start),
             table_qpos_start=int(self._table_qpos),
@@ -530,6 +547,7 @@ class MujocoPlant:
         mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
         self.cord_law.reset()
         d.ctrl[self._cord_slice] = -self.cord_law.offset
+        _damper_natives(self._bufs)
         # Settle with a fast integrator (SETTLE_INTEGRAL), then hand over to the operating
         # integral gain with the same integral force (act scaled by the gain ratio), so that
         # a slow operating integrator starts with the table weight already taken up.
@@ -587,6 +605,7 @@ class MujocoPlant:
             d.ctrl[self._leg_slice] = self._rest_ctrl
             self.leg_force[:] = self._rest_ctrl
         d.ctrl[self._cord_slice] = -self.cord_law.offset
+        _damper_natives(self._bufs)
         mujoco.mj_forward(m, d)
         self._rng[:] = nonlinearities.seed_state(seed)
         self.delays_now[:] = self.delay_steps

@@ -11,7 +11,8 @@ the run's load table, whose DT/2 grid holds the step midpoints), read by the NS'
 :func:`bench.ns.loads.external_load`.
 
 Per control step k (t = k DT): the state is brought up to date (``mj_forward``), q, qd and
-the cord tensions recorded, the cord law stepped, the loads (evaluated at the midpoint of the
+the cord tensions recorded, the cord law stepped (a damper link's native stiffness and damping
+written into its actuator's biasprm, as the rig's: bench/ps/cordlaw.py), the loads (evaluated at the midpoint of the
 step for the pulse, at t_k for the state-dependent ones) held over the step as ``xfrc_applied``
 at C, and ``TWIN_SUBSTEPS`` physics steps taken.
 """
@@ -60,6 +61,11 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
     law = CordLaw(scenario)
     law.reset()
     l0 = law.rest_length
+    # The damper links' actuators (their native k, c per control step; none by default).
+    dampers = law.damper_links
+    damper_bias = law.has_dampers
+    if law.has_dampers:
+        _damper_bias(model, act[dampers], law, dampers, l0)
     c_t, c_r, k_psi = ns.damping_translational, ns.damping_rotational, ns.yaw_stiffness
     arm_local = np.array([0.0, 0.0, -ns.height / 2])
     lp = load_vector(scenario)
@@ -98,6 +104,8 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
         law.step(delta, ten_velocity[ten])
         lam[k] = law.tension
         ctrl[act] = -law.offset
+        if damper_bias:
+            _damper_bias(model, act[dampers], law, dampers, l0)
         # Loads at C, held over the control step (xfrc_applied acts at the body's centre of mass):
         # v_c = v_top + omega x (r arm_local).
         r02, r12, r22 = rot[2], rot[5], rot[8]
@@ -123,3 +131,12 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
         qd[:, 3:] = np.linalg.solve(rates, omegas[:, :, None])[:, :, 0]
     warnings = int(sum(w.number for w in data.warning))
     return {"t": t, "q": q, "qd": qd, "lam": lam, "warnings": np.array(warnings)}
+
+
+def _damper_bias(model: mujoco.MjModel, actuators: np.ndarray, law: CordLaw,
+                 dampers: np.ndarray, rest_length: np.ndarray) -> None:
+    """biasprm (k_n l0, -k_n, -c_n) of the damper links' actuators from their last sample."""
+    k = law.native_k[dampers]
+    model.actuator_biasprm[actuators, 0] = k * rest_length[dampers]
+    model.actuator_biasprm[actuators, 1] = -k
+    model.actuator_biasprm[actuators, 2] = -law.native_c[dampers]

@@ -25,9 +25,31 @@ the tension-only laws: the elastic and viscous parts and the clamp act at every 
 and once per control step the law sets ``ctrl = -offset``, the part of the tension MuJoCo does
 not carry: f0 for ``linear`` and ``tension_only``, f0 + a k (z - delta) for ``hysteretic``.
 
-Adding a law is local to this module: an entry of :data:`LAW_TERMS` (what the kernel's
+- ``kelvin_voigt``: T = k delta + f0 + c d(delta)/dt (clamped at 0 if its ``tension_only``):
+  bench/ps/linklaws.py's Kelvin-Voigt law, stepped here as the cord laws are (the same split:
+  k and c native, f0 the offset; tests/test_dampers.py holds the two to one another).
+
+The damper laws (``viscous``, ``mr_damper``: bench/ps/linklaws.py, with its defaults for the
+fields a link leaves empty) carry no static force: their cord terms are 0 and, after
+:func:`cord_step`, :func:`damper_step` steps them with linklaws' kernels on their own links.
+Each control step gives a damper its native stiffness k_n and damping c_n (:attr:`CordLaw.native_k`,
+:attr:`CordLaw.native_c`), which the plant and the twin write into its actuator's biasprm
+(k_n l0, -k_n, -c_n), so MuJoCo applies them at every physics step, and the remainder
+offset = T - k_n delta - c_n d(delta)/dt, held over the control step as ``ctrl = -offset``
+(exact at every physics step for the linear dashpot, alpha = 1; linklaws' docstring gives
+the error of the others). A damper's tension T is its axial force, positive when it pulls
+its anchors together, negative in compression: what its load cell reads. An MR link is
+installed where its accumulator spring k1 is unstrained: the model's displacement is
+x = x0 + delta, so that k1 (x - x0) = k1 delta and the link carries no force at rest at q = 0
+(assumed; Spencer et al.'s x0 would otherwise push the table with k1 x0, 72 N with Table 1).
+The first step after :meth:`CordLaw.reset` sets the dampers' state at that sample
+(linklaws.law_reset); each later one advances it by DT with the MR command of the schedule at
+the previous sample's time.
+
+Adding a cord law is local to this module: an entry of :data:`LAW_TERMS` (what the kernel's
 per-link parameters are for it) and, for a law with a state of its own, a branch of
-:func:`cord_step` (and its buffers in :meth:`CordLaw.kernel_fields`).
+:func:`cord_step` (and its buffers in :meth:`CordLaw.kernel_fields`); a damper law is one of
+bench/ps/linklaws.py.
 """
 
 from __future__ import annotations
@@ -37,15 +59,21 @@ from collections.abc import Callable
 import numba
 import numpy as np
 
-from bench.config import Scenario
+from bench.config import DT, Scenario
+from bench.ps import linklaws
 from bench.rig import LINK_LAWS, Specimen
 
 #: Per law, the kernel's terms of link i of a specimen: (damping MuJoCo carries, N/(m/s);
-#: share of the stiffness on the Bouc-Wen branch, -; tension-only clamp).
+#: share of the stiffness on the Bouc-Wen branch, -; tension-only clamp). A damper's are 0:
+#: linklaws steps it (:func:`damper_step`).
 LAW_TERMS: dict[str, Callable[[Specimen, int], tuple[float, float, bool]]] = {
     "linear": lambda links, i: (0.0, 0.0, False),
     "tension_only": lambda links, i: (float(links.damping[i]), 0.0, True),
     "hysteretic": lambda links, i: (float(links.damping[i]), float(links.hysteresis[i]), True),
+    "kelvin_voigt": lambda links, i: (float(links.damping[i]), 0.0,
+                                      bool(links.law_fields[i].get("tension_only", False))),
+    "viscous": lambda links, i: (0.0, 0.0, False),
+    "mr_damper": lambda links, i: (0.0, 0.0, False),
 }
 LAWS = tuple(LAW_TERMS)
 assert set(LAWS) == set(LINK_LAWS), "every law of bench.rig needs its terms here"
@@ -70,7 +98,12 @@ class CordLaw:
     KERNEL_FIELDS = ("cord_rest_length", "cord_elongation", "cord_hysteretic_elongation",
                      "cord_last_elongation", "cord_offset", "cord_tension", "cord_stiffness",
                      "cord_damping", "cord_pretension", "cord_hysteretic_share", "cord_beta",
-                     "cord_gamma", "cord_yield_elongation", "cord_tension_only")
+                     "cord_gamma", "cord_yield_elongation", "cord_tension_only",
+                     "damper_links", "damper_kinds", "damper_params", "damper_state",
+                     "damper_times", "damper_volts", "damper_counts", "damper_command",
+                     "damper_shift", "damper_delta", "damper_rate", "damper_native_k",
+                     "damper_native_c", "damper_offset", "damper_tension", "damper_steps",
+                     "cord_native_k", "cord_native_c")
 
     def __init__(self, scenario: Scenario) -> None:
         links = scenario.links
@@ -94,6 +127,23 @@ class CordLaw:
         self.last_elongation = np.zeros(n)
         #: An elongation buffer (n,), m, for a compiled caller (:func:`cord_step_into`).
         self.elongation = np.zeros(n)
+        # The damper links (bench/ps/linklaws.py), m of them, indices ``damper_links`` (m,).
+        self.damper_links = np.array(links.dampers, dtype=np.int64)
+        self.dampers = linklaws.LinkLaws(
+            [linklaws.build_law(links.laws[i], links.law_fields[i], f"specimen.links[{i}]")
+             for i in links.dampers])
+        m = len(links.dampers)
+        #: The model's displacement at delta = 0 of each damper (m,), m: x0 for an MR link
+        #: (installed where k1 is unstrained), 0 otherwise.
+        self.damper_shift = np.array([law.x0 if isinstance(law, linklaws.MRDamper) else 0.0
+                                      for law in self.dampers.laws])
+        self.damper_delta = np.zeros(m)
+        self.damper_rate = np.zeros(m)
+        self.damper_steps = np.zeros(1, dtype=np.int64)
+        #: Native stiffness (N/m) and damping (N s/m) of every link's actuator (n,): the
+        #: cords' constant, a damper's of its last sample (the plant writes them to biasprm).
+        self.native_k = self.stiffness.copy()
+        self.native_c = self.damping.copy()
         self.reset()
 
     @property
@@ -101,12 +151,29 @@ class CordLaw:
         """The number of links."""
         return self.z.shape[0]
 
+    @property
+    def has_dampers(self) -> bool:
+        """Whether any link follows a damper law."""
+        return self.damper_links.shape[0] > 0
+
     def reset(self) -> None:
-        """Rest state: z = 0, previous elongation 0, tension f0."""
+        """Rest state: z = 0, previous elongation 0, tension f0 (0 for a damper, whose native
+        k_n, c_n are its law's at rest at delta = 0); the next step starts the dampers' state
+        at its sample."""
         self.z[:] = 0.0
         self.last_elongation[:] = 0.0
         self.tension[:] = self.pretension
         self.offset[:] = self.pretension
+        self.damper_steps[0] = 0
+        if self.has_dampers:
+            d = self.dampers
+            zero = np.zeros(self.damper_links.shape[0])
+            d.reset(zero + self.damper_shift, zero)
+            linklaws.resplit(d.native_k, d.native_c, zero, zero, d.tension, d.offset)
+            self.native_k[self.damper_links] = d.native_k
+            self.native_c[self.damper_links] = d.native_c
+            self.offset[self.damper_links] = d.offset
+            self.tension[self.damper_links] = d.tension
 
     def step(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
         """Advance one sample of ``delta``, ``delta_dot`` (n,); return the tension (n,), N (an
@@ -114,6 +181,13 @@ class CordLaw:
         cord_step(delta, delta_dot, self.z, self.last_elongation, self.offset, self.tension,
                   self.stiffness, self.damping, self.pretension, self.share, self.beta,
                   self.gamma, self.z_max, self.tension_only)
+        if self.has_dampers:
+            d = self.dampers
+            damper_step(delta, delta_dot, self.offset, self.tension, self.damper_links,
+                        d.kinds, d.params, d.state, d.times, d.volts, d.counts, d.command,
+                        self.damper_shift, self.damper_delta, self.damper_rate, d.native_k,
+                        d.native_c, d.offset, d.tension, self.damper_steps, self.native_k,
+                        self.native_c)
         return self.tension
 
     def kernel_fields(self) -> dict[str, object]:
@@ -126,7 +200,15 @@ class CordLaw:
                 "cord_damping": self.damping, "cord_pretension": self.pretension,
                 "cord_hysteretic_share": self.share, "cord_beta": self.beta,
                 "cord_gamma": self.gamma, "cord_yield_elongation": self.z_max,
-                "cord_tension_only": self.tension_only}
+                "cord_tension_only": self.tension_only, "damper_links": self.damper_links,
+                "damper_kinds": d.kinds, "damper_params": d.params, "damper_state": d.state,
+                "damper_times": d.times, "damper_volts": d.volts, "damper_counts": d.counts,
+                "damper_command": d.command, "damper_shift": self.damper_shift,
+                "damper_delta": self.damper_delta, "damper_rate": self.damper_rate,
+                "damper_native_k": d.native_k, "damper_native_c": d.native_c,
+                "damper_offset": d.offset, "damper_tension": d.tension,
+                "damper_steps": self.damper_steps, "cord_native_k": self.native_k,
+                "cord_native_c": self.native_c}
 
 
 @numba.njit(cache=True, nogil=True)
@@ -172,3 +254,44 @@ def cord_step_into(b, elongation_rate):
               b.cord_last_elongation, b.cord_offset, b.cord_tension, b.cord_stiffness,
               b.cord_damping, b.cord_pretension, b.cord_hysteretic_share, b.cord_beta,
               b.cord_gamma, b.cord_yield_elongation, b.cord_tension_only)
+    if b.damper_links.shape[0] > 0:
+        damper_step(b.cord_elongation, elongation_rate, b.cord_offset, b.cord_tension,
+                    b.damper_links, b.damper_kinds, b.damper_params, b.damper_state,
+                    b.damper_times, b.damper_volts, b.damper_counts, b.damper_command,
+                    b.damper_shift, b.damper_delta, b.damper_rate, b.damper_native_k,
+                    b.damper_native_c, b.damper_offset, b.damper_tension, b.damper_steps,
+                    b.cord_native_k, b.cord_native_c)
+
+
+@numba.njit(cache=True, nogil=True)
+def damper_step(delta, delta_dot, offset, tension, links, kinds, params, state, times, volts,
+                counts, command, shift, d_delta, d_rate, d_k, d_c, d_offset, d_tension, steps,
+                native_k, native_c):
+    """One sample of the damper links' laws (bench/ps/linklaws.py), in place.
+
+    ``delta``, ``delta_dot`` (n,) every link's sample; ``links`` (m,) the dampers' indices;
+    ``kinds`` .. ``command`` linklaws' arrays of the m dampers; ``shift`` (m,) the model's
+    displacement at delta = 0; ``d_*`` (m,) buffers; ``steps`` (1,) the samples since the
+    reset. Writes the dampers' entries of ``offset``, ``tension``, ``native_k``, ``native_c``
+    (n,), the offset split against the link's own delta (linklaws.resplit)."""
+    m = links.shape[0]
+    for j in range(m):
+        i = links[j]
+        d_delta[j] = delta[i] + shift[j]
+        d_rate[j] = delta_dot[i]
+    k = steps[0]
+    if k == 0:
+        linklaws.schedule_command(times, volts, counts, 0.0, command)
+        linklaws.law_reset(kinds, params, state, d_delta, d_rate, command, d_k, d_c,
+                           d_offset, d_tension)
+    else:
+        linklaws.schedule_command(times, volts, counts, (k - 1) * DT, command)
+        linklaws.law_step(kinds, params, state, d_delta, d_rate, command, DT, d_k, d_c,
+                          d_offset, d_tension)
+    steps[0] = k + 1
+    for j in range(m):
+        i = links[j]
+        native_k[i] = d_k[j]
+        native_c[i] = d_c[j]
+        tension[i] = d_tension[j]
+        offset[i] = d_tension[j] - d_k[j] * delta[i] - d_c[j] * delta_dot[i]
