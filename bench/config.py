@@ -398,7 +398,7 @@ class LinkConfig(Section):
             if not isinstance(name, str) or not name:
                 raise
             message = str(exc).partition(": ")[2]
-            raise ConfigError(exc.key, f"link {name[:40]!r}: {message}") from None
+            raise ConfigError(exc.key, f"{message} (link {name[:40]!r})") from None
 
 
 @dataclass(frozen=True)

@@ -193,6 +193,7 @@ class CordLaw:
     def kernel_fields(self) -> dict[str, object]:
         """The law's buffers and settings for :func:`cord_step_into`, by field name (the arrays
         themselves, updated in place by both paths)."""
+        d = self.dampers
         return {"cord_rest_length": self.rest_length, "cord_elongation": self.elongation,
                 "cord_hysteretic_elongation": self.z,
                 "cord_last_elongation": self.last_elongation, "cord_offset": self.offset,
