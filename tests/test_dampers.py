@@ -169,9 +169,14 @@ def test_plant_load_cells_read_each_dampers_law(name):
     to_actuator = np.abs(lam_true[:, dampers] - actuator[:, dampers]).max()
     print(f"{name}: damper swing {swing} N; cells against the law {to_law:.4f} N, against "
           f"the actuators {to_actuator:.4f} N")
-    assert np.all(swing > 1.0)
+    assert np.all(swing > 1.0)  # measured 9.5-14 N (dashpots), 110 N (MR)
     assert np.all(lam_true[:, dampers].min(axis=0) < 0)  # compression reads negative
+    # measured 0.066-0.067 N: the cells' 0.1 kg live mass times the table's acceleration
     assert to_actuator < 0.1
+    # measured 0.16 N of 14 N (dashpots), 0.14 N of 110 N (MR): MuJoCo applies the native
+    # k_n, c_n at the physics step's own state, one physics step after the sample the law
+    # (and this oracle) saw; a damper without its native part or with a wrong sign would be
+    # off by its whole swing
     assert to_law < 0.05 * swing.min()
 
 
@@ -215,7 +220,7 @@ def test_twin_mr_damper_dissipates():
     late = slice(round(4.0 / DT), None)
     print(f"mr: late x amplitude {np.ptp(x[late]):.5f} m against {np.ptp(x_bare[late]):.5f} m "
           f"bare; damper force {np.ptp(run['lam'][:, i]):.1f} N peak to peak")
-    # measured: the late amplitude a fraction of the bare one
+    # measured 0.017 m against 0.060 m bare (the MR force 147 N peak to peak)
     assert np.ptp(x[late]) < 0.7 * np.ptp(x_bare[late])
 
 
