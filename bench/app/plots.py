@@ -584,3 +584,44 @@ def summary_title(metrics: Mapping[str, Any]) -> str:
     parts += [f"J1 = {overall('J1', 'd')}", f"J2 = {overall('J2', '.3g')} %",
               f"J3 = {overall('J3', '.3g')} %", f"J3 dyn = {overall('J3_dynamic', '.3g')} %"]
     return ", ".join(parts)
+
+
+def plot_trials(groups: list[tuple[str, list[float], float | None]], path: str | os.PathLike,
+                title: str, ylabel: str, log_span: float = 20.0) -> Path:
+    """Uncertainty trials (bench/app/sweeps/summary.py): per coordinator, a box plot of one
+    index over the drawn plants (``groups`` (label, values, nominal value or None), the box
+    the quartiles, the whiskers 1.5 interquartile ranges) with every value drawn on it as a
+    dot, and the nominal plant's value as a red diamond; a log axis when the values span more
+    than ``log_span``."""
+    fig = _figure(max(6.0, 0.9 * len(groups) + 1.5), 4.2)
+    ax = fig.subplots()
+    fig.suptitle(title, fontsize=9)
+    positions = np.arange(1, len(groups) + 1)
+    filled = [(x, values) for x, (_, values, _) in zip(positions, groups) if values]
+    if filled:
+        ax.boxplot([v for _, v in filled], positions=[x for x, _ in filled], widths=0.5,
+                   showfliers=False, medianprops={"color": "tab:blue"})
+    every = []
+    for x, (_, values, nominal) in zip(positions, groups):
+        if values:
+            # Spread evenly about the box's centre line (deterministic: no random jitter).
+            offsets = np.linspace(-0.15, 0.15, len(values)) if len(values) > 1 else [0.0]
+            ax.plot(x + np.asarray(offsets), values, "o", color="0.3", ms=3.5, alpha=0.8)
+            every += list(values)
+        if nominal is not None:
+            ax.plot(x, nominal, "D", color="tab:red", ms=7, mfc="none", mew=1.8)
+            every.append(nominal)
+    positive = [v for v in every if v > 0]
+    if positive and max(positive) > log_span * min(positive) and len(positive) == len(every):
+        ax.set_yscale("log")
+    ax.set_xticks(positions, [label for label, _, _ in groups], fontsize=7, rotation=30,
+                  ha="right")
+    ax.set_xlim(0.4, len(groups) + 0.6)
+    ax.set_ylabel(ylabel, fontsize=8)
+    ax.set_xlabel("coordinator (completed / drawn plants)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.plot([], [], "o", color="0.3", ms=3.5, label="a drawn plant")
+    ax.plot([], [], "D", color="tab:red", mfc="none", mew=1.8, label="nominal plant")
+    ax.legend(fontsize=7, loc="best")
+    return save_figure(fig, Path(path))

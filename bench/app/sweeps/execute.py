@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from bench.app.sweeps.spec import CASES_DIR, SWEEP_JSON, Case, Sweep, value_of
+from bench.app.sweeps.spec import CASES_DIR, SWEEP_JSON, Case, Sweep, Trials, value_of
 from bench.app.sweeps.summary import (METRIC_COLUMNS, format_cell, jsonable, row_keys, summary_row,
                                       write_summary)
 from bench.config import Scenario
@@ -293,7 +293,8 @@ def read_sweep(out_dir: str | os.PathLike) -> tuple[Sweep, list[dict[str, Any]]]
     cases = tuple(Case(c["id"], c["label"], c.get("overrides", {})) for c in spec["cases"])
     sweep = Sweep(name=spec["name"], description=spec["description"], base=spec["base"],
                   cases=cases, keys=tuple(spec["keys"]), scenarios=(),
-                  league=bool(spec.get("league")), variants=dict(spec.get("variants") or {}))
+                  league=bool(spec.get("league")), variants=dict(spec.get("variants") or {}),
+                  trials=Trials.from_dict(spec["trials"]) if spec.get("trials") else None)
     rows = []
     for case in cases:
         head = {"id": case.id, "label": case.label}

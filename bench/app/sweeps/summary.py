@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 
 from bench import scenarios
-from bench.app.sweeps.spec import (COORDINATOR_KEYS, SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, Case,
-                                   Sweep, format_value, split_key, value_of)
+from bench.app.sweeps.spec import (COORDINATOR_KEYS, SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG,
+                                   TRIALS_CSV, TRIALS_PNG, Case, Sweep, format_value, split_key,
+                                   value_of)
 from bench.config import SECTIONS, Scenario
 
 #: A completed case counts as stable when every metric is finite and J2 overall (the NRMS
@@ -207,7 +208,8 @@ def _rank(row: dict[str, Any], rows: list[dict[str, Any]]) -> int:
 def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike,
                   plot_format: str = "png") -> None:
     """summary.csv (SI units, named in the columns), summary.md and summary.png of ``rows``
-    (summary.svg or summary.pdf with that ``plot_format``)."""
+    (summary.svg or summary.pdf with that ``plot_format``); an uncertainty sweep also
+    trials.csv and trials.png (:func:`write_trials`)."""
     from bench.app.plots import figure_path
 
     out = Path(out_dir)
@@ -233,6 +235,8 @@ def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.Pa
         plot_league(sweep, rows, figure_path(out, SUMMARY_PNG, plot_format))
     else:
         plot_summary(sweep, rows, figure_path(out, SUMMARY_PNG, plot_format))
+    if sweep.trials is not None:
+        write_trials(sweep, rows, out, plot_format)
 
 
 def _metric_cells(row: dict[str, Any]) -> list[str]:
@@ -270,6 +274,7 @@ def format_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
              "J2 true pose on the noise- and filter-free table pose; ref. error: q_NS against "
              "the monolithic truth (twin for mujoco, reference for ideal), NRMS in percent, "
              "RMS and peak of the error vector in mm (translation) and mrad (rotation).", "",
+             *([*format_trials_table(sweep, rows), ""] if sweep.trials is not None else []),
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     order = ranked(rows) if sweep.league else rows
     for row in order:
@@ -518,6 +523,137 @@ def plot_league(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLik
     return save_figure(fig, Path(path), dpi=110)
 
 
+# -- uncertainty trials ----------------------------------------------------------------------
+#: The indices of trials.csv: every numeric column of a summary row (the metrics, the RTHS
+#: community's indices and the unit-free aggregates, the derived worst values; SI units or
+#: percent, named in the column).
+TRIAL_INDICES = (*(c for _, _, c, _, _ in METRIC_COLUMNS),
+                 *(c for c, _ in INDEX_COLUMNS if c != "reference_error_worst_dof"),
+                 *DERIVED_COLUMNS)
+#: The columns of trials.csv.
+TRIAL_COLUMNS = ("coordinator", "index", "nominal", "mean", "std", "min", "max", "n", "trials",
+                 "completed", "aborted", "failed", "nominal_status")
+#: The indices of summary.md's statistics table: (column, label, display scale).
+TRIAL_TABLE = (("reference_error_unitless", "unit-free ref. error [%]", 1.0),
+               ("reference_error", "ref. error overall [%]", 1.0),
+               ("J2", "J2 overall [%]", 1.0),
+               ("J3_dynamic", "J3 dynamic [%]", 1.0))
+
+
+def _outcome(row: dict[str, Any]) -> str:
+    status = str(row.get("status", ""))
+    return ("completed" if status == "completed" else
+            "aborted" if status.startswith("aborted") else "failed")
+
+
+def trial_groups(sweep: Sweep, rows: list[dict[str, Any]]
+                 ) -> list[tuple[str, dict[str, Any] | None, list[dict[str, Any]]]]:
+    """(coordinator name, its nominal row or None, its rows of the drawn plants in trial
+    order) per coordinator, in the sweep's order of coordinators."""
+    trial = sweep.trials.trial if sweep.trials is not None else {}
+    groups: dict[str, tuple[list, list]] = {}
+    for row in rows:
+        nominal, drawn = groups.setdefault(coordinator_name(row), ([], []))
+        (nominal if trial.get(row["id"], 0) == 0 else drawn).append(row)
+    return [(name, nominal[0] if nominal else None,
+             sorted(drawn, key=lambda r: trial.get(r["id"], 0)))
+            for name, (nominal, drawn) in groups.items()]
+
+
+def trial_statistics(sweep: Sweep, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """trials.csv's rows: per coordinator and index of :data:`TRIAL_INDICES`, the mean, the
+    sample standard deviation (ddof = 1, as MATLAB's std of the vRTHS / maRTHS evaluation
+    scripts; None with fewer than 2 values), min and max over the drawn plants whose case
+    completed and has the index (``n`` of them), the nominal plant's value beside them (what
+    its case reported, completed or not), and the counts of the drawn plants' cases that
+    completed, aborted (an interlock; their indices cover a shorter run and are left out) or
+    failed."""
+    out = []
+    for name, nominal, drawn in trial_groups(sweep, rows):
+        outcomes = [_outcome(r) for r in drawn]
+        counts = {k: outcomes.count(k) for k in ("completed", "aborted", "failed")}
+        for index in TRIAL_INDICES:
+            values = np.array([v for r, o in zip(drawn, outcomes)
+                               if o == "completed" and (v := _finite(r.get(index))) is not None])
+            n = len(values)
+            out.append({"coordinator": name, "index": index,
+                        "nominal": _finite(nominal.get(index)) if nominal else None,
+                        "mean": float(np.mean(values)) if n else None,
+                        "std": float(np.std(values, ddof=1)) if n >= 2 else None,
+                        "min": float(np.min(values)) if n else None,
+                        "max": float(np.max(values)) if n else None,
+                        "n": n, "trials": len(drawn), **counts,
+                        "nominal_status": nominal.get("status") if nominal else "not run"})
+    return out
+
+
+def write_trials(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.PathLike,
+                 plot_format: str = "png") -> list[dict[str, Any]]:
+    """trials.csv (:func:`trial_statistics`, full float precision) and trials.png (or .svg,
+    .pdf) of an uncertainty sweep; returns the statistics."""
+    from bench.app.plots import figure_path, plot_trials
+
+    out = Path(out_dir)
+    stats = trial_statistics(sweep, rows)
+    with open(out / TRIALS_CSV, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(TRIAL_COLUMNS)
+        for row in stats:
+            writer.writerow(["" if row[c] is None else repr(row[c]) if isinstance(row[c], float)
+                             else row[c] for c in TRIAL_COLUMNS])
+    groups = []
+    for name, nominal, drawn in trial_groups(sweep, rows):
+        values = [v for r in drawn if _outcome(r) == "completed"
+                  and (v := _finite(r.get(RANK_COLUMN))) is not None]
+        groups.append((f"{name} ({len(values)}/{len(drawn)})", values,
+                       _finite(nominal.get(RANK_COLUMN)) if nominal else None))
+    trials = sweep.trials
+    title = (f"sweep {sweep.name}: {trials.count} plants drawn (seed {trials.seed}) from "
+             f"{trials.uncertainty_name!r}" if trials is not None else f"sweep {sweep.name}")
+    plot_trials(groups, figure_path(out, TRIALS_PNG, plot_format), title,
+                "unit-free ref. error [%]")
+    return stats
+
+
+def format_trials_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
+    """Markdown lines: per coordinator (sorted by the mean unit-free reference error), the
+    indices of :data:`TRIAL_TABLE` on the nominal plant and their mean, std, min and max over
+    the drawn plants, and how many of those cases completed, aborted or failed (trials.csv
+    has every index)."""
+    stats = trial_statistics(sweep, rows)
+    trials = sweep.trials
+    by = {(s["coordinator"], s["index"]): s for s in stats}
+    names = list(dict.fromkeys(s["coordinator"] for s in stats))
+
+    def order(name: str) -> tuple:
+        mean = by[(name, RANK_COLUMN)]["mean"]
+        return (mean is None, mean or 0.0)
+
+    spread = "; ".join(f"{k} {format_value(_describe(v))}" for k, v in trials.uncertainty.items())
+    lines = [f"Uncertainty trials: {trials.count} plants drawn with seed {trials.seed} from the "
+             f"uncertainty set `{trials.uncertainty_name}` ({spread}); every coordinator runs "
+             "the same plants. Mean, sample std (ddof = 1), min and max over the drawn plants "
+             "whose case completed; nominal: the undrawn plant. Every index in "
+             f"`{TRIALS_CSV}`.", "",
+             "| coordinator | trials completed / aborted / failed | index | nominal | mean | "
+             "std | min | max |", "|---|---|---|---|---|---|---|---|"]
+    for name in sorted(names, key=order):
+        for column, label, scale in TRIAL_TABLE:
+            s = by[(name, column)]
+            cells = [format_cell(None if s[k] is None else scale * s[k])
+                     for k in ("nominal", "mean", "std", "min", "max")]
+            lines.append(f"| {name} | {s['completed']} / {s['aborted']} / {s['failed']} | "
+                         f"{label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _describe(dist: dict[str, Any]) -> str:
+    """A distribution in words: "+-15 %", "x[0.8, 1.2]", "log-uniform x[0.5, 2]"."""
+    if "relative" in dist:
+        return f"+-{100 * dist['relative']:g} %"
+    low, high = dist.get("uniform") or dist["log_uniform"]
+    shape = "uniform" if "uniform" in dist else "log-uniform"
+    return f"{shape} {'x' if dist.get('scale') else ''}[{low:g}, {high:g}]"
 
 
 def _unchanged(case: Case, base: Scenario | None, key: str) -> set[str]:
