@@ -138,7 +138,8 @@ def test_drawn_fields_stay_inside_their_stated_ranges():
         values = np.array([p[key] for p in plants])
         assert values.min() >= low and values.max() <= high, key
         # 200 draws reach within 5 % of the range of either end (measured: within 2.4 %)
-        assert values.min() < low + 0.05 * (high - low) and values.max() > high - 0.05 * (high - low)
+        margin = 0.05 * (high - low)
+        assert values.min() < low + margin and values.max() > high - margin
     # log-uniform noise: as many draws below the nominal 2 N as above (measured: 97 of 200)
     below = sum(p["sensors.force_noise"] < 2.0 for p in plants)
     assert 80 <= below <= 120
@@ -172,7 +173,8 @@ def test_the_statistics_are_numpys_of_the_case_rows(tmp_path):
     assert len(stats) == 2 * len(summary.TRIAL_INDICES)
     for s in stats:
         kind = "naive" if s["coordinator"] == "naive" else "horiuchi"
-        drawn = [r for r in rows if r["controller.kind"] == kind and not r["id"].startswith("nominal")]
+        drawn = [r for r in rows
+                 if r["controller.kind"] == kind and not r["id"].startswith("nominal")]
         values = [r[s["index"]] for r in drawn
                   if r["status"] == "completed" and r[s["index"]] is not None]
         nominal = next(r for r in rows if r["id"] == f"nominal-{kind}")

@@ -54,7 +54,7 @@ class Trials:
                 "coordinators": list(self.coordinators), "trial": dict(self.trial)}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Trials":
+    def from_dict(cls, data: dict[str, Any]) -> Trials:
         return cls(seed=int(data["seed"]), count=int(data["count"]),
                    uncertainty_name=str(data["uncertainty_name"]),
                    uncertainty={k: dict(v) for k, v in data["uncertainty"].items()},
@@ -325,7 +325,7 @@ def _is_number(value: Any) -> bool:
 def check_distribution(key: str, spec: Any) -> dict[str, Any]:
     """A distribution of :data:`DISTRIBUTIONS` for the plant field ``key``, checked (its
     shape, its numbers, the field's section and type); ConfigError naming ``key``."""
-    section, name = split_key(key)
+    section, _ = split_key(key)
     if section not in PLANT_SECTIONS:
         raise ConfigError(key, f"an uncertainty set draws plant fields only (sections "
                                f"{', '.join(PLANT_SECTIONS)}); the coordinator's model "
@@ -641,7 +641,8 @@ def load_file(path: Path, duration: float | None = None, allow_large: bool = Fal
 
 
 def _check_duration(duration: Any) -> None:
-    if duration is not None and (isinstance(duration, bool) or not isinstance(duration, (int, float))):
+    if duration is not None and (isinstance(duration, bool)
+                                 or not isinstance(duration, (int, float))):
         raise ConfigError("sweep.duration", f"must be a number of seconds, got {duration!r}")
 
 
