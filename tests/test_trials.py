@@ -197,7 +197,9 @@ def test_the_statistics_are_numpys_of_the_case_rows(tmp_path):
         assert float(r["mean"]) == s["mean"] and float(r["std"]) == s["std"]
     assert (tmp_path / spec.TRIALS_PNG).stat().st_size > 0
     table = "\n".join(summary.format_trials_table(sweep, rows))
-    assert "| naive | 3 / 1 / 1 | unit-free ref. error [%] |" in table
+    u = naive["reference_error_unitless"]
+    assert (f"| naive | 3 / 1 / 1 | {summary.format_cell(u['nominal'])} | "
+            f"{summary.format_cell(u['mean'])} | {summary.format_cell(u['std'])} |") in table
 
 
 def rtht(*args: str, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:

@@ -616,10 +616,11 @@ def write_trials(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.Pat
 
 
 def format_trials_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
-    """Markdown lines: per coordinator (sorted by the mean unit-free reference error), the
-    indices of :data:`TRIAL_TABLE` on the nominal plant and their mean, std, min and max over
-    the drawn plants, and how many of those cases completed, aborted or failed (trials.csv
-    has every index)."""
+    """Markdown lines: one row per coordinator (sorted by the mean unit-free reference error):
+    how many of its drawn plants' cases completed, aborted or failed; the unit-free reference
+    error on the nominal plant and its mean, std, min and max over the drawn plants; and the
+    other indices of :data:`TRIAL_TABLE` as mean +- std (nominal). trials.csv has the min and
+    max of those and every other index."""
     stats = trial_statistics(sweep, rows)
     trials = sweep.trials
     by = {(s["coordinator"], s["index"]): s for s in stats}
@@ -629,21 +630,29 @@ def format_trials_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
         mean = by[(name, RANK_COLUMN)]["mean"]
         return (mean is None, mean or 0.0)
 
-    spread = "; ".join(f"{k} {format_value(_describe(v))}" for k, v in trials.uncertainty.items())
+    def cell(s: dict[str, Any], key: str, scale: float) -> str:
+        return format_cell(None if s[key] is None else scale * s[key])
+
+    (first, first_label, first_scale), *others = TRIAL_TABLE
+    spread = "; ".join(f"{k} {_describe(v)}" for k, v in trials.uncertainty.items())
+    head = ["coordinator", "trials completed / aborted / failed",
+            f"{first_label}: nominal", "mean", "std", "min", "max",
+            *(f"{label}: mean +- std (nominal)" for _, label, _ in others)]
     lines = [f"Uncertainty trials: {trials.count} plants drawn with seed {trials.seed} from the "
              f"uncertainty set `{trials.uncertainty_name}` ({spread}); every coordinator runs "
              "the same plants. Mean, sample std (ddof = 1), min and max over the drawn plants "
-             "whose case completed; nominal: the undrawn plant. Every index in "
-             f"`{TRIALS_CSV}`.", "",
-             "| coordinator | trials completed / aborted / failed | index | nominal | mean | "
-             "std | min | max |", "|---|---|---|---|---|---|---|---|"]
+             "whose case completed; nominal: the undrawn plant. Every index, with its min and "
+             f"max, in `{TRIALS_CSV}`.", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name in sorted(names, key=order):
-        for column, label, scale in TRIAL_TABLE:
-            s = by[(name, column)]
-            cells = [format_cell(None if s[k] is None else scale * s[k])
-                     for k in ("nominal", "mean", "std", "min", "max")]
-            lines.append(f"| {name} | {s['completed']} / {s['aborted']} / {s['failed']} | "
-                         f"{label} | " + " | ".join(cells) + " |")
+        s = by[(name, first)]
+        cells = [name, f"{s['completed']} / {s['aborted']} / {s['failed']}",
+                 *(cell(s, k, first_scale) for k in ("nominal", "mean", "std", "min", "max"))]
+        for column, _, scale in others:
+            o = by[(name, column)]
+            cells.append(f"{cell(o, 'mean', scale)} +- {cell(o, 'std', scale)} "
+                         f"({cell(o, 'nominal', scale)})")
+        lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
