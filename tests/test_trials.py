@@ -241,7 +241,7 @@ def test_a_tiny_uncertainty_sweep_through_the_cli(tmp_path):
         assert float(s["min"]) == min(values) and float(s["max"]) == max(values)
         nominal = next(r for r in cases if r["id"] == f"nominal-{kind}")
         assert float(s["nominal"]) == float(nominal["reference_error_unitless"])
-    # naive trails horiuchi on every plant here (measured: 77-147 % against 0.4-1.0 %)
+    # naive trails horiuchi on every plant here (measured: 77-147 % against 17-20 %)
     assert float(by[("naive", "reference_error_unitless")]["min"]) > \
         float(by[("horiuchi", "reference_error_unitless")]["max"])
     assert "Uncertainty trials: 2 plants drawn with seed 3" in (out / spec.SUMMARY_MD).read_text()
