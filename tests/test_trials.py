@@ -87,6 +87,19 @@ def test_builtin_uncertainty_sweep_runs_every_coordinator_on_the_same_plants():
     assert "uncertainty" in sweeps.builtin_descriptions()
 
 
+def test_a_kind_registered_later_joins_the_builtin_sweep_on_the_same_plants(monkeypatch):
+    from bench import config, coordinators
+
+    before = sweeps.load("uncertainty", duration=1.0)
+    monkeypatch.setitem(coordinators.BUILDERS, "naive_test", ("a test kind", None))
+    monkeypatch.setattr(config, "COORDINATOR_KINDS", (*config.COORDINATOR_KINDS, "naive_test"))
+    grown = sweeps.load("uncertainty", duration=1.0)
+    assert len(grown.cases) == len(before.cases) + 11
+    assert {t: p[0] for t, p in plants_by_trial(grown).items()} == \
+        {t: p[0] for t, p in plants_by_trial(before).items()}
+    assert "trial10-naive_test" in grown.trials.trial
+
+
 def test_draws_are_bit_identical_for_a_seed_and_differ_for_another():
     nominal = scenarios.load("mujoco")
     first = spec.draw_plants(default_set(), nominal, 10, seed=0)
