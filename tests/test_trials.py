@@ -281,6 +281,8 @@ BAD = '[sweep]\nbase = "ideal"\nkind = "uncertainty"\ntrials = 2\n'
     (BAD + '[sweep.uncertainty]\n"controller.stiffness_scale" = {relative = 0.1}\n',
      "controller.stiffness_scale"),
     (BAD + '[sweep.uncertainty]\n"cords.law" = {relative = 0.1}\n', "cords.law"),
+    # an empty nominal value (the pretension that balances gravity) cannot be scaled
+    (BAD + '[sweep.uncertainty]\n"cords.pretension" = {relative = 0.1}\n', "cords.pretension"),
     # drawn values are validated like any input: a hysteresis share above 1
     (BAD.replace("trials = 2", "trials = 8") +
      '[sweep.uncertainty]\n"cords.hysteresis" = {uniform = [0.5, 1.5]}\n', "cords.hysteresis"),
