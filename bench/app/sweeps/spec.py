@@ -61,6 +61,7 @@ class Trials:
                    coordinators=tuple(data["coordinators"]),
                    trial={k: int(v) for k, v in data["trial"].items()})
 
+
 @dataclass(frozen=True)
 class Case:
     """One run of a sweep: ``overrides`` {"section.field": value} on the sweep's base."""
