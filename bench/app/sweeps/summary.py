@@ -650,8 +650,9 @@ def format_trials_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
                  *(cell(s, k, first_scale) for k in ("nominal", "mean", "std", "min", "max"))]
         for column, _, scale in others:
             o = by[(name, column)]
-            cells.append(f"{cell(o, 'mean', scale)} +- {cell(o, 'std', scale)} "
-                         f"({cell(o, 'nominal', scale)})")
+            spread = (f"{cell(o, 'mean', scale)} +- {cell(o, 'std', scale)}"
+                      if o["mean"] is not None else "-")
+            cells.append(f"{spread} ({cell(o, 'nominal', scale)})")
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
