@@ -218,7 +218,7 @@ def test_the_statistics_are_numpys_of_the_case_rows(tmp_path):
 def rtht(*args: str, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run([sys.executable, "-m", "bench", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=timeout, check=False)
 
 
 def test_a_tiny_uncertainty_sweep_through_the_cli(tmp_path):

@@ -306,9 +306,9 @@ DEFAULT_UNCERTAINTY = "mujoco-default"
 #: pressure.
 UNCERTAINTY_SETS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     DEFAULT_UNCERTAINTY: (
-        "per-DOF transport delay +-15 % (uniform, rounded to whole steps), cord stiffness and "
-        "hysteresis share +-20 %, load-cell noise x0.5..x2 (log-uniform), servo frequency "
-        "+-10 % (all assumed)",
+        ("per-DOF transport delay +-15 % (uniform, rounded to whole steps), cord stiffness and "
+         "hysteresis share +-20 %, load-cell noise x0.5..x2 (log-uniform), servo frequency "
+         "+-10 % (all assumed)"),
         {"transfer.delay_steps": {"relative": 0.15},
          "cords.stiffness": {"uniform": [0.8, 1.2], "scale": True},
          "cords.hysteresis": {"uniform": [0.8, 1.2], "scale": True},

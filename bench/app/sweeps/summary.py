@@ -638,11 +638,11 @@ def format_trials_table(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
     head = ["coordinator", "trials completed / aborted / failed",
             f"{first_label}: nominal", "mean", "std", "min", "max",
             *(f"{label}: mean +- std (nominal)" for _, label, _ in others)]
-    lines = [f"Uncertainty trials: {trials.count} plants drawn with seed {trials.seed} from the "
-             f"uncertainty set `{trials.uncertainty_name}` ({spread}); every coordinator runs "
-             "the same plants. Mean, sample std (ddof = 1), min and max over the drawn plants "
-             "whose case completed; nominal: the undrawn plant. Every index, with its min and "
-             f"max, in `{TRIALS_CSV}`.", "",
+    lines = [(f"Uncertainty trials: {trials.count} plants drawn with seed {trials.seed} from "
+              f"the uncertainty set `{trials.uncertainty_name}` ({spread}); every coordinator "
+              "runs the same plants. Mean, sample std (ddof = 1), min and max over the drawn "
+              "plants whose case completed; nominal: the undrawn plant. Every index, with its "
+              f"min and max, in `{TRIALS_CSV}`."), "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name in sorted(names, key=order):
         s = by[(name, first)]
