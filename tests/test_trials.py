@@ -258,6 +258,18 @@ def test_a_tiny_uncertainty_sweep_through_the_cli(tmp_path):
     assert float(by[("naive", "reference_error_unitless")]["min"]) > \
         float(by[("horiuchi", "reference_error_unitless")]["max"])
     assert "Uncertainty trials: 2 plants drawn with seed 3" in (out / spec.SUMMARY_MD).read_text()
+    # Another coordinator list runs the same plants: naive's cases alone give the same
+    # numbers, bit for bit (summary.csv writes floats with repr).
+    alone = tmp_path / "alone.toml"
+    alone.write_text(TINY.replace('coordinators = ["naive", "horiuchi"]',
+                                  'coordinators = ["naive"]'))
+    proc = rtht("sweep", str(alone), "--workers", "1", "--out", str(tmp_path / "alone"),
+                cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    naive = {r["id"]: r for r in cases if r["controller.kind"] == "naive"}
+    for row in read_csv(tmp_path / "alone" / spec.SUMMARY_CSV):
+        for column in ("transfer.tau", "cords.stiffness", *summary.TRIAL_INDICES):
+            assert row[column] == naive[row["id"]][column], (row["id"], column)
     # The folder read back (read_sweep) gives the same statistics.
     again, rows = sweeps.read_sweep(out)
     assert again.trials == sweep.trials
