@@ -110,17 +110,11 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
 
 
 def cord_elongations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
-    """Cord elongations delta_i = |P_i O| - l0 (T, 4), m, of table poses q (T, 6), eq. (9)."""
-    from bench.ns import generated as gen
-    from bench.ns.model import cord_parameters
+    """Link elongations delta_i = |P_i Q_i| - l0_i (T, n), m, of table poses q (T, 6), eq. (9)
+    (bench.ps.model.link_elongations)."""
+    from bench.ps.model import link_elongations
 
-    pc = cord_parameters(scenario, 1.0)
-    pc[4] = 0.0  # unit stiffness, no pretension: the "tension" is the elongation itself
-    out = np.empty((len(q), 4))
-    J = np.empty((4, 6))
-    for k, pose in enumerate(np.ascontiguousarray(q, dtype=float)):
-        gen.cord_state(pc, pose, J, out[k])
-    return out
+    return link_elongations(scenario, q)
 
 
 def score(scenario: Scenario, result: LoopResult,

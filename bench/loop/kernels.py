@@ -50,10 +50,10 @@ BLOCKS = {
             "log_q_ns", "log_qd_ns", "log_lam_ns", "log_u_ps", "log_u_ns",
             "log_controller_time_us"),
     "plant": ("plant_q_true", "plant_lam_true"),
-    "ns": ("ns_params", "ns_load_params", "ns_state", "ns_lam", "ns_M", "ns_f", "ns_J", "ns_K",
+    "ns": ("ns_params", "ns_links", "ns_load_params", "ns_state", "ns_lam", "ns_M", "ns_f", "ns_J", "ns_K",
            "ns_C", "ns_qdd", "ns_chol", "ns_k1", "ns_k2", "ns_k3", "ns_k4", "ns_x_trial",
            "ns_lam_mid", "ns_rk4", "ns_dt"),
-    "cords": ("cords_params", "cords_jacobian", "cords_tension", "cords_gain"),
+    "cords": ("cords_params", "cords_links", "cords_jacobian", "cords_tension", "cords_gain"),
     "interlock": ("interlock_leg_qpos", "interlock_state"),
     "energy": ("energy_on", "energy_state", "energy_power_ns", "energy_power_ps",
                "energy_spurious"),
@@ -96,9 +96,9 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None,
         "log": (log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
                 log.qd_ns, log.lam_ns, log.u_ps, log.u_ns, log.controller_time_us),
         "plant": (plant.q_true, plant.lam_true),
-        "ns": (ns.p, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K, ns.C, ns.a, ns.chol, ns.k1,
+        "ns": (ns.p, ns.pl, ns.lp, ns.x, ns.lam, ns.M, ns.f, ns.J, ns.K, ns.C, ns.a, ns.chol, ns.k1,
                ns.k2, ns.k3, ns.k4, ns.xt, ns.lam_mid, ns.integrator == "rk4", float(dt)),
-        "cords": (cords.pc, cords.J, cords.tension, cords.G),
+        "cords": (cords.pc, cords.pcl, cords.J, cords.tension, cords.G),
         "interlock": (guard.qpos, guard.state),
         "energy": (energy is not None, monitor.state, monitor.power_ns, monitor.power_ps,
                    monitor.spurious),
@@ -144,9 +144,10 @@ def log_inputs(b, k, q, qd, lam):
 def models(b, k, q):
     """Step 2: NS linearization at its state and time k dt, PS cord gain at the pose q."""
     x = b.ns_state
-    prediction_terms(b.ns_params, b.ns_load_params, x[:6], x[6:], b.ns_lam, k * b.ns_dt,
-                     b.ns_M, b.ns_f, b.ns_J, b.ns_K, b.ns_C, b.ns_qdd, b.ns_chol)
-    equilibrium_gain(b.cords_params, q, b.cords_jacobian, b.cords_tension, b.cords_gain)
+    prediction_terms(b.ns_params, b.ns_links, b.ns_load_params, x[:6], x[6:], b.ns_lam,
+                     k * b.ns_dt, b.ns_M, b.ns_f, b.ns_J, b.ns_K, b.ns_C, b.ns_qdd, b.ns_chol)
+    equilibrium_gain(b.cords_params, b.cords_links, q, b.cords_jacobian, b.cords_tension,
+                     b.cords_gain)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -200,19 +201,20 @@ def log_step(b, k, q, qd, lam, u_ps, u_ns, ctime_us):
 def ns_step_rk2(b, k, u_ns):
     """Step 4 of the NS with RK2: integrate from t_k with its force moving to u_ns;
     lam_ns = u_ns."""
-    step_rk2(b.ns_params, b.ns_load_params, b.ns_state, b.ns_lam, u_ns, k * b.ns_dt, b.ns_dt,
-             b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_x_trial, b.ns_chol)
-    for i in range(4):
+    step_rk2(b.ns_params, b.ns_links, b.ns_load_params, b.ns_state, b.ns_lam, u_ns,
+             k * b.ns_dt, b.ns_dt, b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_x_trial,
+             b.ns_chol)
+    for i in range(b.ns_lam.shape[0]):
         b.ns_lam[i] = u_ns[i]
 
 
 @numba.njit(cache=True, nogil=True)
 def ns_step_rk4(b, k, u_ns):
     """Step 4 of the NS with RK4 (reference runs); as :func:`ns_step_rk2`."""
-    step_rk4(b.ns_params, b.ns_load_params, b.ns_state, b.ns_lam, u_ns, k * b.ns_dt, b.ns_dt,
-             b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_k3, b.ns_k4, b.ns_x_trial,
-             b.ns_chol, b.ns_lam_mid)
-    for i in range(4):
+    step_rk4(b.ns_params, b.ns_links, b.ns_load_params, b.ns_state, b.ns_lam, u_ns,
+             k * b.ns_dt, b.ns_dt, b.ns_M, b.ns_f, b.ns_J, b.ns_k1, b.ns_k2, b.ns_k3, b.ns_k4,
+             b.ns_x_trial, b.ns_chol, b.ns_lam_mid)
+    for i in range(b.ns_lam.shape[0]):
         b.ns_lam[i] = u_ns[i]
 
 

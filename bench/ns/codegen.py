@@ -12,7 +12,8 @@ from __future__ import annotations
 import sympy as sm
 from sympy.printing.pycode import PythonCodePrinter
 
-from bench.ns.kane import CORD_PARAMETERS, NS_PARAMETERS, NSSymbolic
+from bench.ns.kane import (CORD_LINK_PARAMETERS, CORD_PARAMETERS, LINK_PARAMETERS,
+                           NS_PARAMETERS, NSSymbolic)
 
 HEADER = '''"""Generated numeric NS model and predictive cords: DO NOT EDIT.
 
@@ -23,13 +24,23 @@ model.
 
 Parameter vector ``p`` of the NS functions: {ns_params}.
 Parameter vector ``pc`` of the cord functions: {cord_params}.
+Row of the link table ``pl`` (n, {n_link}) of the generic NS functions (``ns_rigid*``,
+``links_*``): {link_params}.
+Row of the link table ``pcl`` (n, {n_cord_link}) of the generic cord functions
+(``cord_links_*``): {cord_link_params}.
+The paper's four cords have their own functions (``ns_terms``, ``ns_linear``, ``cord_*``); the
+generic ones loop over the n rows of their link table.
 """
 
 import math
 
 from numba import njit
 
+
 '''
+#: Name of the loop variable over the links in the generic functions (no symbol of the model
+#: is spelt so).
+LINK_INDEX = "link"
 
 
 class _Printer(PythonCodePrinter):
@@ -59,7 +70,8 @@ def _function(name: str, doc: str, args: list[str], inputs: dict[str, tuple],
              f'    """{doc}"""']
     for array, symbols in inputs.items():
         for index, symbol in enumerate(symbols):
-            lines.append(f"    {symbol} = {array}[{index}]")
+            if symbol is not None:
+                lines.append(f"    {symbol} = {array}[{index}]")
     for symbol, expr in replacements:
         lines.append(f"    {symbol} = {printer.doprint(expr)}")
     position = 0
@@ -75,11 +87,79 @@ def _function(name: str, doc: str, args: list[str], inputs: dict[str, tuple],
     return "\n".join(lines)
 
 
+def _link_function(name: str, doc: str, args: list[str], inputs: dict[str, tuple],
+                   table: tuple[str, tuple], rows: list[tuple[str, sm.Matrix]],
+                   sums: list[tuple[str, sm.Matrix]],
+                   vectors: dict[str, sm.Symbol] | None = None) -> str:
+    """Source of one @njit function over the rows of a link table.
+
+    ``inputs`` as for :func:`_function` (None skips an entry); ``table`` = (array, symbols):
+    the (n, len(symbols)) table whose row ``link`` holds one link's parameters; ``vectors``
+    maps an (n,) array to the symbol of its entry ``link`` (a per-link input). ``rows`` are
+    per-link outputs of shape (1, c): written to ``out[link, c]`` (``out[link]`` when c = 1);
+    ``sums`` are (r, c) outputs *added* to ``out[r, c]`` over the links (the caller initializes
+    them). Common subexpressions that depend on no link parameter are computed once, before
+    the loop; the rest once per link.
+    """
+    printer = _Printer({"fully_qualified_modules": True, "standard": "python3"})
+    exprs = []
+    for _, matrix in rows + sums:
+        exprs.extend(list(matrix))
+    replacements, reduced = sm.cse(exprs, symbols=sm.numbered_symbols("x"), optimizations="basic")
+    array, link_symbols = table
+    vectors = vectors or {}
+    per_link = set(link_symbols) | set(vectors.values())
+    before, inside = [], []
+    for symbol, expr in replacements:
+        if expr.free_symbols & per_link:
+            per_link.add(symbol)
+            inside.append((symbol, expr))
+        else:
+            before.append((symbol, expr))
+    lines = ["@njit(cache=True, fastmath=False, nogil=True)", f"def {name}({', '.join(args)}):",
+             f'    """{doc}"""']
+    for source, symbols in inputs.items():
+        for index, symbol in enumerate(symbols):
+            if symbol is not None:
+                lines.append(f"    {symbol} = {source}[{index}]")
+    for symbol, expr in before:
+        lines.append(f"    {symbol} = {printer.doprint(expr)}")
+    lines.append(f"    for {LINK_INDEX} in range({array}.shape[0]):")
+    for index, symbol in enumerate(link_symbols):
+        lines.append(f"        {symbol} = {array}[{LINK_INDEX}, {index}]")
+    for source, symbol in vectors.items():
+        lines.append(f"        {symbol} = {source}[{LINK_INDEX}]")
+    for symbol, expr in inside:
+        lines.append(f"        {symbol} = {printer.doprint(expr)}")
+    position = 0
+    for out_name, matrix in rows:
+        rows_, cols = matrix.shape
+        assert rows_ == 1, f"{out_name}: a per-link output has one row"
+        for c in range(cols):
+            target = f"{out_name}[{LINK_INDEX}]" if cols == 1 else f"{out_name}[{LINK_INDEX}, {c}]"
+            lines.append(f"        {target} = {printer.doprint(reduced[position])}")
+            position += 1
+    for out_name, matrix in sums:
+        rows_, cols = matrix.shape
+        for r in range(rows_):
+            for c in range(cols):
+                value = reduced[position]
+                position += 1
+                if value != 0:
+                    lines.append(f"        {out_name}[{r}, {c}] += {printer.doprint(value)}")
+    lines.append("")
+    lines.append("")
+    return "\n".join(lines)
+
+
 def generate(sym: NSSymbolic) -> str:
     """Python source of the generated module."""
     ns_in = {"p": sym.params, "q": sym.q}
     pieces = [HEADER.format(sympy_version=sm.__version__, ns_params=", ".join(NS_PARAMETERS),
-                            cord_params=", ".join(CORD_PARAMETERS))]
+                            cord_params=", ".join(CORD_PARAMETERS),
+                            n_link=len(LINK_PARAMETERS), link_params=", ".join(LINK_PARAMETERS),
+                            n_cord_link=len(CORD_LINK_PARAMETERS),
+                            cord_link_params=", ".join(CORD_LINK_PARAMETERS))]
     pieces.append(_function(
         "ns_terms", "M (6,6), f (6,) and J (4,6) of eq. (14) at (q, u) under loads f_x, f_y (N).",
         ["p", "q", "u", "f_x", "f_y", "M", "f", "J"],
@@ -106,4 +186,53 @@ def generate(sym: NSSymbolic) -> str:
         "energy", "Kinetic and gravitational potential energy out[0], out[1] (J).",
         ["p", "q", "u", "out"], ns_in | {"u": sym.u},
         [("out", sm.Matrix([sym.energy_kinetic, sym.energy_gravity]))]))
+    pieces.extend(_generic(sym))
     return "".join(pieces).rstrip() + "\n"
+
+
+def _generic(sym: NSSymbolic) -> list[str]:
+    """The functions for a layout of any n links: the rigid body alone, and loops over the
+    rows of the link tables ``pl`` (NS) and ``pcl`` (predictive cords)."""
+    ns_in = {"p": sym.params, "q": sym.q}
+    support_height = sym.params[-1]
+    # only l = support_height of the parameter vectors enters the links' geometry
+    p_l = {"p": tuple(s if s == support_height else None for s in sym.params)}
+    pc_l = {"pc": tuple(s if s == support_height else None for s in sym.cord_params)}
+    lam = sm.Symbol("lam_i", real=True)
+    K_link = sym.K_link.subs(sym.lam_link, lam)
+    return [
+        _function(
+            "ns_rigid", "M (6,6) and f (6,) of eq. (14) at (q, u) under loads f_x, f_y (N): the "
+            "rigid body without its interface (any layout; ns_terms adds the paper's J).",
+            ["p", "q", "u", "f_x", "f_y", "M", "f"], ns_in | {"u": sym.u},
+            [("M", sym.M), ("f", sym.f)]),
+        _function(
+            "ns_rigid_linear", "K = d(M a + f)/dq (6,6) and C = df/du (6,6) of the rigid body "
+            "(eqs (33)-(35) without the interface; links_linear adds it).",
+            ["p", "q", "u", "f_x", "f_y", "a", "K", "C"],
+            ns_in | {"u": sym.u, "a": sym.a}, [("K", sym.K_rigid), ("C", sym.C)]),
+        _link_function(
+            "links_jacobian", "J (n,6) of eqs (12)-(13) for the n links of the table pl (n,6): "
+            "J[i, j] = (d v^{P_i}/d u_j) . l_i, l_i the unit vector from P_i to its fixed anchor.",
+            ["p", "pl", "q", "J"], p_l | {"q": sym.q}, ("pl", sym.link_params),
+            [("J", sym.J_link)], []),
+        _link_function(
+            "links_linear", "Adds d(J^T lam)/dq (6,6) of the n links of pl (n,6) under the "
+            "interface forces lam (n,) to K (eq. (35): K = K_rigid + this).",
+            ["p", "pl", "q", "lam", "K"], p_l | {"q": sym.q},
+            ("pl", sym.link_params), [], [("K", K_link)], vectors={"lam": lam}),
+        _link_function(
+            "cord_links_state", "Predictive linear links of pcl (n,9) at q: J (n,6) and the "
+            "tensions k (|P_i Q_i| - l0) + f0 (n,); d tension/dq = -k J (eqs (8)-(9)).",
+            ["pc", "pcl", "q", "J", "tension"], pc_l | {"q": sym.q},
+            ("pcl", sym.cord_link_params), [("J", sym.J_link), ("tension", sym.tension_link)],
+            []),
+        _link_function(
+            "cord_links_terms", "Predictive linear links of pcl (n,9) at q: J (n,6), tension "
+            "(n,), d tension/dq (n,6), and K_ps = -d(J^T tension)/dq added to K (6,6); eqs "
+            "(8)-(9), (16).",
+            ["pc", "pcl", "q", "J", "tension", "D", "K"], pc_l | {"q": sym.q},
+            ("pcl", sym.cord_link_params),
+            [("J", sym.J_link), ("tension", sym.tension_link), ("D", sym.d_tension_link)],
+            [("K", sym.K_ps_link)]),
+    ]

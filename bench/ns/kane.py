@@ -41,6 +41,14 @@ NS_PARAMETERS = ("mass", "gravity", "damping_translational", "damping_rotational
                  "yaw_stiffness", "width", "depth", "height", "support_height")
 #: Order of the numeric parameter vector of the predictive cord model.
 CORD_PARAMETERS = ("width", "depth", "support_height", "stiffness", "pretension", "rest_length")
+#: Order of a row of the link table ``pl`` of the generic NS code: the bench anchor r (A frame,
+#: from T, m) and the fixed anchor o (N frame, from O, m); bench.rig.Specimen ``anchors`` and
+#: ``fixed_ns``.
+LINK_PARAMETERS = ("anchor_x", "anchor_y", "anchor_z", "fixed_x", "fixed_y", "fixed_z")
+#: Order of a row of the link table ``pcl`` of the generic predictive-cord code: the link's
+#: anchors as in LINK_PARAMETERS, then its stiffness k (N/m), its pretension f0 (N, the tension
+#: at q = 0) and its rest length l0 (m, its length at q = 0).
+CORD_LINK_PARAMETERS = LINK_PARAMETERS + ("stiffness", "pretension", "rest_length")
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,14 @@ class NSSymbolic:
     ``C`` (6,6) = df/du, ``tension`` (4,) linear-elastic cord tensions k delta + f0 (eqs (8)-(9)),
     ``K_ps`` (6,6) = -d(J^T tension)/dq (positive tangent stiffness of the predictive cords),
     ``d_tension`` (4,6) = d tension / dq, ``dcm`` (3,3) the paper's matrix (A.1).
+
+    The generic link (any layout: the model of n links is the rigid body plus n of them):
+    ``K_rigid`` (6,6) = d(M a + f)/dq; for one link with parameters ``link_params`` (bench
+    anchor r in A, fixed anchor o in N) and interface force ``lam_link`` (scalar):
+    ``J_link`` (1,6) its row of J (eqs (12)-(13)), ``K_link`` (6,6) = d(J_link^T lam)/dq, so
+    that K = K_rigid + sum_i K_link(r_i, o_i, lam_i); with ``cord_link_params`` (r, o, k, f0,
+    l0): ``tension_link`` (1,1) = k (|P Q| - l0) + f0, ``d_tension_link`` (1,6) and
+    ``K_ps_link`` (6,6) = -d(J_link^T tension)/dq.
     """
 
     q: tuple[sm.Symbol, ...]
@@ -72,10 +88,21 @@ class NSSymbolic:
     corners: sm.Matrix
     energy_kinetic: sm.Expr
     energy_gravity: sm.Expr
+    lam_link: sm.Symbol
+    link_params: tuple[sm.Symbol, ...]
+    cord_link_params: tuple[sm.Symbol, ...]
+    K_rigid: sm.Matrix
+    J_link: sm.Matrix
+    K_link: sm.Matrix
+    tension_link: sm.Matrix
+    d_tension_link: sm.Matrix
+    K_ps_link: sm.Matrix
 
 
 def derive() -> NSSymbolic:
-    """Derive the NS equations of motion with :class:`sympy.physics.mechanics.KanesMethod`."""
+    """Derive the NS equations of motion with :class:`sympy.physics.mechanics.KanesMethod`:
+    the paper's four cords (``J``, ``K``, the cord terms) and one generic link (the ``*_link``
+    fields, the rigid-body ``K_rigid``) from the same rigid body."""
     import sympy as sm
     import sympy.physics.mechanics as me
 
@@ -97,8 +124,13 @@ def derive() -> NSSymbolic:
     signs = ((-1, 1), (1, 1), (1, -1), (-1, -1))  # P1..P4, eqs (A.3)-(A.4)
     corners = [top.locatenew(f"P{i + 1}", sx * w / 2 * frame_a.x + sy * b / 2 * frame_a.y)
                for i, (sx, sy) in enumerate(signs)]
+    # One generic link: bench anchor P at r (A components, from T), fixed anchor Q at o
+    # (N components, from O).
+    r_x, r_y, r_z, o_x, o_y, o_z = sm.symbols("r_x r_y r_z o_x o_y o_z", real=True)
+    anchor = top.locatenew("P", r_x * frame_a.x + r_y * frame_a.y + r_z * frame_a.z)
+    fixed = point_o.locatenew("Q", o_x * frame_n.x + o_y * frame_n.y + o_z * frame_n.z)
     speeds = {sm.diff(qi, me.dynamicsymbols._t): ui for qi, ui in zip(qs, us)}
-    for point in (top, centre, *corners):
+    for point in (top, centre, *corners, anchor):
         point.set_vel(frame_n, point.pos_from(point_o).dt(frame_n).subs(speeds))
 
     # Inertia about C, box with extents w, b, h along a_x, a_y, a_z (docs/design.md §4: eq. (4) as
@@ -161,8 +193,27 @@ def derive() -> NSSymbolic:
     kinetic = to_plain(sm.Matrix([kinetic]))[0]
     gravity = to_plain(sm.Matrix([m * g * centre.pos_from(point_o).dot(frame_n.z)]))[0]
 
+    # The generic link (eqs (12)-(13) for one link): J_link (1,6), its share of K, and the
+    # predictive linear-elastic link (eqs (8)-(9)) of stiffness k, pretension f0, rest length l0.
+    lam_link = sm.Symbol("lam", real=True)
+    span = fixed.pos_from(anchor)  # from P to Q
+    link_length = sm.sqrt(span.dot(span))
+    link_unit = span / link_length
+    J_link = to_plain(sm.Matrix([[anchor.vel(frame_n).diff(uj, frame_n).dot(link_unit)
+                                  for uj in us]]))
+    q_vec = sm.Matrix(q_syms)
+    K_rigid = (M * a_vec + f).jacobian(q_vec)
+    K_link = (J_link.T * lam_link).jacobian(q_vec)
+    tension_link = sm.Matrix([k * (to_plain(sm.Matrix([link_length]))[0] - l0) + f0])
+    d_tension_link = tension_link.jacobian(q_vec)
+    K_ps_link = -(J_link.T * tension_link).jacobian(q_vec)
+
     return NSSymbolic(
         q=q_syms, u=u_syms, a=a_syms, lam=lam_syms, loads=(f_x, f_y),
         params=(m, g, c_t, c_r, k_psi, w, b, h, l), cord_params=(w, b, l, k, f0, l0),
         M=M, f=f, J=J, K=K, C=C, tension=tension, d_tension=d_tension, K_ps=K_ps,
-        dcm=dcm, corners=corner_pos, energy_kinetic=kinetic, energy_gravity=gravity)
+        dcm=dcm, corners=corner_pos, energy_kinetic=kinetic, energy_gravity=gravity,
+        lam_link=lam_link, link_params=(r_x, r_y, r_z, o_x, o_y, o_z),
+        cord_link_params=(r_x, r_y, r_z, o_x, o_y, o_z, k, f0, l0), K_rigid=K_rigid,
+        J_link=J_link, K_link=K_link, tension_link=tension_link,
+        d_tension_link=d_tension_link, K_ps_link=K_ps_link)
