@@ -54,22 +54,26 @@ def _layouts() -> dict[int, list[dict]]:
     box at q = 0 (bench.rig.resolve checks it):
 
     - 3: a triangle of cords up to the support point O (the README's example);
-    - 6: a hexagon of cords up to a twisted hexagon of fixed anchors at the support's height
-      (a Stewart-like layout: the links restrain the rotations too);
+    - 6: a hexagon of cords up to a hexagon of fixed anchors at the support's height, twisted
+      by +-25 degrees in turn (a Stewart-like layout: the links restrain the rotations too);
     - 8: four cords from the box's corners up to O and four links from points of the top face
-      down to the floor beside the box, of different stiffnesses.
+      down to the floor beside the box, of different stiffnesses, pretensioned by 300 N (the
+      cords up take the rest of the weight).
     """
     l = Scenario().ns.support_height
     floor = -Scenario().hexapod.surface_height
     three = [{"name": name, "anchor": anchor} for name, anchor in
              zip("abc", ([0.5, 0.0, 0.0], [-0.25, 0.433, 0.0], [-0.25, -0.433, 0.0]))]
-    fixed6 = [[x, y, l] for x, y, _ in _hexagon(0.3, math.pi / 6)]
+    twist = [math.radians(25.0) * (-1) ** i for i in range(6)]  # alternating: no net yaw
+    fixed6 = [[0.3 * math.cos(math.pi * i / 3 + t), 0.3 * math.sin(math.pi * i / 3 + t), l]
+              for i, t in enumerate(twist)]
     six = [{"name": f"h{i}", "anchor": a, "fixed": o}
            for i, (a, o) in enumerate(zip(_hexagon(0.5, 0.0), fixed6))]
     corners = [[-0.5, 0.55, 0.0], [0.5, 0.55, 0.0], [0.5, -0.55, 0.0], [-0.5, -0.55, 0.0]]
     eight = [{"name": f"up{i}", "anchor": a} for i, a in enumerate(corners)]
     eight += [{"name": f"down{i}", "anchor": [0.3 * a[0], 0.3 * a[1], 0.0],
-               "fixed": [1.2 * a[0], 1.1 * a[1], floor], "stiffness": 2000.0 + 500.0 * i}
+               "fixed": [1.2 * a[0], 1.1 * a[1], floor], "stiffness": 2000.0 + 500.0 * i,
+               "pretension": 300.0}
               for i, a in enumerate(corners)]
     return {3: three, 6: six, 8: eight}
 
@@ -77,8 +81,18 @@ def _layouts() -> dict[int, list[dict]]:
 LAYOUTS = _layouts()
 
 
-def _scenario(n: int, **ns) -> Scenario:
-    tables = {"specimen": {"links": LAYOUTS[n]}}
+def _tripod() -> list[dict]:
+    """Three cords from the triangle of LAYOUTS[3] up to three fixed anchors 0.3 m from the
+    axis above them (not one point): tensioned like a trifilar pendulum they restrain yaw
+    without the NS's yaw spring, which the energy test must switch off."""
+    l = Scenario().ns.support_height
+    return [{"name": link["name"], "anchor": link["anchor"],
+             "fixed": [0.6 * link["anchor"][0], 0.6 * link["anchor"][1], l]}
+            for link in LAYOUTS[3]]
+
+
+def _scenario(n: int | str, **ns) -> Scenario:
+    tables = {"specimen": {"links": _tripod() if n == "tripod" else LAYOUTS[n]}}
     if ns:
         tables["ns"] = ns
     return scenarios.replace(Scenario(), tables)
@@ -214,11 +228,11 @@ def _mujoco_model(scenario: Scenario):
 
 
 #: MuJoCo's qacc against the NS acceleration: the same rigid body evaluated by two routes
-#: (MuJoCo's composite rigid body and spatial tendons, the Kane model's generated code), about
-#: 1e-13 of the acceleration scale apart by rounding (measured: 1.3e-14 ... 3.0e-14 relative
-#: to max |qdd| over the 3-, 6- and 8-link layouts, and 2.5e-14 for the paper's four cords);
-#: 2e-13. A model difference (a swapped inertia, a wrong anchor) shows at 1e-3 or more.
-TOL_MUJOCO = 2e-13
+#: (MuJoCo's composite rigid body and spatial tendons, the Kane model's generated code) differ
+#: by rounding only (measured, relative to max |qdd|: 1.7e-15, 2.0e-15 and 1.5e-15 for the 3-,
+#: 6- and 8-link layouts, 1.4e-16 for the paper's four cords); 1e-14. A model difference (an
+#: anchor moved by 1 mm) shows at 3e-3.
+TOL_MUJOCO = 1e-14
 
 
 @pytest.mark.parametrize("n_links", sorted(LAYOUTS))
@@ -250,7 +264,7 @@ def test_the_mujoco_oracle_sees_the_paper_layout_and_a_wrong_anchor():
     assert np.abs(got - want).max() < TOL_MUJOCO * np.abs(want).max()
     model.site_pos[model.site("p_0").id, 0] += 1e-3
     moved = _mujoco_acceleration(model, data, scenario, q, u, tension, loads)
-    assert np.abs(got - moved).max() > 1e4 * TOL_MUJOCO * np.abs(want).max()
+    assert np.abs(got - moved).max() > 1e-3 * np.abs(want).max()  # measured: 3.1e-3
 
 
 # ------------------------------------------------------------------ generic == paper's code
@@ -264,8 +278,9 @@ def _paper_as_links() -> np.ndarray:
 
 
 #: The generic per-link code and the paper's generated code compute the same expressions with
-#: different common subexpressions: rounding only (measured: J 2.2e-16, K 3.3e-16, tension
-#: 1.8e-15 and D, K_ps 4.5e-16 relative to the matrices' scale).
+#: different common subexpressions: rounding only (measured, relative to each matrix's scale:
+#: M and f 0, J 2.2e-16, K 2.8e-16, C 9.5e-17; the cords' J 2.7e-16, tension 1.3e-15, D 4.2e-16,
+#: K_ps 4.4e-16).
 TOL_SAME = 1e-14
 
 
@@ -317,7 +332,7 @@ def test_generic_K_and_C_match_central_differences(layout):
         M, f, J = _terms(p, pl, q, u, n, loads)
         size = (np.abs(M).max() * np.abs(a).max() + np.abs(f).max()
                 + n * np.abs(J).max() * np.abs(lam).max())
-        tol = FD_ROUNDING_FACTOR * EPS * size / H_FD  # measured: at most 0.4x this
+        tol = FD_ROUNDING_FACTOR * EPS * size / H_FD  # measured: K 0.34x, C 0.15x eps |r| / h
         np.testing.assert_allclose(K, _central_jacobian(residual, q), rtol=0, atol=tol)
         np.testing.assert_allclose(
             C, _central_jacobian(lambda uu: _terms(p, pl, q, uu, n, loads)[1], u),
@@ -339,21 +354,24 @@ def test_generic_link_stiffness_and_gain_match_central_differences(layout):
     for q, *_ in _states(n):
         J, T, D, K_ps = np.zeros((n, 6)), np.zeros(n), np.zeros((n, 6)), np.zeros((6, 6))
         cord_terms(pc, pcl, q, J, T, D, K_ps)
-        np.testing.assert_array_equal(T, tensions(q))
-        # the differenced terms are k |P Q| ~ k l0 and f0 (measured: 0.6x this estimate)
+        # the loop's cord_state and cord_terms: one |P Q| by two routes, k eps l0 ~ 1e-12 N
+        # (measured: 1.8e-12 N)
+        np.testing.assert_allclose(T, tensions(q), rtol=0, atol=1e-11)
+        # the differenced terms are k |P Q| ~ k l0 and f0 (measured: 0.70x this estimate)
         size = np.abs(T).max() + np.max(cords.stiffness * layout.links.rest_length)
         tol = FD_ROUNDING_FACTOR * EPS * size / H_FD
         D_fd = _central_jacobian(tensions, q)
         np.testing.assert_allclose(D, D_fd, rtol=0, atol=tol)
         G = cords.update(q)
         np.testing.assert_allclose(-G, D_fd, rtol=0, atol=tol)
-        np.testing.assert_array_equal(G, cords.stiffness[:, None] * J)
+        np.testing.assert_array_equal(G, cords.stiffness[:, None] * cords.J)
 
         def generalized_force(qq):
             Jq, Tq = np.zeros((n, 6)), np.zeros(n)
             cord_state(pc, pcl, qq, Jq, Tq)
             return Jq.T @ Tq
 
+        # measured: 1.12x this estimate
         tol_k = FD_ROUNDING_FACTOR * EPS * n * np.abs(J).max() * np.abs(T).max() / H_FD
         np.testing.assert_allclose(K_ps, -_central_jacobian(generalized_force, q),
                                    rtol=0, atol=tol_k)
@@ -374,16 +392,17 @@ def test_link_elongations_follow_the_anchors(layout):
         R = Rotation.from_euler("xyz", qk[3:]).as_matrix()
         points = qk[:3] + links.anchors @ R.T
         want = np.linalg.norm(links.fixed - points, axis=1) - links.rest_length
-        np.testing.assert_allclose(dk, want, rtol=0, atol=1e-15)  # measured: 2.2e-16 m
+        np.testing.assert_allclose(dk, want, rtol=0, atol=2e-15)  # measured: 4.4e-16 m
     np.testing.assert_allclose(link_elongations(layout, np.zeros((1, 6))), 0.0, rtol=0,
-                               atol=1e-15)  # rest lengths are the lengths at q = 0
+                               atol=2e-15)  # rest lengths are the lengths at q = 0; 2.2e-16
     ns = NumericalSubstructure(layout)
     qk, u = q[0], rng.uniform(-0.5, 0.5, 6)
     _, _, J = _terms(ns.p, ns.pl, qk, u, links.n)
     h = 1e-6
     rate = (link_elongations(layout, (qk + h * u)[None])[0]
             - link_elongations(layout, (qk - h * u)[None])[0]) / (2 * h)
-    np.testing.assert_allclose(J @ u, -rate, rtol=0, atol=1e-9)  # rounding eps l / h ~ 2e-10
+    # rounding eps l / h ~ 3e-10 m/s (measured: 1.7e-10)
+    np.testing.assert_allclose(J @ u, -rate, rtol=0, atol=1e-9)
 
 
 def test_paper_elongations_are_bit_identical_to_the_generated_cord_code():
@@ -408,12 +427,15 @@ def test_ns_and_ideal_plant_are_sized_from_the_layout(layout):
     ns.reset()
     assert ns.J.shape == (n, 6) and ns.lam.shape == (n,) and ns.pl.shape == (n, 6)
     np.testing.assert_array_equal(ns.lam, -links.pretension)
-    # the pretensions hold the box at q = 0: qdd = 0 to the rounding of m g / m
+    # the pretensions hold the box at q = 0: qdd = 0 to the rounding of the balance of m g
+    # ~ 5e3 N over the mass (measured: at most 2.7e-14 m/s^2)
     np.testing.assert_allclose(_ns_acceleration(layout, np.zeros(6), np.zeros(6), ns.lam,
                                                 (0.0, 0.0)), 0.0, rtol=0, atol=1e-12)
     plant = IdealPlant(layout)
     plant.reset(0)
-    np.testing.assert_allclose(plant.lam, links.pretension, rtol=1e-15)  # delta = 0 at q = 0
+    # delta = 0 at q = 0: the rest length and the plant's length are the same |P Q| rounded by
+    # two routes, k eps l0 ~ 1e-12 N (measured: 8e-13 N)
+    np.testing.assert_allclose(plant.lam, links.pretension, rtol=0, atol=1e-11)
     command = np.array([0.01, -0.02, 0.005, 0.02, -0.01, 0.03])
     for _ in range(50):
         plant.step(command)
@@ -424,21 +446,22 @@ def test_ns_and_ideal_plant_are_sized_from_the_layout(layout):
 
 
 def test_three_link_reference_stays_at_rest_without_load():
-    scenario = scenarios.replace(_scenario(3, load_x=0.0, load_y=0.0),
+    scenario = scenarios.replace(_scenario("tripod", load_x=0.0, load_y=0.0),
                                  {"run": {"duration": 1.0}})
     run = reference.simulate(scenario)
     assert run["lam"].shape == (scenario.steps, 3)
     # the pretensions balance gravity to ~1e-12 N (least squares, bench/rig.py): the box moves
-    # by at most a t^2 / 2 ~ 1e-15 m in 1 s (measured: 3.5e-16 m)
+    # by at most a t^2 / 2 ~ 1e-15 m in 1 s (measured: 3.6e-16 m)
     assert np.abs(run["q"]).max() < 1e-12
-    np.testing.assert_allclose(run["lam"], -scenario.links.pretension[None, :], rtol=1e-12)
+    np.testing.assert_allclose(run["lam"], np.tile(-scenario.links.pretension, (scenario.steps, 1)),
+                               rtol=1e-14)  # measured: 2.5e-16 (the rest length's rounding)
 
 
 def _three_link_energy_drift(dt: float) -> tuple[float, float]:
     """(max |E(t) - E(0.8 s)|, max kinetic energy) of the undamped reference of the 3-link
-    layout with the yaw spring off (it has no potential, tests/test_reference.py), after a
+    tripod with the yaw spring off (it has no potential, tests/test_reference.py), after a
     short strong pulse: E = kinetic + gravity + sum_i (f0_i delta_i + k_i delta_i^2 / 2)."""
-    scenario = _scenario(3, damping_translational=0.0, damping_rotational=0.0,
+    scenario = _scenario("tripod", damping_translational=0.0, damping_rotational=0.0,
                          yaw_stiffness=0.0, load_x=2000.0, load_y=-1500.0, pulse_center=0.3,
                          pulse_width=0.05)
     links = scenario.links
@@ -461,15 +484,16 @@ def _three_link_energy_drift(dt: float) -> tuple[float, float]:
 
 
 def test_three_link_reference_conserves_energy_to_the_order_of_rk4():
-    """The 3-link triangle's modes are those of the paper's layout in kind (a pendulum and
-    cord modes near 2 Hz): RK4's relative energy error t w (w dt)^4 / 120 ~ 1e-9 at DT is a
-    ceiling (as tests/test_reference.py); measured drift 1.1e-12 of the kinetic energy at DT,
-    and a ratio of 17 per halved step (RK4: 2^4 = 16)."""
+    """The tripod's modes are those of the paper's layout in kind (0.47-1.6 Hz): RK4's relative
+    energy error t w (w dt)^4 / 120 ~ 1e-9 at DT is a ceiling (as tests/test_reference.py).
+    Measured over 3.2 s: drift 1.5e-11 J at DT, 1.7e-13 of the 84 J of kinetic energy; 1.9e-10
+    J at 2 DT, a ratio of 13 (RK4: 2^4 = 16; the rounding floor eps E ~ 1e-12 J is near). The
+    ratio must beat the 2^3 = 8 of a third-order method."""
     drift_coarse, kinetic = _three_link_energy_drift(2 * DT)
     drift_fine, _ = _three_link_energy_drift(DT)
-    assert kinetic > 40.0  # a real motion
-    assert drift_fine < 1e-10 * kinetic
-    assert drift_coarse / drift_fine > 10.0, (drift_coarse, drift_fine)
+    assert kinetic > 40.0  # a real motion; measured: 84.4 J
+    assert drift_fine < 1e-12 * kinetic
+    assert drift_coarse / drift_fine > 8.0, (drift_coarse, drift_fine)
 
 
 def test_linearized_reference_of_a_layout_matches_central_differences(layout):
@@ -492,7 +516,8 @@ def test_linearized_reference_of_a_layout_matches_central_differences(layout):
     A_fd = np.column_stack([(xdot(H_FD * e) - xdot(-H_FD * e)) / (2 * H_FD) for e in np.eye(12)])
     size = 2 * layout.ns.mass * layout.ns.gravity + np.max(layout.links.stiffness)
     tol = FD_ROUNDING_FACTOR * EPS * np.abs(np.linalg.inv(model.M0)).max() * size / H_FD
-    np.testing.assert_allclose(A, A_fd, rtol=0, atol=tol)
+    np.testing.assert_allclose(A, A_fd, rtol=0, atol=tol)  # measured: at most 0.21x tol / 3
     weight = layout.ns.mass * layout.ns.gravity
-    assert np.abs(model.r0).max() < 1e-9 * weight  # bench.rig.BALANCE_TOLERANCE
+    # the balance of the rig's pretensions, to rounding (measured: 3.4e-16 of m g)
+    assert np.abs(model.r0).max() < 1e-13 * weight
     assert np.all(model.modal_frequencies() > 0.1)  # every DOF restrained

@@ -21,6 +21,10 @@ from bench.ns import generated as gen
 from bench.ns import kane, reference
 from bench.ns.model import (NumericalSubstructure, acceleration, cord_parameters, external_load,
                             load_parameters, ns_parameters, prediction_terms, step_rk2)
+
+#: The paper's layout: empty link tables select its generated four-cord code.
+PAPER = np.zeros((0, len(kane.LINK_PARAMETERS)))
+PAPER_CORDS = np.zeros((0, len(kane.CORD_LINK_PARAMETERS)))
 from bench.ps.model import PredictiveCords
 
 #: Random states of the comparisons (brief: >= 20, positions +-0.1 m, angles +-0.3 rad,
@@ -149,6 +153,81 @@ def test_generated_code_agrees_with_the_symbolic_model(symbolic):
                              "energy")
 
 
+#: Links of the generic-code check: random bench anchors on and around the top face, fixed
+#: anchors above and below it (N frame), stiffness, pretension and rest length.
+N_RANDOM_LINKS = 5
+
+
+def test_generic_link_code_agrees_with_the_symbolic_model(symbolic):
+    """The generic functions (rigid body + a loop over a link table) against the symbolic
+    model: K = K_rigid + sum_i K_link(r_i, o_i, lam_i), the cords' K_ps = sum_i K_ps_link."""
+    s = symbolic
+    fx, fy = s.loads
+    rigid_fn = sm.lambdify([s.params, s.q, s.u, s.a, (fx, fy)], [s.M, s.f, s.K_rigid, s.C],
+                           modules="numpy", cse=True)
+    link_fn = sm.lambdify([s.params, s.link_params, s.q, s.lam_link], [s.J_link, s.K_link],
+                          modules="numpy", cse=True)
+    cord_fn = sm.lambdify([s.cord_params, s.cord_link_params, s.q],
+                          [s.J_link, s.tension_link, s.d_tension_link, s.K_ps_link],
+                          modules="numpy", cse=True)
+    base = Scenario()
+    p0 = ns_parameters(base.ns)
+    pc0 = cord_parameters(base, base.cords.stiffness)
+    rng = np.random.default_rng(SEED + 4)
+    n = N_RANDOM_LINKS
+    for q, u, a, _, loads in _states(n=10):
+        p = p0 * rng.uniform(0.7, 1.3, p0.size)
+        pc = pc0 * rng.uniform(0.7, 1.3, pc0.size)
+        pl = np.column_stack([rng.uniform(-0.6, 0.6, (n, 2)), rng.uniform(-0.1, 0.1, n),
+                              rng.uniform(-0.5, 0.5, (n, 2)), rng.uniform(-1.5, 0.5, n)])
+        pcl = np.column_stack([pl, rng.uniform(1e3, 2e4, n), rng.uniform(500.0, 3000.0, n),
+                               rng.uniform(0.5, 1.5, n)])
+        lam = rng.uniform(-2000.0, -1000.0, n)
+        M, f = np.zeros((6, 6)), np.zeros(6)
+        gen.ns_rigid(p, q, u, loads[0], loads[1], M, f)
+        K, C = np.zeros((6, 6)), np.zeros((6, 6))
+        gen.ns_rigid_linear(p, q, u, loads[0], loads[1], a, K, C)
+        K_rigid = K.copy()
+        J = np.zeros((n, 6))
+        gen.links_jacobian(p, pl, q, J)
+        gen.links_linear(p, pl, q, lam, K)
+        want_M, want_f, want_K, want_C = (np.asarray(x, dtype=float)
+                                          for x in rigid_fn(p, q, u, a, loads))
+        _assert_close_scaled(M, want_M, TOL_GENERATED, "rigid M")
+        _assert_close_scaled(f, want_f.reshape(6), TOL_GENERATED, "rigid f")
+        _assert_close_scaled(K_rigid, want_K, TOL_GENERATED, "K_rigid")
+        _assert_close_scaled(C, want_C, TOL_GENERATED, "C")
+        rows = [link_fn(p, pl[i], q, lam[i]) for i in range(n)]
+        want_J = np.vstack([np.asarray(r[0], dtype=float).reshape(1, 6) for r in rows])
+        want_K = want_K + sum(np.asarray(r[1], dtype=float) for r in rows)
+        _assert_close_scaled(J, want_J, TOL_GENERATED, "links J")
+        _assert_close_scaled(K, want_K, TOL_GENERATED, "links K")
+
+        Jc, T, D, Kps = np.zeros((n, 6)), np.zeros(n), np.zeros((n, 6)), np.zeros((6, 6))
+        gen.cord_links_terms(pc, pcl, q, Jc, T, D, Kps)
+        Js, Ts = np.zeros((n, 6)), np.zeros(n)
+        gen.cord_links_state(pc, pcl, q, Js, Ts)
+        rows = [[np.asarray(x, dtype=float) for x in cord_fn(pc, pcl[i], q)] for i in range(n)]
+        for name, got, want in (
+                ("J", Jc, np.vstack([r[0].reshape(1, 6) for r in rows])),
+                ("state J", Js, np.vstack([r[0].reshape(1, 6) for r in rows])),
+                ("tension", T, np.array([r[1].item() for r in rows])),
+                ("state tension", Ts, np.array([r[1].item() for r in rows])),
+                ("d_tension", D, np.vstack([r[2].reshape(1, 6) for r in rows])),
+                ("K_ps", Kps, sum(r[3] for r in rows))):
+            _assert_close_scaled(got, want, TOL_GENERATED, f"cord links {name}")
+
+
+def test_generated_module_is_what_the_generator_writes(symbolic):
+    """bench/ns/generated.py is byte for byte the output of bench.ns.codegen on the symbolic
+    model (the file was regenerated, not edited)."""
+    from pathlib import Path
+
+    from bench.ns import codegen
+
+    assert codegen.generate(symbolic) == Path(gen.__file__).read_text()
+
+
 # ------------------------------------------------------------------ rotation matrix (A.1)
 
 
@@ -249,12 +328,12 @@ def test_prediction_terms_are_consistent_with_the_acceleration(p, scenario):
                         np.zeros((6, 6)), np.zeros(6))
     for q, u, _, lam, _ in _states(n=8):
         t = 2.0  # pulse peak: load terms non-zero
-        prediction_terms(p, lp, q, u, lam, t, M, f, J, K, C, a)
+        prediction_terms(p, PAPER, lp, q, u, lam, t, M, f, J, K, C, a)
         fx, fy = external_load(lp, t)
         Mw, fw, Jw, out = np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6)), np.zeros(6)
 
         def acc(qq, uu):
-            acceleration(p, qq, uu, lam, fx, fy, Mw, fw, Jw, out)
+            acceleration(p, PAPER, qq, uu, lam, fx, fy, Mw, fw, Jw, out)
             return out.copy()
 
         np.testing.assert_allclose(a, acc(q, u), rtol=0, atol=1e-13)  # measured: 0.0
@@ -322,7 +401,7 @@ def test_pretension_balances_gravity_at_rest(p, pc, scenario):
     _, T, _, _ = _cord_terms(pc, z6)
     np.testing.assert_allclose(T, scenario.pretension, rtol=1e-15)  # delta = 0 at q = 0
     M, f, J, out = np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6)), np.zeros(6)
-    acceleration(p, z6, z6, np.full(4, -scenario.pretension), 0.0, 0.0, M, f, J, out)
+    acceleration(p, PAPER, z6, z6, np.full(4, -scenario.pretension), 0.0, 0.0, M, f, J, out)
     assert np.abs(out).max() < 1e-14  # rounding of m g ~ 5e3 N over m: ~1e-15 m/s^2; measured 0.0
 
 
@@ -493,13 +572,13 @@ def _rk2_error_at(scenario: Scenario, dt: float) -> float:
     p, lp = ns_parameters(scenario.ns), load_parameters(scenario.ns)
     pc = cord_parameters(scenario, scenario.cords.stiffness)
     q, qd, lam = np.zeros((steps, 6)), np.zeros((steps, 6)), np.zeros((steps, 4))
-    reference.simulate_nonlinear(p, pc, lp, steps, dt, q, qd, lam)
+    reference.simulate_nonlinear(p, PAPER, pc, PAPER_CORDS, lp, steps, dt, q, qd, lam)
     x = np.zeros(12)
     buffers = (np.zeros((6, 6)), np.zeros(6), np.zeros((4, 6)), np.zeros(12), np.zeros(12),
                np.zeros(12))
     err = 0.0
     for k in range(steps - 1):
-        step_rk2(p, lp, x, lam[k], lam[k + 1], k * dt, dt, *buffers)
+        step_rk2(p, PAPER, lp, x, lam[k], lam[k + 1], k * dt, dt, *buffers)
         err = max(err, np.abs(x[:6] - q[k + 1]).max())
     return err
 

@@ -12,6 +12,9 @@ from bench.ns import generated as gen
 from bench.ns import reference
 from bench.ns.model import cord_parameters, load_parameters, ns_parameters
 
+#: The paper's layout: empty link tables select its generated four-cord code.
+PAPER, PAPER_CORDS = np.zeros((0, 6)), np.zeros((0, 9))
+
 EPS = np.finfo(float).eps
 #: Central-difference step of the linearization checks; truncation h^2/6 |r'''| is negligible,
 #: the rounding error eps |r| / h dominates (|r| the size of the terms differenced).
@@ -67,7 +70,7 @@ def _energy_drift(dt: float, yaw_stiffness: float = 0.0) -> tuple[float, float]:
     pc = cord_parameters(scenario, k)
     steps = round(ENERGY_DURATION / dt)
     q, qd, lam = np.zeros((steps, 6)), np.zeros((steps, 6)), np.zeros((steps, 4))
-    reference.simulate_nonlinear(p, pc, lp, steps, dt, q, qd, lam)
+    reference.simulate_nonlinear(p, PAPER, pc, PAPER_CORDS, lp, steps, dt, q, qd, lam)
     start = round(ENERGY_FROM / dt)
     energy, kinetic = [], []
     out = np.zeros(2)
@@ -143,7 +146,7 @@ def test_linear_model_matches_central_differences_of_the_nonlinear_reference():
 
     def xdot(x, load=lp_off, t=0.0):
         out = np.zeros(12)
-        reference._monolithic_derivative(p, pc, load, x, t, *buffers, out)
+        reference._monolithic_derivative(p, PAPER, pc, PAPER_CORDS, load, x, t, *buffers, out)
         return out
 
     x0 = np.zeros(12)

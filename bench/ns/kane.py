@@ -4,7 +4,7 @@ The system (paper Sec. 2.3, Fig. 4, App. A)::
 
                          O   (support point, origin of N; n_z up)
                       .´/ \`.
-             cord 1 .´ /   \ `. cord 2        cords i = 1..4 run from P_i up to O
+             cord 1 .´ /   \ `. cord 2        the paper's cords i = 1..4 run from P_i up to O
                   .´  /     \  `.
            P4 +--P1--/-------\--P2--+ P3       top face, pose q = [x y z roll pitch yaw]
               |          T          |          (T: top-face centre, l below O at q = 0)
@@ -22,6 +22,14 @@ and the NS equation of motion reads (eq. (14))
     M(q) qdd + f(q, qd, F) + J(q)^T lam_ns = 0,
 
 so the NS feels -J^T lam_ns and the cords' pull is lam_ns = -tension (bench.plants.base).
+
+Any other specimen (bench/rig.py) is n links, link i from its bench anchor P_i (r_i in A
+components from T) to its fixed anchor Q_i (o_i in N components from O). The rigid body (M, f,
+C and K_rigid = d(M a + f)/dq) does not depend on the layout; each link adds its row J_i
+(eqs (12)-(13) with l_i the unit vector from P_i to Q_i) and d(J_i^T lam_i)/dq to K, and, as a
+predictive linear-elastic link, its tension k_i (|P_i Q_i| - l0_i) + f0_i. One generic link
+with symbolic r, o is derived here; the generated code loops over a table of them, so no
+layout is ever derived or generated on its own.
 
 :func:`derive` returns every expression the bench evaluates numerically; code generation
 (:mod:`bench.ns.codegen`) turns them into straight-line compiled code. Nothing here runs at
@@ -195,16 +203,16 @@ def derive() -> NSSymbolic:
 
     # The generic link (eqs (12)-(13) for one link): J_link (1,6), its share of K, and the
     # predictive linear-elastic link (eqs (8)-(9)) of stiffness k, pretension f0, rest length l0.
+    # Every vector in N components, so that |P Q| is the norm of one (3,) column.
     lam_link = sm.Symbol("lam", real=True)
-    span = fixed.pos_from(anchor)  # from P to Q
+    span = to_plain(fixed.pos_from(anchor).to_matrix(frame_n))  # from P to Q
     link_length = sm.sqrt(span.dot(span))
-    link_unit = span / link_length
-    J_link = to_plain(sm.Matrix([[anchor.vel(frame_n).diff(uj, frame_n).dot(link_unit)
-                                  for uj in us]]))
+    J_link = sm.Matrix([[to_plain(anchor.vel(frame_n).diff(uj, frame_n).to_matrix(frame_n))
+                         .dot(span) / link_length for uj in us]])
     q_vec = sm.Matrix(q_syms)
     K_rigid = (M * a_vec + f).jacobian(q_vec)
     K_link = (J_link.T * lam_link).jacobian(q_vec)
-    tension_link = sm.Matrix([k * (to_plain(sm.Matrix([link_length]))[0] - l0) + f0])
+    tension_link = sm.Matrix([k * (link_length - l0) + f0])
     d_tension_link = tension_link.jacobian(q_vec)
     K_ps_link = -(J_link.T * tension_link).jacobian(q_vec)
 
