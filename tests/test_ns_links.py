@@ -516,7 +516,7 @@ def test_linearized_reference_of_a_layout_matches_central_differences(layout):
     A_fd = np.column_stack([(xdot(H_FD * e) - xdot(-H_FD * e)) / (2 * H_FD) for e in np.eye(12)])
     size = 2 * layout.ns.mass * layout.ns.gravity + np.max(layout.links.stiffness)
     tol = FD_ROUNDING_FACTOR * EPS * np.abs(np.linalg.inv(model.M0)).max() * size / H_FD
-    np.testing.assert_allclose(A, A_fd, rtol=0, atol=tol)  # measured: at most 0.21x tol / 3
+    np.testing.assert_allclose(A, A_fd, rtol=0, atol=tol)  # measured: 0.21x eps |r| / h
     weight = layout.ns.mass * layout.ns.gravity
     # the balance of the rig's pretensions, to rounding (measured: 3.4e-16 of m g)
     assert np.abs(model.r0).max() < 1e-13 * weight

@@ -218,9 +218,11 @@ def test_generic_link_code_agrees_with_the_symbolic_model(symbolic):
             _assert_close_scaled(got, want, TOL_GENERATED, f"cord links {name}")
 
 
+@pytest.mark.slow
 def test_generated_module_is_what_the_generator_writes(symbolic):
     """bench/ns/generated.py is byte for byte the output of bench.ns.codegen on the symbolic
-    model (the file was regenerated, not edited)."""
+    model (the file was regenerated, not edited; its paper functions are those committed
+    before the generic ones were added). Slow: the code generation's cse takes about a minute."""
     from pathlib import Path
 
     from bench.ns import codegen
@@ -621,7 +623,8 @@ def test_cord_jacobian_has_rank_3_everywhere(pc):
 def test_predictive_gain_is_the_exact_tension_derivative(scenario):
     """bench.ps.model: G = -d tension/dq = k J, so T(q + dq) - T(q) = -G dq + O(|dq|^2)."""
     cords = PredictiveCords(scenario, stiffness_scale=1.0)
-    k = cords.stiffness
+    np.testing.assert_array_equal(cords.stiffness, np.full(4, scenario.cords.stiffness))
+    k = cords.stiffness[0]
     states = [np.zeros(6)] + [q for q, *_ in _states()]
     for q in states:
         G = cords.update(q).copy()
