@@ -41,6 +41,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from bench.rig import PAPER_CORNER_SIGNS
+
 if TYPE_CHECKING:  # derive() imports sympy: only regenerating the model needs it (~0.8 s)
     import sympy as sm
 
@@ -129,9 +131,8 @@ def derive() -> NSSymbolic:
     point_o.set_vel(frame_n, 0)
     top = point_o.locatenew("T", qs[0] * frame_n.x + qs[1] * frame_n.y + (qs[2] - l) * frame_n.z)
     centre = top.locatenew("C", -h / 2 * frame_a.z)  # eq. (A.2)
-    signs = ((-1, 1), (1, 1), (1, -1), (-1, -1))  # P1..P4, eqs (A.3)-(A.4)
     corners = [top.locatenew(f"P{i + 1}", sx * w / 2 * frame_a.x + sy * b / 2 * frame_a.y)
-               for i, (sx, sy) in enumerate(signs)]
+               for i, (sx, sy) in enumerate(PAPER_CORNER_SIGNS)]  # P1..P4, eqs (A.3)-(A.4)
     # One generic link: bench anchor P at r (A components, from T), fixed anchor Q at o
     # (N components, from O).
     r_x, r_y, r_z, o_x, o_y, o_z = sm.symbols("r_x r_y r_z o_x o_y o_z", real=True)
@@ -159,7 +160,7 @@ def derive() -> NSSymbolic:
     q_syms = sm.symbols("q0:6", real=True)
     u_syms = sm.symbols("u0:6", real=True)
     a_syms = sm.symbols("a0:6", real=True)
-    lam_syms = sm.symbols("lam0:4", real=True)
+    lam_syms = sm.symbols(f"lam0:{len(corners)}", real=True)
     plain = dict(zip(qs, q_syms)) | dict(zip(us, u_syms))
 
     def to_plain(expr):
@@ -169,7 +170,7 @@ def derive() -> NSSymbolic:
     f = -to_plain(kane.forcing)
 
     directions = []
-    J = sm.zeros(4, 6)
+    J = sm.zeros(len(corners), len(us))
     lengths = []
     for i, corner in enumerate(corners):
         r = point_o.pos_from(corner)  # from P_i to O

@@ -6,8 +6,8 @@ link of the specimen, with the paper's sign (eq. (14)): ``M qdd + f + J^T lam_ns
 (eq. (32): lam_{i+1} = u_i), which is what the RK2 prediction of eqs (33)-(34) assumes; RK4 is
 available for reference runs.
 
-The layout. Every kernel takes the link table ``pl`` (m, 6) of :func:`layout_parameters`
-(rows [anchor, fixed_ns], :data:`bench.ns.kane.LINK_PARAMETERS`). An empty table (m = 0)
+The layout. Every kernel takes the link table ``pl`` of :func:`layout_parameters` (rows
+[anchor, fixed_ns], :data:`bench.ns.kane.LINK_PARAMETERS`; m rows below). An empty table (m = 0)
 selects the generated code of the paper's four cords (``ns_terms``, ``ns_linear``); a table
 of n >= 1 rows the rigid body (``ns_rigid``, ``ns_rigid_linear``) plus a loop over the links
 (``links_jacobian``, ``links_linear``). Both are the same derivation (bench/ns/kane.py); the
@@ -46,9 +46,10 @@ def ns_parameters(cfg: NSConfig) -> np.ndarray:
 
 
 def layout_parameters(links) -> np.ndarray:
-    """The link table ``pl`` (m, 6) of the NS kernels of a resolved specimen
+    """The link table ``pl`` (n, 6) of the NS kernels of a resolved specimen
     (:class:`bench.rig.Specimen`, ``Scenario.links``): row i = [anchor (3), fixed_ns (3)] of link
-    i (m, LINK_PARAMETERS); m = 0 for the paper's layout (its generated code)."""
+    i in metres (LINK_PARAMETERS); no rows, (0, 6), for the paper's layout (its generated
+    code)."""
     if links.paper_layout:
         return np.zeros((0, len(LINK_PARAMETERS)))
     return np.ascontiguousarray(np.hstack([links.anchors, links.fixed_ns]), dtype=float)
@@ -86,10 +87,10 @@ def cord_parameters(scenario: Scenario, stiffness) -> np.ndarray:
 
 
 def cord_link_parameters(scenario: Scenario, stiffness) -> np.ndarray:
-    """The link table ``pcl`` (m, 9) of the predictive linear links (CORD_LINK_PARAMETERS):
-    row i = [anchor (3), fixed_ns (3), k_i, f0_i, l0_i] with k_i of ``stiffness`` (a float or
-    (n,) N/m), f0_i = links.pretension (N) and l0_i = links.rest_length (m); m = 0 for the
-    paper's layout (its generated code and :func:`cord_parameters`)."""
+    """The link table ``pcl`` (n, 9) of the predictive linear links (CORD_LINK_PARAMETERS):
+    row i = [anchor (3), fixed_ns (3), k_i, f0_i, l0_i] (m, N/m, N, m) with k_i of
+    ``stiffness`` (a float or (n,) N/m), f0_i = links.pretension and l0_i = links.rest_length;
+    no rows, (0, 9), for the paper's layout (its generated code and :func:`cord_parameters`)."""
     links = scenario.links
     if links.paper_layout:
         return np.zeros((0, len(CORD_LINK_PARAMETERS)))
