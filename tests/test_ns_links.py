@@ -521,3 +521,50 @@ def test_linearized_reference_of_a_layout_matches_central_differences(layout):
     # the balance of the rig's pretensions, to rounding (measured: 3.4e-16 of m g)
     assert np.abs(model.r0).max() < 1e-13 * weight
     assert np.all(model.modal_frequencies() > 0.1)  # every DOF restrained
+
+
+def _paper_links_explicit() -> Scenario:
+    """The paper's four cords written out as ``specimen.links`` (the generic path)."""
+    links = Scenario().links
+    tables = [{"name": f"c{name}", "anchor": list(a), "fixed": list(o)}
+              for name, a, o in zip(links.names, links.anchors, links.fixed)]
+    return _scenario_of(tables)
+
+
+def _scenario_of(tables: list[dict]) -> Scenario:
+    return scenarios.replace(Scenario(), {"specimen": {"links": tables}})
+
+
+def test_paper_cords_as_explicit_links_follow_the_paper_reference():
+    """The default 10 s run of the monolithic reference, once through the paper's generated
+    code and once through the generic code with the same four cords written out as links:
+    the same motion to rounding (the two J differ by 2.2e-16; through 20480 RK4 steps of a
+    lightly damped swing, measured: 1.6e-16 m or rad against |q| up to 0.07, and 4.5e-12 N of
+    1.7e3 N in lam)."""
+    explicit = _paper_links_explicit()
+    assert not explicit.links.paper_layout
+    np.testing.assert_array_equal(explicit.links.pretension, Scenario().links.pretension)
+    paper = reference.simulate(Scenario())
+    generic = reference.simulate(explicit)
+    assert np.abs(paper["q"]).max() > 0.05
+    np.testing.assert_allclose(generic["q"], paper["q"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(generic["lam"], paper["lam"], rtol=0, atol=1e-10)
+
+
+#: Heun's RK2 at DT driven by the reference's interface force (as tests/test_ns_model.py, where
+#: the paper's layout gives 1.3e-7): truncation O(DT^2); measured 1.5e-7 for the tripod.
+TOL_RK2 = 3e-7
+
+
+def test_ns_rk2_on_a_tripod_driven_by_the_reference_force_reproduces_it():
+    scenario = scenarios.replace(_scenario("tripod"), {"ns": {"integrator": "rk2"}})
+    ref = reference.simulate(scenario)
+    ns = NumericalSubstructure(scenario)
+    ns.reset()
+    np.testing.assert_allclose(ns.lam, ref["lam"][0], rtol=1e-14)  # -f0 at rest
+    err = np.zeros(6)
+    for k in range(scenario.steps - 1):
+        ns.step(k, ref["lam"][k + 1])
+        err = np.maximum(err, np.abs(ns.q - ref["q"][k + 1]))
+    assert np.abs(ref["q"]).max() > 0.05  # a real motion was compared
+    assert err.max() < TOL_RK2, err
