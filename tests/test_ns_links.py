@@ -182,7 +182,7 @@ def _box_on_links_mjcf(scenario: Scenario) -> str:
 def _euler_rate_columns(angles: np.ndarray) -> np.ndarray:
     """E (3,3): omega = E dq_angles for the space-fixed X-Y-Z angles (R = Rz Ry Rx); columns
     Rz Ry n_x, Rz n_y, n_z."""
-    phi, theta, psi = angles
+    _, theta, psi = angles
     rz = Rotation.from_euler("z", psi).as_matrix()
     ry = Rotation.from_euler("y", theta).as_matrix()
     return np.column_stack([rz @ ry @ [1.0, 0.0, 0.0], rz @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])

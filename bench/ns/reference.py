@@ -118,7 +118,7 @@ def linearize(scenario: Scenario) -> LinearModel:
     z6 = np.zeros(6)
     M, f, J = np.zeros((6, 6)), np.zeros(6), np.zeros((n, 6))
     K, C = np.zeros((6, 6)), np.zeros((6, 6))
-    Jc, T, D, Kc = _cord_terms_at_rest(scenario, pc, pcl)
+    _, T, _, Kc = _cord_terms_at_rest(scenario, pc, pcl)
     lam0 = -T.copy()
     linear_terms(p, pl, z6, z6, 0.0, 0.0, z6, np.zeros(n), K, C)
     terms(p, pl, z6, z6, 0.0, 0.0, M, f, J)
