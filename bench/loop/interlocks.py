@@ -110,7 +110,9 @@ class GuardState(structref.StructRefProxy):
     Limits (SI units): ``pose_limit``, ``velocity_limit``, ``acceleration_limit`` (6,) per
     DOF, ``ns_limit`` (12,) on the NS state, ``residual_limit`` (6,), ``leg_stroke_limit``,
     ``min_tension``, ``max_tension`` (n_links,) per load cell (-inf where a link has no
-    slack check), ``ns_force_limit`` (float), ``growth_floor`` and
+    slack check), ``ns_force_limit`` (float) and ``ns_force_floor`` (n_links,) the bounds of
+    each NS link force -u_ns (0 for a cord, which never pushes; -ns_force_limit for a damper,
+    which pushes in compression), ``growth_floor`` and
     ``growth_ratio`` of the residual-growth detector (float). Settings: ``enabled`` (bool),
     ``growth_steps`` control steps per window and ``growth_windows`` (int), ``leg_index``
     (n_legs,) int64, the qpos addresses of the leg strokes. Detector state, updated in place:
@@ -122,15 +124,15 @@ class GuardState(structref.StructRefProxy):
 
 STATE_FIELDS = ("pose_limit", "velocity_limit", "acceleration_limit", "ns_limit",
                 "residual_limit", "leg_stroke_limit", "min_tension", "max_tension",
-                "ns_force_limit", "growth_floor", "growth_ratio", "enabled", "growth_steps",
-                "growth_windows", "leg_index", "velocity_history", "growth_peak", "growth_last",
+                "ns_force_limit", "ns_force_floor", "growth_floor", "growth_ratio", "enabled",
+                "growth_steps", "growth_windows", "leg_index", "velocity_history", "growth_peak", "growth_last",
                 "growth_count", "trip_channel", "trip_value", "trip_limit")
 structref.define_proxy(GuardState, _GuardStateType, list(STATE_FIELDS))
 
 #: The limit fields of a :class:`GuardState` (:attr:`Interlocks.limits`).
 LIMIT_FIELDS = ("pose_limit", "velocity_limit", "acceleration_limit", "ns_limit",
                 "residual_limit", "leg_stroke_limit", "min_tension", "max_tension",
-                "ns_force_limit")
+                "ns_force_limit", "ns_force_floor")
 #: The fields of a :class:`GuardState` that :meth:`Interlocks.reset` zeroes.
 DETECTOR_FIELDS = ("velocity_history", "growth_peak", "growth_last", "growth_count",
                    "trip_channel", "trip_value", "trip_limit")
@@ -225,7 +227,7 @@ def check_step(k, q, qd, lam, x_ns, u_ps, u_ns, qpos, s):
             _record(s, i, x_ns[i], s.ns_limit[i])
             return NS_RANGE
     for i in range(u_ns.shape[0]):
-        if -u_ns[i] < 0.0 or -u_ns[i] > s.ns_force_limit:
+        if -u_ns[i] < s.ns_force_floor[i] or -u_ns[i] > s.ns_force_limit:
             _record(s, i, -u_ns[i], s.ns_force_limit)
             return NS_FORCE
     worst = 0.0
@@ -340,6 +342,8 @@ def state_fields(cfg: InterlocksConfig, ns_max_force: float, leg_index: np.ndarr
                                  for law in laws]),
         "max_tension": np.full(len(laws), float(cfg.max_tension)),
         "ns_force_limit": float(ns_max_force),
+        "ns_force_floor": np.array([0.0 if law in SLACK_CHECKED_LAWS else -float(ns_max_force)
+                                    for law in laws]),
         "growth_floor": float(cfg.growth_floor),
         "growth_ratio": float(cfg.growth_ratio),
         "enabled": bool(cfg.enabled),
@@ -471,8 +475,9 @@ class Interlocks:
         if code == NS_RANGE:
             return Trip(kind, limit, _NS_CHANNELS[ch], k, value, threshold, _NS_UNITS[ch])
         if code == NS_FORCE:
+            floor = float(self._fields["ns_force_floor"][ch])
             return Trip(kind, limit, f"cord_{self._cells[ch]}", k, value, threshold, "N",
-                        f"-u_ns = {value:.4g} N outside [0, {threshold:.4g}] N")
+                        f"-u_ns = {value:.4g} N outside [{floor:.4g}, {threshold:.4g}] N")
         # RESIDUAL_GROWTH: value = the window peak (share of the limit), threshold = its ratio
         # to the previous window's peak.
         res = float(self._fields["residual_limit"][ch])
