@@ -78,7 +78,7 @@ _DAMPER_LENGTH = 1.0
 #: y pendulum modes of the true system (the twin: the NS's own damping, paper eq. (5), plus the
 #: dampers) then have the damping ratio 0.20 each (scripts/damper_design.py, from the
 #: linearization at q = 0; tests/test_dampers.py measures it on the twin's free decay). The NS
-#: alone gives them 0.097 and 0.087.
+#: alone gives them 0.097 and 0.097.
 _DAMPER_C = {"x": 285.13, "y": 288.77}
 
 

@@ -185,7 +185,7 @@ def test_twin_pendulum_modes_have_the_stated_damping_ratio(dof):
     """Free decay of the twin of ``mujoco-damper`` from the x (y) pendulum mode's shape of the
     linearization: the log decrement of successive peaks gives the damping ratio 0.20 the
     dampers' c were chosen for (bench/scenarios.py, scripts/damper_design.py); without the
-    dampers the NS's own 0.097 (0.087)."""
+    dampers the NS's own 0.097 (both)."""
     design = _design()
     sc = load("mujoco-damper", ["run.plant=\"twin\"", "ns.load_x=0", "ns.load_y=0"])
     M, C, K = design.linear_model(sc)

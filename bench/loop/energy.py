@@ -1,7 +1,7 @@
 """Energy monitor of the interface: the work each substructure receives, and the spurious
 energy the coupling (delay, model mismatch) creates or destroys.
 
-The cords' generalized force on a body with cord Jacobian J (4, 6) and tensions T (4,) is
+The links' generalized force on a body with link Jacobian J (n, 6) and tensions T (n,) is
 J^T T (bench/ns/model.py: M qdd + f + J^T lam_NS = 0 with lam_NS = -T). At every control step k,
 from what each side has at t_k:
 
@@ -24,6 +24,16 @@ reference).
 
 ``interlocks.max_spurious_energy`` (J, empty = off) trips the run when E_spurious exceeds
 it: the energy a delay injects grows before any displacement limit is reached.
+
+Dissipative links (dampers, bench/ps/linklaws.py). lam_PS is every link's measured force, a
+damper's among them (negative in compression), and the NS receives it through the coupling,
+so the energy a damper dissipates is in both P_NS and P_PS and cancels out of their
+difference: E_spurious stays the coupling's error, not the specimen's physical dissipation,
+and the monitor needs no per-law term. Measured on ``mujoco-damper`` (default coordinator,
+10 s): the four dampers absorb 9.13 J (their measured force times their elongation rate),
+work_ns -9.103 J, work_ps -9.106 J, E_spurious 0.003 J at the end and 0.19 J at its largest
+(the four cords alone, ``mujoco``: 0.21 J); told the wrong delay
+(``controller.prediction_steps=20``) it reads 1.97 J at its largest.
 """
 
 from __future__ import annotations
