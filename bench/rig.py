@@ -127,6 +127,10 @@ LAW_FIELDS: dict[str, tuple[str, ...]] = {
 #: Largest MR command voltage, V: the range Spencer et al. (1997) identified their Table 1 on
 #: (0-2.25 V; bench/ps/linklaws.py MR_VOLTAGE_MAX, the same number).
 MR_VOLTAGE_MAX = 2.25
+#: The MR model's Bouc-Wen shape parameters gamma and beta when a link leaves them empty,
+#: 1/m^2: Spencer et al. (1997) Table 1, 363 cm^-2 (bench/ps/linklaws.py's defaults, the same
+#: numbers), so that |beta| <= gamma is checked before anything runs.
+MR_GAMMA_BETA = 363.0e4
 #: Every field some law takes beyond the cord fields.
 LAW_ONLY_FIELDS = tuple(dict.fromkeys(f for fields in LAW_FIELDS.values() for f in fields
                                       if f not in CORD_FIELDS))
@@ -437,9 +441,10 @@ def _link_fields(i: int, name: str, law: str, link) -> dict[str, Any]:
                               f"switch times must be > 0 and increasing, got {t:g} s after "
                               f"{last:g} s")
         last = t
-    if "beta" in given and "gamma" in given and abs(given["beta"]) > given["gamma"]:
+    gamma = given.get("gamma", MR_GAMMA_BETA)
+    if law == "mr_damper" and abs(given.get("beta", MR_GAMMA_BETA)) > gamma:
         raise ConfigError(_link_key(i, "beta"), f"link {name!r}: |beta| must not exceed gamma "
-                          f"= {given['gamma']:g} (a bounded Bouc-Wen loop), got {given['beta']:g}")
+                          f"= {gamma:g} (a bounded Bouc-Wen loop), got {given['beta']:g}")
     return given
 
 

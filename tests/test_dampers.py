@@ -55,6 +55,7 @@ def test_link_fields_are_the_laws_fields_with_their_ranges():
                 assert mine[bound] == f.metadata[bound], (kind, f.name, bound)
         assert set(rig.LAW_FIELDS[kind]) <= {f.name for f in dataclasses.fields(cls)}
     assert rig.MR_VOLTAGE_MAX == linklaws.MR_VOLTAGE_MAX
+    assert rig.MR_GAMMA_BETA == linklaws.MRDamper().gamma == linklaws.MRDamper().beta
     assert link_fields["damping"].metadata["ge"] == 0
 
 
@@ -243,6 +244,11 @@ BAD = [
      "specimen.links[4].voltage", "must be <= 2.25"),
     ('name = "d"\nanchor = [0.6, 0, 0]\nfixed = [1.6, 0, 0]\nlaw = "mr_damper"\n'
      'voltage_schedule = [[1.0, 2.5]]', "specimen.links[4].voltage_schedule[0]", "2.25"),
+    ('name = "d"\nanchor = [0.6, 0, 0]\nfixed = [1.6, 0, 0]\nlaw = "mr_damper"\nbeta = 4e6',
+     "specimen.links[4].beta", "must not exceed gamma = 3.63e+06"),
+    ('name = "d"\nanchor = [0.6, 0, 0]\nfixed = [1.6, 0, 0]\nlaw = "mr_damper"\n'
+     'voltage_schedule = [[1.0, 1.0], [0.5, 2.0]]', "specimen.links[4].voltage_schedule[1]",
+     "increasing"),
     ('name = "d"\nanchor = [0.6, 0, 0]\nfixed = [1.6, 0, 0]\nlaw = "linear"\nalpha = 1.0',
      "specimen.links[4].alpha", "takes no alpha"),
     ('name = "d"\nanchor = [0.6, 0, 0]\nfixed = [1.6, 0, 0]\nlaw = "viscous"\n'
