@@ -81,3 +81,62 @@ def test_a_cold_run_equals_a_warm_run_to_the_bit(tmp_path):
         for key in cold.files:
             if key != "controller_time_us":
                 assert np.array_equal(cold[key], warm[key], equal_nan=True), key
+
+
+_KERNEL = '''
+from controllers import numba_cache
+
+numba_cache.use_versioned_cache()
+
+import numba  # noqa: E402
+
+
+@numba.njit(cache=True)
+def twice(x):
+    return 2.0 * x
+'''
+_CALL = ("import bench.kernel as k; k.twice(1.0); s = k.twice.stats; "
+         "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))")
+
+
+def _package_copy(root: Path) -> Path:
+    """A package root of this module and one kernel, as a checkout lays them out."""
+    for package in ("bench", "controllers", "models"):
+        (root / package).mkdir(parents=True)
+        (root / package / "__init__.py").write_text("")
+    shutil.copy(ROOT / "controllers" / "numba_cache.py", root / "controllers")
+    (root / "bench" / "kernel.py").write_text(_KERNEL)
+    return root
+
+
+def _hits_and_misses(root: Path, cache: Path) -> tuple[int, int]:
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(root)}
+    proc = subprocess.run([sys.executable, "-c", _CALL], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    hits, misses = proc.stdout.split()
+    return int(hits), int(misses)
+
+
+def test_a_second_checkout_of_the_same_sources_loads_the_kernels_the_first_compiled(tmp_path):
+    """Two copies of the same sources in two folders share one cache folder: the second
+    compiles nothing (numba's own locator would key it by the first copy's path); an edit
+    of the copy's kernel module compiles again."""
+    cache = tmp_path / "cache"
+    first = _package_copy(tmp_path / "checkout-a")
+    second = _package_copy(tmp_path / "elsewhere" / "checkout-b")
+    assert _hits_and_misses(first, cache) == (0, 1)        # cold: compiled
+    assert _hits_and_misses(second, cache) == (1, 0)       # the other checkout: loaded
+    kernel = second / "bench" / "kernel.py"
+    kernel.write_text(kernel.read_text().replace("2.0 * x", "3.0 * x"))
+    assert _hits_and_misses(second, cache) == (0, 1)       # other sources: compiled again
+
+
+def test_the_cache_of_a_module_is_filed_by_its_path_in_the_package():
+    assert numba_cache.relative_source(ROOT / "bench" / "loop" / "kernels.py") == \
+        Path("bench/loop/kernels.py")
+    assert numba_cache.relative_source(numba.__file__) is None     # numba's own: its locators
