@@ -101,8 +101,23 @@ def test_view_without_a_display_says_so(tmp_path):
 def test_list_names_scenarios_and_sweeps(tmp_path):
     proc = rtht("list", cwd=tmp_path)
     assert proc.returncode == 0
-    for name in ("mujoco", "ideal", "paper-table3", "robustness"):
+    for name in ("mujoco", "ideal", "paper-table3", "robustness", "regulation_adaptive"):
         assert f"  {name} " in proc.stdout
+    # One column for every description, the longest name included.
+    entries = [line for line in proc.stdout.splitlines() if line.startswith("  ")]
+    columns = {re.match(r"  \S+\s+", line).end() for line in entries}
+    assert len(entries) > 10 and len(columns) == 1, columns
+
+
+def test_list_into_a_closed_pipe_says_nothing(tmp_path):
+    """``rtht list | head -2``: the reader leaves before the command writes; no error line,
+    no traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "bench", "list"], cwd=tmp_path, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()                    # before the interpreter has even started
+    stderr = proc.stderr.read()
+    proc.wait(timeout=120)
+    assert stderr == "", stderr
 
 
 class FakeViewer:
@@ -174,22 +189,18 @@ def test_a_rerun_without_out_writes_the_next_numbered_folder(tmp_path):
 
 
 def test_a_dask_sweep_without_dask_exits_2_before_writing(tmp_path):
-    """Without the dask extra, --scheduler names the extra to install; nothing is written."""
-    blocker = tmp_path / "site"
-    blocker.mkdir()
-    # A sitecustomize that hides the 'distributed' package, as if the extra were missing.
-    (blocker / "sitecustomize.py").write_text(
-        "import sys\n"
-        "class _Hide:\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name == 'distributed' or name.startswith('distributed.'):\n"
-        "            raise ModuleNotFoundError(name)\n"
-        "        return None\n"
-        "sys.meta_path.insert(0, _Hide())\n")
-    env = {**ENV, "PYTHONPATH": f"{blocker}{os.pathsep}{ROOT}"}
+    """Without the dask extra, --scheduler names the extra to install; nothing is written.
+    The package is hidden as a missing install hides it: a ``distributed`` first on the path
+    that cannot be imported (a check that only looks for the name would let it through, and
+    the sweep would end in a traceback)."""
+    stub = tmp_path / "site" / "distributed"
+    stub.mkdir(parents=True)
+    (stub / "__init__.py").write_text(
+        "raise ModuleNotFoundError(\"No module named 'distributed'\", name='distributed')\n")
+    env = {**ENV, "PYTHONPATH": f"{stub.parent}{os.pathsep}{ROOT}"}
     out = tmp_path / "sweep"
     proc = rtht("sweep", "paper-table3", "--scheduler", "local", "--out", str(out),
-                cwd=tmp_path, env=env)
+                "--duration", "0.1", cwd=tmp_path, env=env)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "--scheduler" in lines[0] and "[dask]" in lines[0], lines
@@ -202,9 +213,86 @@ def test_no_phase_of_a_run_is_silent(tmp_path):
     proc = rtht("run", "ideal", "--set", "run.duration=0.3", "--set", "ns.pulse_center=0.1",
                 "--set", "ns.pulse_width=0.03", "--out", str(tmp_path / "run"), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    for phase in ("loading the compiled kernels", "simulating the monolithic truth (reference)",
+    for phase in ("building the plant and the coordinator",
+                  "simulating the monolithic truth (reference)",
                   "scoring", "writing metrics.json", "drawing the plots"):
         assert phase in proc.stderr, phase
     last = proc.stdout.strip().splitlines()[-1]
     assert re.search(r"\(whole command \d+\.\d s; loop \d+\.\d\d s, \d+\.\dx real time\)$",
                      last), last
+
+
+def test_a_silent_phase_gets_a_line_naming_it():
+    """bench/app/heartbeat.py: nothing printed for a period gives a line naming the phase."""
+    from bench.app.heartbeat import Heartbeat
+
+    lines: list[str] = []
+    with Heartbeat(lines.append, period=0.2) as say:
+        say("simulating the monolithic truth (reference) beside the loop")
+        deadline = time.monotonic() + 60
+        while len(lines) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    assert lines[1] == "... still simulating the monolithic truth", lines
+    count = len(lines)
+    time.sleep(0.5)
+    assert len(lines) == count                              # stopped with the block
+
+
+def test_a_heartbeat_names_the_kernel_numba_compiles():
+    """While numba compiles a kernel (its numba:compile event), the heartbeat line names it;
+    a real compilation of a new kernel is counted."""
+    import numba
+    from numba.core import event
+
+    from bench.app.heartbeat import Heartbeat
+
+    @numba.njit
+    def a_new_kernel(x):
+        return x + 1.0
+
+    with Heartbeat(lambda line: None) as say:
+        with event.trigger_event("numba:compile", data={"dispatcher": a_new_kernel}):
+            status = say.status()
+        assert a_new_kernel(1.0) == 2.0
+        assert say.compiled == 2 and say.status().startswith("... still")
+    assert status.startswith("... compiling ") and "a_new_kernel (0 s; 0 kernels" in status
+
+
+def test_the_first_run_is_said_to_compile_only_into_an_empty_cache(tmp_path, monkeypatch):
+    import numba
+
+    from bench.app import runner
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+    assert "compiling the numba kernels into an empty cache" in runner._building_line()
+    (tmp_path / "bench" / "loop").mkdir(parents=True)
+    (tmp_path / "bench" / "loop" / "kernels.run_steps-10.py311.nbi").write_bytes(b"")
+    assert runner._building_line().endswith("loading the compiled kernels")
+
+
+def test_a_hydraulic_run_says_which_actuator(tmp_path):
+    """The first line of ``rtht run mujoco-hydraulic`` names the legs (the run is stopped
+    there: the line comes before anything is built)."""
+    proc = subprocess.Popen([sys.executable, "-m", "bench", "run", "mujoco-hydraulic",
+                             "--out", str(tmp_path / "run")], cwd=tmp_path, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stderr.readline()
+    finally:
+        proc.kill()
+        proc.communicate(timeout=120)
+    assert "plant mujoco (hydraulic legs)" in first, first
+
+
+def test_a_sweep_prints_short_lines_that_name_the_swept_values(tmp_path):
+    """Progress lines name each case's swept values; the terminal table is short (the
+    Markdown rows are in summary.md); the last line counts what completed."""
+    proc = rtht("sweep", "paper-table3", "--duration", "0.2", "--workers", "1", "--out",
+                str(tmp_path / "sweep"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert re.search(r"\[\d/5\] k_half \(k_model = k / 2\): ", proc.stderr), proc.stderr
+    table = proc.stdout.strip().splitlines()[:-1]
+    assert len(table) == 6 and max(len(line) for line in table) <= 100, proc.stdout
+    assert proc.stdout.strip().splitlines()[-1].startswith("sweep done: 5 cases, 5 completed, "
+                                                           "0 aborted or failed; results in")
+    assert (tmp_path / "sweep" / "summary.md").is_file()

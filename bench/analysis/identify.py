@@ -311,23 +311,33 @@ def plot_bode(frf: dict[str, Any], lag: dict[str, Any], path: Path) -> None:
 
 
 def run_identification(scenario: Scenario, out_dir: str | Path,
-                       frequency: bool = True) -> dict[str, Any]:
+                       frequency: bool = True, log=None) -> dict[str, Any]:
     """Identify the delays of ``scenario``'s plant (seed ``run.seed``); write
     ``out_dir/delay.json``, ``out_dir/ts_model.json`` and ``out_dir/identification.png``,
     and with ``frequency`` the measured frequency response (``frequency_response.csv``,
-    ``amplitude_lag.csv``, ``bode.png``); return the delay.json content."""
+    ``amplitude_lag.csv``, ``bode.png``); return the delay.json content. ``log(line)`` hears
+    of each phase (``log=print`` from Python)."""
+    say = log if log is not None else (lambda line: None)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    say("building the plant (and, on a first run, compiling its kernels)")
     plant = _default_plant(scenario)
+    say(f"open-loop delay tests: {IDENT_DURATION:g} s of commanded motion in each of the "
+        f"{len(DOF_NAMES)} DOF")
     result = identify(scenario, scenario.run.seed, plant)
     summary = {"lag_steps": result["lag_steps"], "tau_ms": result["tau_ms"]}
     (out / "delay.json").write_text(json.dumps(summary, indent=2) + "\n")
     from bench.ps.ts_model import fit_ts_model, save_ts_model
 
+    say("fitting the transfer-system model (ts_model.json) and drawing identification.png")
     save_ts_model(fit_ts_model(result["signals"]), out / "ts_model.json")
     plot_identification(result, out / "identification.png")
     if frequency:
+        say(f"frequency response: a multi-sine in each of the {len(DOF_NAMES)} DOF")
         frf = frequency_response(scenario, scenario.run.seed, plant)
+        say(f"lag by amplitude: one sine in {LAG_DOF} at {LAG_FREQUENCY:g} Hz, "
+            f"{len(LAG_AMPLITUDES)} amplitudes")
         lag = amplitude_lag(scenario, scenario.run.seed, plant)
+        say("writing frequency_response.csv, amplitude_lag.csv and bode.png")
         write_frequency_response(frf, lag, out)
     return summary

@@ -178,18 +178,27 @@ def _out_folder(args, scenario, suffix: str = ""):
     return outdir.OutputFolder(out, force=args.force, need=limits.output_bytes(scenario))
 
 
-def _phase_printer(quiet: bool):
-    """Phase lines (``runner.execute``'s ``log``) on stderr, with the command's elapsed time."""
+def _phase_printer(quiet: bool, start: float | None = None):
+    """Phase lines (``runner.execute``'s ``log``) on stderr, with the command's elapsed time
+    (since ``start``, a ``time.perf_counter()``; default: now)."""
     if quiet:
         return None
     import time
 
-    start = time.perf_counter()
+    start = time.perf_counter() if start is None else start
 
     def phase(line: str) -> None:
         print(f"  [{time.perf_counter() - start:5.1f} s] {line}", file=sys.stderr, flush=True)
 
     return phase
+
+
+def _heartbeat(quiet: bool, start: float | None = None):
+    """The command's phase printer, with a line at least every 10 s of silence
+    (bench/app/heartbeat.py); enter it around the command's work."""
+    from bench.app.heartbeat import Heartbeat
+
+    return Heartbeat(_phase_printer(quiet, start))
 
 
 def _timing_line(metrics: dict, started: float) -> str:
@@ -221,15 +230,15 @@ def cmd_list(args) -> int:
     from bench import coordinators, scenarios
     from bench.app import sweeps
 
-    print("scenarios:")
-    for name, (description, _) in scenarios.BUILTIN.items():
-        print(f"  {name:<18} {description}")
-    print("sweeps:")
-    for name, description in sweeps.builtin_descriptions().items():
-        print(f"  {name:<18} {description}")
-    print("coordinators (controller.kind; or a plug-in 'package.module:Class', 'file.py:Class'):")
-    for name, (description, _) in coordinators.BUILDERS.items():
-        print(f"  {name:<18} {description}")
+    groups = [("scenarios:", {n: d for n, (d, _) in scenarios.BUILTIN.items()}),
+              ("sweeps:", sweeps.builtin_descriptions()),
+              ("coordinators (controller.kind; or a plug-in 'package.module:Class', "
+               "'file.py:Class'):", {n: d for n, (d, _) in coordinators.BUILDERS.items()})]
+    width = max(len(name) for _, names in groups for name in names)  # one column for all
+    for title, names in groups:
+        print(title)
+        for name, description in names.items():
+            print(f"  {name:<{width}}  {description}")
     return EXIT_OK
 
 
@@ -247,9 +256,17 @@ def _check_video(args, scenario) -> None:
     render.check_exaggerate(args.exaggerate)
 
 
-def _video_line(info: dict) -> str:
-    return (f"video: {info['path']} ({info['frames']} frames, rendered at "
+def _video_line(info: dict, folder: Path) -> str:
+    """The video's line, naming it in the run's folder (not the staging folder it was
+    written in, which is swapped in whole at the end)."""
+    return (f"video: {folder / Path(info['path']).name} ({info['frames']} frames, rendered at "
             f"{info['frames_per_s']:.1f} frames/s)")
+
+
+def _plant_name(scenario) -> str:
+    """``mujoco (servo legs)``, ``mujoco (hydraulic legs)``, or the plant."""
+    plant = scenario.run.plant
+    return f"{plant} ({scenario.hexapod.actuator} legs)" if plant == "mujoco" else plant
 
 
 def _realtime_line(rt: dict) -> str:
@@ -288,20 +305,23 @@ def cmd_run(args) -> int:
         render.check_camera(scenario, args.camera)
         recorder = render.FrameRecorder(scenario, args.fps)
     interrupts = args.interrupts
-    with _out_folder(args, scenario) as folder:
+    info = None
+    with _out_folder(args, scenario) as folder, _heartbeat(args.quiet, started) as say:
         out = folder.target
         if not args.quiet:
-            print(f"rtht run {scenario.name}: plant {scenario.run.plant}, "
+            print(f"rtht run {scenario.name}: plant {_plant_name(scenario)}, "
                   f"{scenario.run.duration:g} s, controller {_controller_name(scenario)} -> {out}",
                   file=sys.stderr)
         # A cold cache: two cores compile (the truth beside the loop compiles its own).
         beside = workers.fork_helps(None, args.realtime)
         ahead = workers.compile_ahead(scenario, truth=not beside)
+        if ahead is not None:
+            say("compiling the coordinator's kernels in a second process")
         try:
             metrics = runner.execute(scenario, folder.stage,
-                                     progress=_progress_printer(args.quiet), on_step=recorder,
-                                     pacer=pacer, interrupts=interrupts,
-                                     log=_phase_printer(args.quiet),
+                                     progress=say.progress(_progress_printer(args.quiet)),
+                                     on_step=recorder, pacer=pacer, interrupts=interrupts,
+                                     log=say if not args.quiet else None,
                                      plot_format=args.plot_format)
         finally:
             if ahead is not None:
@@ -311,9 +331,7 @@ def cmd_run(args) -> int:
             try:
                 info = render.render_recording(scenario, recorder, folder.stage, args.camera,
                                                args.width, args.height, args.panel,
-                                               args.exaggerate, _phase_printer(args.quiet))
-                if not args.quiet:
-                    print(_video_line(info))
+                                               args.exaggerate, say if not args.quiet else None)
             except (Exception, KeyboardInterrupt) as exc:
                 print(f"rtht: video not written: {type(exc).__name__}: {exc}".splitlines()[0],
                       file=sys.stderr)
@@ -322,6 +340,8 @@ def cmd_run(args) -> int:
         with interrupts.deferred():
             folder.commit()
     if not args.quiet:
+        if info is not None:
+            print(_video_line(info, out))
         print(results.format_metrics_table(metrics))
         if pacer is not None and "realtime" in metrics:
             print(_realtime_line(metrics["realtime"]))
@@ -339,20 +359,21 @@ def cmd_render(args) -> int:
         scenario = scenarios.replace(scenario, {"run": {"duration": args.duration}})
     _check_video(args, scenario)
     render.check_camera(scenario, args.camera)
-    with _out_folder(args, scenario, "-render") as folder:
+    with _out_folder(args, scenario, "-render") as folder, _heartbeat(args.quiet) as say:
         out = folder.target
         if not args.quiet:
-            print(f"rtht render {scenario.name}: plant {scenario.run.plant}, "
+            print(f"rtht render {scenario.name}: plant {_plant_name(scenario)}, "
                   f"{scenario.run.duration:g} s at {args.fps:g} fps, camera {args.camera}, "
                   f"{args.width}x{args.height} -> {out}", file=sys.stderr)
         info = render.render_run(scenario, folder.stage, args.camera, args.width, args.height,
-                                 args.fps, args.panel, progress=_progress_printer(args.quiet),
-                                 exaggerate=args.exaggerate, log=_phase_printer(args.quiet))
+                                 args.fps, args.panel,
+                                 progress=say.progress(_progress_printer(args.quiet)),
+                                 exaggerate=args.exaggerate, log=say if not args.quiet else None)
         with args.interrupts.deferred():
             folder.commit()
         info["path"] = out / Path(info["path"]).name
     if not args.quiet:
-        print(_video_line(info))
+        print(_video_line(info, out))
     print(f"{info['status']}: video in {info['path']}")
     return EXIT_OK if info["status"] == "completed" else EXIT_ABORTED
 
@@ -363,10 +384,9 @@ def cmd_sweep(args) -> int:
 
     limits.check_scheduler(args.scheduler)
     if args.scheduler is not None:
-        import importlib.util
-
-        try:
-            found = importlib.util.find_spec("distributed") is not None
+        try:  # what bench/app/sweeps/execute.py imports, tried before anything runs
+            from distributed import Client, LocalCluster, as_completed  # noqa: F401
+            found = True
         except ImportError:
             found = False
         if not found:
@@ -383,12 +403,18 @@ def cmd_sweep(args) -> int:
             raise ConfigError(f"case {case.id}", str(exc)) from None
     out = _target(args, f"sweep-{sweep.name}")
     need = sum(limits.output_bytes(s) for s in sweep.scenarios)
-    log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    with outdir.OutputFolder(out, force=args.force, need=need) as folder:
+    from bench.app.heartbeat import Heartbeat
+
+    printer = None if args.quiet else _sweep_printer(sweep)
+    with outdir.OutputFolder(out, force=args.force, need=need) as folder, \
+            Heartbeat(printer) as beat:
+        log = beat if printer is not None else None
         if log is not None:
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler
                      else f"{args.workers} worker processes")
             log(f"rtht sweep {sweep.name}: {len(sweep.cases)} cases on {where} -> {out}")
+            log("loading (on a first run: compiling) the cases' kernels and simulating the "
+                "shared monolithic truths before the first case")
         try:
             rows = sweeps.run_sweep(sweep, folder.stage, workers=args.workers,
                                     scheduler=args.scheduler, log=log,
@@ -401,10 +427,52 @@ def cmd_sweep(args) -> int:
         with args.interrupts.deferred():
             folder.commit()
     if not args.quiet:
-        print(sweeps.format_markdown(sweep, rows))
+        print(_sweep_table(sweep, rows))
     failed = sum(1 for row in rows if row["status"] != "completed")
-    print(f"completed: {len(rows)} cases ({failed} not completed) in {out}")
+    done = len(rows) - failed
+    print(f"sweep done: {len(rows)} cases, {done} completed, {failed} aborted or failed; "
+          f"results in {out} (summary.md, summary.csv, summary.png)")
     return EXIT_OK
+
+
+#: The widest case label the terminal summary of a sweep prints (the rest is in summary.md).
+LABEL_WIDTH = 44
+
+
+def _sweep_printer(sweep):
+    """The sweep's log lines on stderr; a case's progress line (``[7/12] 006: ...``) also
+    names the case's swept values (its label)."""
+    import re
+
+    labels = {case.id: case.label for case in sweep.cases}
+    pattern = re.compile(r"^(\s*\[\d+/\d+\] )(\S+)(: .*)$")
+
+    def printer(line: str) -> None:
+        match = pattern.match(line)
+        if match and match.group(2) in labels:
+            line = f"{match.group(1)}{match.group(2)} ({labels[match.group(2)]}){match.group(3)}"
+        print(line, file=sys.stderr, flush=True)
+
+    return printer
+
+
+def _sweep_table(sweep, rows) -> str:
+    """A short table of the cases for the terminal (summary.md has every column)."""
+    from bench.app.sweeps.summary import format_cell
+
+    def short(text: str, width: int) -> str:
+        return text if len(text) <= width else text[:width - 3] + "..."
+
+    width = min(LABEL_WIDTH, max([len(str(r.get("label", ""))) for r in rows] + [4]))
+    idw = max([len(str(r["id"])) for r in rows] + [4])
+    lines = [f"{'case':<{idw}}  {'swept values':<{width}}  {'J2 %':>9}  {'ref. err. %':>11}  "
+             "status"]
+    for row in rows:
+        lines.append(f"{row['id']:<{idw}}  {short(str(row.get('label', '')), width):<{width}}  "
+                     f"{format_cell(row.get('J2')):>9}  "
+                     f"{format_cell(row.get('reference_error')):>11}  "
+                     f"{short(str(row['status']), 60)}")
+    return "\n".join(lines)
 
 
 def cmd_view(args) -> int:
@@ -422,9 +490,13 @@ def cmd_identify(args) -> int:
     from bench.analysis import identify
 
     scenario = _load(args)
-    with _out_folder(args, scenario, "-identify") as folder:
+    with _out_folder(args, scenario, "-identify") as folder, _heartbeat(args.quiet) as say:
         out = folder.target
-        found = identify.run_identification(scenario, folder.stage)
+        if not args.quiet:
+            print(f"rtht identify {scenario.name}: plant {_plant_name(scenario)} -> {out}",
+                  file=sys.stderr)
+        found = identify.run_identification(scenario, folder.stage,
+                                            log=say if not args.quiet else None)
         with args.interrupts.deferred():
             folder.commit()
     if not args.quiet:
@@ -432,7 +504,8 @@ def cmd_identify(args) -> int:
         print("lag [steps]: " + ", ".join(f"{k} {v}" for k, v in lags.items()))
         print("frequency response (command -> pose from the legs): frequency_response.csv, "
               "amplitude_lag.csv, bode.png")
-    print(f"completed: results in {out}")
+    print(f"completed: results in {out} (the adaptive coordinator reads "
+          f"--set controller.ts_model_file={out / 'ts_model.json'})")
     return EXIT_OK
 
 
@@ -446,13 +519,17 @@ def cmd_bench(args) -> int:
         raise ConfigError("--repeat", f"must be at least 1, got {args.repeat}")
     settings = dataclasses.replace(benchmarks.SMOKE if args.smoke else benchmarks.FULL,
                                    repeat=args.repeat)
-    log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    if args.scaling:
-        rows = benchmarks.scaling_rows(settings)
-    elif args.sweep:
-        rows = benchmarks.sweep_rows(settings, log=log)
-    else:
-        rows = benchmarks.run(settings, log=log)
+    printer = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    from bench.app.heartbeat import Heartbeat
+
+    with Heartbeat(printer) as beat:
+        log = beat if printer is not None else None
+        if args.scaling:
+            rows = benchmarks.scaling_rows(settings)
+        elif args.sweep:
+            rows = benchmarks.sweep_rows(settings, log=log)
+        else:
+            rows = benchmarks.run(settings, log=log)
     print(benchmarks.format_table(rows))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -483,6 +560,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_ABORTED
     except KeyboardInterrupt:
         print("rtht: interrupted", file=sys.stderr)
+        return EXIT_ABORTED
+    except BrokenPipeError:  # the reader left (rtht list | head -2): nothing more to say
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush goes nowhere
         return EXIT_ABORTED
     except OSError as exc:  # e.g. the disk filled up while writing (the old results are kept)
         print(f"rtht: error: {exc.filename or 'output'}: {exc.strerror or exc}".splitlines()[0],

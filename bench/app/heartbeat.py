@@ -8,7 +8,8 @@ seconds: what is being done (the last phase line), and, while numba compiles a k
 process (numba's ``numba:compile`` event, raised only when a kernel is not in the cache), its
 name and for how long it has compiled::
 
-    ... building the plant and the coordinator: compiling bench.ns.generated.rhs (14 s; 6 kernels compiled)
+    ... compiling bench.ns.generated.ns_terms (4 s; 9 kernels compiled so far)
+    ... still simulating the monolithic truth
 
 Every line goes through the wrapped printer, so it carries the command's elapsed time. The
 thread only reads what the phase lines and the compile listener record, and prints.
@@ -81,16 +82,15 @@ class Heartbeat:
 
     # -- the thread ----------------------------------------------------------------------
     def status(self) -> str:
-        """The heartbeat line: the phase, and the kernel being compiled, if any."""
-        what = self.phase.rstrip(".")
-        # A phase line names what it does; its parenthesised remarks need not be repeated.
-        what = what.split(" (", 1)[0] if what else "working"
+        """The heartbeat line: the kernel being compiled, if any, else the phase."""
         compiling = list(self._compiling)
         if compiling:
             name, since = compiling[-1]
-            what += (f": compiling {name} ({time.perf_counter() - since:.0f} s; "
-                     f"{self.compiled} kernels compiled so far)")
-        return f"... {what}"
+            return (f"... compiling {name} ({time.perf_counter() - since:.0f} s; "
+                    f"{self.compiled} kernels compiled so far)")
+        # A phase line names what it does; its parenthesised remarks need not be repeated.
+        what = self.phase.split(" (", 1)[0].rstrip(".") if self.phase else "working"
+        return f"... still {what}"
 
     def _run(self) -> None:
         while not self._stop.wait(TICK):

@@ -445,9 +445,15 @@ class VideoRenderer:
         return out
 
 
+#: Seconds of rendering between two progress lines of :func:`write_video` (assumed: under
+#: the 10 s a user waits before a command looks hung).
+PROGRESS_PERIOD = 5.0
+
+
 def write_video(path: str | os.PathLike, renderer: VideoRenderer, fps: float,
-                quiet: bool = True) -> dict[str, float]:
-    """Render every recorded frame into the mp4 ``path`` (written beside, then moved in).
+                quiet: bool = True, log=None) -> dict[str, float]:
+    """Render every recorded frame into the mp4 ``path`` (written beside, then moved in);
+    ``log(line)`` hears of the frames done every :data:`PROGRESS_PERIOD` s.
 
     Returns {"frames", "seconds", "frames_per_s"} of the rendering.
     """
@@ -462,8 +468,14 @@ def write_video(path: str | os.PathLike, renderer: VideoRenderer, fps: float,
         with imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
                                 pixelformat="yuv420p", macro_block_size=2, quality=7,
                                 ffmpeg_log_level="error") as writer:
+            told = start
             for i in range(count):
                 writer.append_data(renderer.frame(i))
+                now = time.perf_counter()
+                if log is not None and now - told >= PROGRESS_PERIOD and i + 1 < count:
+                    told = now
+                    log(f"rendered {i + 1} / {count} frames "
+                        f"({(i + 1) / (now - start):.1f} frames/s)")
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
@@ -486,7 +498,7 @@ def render_recording(scenario: Scenario, recorder: FrameRecorder, out_dir: str |
         log(f"rendering and encoding {frames.count} frames of {width} x {height} into "
             f"{VIDEO_FILE} (about 30 frames/s on the CPU)")
     with VideoRenderer(scenario, frames, camera, width, height, panel, exaggerate) as renderer:
-        info = write_video(Path(out_dir) / VIDEO_FILE, renderer, recorder.fps)
+        info = write_video(Path(out_dir) / VIDEO_FILE, renderer, recorder.fps, log=log)
     return {**info, "path": str(Path(out_dir) / VIDEO_FILE)}
 
 
@@ -504,6 +516,9 @@ def render_run(scenario: Scenario, out_dir: str | os.PathLike, camera: str = DEF
     check_size(width, height)
     check_exaggerate(exaggerate)
     recorder = FrameRecorder(scenario, fps)
+    if log is not None:
+        log("building the plant and the coordinator, then running the test and recording "
+            "its frames")
     result = run_hybrid(scenario, progress=progress, on_step=recorder)
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     info = render_recording(scenario, recorder, out_dir, camera, width, height, panel, exaggerate,

@@ -228,8 +228,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                 say(f"simulating the monolithic truth ({_truth_name(scenario)}) beside the "
                     "loop, in a second process")
         try:
-            say("building the plant and the coordinator, loading the compiled kernels (the "
-                "first run compiles them: 20-30 s)")
+            say(_building_line())
             result = run_hybrid(scenario, progress=_watching(progress, interrupts),
                                 on_step=realtime.chain(on_step, pacer), coordinator=coordinator)
             status, steps, wall = result.status, result.completed_steps, result.wall_s
@@ -274,6 +273,17 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                 with interrupts.deferred():
                     results.write_metrics(out_dir, out)
     return out
+
+
+def _building_line() -> str:
+    """The phase line of the plant's construction: a cold numba cache (no kernel compiled
+    yet, controllers/numba_cache.py) is said to compile, a warm one to load."""
+    from controllers import numba_cache
+
+    if numba_cache.holds_kernels():
+        return "building the plant and the coordinator, loading the compiled kernels"
+    return ("building the plant and the coordinator, compiling the numba kernels into an "
+            "empty cache (once: about 20 s on an idle 2-core machine)")
 
 
 def _watching(progress: Progress | None, interrupts: Interrupts) -> Progress:
