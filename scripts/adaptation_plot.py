@@ -1,12 +1,15 @@
-"""The adaptive regulation coordinator's online estimates converging: docs/adaptation.png.
+"""The adaptive regulation coordinator's online estimates converging: adaptation.png.
 
 Runs the ``mujoco-adaptive`` scenario (started from the configured pure-delay model, paper
 Table 4) and draws its delay, transfer-system gain and cord-stiffness estimates over the
 run, with the delay + lag model that ``rtht identify`` fits to the same plant (dashed: its
 delay plus lag, the pure delay equivalent at low frequency)::
 
-    python scripts/adaptation_plot.py                     # 10 s run, writes docs/adaptation.png
+    python scripts/adaptation_plot.py                     # 10 s run, writes runs/adaptation.png
+    python scripts/adaptation_plot.py --out docs          # maintainers: the README's figure
     python scripts/adaptation_plot.py --smoke --out /tmp/a.png   # 1 s run: checks the pipeline
+
+``--out`` is a PNG file or a folder (then ``FOLDER/adaptation.png``).
 """
 
 from __future__ import annotations
@@ -15,15 +18,21 @@ import argparse
 import tempfile
 from pathlib import Path
 
-DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "adaptation.png"
+#: Where the figure goes without ``--out``: the run folder, never the tracked docs/.
+DEFAULT_OUT = Path("runs") / "adaptation.png"
+FILE = "adaptation.png"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="the PNG to write")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"the PNG to write, or a folder for {FILE} (default: "
+                             f"{DEFAULT_OUT}; 'docs' rewrites the README's figure)")
     parser.add_argument("--smoke", action="store_true", help="1 s run: checks the pipeline only")
     args = parser.parse_args(argv)
+    if args.out.is_dir() or not args.out.suffix:
+        args.out = args.out / FILE
 
     from bench import scenarios
     from bench.analysis.identify import identify

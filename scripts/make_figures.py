@@ -1,6 +1,8 @@
-"""Regenerate the README's figures in ``docs/`` from the current code, in one go.
+"""Regenerate the README's run figures from the current code, in one go.
 
-    python scripts/make_figures.py [--out docs] [--smoke]
+    python scripts/make_figures.py                 # into runs/figures/ (the checkout stays clean)
+    python scripts/make_figures.py --out docs      # maintainers: rewrite the README's figures
+    python scripts/make_figures.py --smoke         # 3 s runs into a temporary folder
 
 - ``mujoco-coordinates.png``, ``mujoco-hysteresis.png``: ``coordinates.png`` and
   ``hysteresis.png`` of the default run (``rtht run``);
@@ -8,8 +10,9 @@
 - ``video-frame.png``: the frame at t = 2.67 s of ``rtht render`` (the default scenario,
   640 x 480, the ghost exaggerated 20 times).
 
-``--smoke`` runs every step on a 3 s run into a temporary folder (what the tests run); the
-figures in ``docs/`` are only rewritten without it.
+``--smoke`` runs every step on a 3 s run into a temporary folder (what the tests run). The
+page's two other figures: ``docs/adaptation.png`` is ``python scripts/adaptation_plot.py --out
+docs``, and ``docs/league.png`` is the ``summary.png`` of ``rtht sweep coordinators``.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from bench.app import render, runner
 from bench.config import DT
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
+#: Where the figures go without ``--out``: a run folder, never the tracked docs/.
+DEFAULT_OUT = Path("runs") / "figures"
 #: Simulated time of the video frame, s (just after the pulse's peak at 2 s, eq. (5)).
 FRAME_TIME = 2.67
 #: Ghost exaggeration of the video frame (the residual is a few mm; see bench/app/render.py).
@@ -58,7 +63,9 @@ def video_frame(out: Path, overrides: list[str], frame_time: float) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=DOCS, help="where the figures go")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"where the figures go (default: {DEFAULT_OUT}; 'docs' rewrites "
+                             "the README's figures)")
     parser.add_argument("--smoke", action="store_true",
                         help="3 s runs into a temporary folder; docs/ is not touched")
     args = parser.parse_args(argv)

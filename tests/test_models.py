@@ -215,25 +215,75 @@ def load_fingerprint(path: Path) -> tuple[str, dict[str, np.ndarray]]:
     return str(stored["mujoco_version"]), fields
 
 
+#: Most fields (a fraction of the stored ones) that a MuJoCo release of another version may
+#: have added or removed (measured: 4.0.1 -> 4.1.0 removed geom_solmix and added opt.solmix
+#: and opt.fricmix, 3 of 213 fields per model).
+MAX_VERSION_FIELDS = 0.05
+
+
+def compare_fingerprints(current: dict[str, np.ndarray], stored: dict[str, np.ndarray],
+                         same_version: bool) -> list[str]:
+    """What differs between two fingerprints, one line per field (empty: they agree).
+
+    Every field both hold is equal to 1e-12 (shape and dtype too). With the same MuJoCo
+    version the fields are the same; across versions (patch or minor) a release may add or
+    remove some of MuJoCo's own fields, at most MAX_VERSION_FIELDS of them, and the cases
+    (mujoco, hydraulic, twin) stay the same."""
+    problems = []
+    only = sorted(set(current) ^ set(stored))
+    cases = {key.split("/", 1)[0] for key in current}, {key.split("/", 1)[0] for key in stored}
+    if cases[0] != cases[1]:
+        problems.append(f"cases {sorted(cases[0])} against {sorted(cases[1])}")
+    if only and (same_version or len(only) > MAX_VERSION_FIELDS * len(stored)):
+        problems.append(f"fields in one fingerprint only: {only}")
+    for key in sorted(set(current) & set(stored)):
+        a, b = current[key], stored[key]
+        if (a.shape, a.dtype) != (b.shape, b.dtype):
+            problems.append(f"{key}: {a.shape} {a.dtype} against {b.shape} {b.dtype}")
+        elif a.dtype.kind == "f" and not np.allclose(a, b, rtol=1e-12, atol=1e-12):
+            problems.append(f"{key}: largest difference {np.max(np.abs(a - b)):.3g}")
+        elif a.dtype.kind != "f" and not np.array_equal(a, b):
+            problems.append(f"{key}: {np.count_nonzero(a != b)} entries differ")
+    return problems
+
+
 def test_compiled_models_match_the_fingerprint(tmp_path):
     """Every physics array of the compiled rig (servo and hydraulic legs) and twin against
     tests/data/model_fingerprint.npz, made from the MJCF generator before the templates
-    (commit 085ffd5): equal to 1e-12 (measured: bit-identical). A change of the model that is
-    meant shows here; then replace the stored file with the one this test writes."""
+    (commit 085ffd5): equal to 1e-12 (measured: bit-identical), with whichever MuJoCo the
+    install resolved (:func:`compare_fingerprints`: fields MuJoCo itself added or removed in
+    another version are left out; measured against 4.1.0 from a 4.0.1 file: every common
+    field bit-identical). A change of the model that is meant shows here; then replace the
+    stored file with the one this test writes."""
     version, stored = load_fingerprint(FINGERPRINT)
-    if version != mujoco.__version__:
-        pytest.skip(f"fingerprint made with MuJoCo {version}")
     current = fingerprint()
     save_fingerprint(tmp_path / FINGERPRINT.name, current)
     hint = f"if the change is meant, copy {tmp_path / FINGERPRINT.name} to {FINGERPRINT}"
-    assert sorted(current) == sorted(stored), hint
-    for key, b in stored.items():
-        a = current[key]
-        assert (a.shape, a.dtype) == (b.shape, b.dtype), f"{key}: {a.shape} {a.dtype}; {hint}"
-        if a.dtype.kind == "f":
-            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=f"{key}; {hint}")
-        else:
-            np.testing.assert_array_equal(a, b, err_msg=f"{key}; {hint}")
+    problems = compare_fingerprints(current, stored, version == mujoco.__version__)
+    assert not problems, f"against MuJoCo {version}'s fingerprint: {problems[:5]}; {hint}"
+
+
+def test_the_fingerprint_comparison_can_fail():
+    """A changed number, a changed shape, a lost case or many lost fields each fail; fields
+    a MuJoCo release renamed pass only across versions."""
+    stored = {"mujoco/body_mass": np.array([1.0, 2.0]), "mujoco/jnt_type": np.array([0, 3]),
+              "twin/body_mass": np.array([550.0]),
+              **{f"mujoco/geom_f{i}": np.zeros(2) for i in range(40)}}
+    assert compare_fingerprints(dict(stored), stored, same_version=True) == []
+    heavier = {**stored, "mujoco/body_mass": np.array([1.0, 2.0 * (1 + 1e-9)])}
+    assert compare_fingerprints(heavier, stored, same_version=False)
+    other_joint = {**stored, "mujoco/jnt_type": np.array([0, 2])}
+    assert compare_fingerprints(other_joint, stored, same_version=False)
+    reshaped = {**stored, "twin/body_mass": np.array([550.0, 0.0])}
+    assert compare_fingerprints(reshaped, stored, same_version=False)
+    renamed = {**{k: v for k, v in stored.items() if k != "mujoco/geom_f0"},
+               "mujoco/opt.f0": np.zeros(1)}
+    assert compare_fingerprints(renamed, stored, same_version=False) == []
+    assert compare_fingerprints(renamed, stored, same_version=True)
+    no_twin = {k: v for k, v in stored.items() if not k.startswith("twin/")}
+    assert compare_fingerprints(no_twin, stored, same_version=False)
+    gutted = {k: v for k, v in stored.items() if not k.startswith("mujoco/geom_f")}
+    assert compare_fingerprints(gutted, stored, same_version=False)
 
 
 def test_fingerprint_sees_a_changed_number():

@@ -1,12 +1,15 @@
 """The README's commands run as written, in order, in one fresh folder.
 
-Every line of the README's ```bash blocks runs in a temporary working directory, in the order
-the README gives them, after the TOML files the README shows (a ```toml block whose first line
-is ``# NAME.toml``) are written there; ```python blocks run as scripts. What the README says
-is what a user types: the test changes a command only to make it short (:func:`shortened`:
-fewer simulated seconds, the smoke mode of the benchmarks and scripts) and never changes a
-folder or an option. The installation line of the quickstart is the environment the suite runs
-in; its last command (``.venv/bin/rtht run``) runs as ``rtht run``.
+Every line of the README's ```bash blocks runs in a temporary working directory laid out as
+the checkout the README speaks from (``.venv`` is the environment the suite runs in, ``scripts``
+the repository's), in the order the README gives them, after the TOML files the README shows
+(a ```toml block whose first line is ``# NAME.toml``) are written there; ```python blocks run
+as scripts. Each line runs in bash as typed, after the venv activation the README asks for
+(:data:`ACTIVATE`), so ``rtht`` and ``python`` are what a user's shell finds. The test changes
+a command only to make it short (:func:`shortened`: fewer simulated seconds, the smoke mode of
+the benchmarks and scripts) and never changes a folder or an option. The installation line of
+the quickstart is the environment the suite runs in (its venv and pip steps are skipped); its
+last command, ``.venv/bin/rtht run``, runs as written.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ README = ROOT / "README.md"
 #: Simulated seconds of every run the README's commands start (assumed: long enough to start
 #: the plant and the coordinator and to write every output, short enough for the suite).
 SHORT = 0.3
+#: The venv activation the README asks for once, before the commands after its Quickstart.
+ACTIVATE = ". .venv/bin/activate"
 
 
 def blocks(text: str, language: str) -> list[str]:
@@ -56,18 +61,37 @@ def toml_files(text: str) -> dict[str, str]:
 
 def shortened(words: list[str]) -> list[str]:
     """The same command, made short: runs last SHORT s, benchmarks and scripts smoke."""
-    if words[:1] == ["rtht"]:
-        words = [sys.executable, "-m", "bench", *words[1:]]
-        sub = words[3] if len(words) > 3 else ""
+    if words[:1] == ["rtht"] or words[:1] == [".venv/bin/rtht"]:
+        sub = words[1] if len(words) > 1 else ""
         if sub == "run":
-            words += ["--set", f"run.duration={SHORT}"]
+            words = [*words, "--set", f"run.duration={SHORT}"]
         elif sub in ("render", "sweep"):
-            words += ["--duration", str(SHORT)]
+            words = [*words, "--duration", str(SHORT)]
         elif sub == "bench":
-            words += ["--smoke"]
+            words = [*words, "--smoke"]
     elif words[:1] in (["python"], ["python3"]) and words[1:2] and words[1].endswith(".py"):
-        words = [sys.executable, str(ROOT / words[1]), *words[2:], "--smoke"]
+        words = [*words, "--smoke"]
     return words
+
+
+def checkout_folder(tmp_path: Path) -> Path:
+    """``tmp_path`` as the folder the README's commands run in: ``.venv`` (the suite's
+    environment, with its activate script) and ``scripts`` beside the user's files."""
+    venv = Path(sys.prefix)
+    if (venv / "bin" / "activate").is_file():
+        (tmp_path / ".venv").symlink_to(venv)
+    else:  # not a venv (e.g. a system interpreter): its folder first on PATH, as activate does
+        (tmp_path / ".venv" / "bin").mkdir(parents=True)
+        (tmp_path / ".venv" / "bin" / "activate").write_text(
+            f'export PATH="{Path(sys.executable).parent}:$PATH"\n')
+    (tmp_path / "scripts").symlink_to(ROOT / "scripts")
+    return tmp_path
+
+
+def in_bash(words: list[str], env: dict[str, str]) -> list[str]:
+    """``words`` as the user's shell runs them, after the README's venv activation."""
+    assigned = [f"{key}={shlex.quote(value)}" for key, value in env.items()]
+    return ["bash", "-c", " ".join([ACTIVATE, "&&", *assigned, shlex.join(words)])]
 
 
 def split(line: str) -> tuple[dict[str, str], list[list[str]]]:
@@ -83,8 +107,6 @@ def split(line: str) -> tuple[dict[str, str], list[list[str]]]:
             continue                       # the environment the suite runs in
         if words and words[0].endswith("/pip"):
             continue
-        if words and words[0].endswith("/rtht"):
-            words[0] = "rtht"
         if words:
             commands.append(words)
     return env, commands
@@ -97,6 +119,8 @@ def test_the_readme_has_the_two_command_quickstart():
     assert len(lines) == 2
     assert lines[0].endswith(".venv/bin/rtht run") and 'pip install -e ".[test]"' in lines[0]
     assert lines[1] == '.venv/bin/python -m pytest -m "not slow"'
+    # ... and says once, before the commands that follow, to activate the venv.
+    assert f"`{ACTIVATE}`" in quick
 
 
 def runs_a_sweep(words: list[str]) -> bool:
@@ -117,8 +141,10 @@ def test_every_readme_command_but_the_sweeps_runs_in_order(tmp_path):
 
 def _run_readme_commands(tmp_path, sweeps: bool) -> None:
     text = README.read_text(encoding="utf-8")
+    folder = checkout_folder(tmp_path)
     for name, body in toml_files(text).items():
-        (tmp_path / name).write_text(body, encoding="utf-8")
+        (folder / name).write_text(body, encoding="utf-8")
+    # PYTHONPATH: this checkout's code, whichever checkout the suite's venv was installed from.
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": "egl"}
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)
@@ -129,7 +155,7 @@ def _run_readme_commands(tmp_path, sweeps: bool) -> None:
             if "pytest" in words or (not sweeps and runs_a_sweep(words)):
                 continue                   # the suite itself; the sweeps in the slow test
             expected += 1
-            proc = subprocess.run(shortened(words), cwd=tmp_path, env={**env, **extra},
+            proc = subprocess.run(in_bash(shortened(words), extra), cwd=folder, env=env,
                                   capture_output=True, text=True, timeout=900)
             if words[:2] == ["rtht", "view"]:
                 # The viewer needs a display, and there is none here: one line, exit 2.
@@ -152,10 +178,19 @@ def test_the_readme_python_examples_run(tmp_path):
 
 
 @pytest.mark.parametrize("line, expected", [
-    ("rtht run soft.toml --out runs/soft", ["run", "soft.toml", "--out", "runs/soft", "--set",
-                                            f"run.duration={SHORT}"]),
-    ("rtht bench", ["bench", "--smoke"]),
+    ("rtht run soft.toml --out runs/soft", ["rtht", "run", "soft.toml", "--out", "runs/soft",
+                                            "--set", f"run.duration={SHORT}"]),
+    ("rtht bench", ["rtht", "bench", "--smoke"]),
+    ("python scripts/reproduce_paper.py --out runs/paper",
+     ["python", "scripts/reproduce_paper.py", "--out", "runs/paper", "--smoke"]),
+    ("python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/rtht run",
+     [".venv/bin/rtht", "run", "--set", f"run.duration={SHORT}"]),
 ])
 def test_shortening_keeps_the_command(line, expected):
     _, commands = split(line)
-    assert shortened(commands[0])[3:] == expected
+    assert shortened(commands[-1]) == expected
+
+
+def test_a_line_runs_in_bash_after_the_activation():
+    assert in_bash(["rtht", "render", "--out", "runs/video"], {"MUJOCO_GL": "egl"}) == [
+        "bash", "-c", f"{ACTIVATE} && MUJOCO_GL=egl rtht render --out runs/video"]

@@ -1,4 +1,5 @@
-"""The scripts' smoke modes (docs/design.md §7.9): each runs end to end in seconds."""
+"""The scripts' smoke modes (docs/design.md §7, convention 9): each runs end to end in
+seconds."""
 
 from __future__ import annotations
 
@@ -61,13 +62,29 @@ def test_make_figures_smoke(capsys):
         assert name in out
 
 
-def test_adaptation_plot_smoke(tmp_path, capsys):
-    """The adaptation figure's pipeline: a 1 s mujoco-adaptive run drawn into a PNG."""
+def test_adaptation_plot_smoke(tmp_path, capsys, monkeypatch):
+    """The adaptation figure's pipeline: a 1 s mujoco-adaptive run drawn into a PNG. Without
+    --out it goes to runs/ of the working folder, never over the tracked docs/adaptation.png;
+    --out FOLDER (docs, for maintainers) writes FOLDER/adaptation.png."""
     script = _load("adaptation_plot")
-    out = tmp_path / "adaptation.png"
-    assert script.main(["--smoke", "--out", str(out)]) == 0
-    assert out.stat().st_size > 10_000
+    tracked = SCRIPTS.parent / "docs" / "adaptation.png"
+    before = tracked.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    assert script.main(["--smoke"]) == 0
+    assert (tmp_path / "runs" / "adaptation.png").stat().st_size > 10_000
+    assert tracked.read_bytes() == before
     assert "smoke mode" in capsys.readouterr().out
+    (tmp_path / "docs").mkdir()
+    assert script.main(["--smoke", "--out", "docs"]) == 0
+    assert (tmp_path / "docs" / "adaptation.png").stat().st_size > 10_000
+
+
+def test_make_figures_writes_into_runs_by_default():
+    """Without --out the figures go to runs/figures of the working folder; only
+    ``--out docs`` rewrites the README's figures."""
+    script = _load("make_figures")
+    assert script.DEFAULT_OUT == Path("runs") / "figures"
+    assert not script.DEFAULT_OUT.is_absolute()
 
 
 def test_league_table_smoke(capsys, tmp_path):

@@ -38,6 +38,10 @@ def kernel_name(dispatcher) -> str:
     return f"{func.__module__}.{func.__qualname__}"
 
 
+def _internal(name: str) -> bool:
+    return name.startswith(("None.", "numba.", "<"))
+
+
 class Heartbeat:
     """``log(line)`` of a command, plus a line every ``period`` s of silence while entered.
 
@@ -83,7 +87,10 @@ class Heartbeat:
     # -- the thread ----------------------------------------------------------------------
     def status(self) -> str:
         """The heartbeat line: the kernel being compiled, if any, else the phase."""
-        compiling = list(self._compiling)
+        # The innermost kernel of the bench (or a user's) being compiled: numba's own
+        # implementations it compiles on the way (module None or numba.*) say nothing.
+        stack = list(self._compiling)
+        compiling = [(n, t) for n, t in stack if not _internal(n)] or stack
         if compiling:
             name, since = compiling[-1]
             return (f"... compiling {name} ({time.perf_counter() - since:.0f} s; "
