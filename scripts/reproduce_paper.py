@@ -69,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
         print(text, file=sys.stderr, flush=True)
 
     say("Tables 1-2: rtht run ideal ...")
-    ideal = runner.execute(scenarios.load("ideal", duration), args.out / "ideal")
+    ideal = runner.execute(scenarios.load("ideal", duration), args.out / "ideal",
+                           force=True)
     lines += ["## Tables 1-2: vRTHT (`rtht run ideal`)", "", *_header(DOFS)]
     lines += _rows("J1", DOFS, TABLE_1_J1, ideal["J1"]) + _rows("J2 %", DOFS, TABLE_1_J2, ideal["J2"])
     lines += ["", *_header(CELLS), *_j3_rows(TABLE_2_J3, ideal), ""]
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
               "| lag (bench) | " + " | ".join(_fmt(lags[n]) for n in (*DOF_NAMES, "average")) + " |", ""]
 
     say("Tables 5-6: rtht run ...")
-    lab = runner.execute(mujoco_scenario, args.out / "mujoco")
+    lab = runner.execute(mujoco_scenario, args.out / "mujoco", force=True)
     lines += ["## Tables 5-6: RTHT on the MuJoCo plant (`rtht run`)", "", *_header(DOFS)]
     lines += _rows("J1", DOFS, TABLE_5_J1, lab["J1"]) + _rows("J2 %", DOFS, TABLE_5_J2, lab["J2"])
     lines += ["", *_header(CELLS), *_j3_rows(TABLE_6_J3, lab), ""]

@@ -296,3 +296,68 @@ def test_a_sweep_prints_short_lines_that_name_the_swept_values(tmp_path):
     assert proc.stdout.strip().splitlines()[-1].startswith("sweep done: 5 cases, 5 completed, "
                                                            "0 aborted or failed; results in")
     assert (tmp_path / "sweep" / "summary.md").is_file()
+
+
+def test_a_run_exports_its_time_series_as_csv_and_mat(tmp_path):
+    """``rtht run --export csv,mat``: the same series as timeseries.npz, a CSV with a named
+    column per component and a .mat that scipy (as MATLAB) loads; an unknown format exits 2
+    before anything runs."""
+    from scipy.io import loadmat
+
+    out = tmp_path / "run"
+    proc = rtht("run", "ideal", "--set", "run.duration=0.2", "--export", "csv,mat", "--out",
+                str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    with np.load(out / "timeseries.npz") as data:
+        series = {k: data[k] for k in data.files}
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    table = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
+    assert header[:3] == ["t", "q_ns_x", "q_ns_y"] and "lam_ps_4" in header
+    assert table.shape == (series["t"].size, len(header))
+    np.testing.assert_array_equal(table[:, header.index("q_ns_yaw")], series["q_ns"][:, 5])
+    np.testing.assert_array_equal(table[:, header.index("lam_ps_2")], series["lam_ps"][:, 1])
+    mat = loadmat(out / "timeseries.mat")
+    np.testing.assert_array_equal(mat["q_ns"], series["q_ns"])
+    np.testing.assert_array_equal(mat["t"].ravel(), series["t"])
+    assert results.load(out).status == "completed"          # the run folder is still whole
+    bad = rtht("run", "ideal", "--export", "xls", "--out", str(tmp_path / "bad"), cwd=tmp_path)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--export" in bad.stderr
+    assert not (tmp_path / "bad").exists()
+
+
+def test_execute_takes_a_scenario_name_and_refuses_a_used_folder(tmp_path):
+    """``runner.execute("ideal")`` as ``rtht run ideal``; a second run into the same out_dir
+    is refused, as the CLI refuses it, unless force=True."""
+    import pytest
+
+    from bench.app import runner
+    from bench.errors import ConfigError
+
+    scenario = tmp_path / "short.toml"
+    scenario.write_text('base = "ideal"\n[run]\nduration = 0.1\n')
+    out = tmp_path / "run"
+    lines: list[str] = []
+    first = runner.execute(str(scenario), out, plots=False, log=lines.append)
+    assert first["status"] == "completed" and first["scenario"]["run"]["duration"] == 0.1
+    assert any("writing metrics.json" in line for line in lines)
+    before = (out / "metrics.json").read_bytes()
+    with pytest.raises(ConfigError, match="out_dir.*force=True"):
+        runner.execute(str(scenario), out, plots=False)
+    assert (out / "metrics.json").read_bytes() == before
+    again = runner.execute(str(scenario), out, plots=False, force=True)
+    assert again["status"] == "completed"
+
+
+def test_bench_rows_of_whole_commands_are_in_seconds_and_misses_are_flagged():
+    """``rtht bench``'s table: a whole command's rows in s, a row over its budget marked."""
+    from bench.app import benchmarks
+
+    rows = [{"name": "startup.cold", "median_us": 54.56e6, "p99_us": 54.56e6,
+             "max_us": 54.56e6, "wall_s": 54.56},
+            {"name": "controller.closed_form", "median_us": 6.48, "p99_us": 14.8, "max_us": 40.0}]
+    table = benchmarks.format_table(rows).splitlines()
+    cold = next(line for line in table if line.startswith("startup.cold"))
+    closed = next(line for line in table if line.startswith("controller.closed_form"))
+    assert "54.56 s" in cold and "OVER budget (<= 20 s)" in cold and "54560000" not in cold
+    assert "6.48 us" in closed and "OVER" not in closed
+    assert table[-1] == "over a budget (docs/design.md §5): startup.cold"

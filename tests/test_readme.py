@@ -2,9 +2,9 @@
 
 Every line of the README's ```bash blocks runs in a temporary working directory laid out as
 the checkout the README speaks from (``.venv`` is the environment the suite runs in, ``scripts``
-the repository's), in the order the README gives them, after the TOML files the README shows
-(a ```toml block whose first line is ``# NAME.toml``) are written there; ```python blocks run
-as scripts. Each line runs in bash as typed, after the venv activation the README asks for
+the repository's), in the order the README gives them, after the files the README shows (a
+```toml or ```python block whose first line is ``# NAME.toml`` or ``# NAME.py``) are written
+there; ```python blocks also run as scripts. Each line runs in bash as typed, after the venv activation the README asks for
 (:data:`ACTIVATE`), so ``rtht`` and ``python`` are what a user's shell finds. The test changes
 a command only to make it short (:func:`shortened`: fewer simulated seconds, the smoke mode of
 the benchmarks and scripts) and never changes a folder or an option. The installation line of
@@ -48,14 +48,16 @@ def command_lines(text: str) -> list[str]:
     return lines
 
 
-def toml_files(text: str) -> dict[str, str]:
-    """The TOML files the README shows: {name: text} of blocks whose first line names them."""
+def named_files(text: str) -> dict[str, str]:
+    """The files the README shows: {name: text} of the ```toml and ```python blocks whose
+    first line names them (``# soft.toml``, ``# naive.py``)."""
     out = {}
-    for block in blocks(text, "toml"):
-        first = block.splitlines()[0].strip()
-        match = re.fullmatch(r"#\s*([\w.-]+\.toml)", first)
-        if match:
-            out[match.group(1)] = block
+    for language, suffix in (("toml", "toml"), ("python", "py")):
+        for block in blocks(text, language):
+            first = block.splitlines()[0].strip()
+            match = re.fullmatch(rf"#\s*([\w.-]+\.{suffix})", first)
+            if match:
+                out[match.group(1)] = block
     return out
 
 
@@ -142,7 +144,7 @@ def test_every_readme_command_but_the_sweeps_runs_in_order(tmp_path):
 def _run_readme_commands(tmp_path, sweeps: bool) -> None:
     text = README.read_text(encoding="utf-8")
     folder = checkout_folder(tmp_path)
-    for name, body in toml_files(text).items():
+    for name, body in named_files(text).items():
         (folder / name).write_text(body, encoding="utf-8")
     # PYTHONPATH: this checkout's code, whichever checkout the suite's venv was installed from.
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": "egl"}

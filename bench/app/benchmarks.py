@@ -723,16 +723,67 @@ def _extra(r: dict[str, Any]) -> str:
     return ", ".join(parts)
 
 
+#: Rows that time a whole command (or a sweep's case): their columns are printed in seconds.
+WHOLE_COMMAND_PREFIXES = ("run.end_to_end", "startup.cold", "sweep.")
+
+
+def _budgets(r: dict[str, Any]) -> list[tuple[str, bool]]:
+    """(budget, met) of a row, from docs/design.md §5 and the README's Performance table."""
+    name, median, p99 = r["name"], r["median_us"], r["p99_us"]
+    out: list[tuple[str, bool]] = []
+    if name == "controller.closed_form":
+        out.append(("median <= 25 us", median <= 25.0))
+    elif name == "controller.regulation_adaptive":
+        out += [("median <= 60 us", median <= 60.0), ("p99 <= 244 us", p99 <= 244.0)]
+    elif name == "controller.mpc.N10.daqp":
+        out += [("median <= 244 us", median <= 244.0), ("p99 < 488 us", p99 < PERIOD_US)]
+    elif name in {f"controller.{kind}" for kind in BASELINE_KINDS}:
+        out.append(("median < 488 us", median < PERIOD_US))
+    elif name == "loop.mujoco.closed_form":
+        if "realtime_factor" in r:
+            out.append((">= 10x real time", r["realtime_factor"] >= 10.0))
+        if "ratio_to_mj_step_bare" in r:
+            out.append(("<= 2.0x bare mj_step", r["ratio_to_mj_step_bare"] <= 2.0))
+    elif name == "run.end_to_end" and "ratio_to_loop" in r:
+        out.append(("<= 2.0x its loop (targeted)", r["ratio_to_loop"] <= 2.0))
+    elif name == "startup.cold":
+        out.append(("<= 20 s", r["wall_s"] <= 20.0))
+    elif name == "sweep.workers2" and "speedup" in r:
+        out.append((">= 1.7x over 1 worker", r["speedup"] >= 1.7))
+    return out
+
+
+def over_budget(r: dict[str, Any]) -> list[str]:
+    """The budgets a row misses (empty: none, or the row has none)."""
+    return [budget for budget, met in _budgets(r) if not met]
+
+
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
-    """A fixed-width table: name, median, p99, max (us), % of the period, notes."""
+    """A fixed-width table: name, median, p99, max (us; s for a whole command's rows), % of
+    the control period, notes; a row over one of its budgets is marked ``OVER``, and a last
+    line counts them (a smoke run's few repetitions make its medians rough)."""
     width = max(len("name"), *(len(r["name"]) for r in rows))
-    lines = [f"{'name':<{width}}  {'median us':>10}  {'p99 us':>10}  {'max us':>10}  "
+    lines = [f"{'name':<{width}}  {'median':>12}  {'p99':>12}  {'max':>12}  "
              f"{'% period':>8}  notes",
-             "-" * (width + 60)]
+             "-" * (width + 66)]
+    over = []
     for r in rows:
-        share = 100.0 * r["median_us"] / PERIOD_US
-        lines.append(f"{r['name']:<{width}}  {r['median_us']:>10.2f}  {r['p99_us']:>10.2f}  "
-                     f"{r['max_us']:>10.1f}  {share:>8.1f}  {_extra(r)}".rstrip())
+        whole = r["name"].startswith(WHOLE_COMMAND_PREFIXES)
+        if whole:
+            cells = [f"{r[k] / 1e6:.2f} s" for k in ("median_us", "p99_us", "max_us")]
+            share = "-"
+        else:
+            cells = [f"{r['median_us']:.2f} us", f"{r['p99_us']:.2f} us", f"{r['max_us']:.1f} us"]
+            share = f"{100.0 * r['median_us'] / PERIOD_US:.1f}"
+        missed = over_budget(r)
+        notes = _extra(r)
+        if missed:
+            over.append(r["name"])
+            notes = f"OVER budget ({'; '.join(missed)})" + (f", {notes}" if notes else "")
+        lines.append(f"{r['name']:<{width}}  {cells[0]:>12}  {cells[1]:>12}  {cells[2]:>12}  "
+                     f"{share:>8}  {notes}".rstrip())
+    if over:
+        lines.append(f"over a budget (docs/design.md §5): {', '.join(over)}")
     return "\n".join(lines)
 
 

@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario and write its results")
     _scenario_args(run)
     run.add_argument("--video", action="store_true", help="also render DIR/video.mp4")
+    run.add_argument("--export", default=None, metavar="csv,mat",
+                     help="also write the time series as timeseries.csv and/or timeseries.mat "
+                          "(MATLAB, scipy.io.savemat) beside timeseries.npz")
     run.add_argument("--realtime", action="store_true",
                      help="pace the loop to the wall clock (soft real time); jitter and missed "
                           "deadlines go to metrics.json 'realtime'")
@@ -288,6 +291,11 @@ def cmd_run(args) -> int:
     from bench.loop import realtime
 
     started = time.perf_counter()
+    exports = ()
+    if args.export is not None:
+        from bench.analysis import export
+
+        exports = export.parse_formats(args.export)
     scenario = _load(args)
     limits.check_cost(scenario, args.allow_large)
     realtime.limit_blas_threads(1)  # the loop's matrices are tiny: a BLAS pool only adds latency
@@ -322,7 +330,7 @@ def cmd_run(args) -> int:
                                      progress=say.progress(_progress_printer(args.quiet)),
                                      on_step=recorder, pacer=pacer, interrupts=interrupts,
                                      log=say if not args.quiet else None,
-                                     plot_format=args.plot_format)
+                                     plot_format=args.plot_format, force=True)  # the stage
         finally:
             if ahead is not None:
                 with interrupts.deferred():
@@ -337,6 +345,13 @@ def cmd_run(args) -> int:
                       file=sys.stderr)
                 metrics["status"] = "failed after the loop: video"
                 results.write_metrics(folder.stage, metrics)
+        if exports:
+            say(f"writing the time series as {', '.join(export.FORMATS[f] for f in exports)}")
+            try:
+                export.export_series(folder.stage, exports)
+            except (Exception, KeyboardInterrupt) as exc:  # the run's own files are kept
+                print(f"rtht: export not written: {type(exc).__name__}: {exc}".splitlines()[0],
+                      file=sys.stderr)
         with interrupts.deferred():
             folder.commit()
     if not args.quiet:

@@ -21,7 +21,7 @@ from bench.analysis import results
 from bench.app.signals import Interrupts, NoInterrupts
 from bench.app.workers import ForkedCall, ForkedCallFailed, fork_helps
 from bench.config import DOF_NAMES, DT, Scenario
-from bench.errors import BenchError
+from bench.errors import BenchError, ConfigError
 from bench.loop import realtime
 from bench.loop.hybrid import LoopResult, StepHook, run_hybrid
 from bench.ns import loads, reference
@@ -153,7 +153,7 @@ def score(scenario: Scenario, result: LoopResult,
     return series, scores
 
 
-def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
+def execute(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathLike | None = None,
             progress: Progress | None = None, plots: bool = True,
             on_step: StepHook | None = None,
             pacer: realtime.Pacer | None = None, coordinator: Any = None,
@@ -161,16 +161,23 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             truth_cache: str | os.PathLike | None = None,
             log: Callable[[str], None] | None = None,
             plot_format: str = "png", parallel_truth: bool | None = None,
-            parallel_plots: bool | None = None) -> dict[str, Any]:
+            parallel_plots: bool | None = None, force: bool = False) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     This is the one public call for a whole run, with the same metrics as ``rtht run``:
+    ``scenario`` is a :class:`bench.config.Scenario`, or what ``rtht run`` takes (a built-in
+    name such as ``"ideal"``, or a TOML file), loaded by :func:`bench.scenarios.load`.
     ``coordinator`` (any object with ``reset()`` and the eight-argument ``step`` of
     :mod:`controllers.base`) replaces the one ``controller.kind`` names, e.g. from a notebook::
 
-        metrics = runner.execute(scenarios.load("mujoco"), coordinator=MyCoordinator(),
-                                 out_dir="runs/mine")
+        metrics = runner.execute("mujoco", coordinator=MyCoordinator(), out_dir="runs/mine",
+                                 log=print)
         print(metrics["status"], metrics["J2"]["overall"], metrics["reference_error"])
+
+    ``log=print`` prints what ``rtht run`` prints of its phases (below); without it a run is
+    silent. An ``out_dir`` that exists and is not empty is refused (ConfigError "out_dir"),
+    as ``rtht run --out`` refuses it, unless ``force=True``, which writes into it over the
+    files of the same names.
 
     ``on_step(k, plant, ns)`` is passed to :func:`bench.loop.hybrid.run_hybrid` (e.g. a video
     recorder); monolithic plants have no loop and never call it. A ``pacer``
@@ -207,6 +214,12 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
 
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
+    if isinstance(scenario, (str, os.PathLike)):
+        from bench import scenarios
+
+        scenario = scenarios.load(scenario)
+    if out_dir is not None and not force:
+        _check_empty(Path(out_dir))
     say = log if log is not None else (lambda line: None)
     interrupts = interrupts if interrupts is not None else NoInterrupts()
     stages: dict[str, str] = {}
@@ -273,6 +286,13 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                 with interrupts.deferred():
                     results.write_metrics(out_dir, out)
     return out
+
+
+def _check_empty(out_dir: Path) -> None:
+    """ConfigError ("out_dir") unless ``out_dir`` is missing or an empty folder."""
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        raise ConfigError("out_dir", f"{str(out_dir)!r} exists and is not empty: a run there "
+                                     "would overwrite it; pass force=True to write into it")
 
 
 def _building_line() -> str:

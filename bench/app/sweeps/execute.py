@@ -66,7 +66,7 @@ def run_case(scenario: Scenario, out_dir: str | None,
         Path(target).mkdir(parents=True, exist_ok=True)
         try:
             metrics = runner.execute(scenario, target, plots=plots, truth_cache=truth_dir,
-                                     plot_format=plot_format)
+                                     plot_format=plot_format, force=True)  # its case folder
             row = summary_row(metrics)
         except KeyboardInterrupt:  # told to stop (bench/app/workers.py) before its loop ran
             row = {**failed_row("interrupted before its loop"),
