@@ -88,8 +88,8 @@ class RunInfo:
     ``dt`` control period (s); ``steps`` control steps of the run; ``delay_steps`` (6,) the
     configured per-DOF lag from command to measured pose, control steps (the plant's
     calibration target, e.g. paper Table 4; it is what ``rtht identify`` would measure);
-    ``load`` (steps + 1, 6) the known generalized external load on the NS at t_k (N, N m),
-    row k at t = k dt; ``mass`` (kg), ``pretension`` (N) per cord, ``cord_stiffness`` (N/m) of
+    ``load`` (steps + 1, 3) the known external force on the NS at its centre C, columns
+    f_x, f_y, f_z (N; f_z is 0 for the loads of ``ns.load_kind``), row k at t = k dt; ``mass`` (kg), ``pretension`` (N) per cord, ``cord_stiffness`` (N/m) of
     the predictive cords; ``clock`` the live :class:`StepClock`.
     """
 
