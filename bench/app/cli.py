@@ -399,6 +399,12 @@ def cmd_sweep(args) -> int:
 
     limits.check_scheduler(args.scheduler)
     if args.scheduler is not None:
+        import os
+
+        # Dask's own log lines (distributed.nanny, distributed.worker warnings as a local
+        # cluster starts and stops) are not the sweep's: errors only, in this process and
+        # in the workers it starts (read when distributed is imported; a user's value wins).
+        os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
         try:  # what bench/app/sweeps/execute.py imports, tried before anything runs
             from distributed import Client, LocalCluster, as_completed  # noqa: F401
             found = True
