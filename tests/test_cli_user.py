@@ -361,3 +361,17 @@ def test_bench_rows_of_whole_commands_are_in_seconds_and_misses_are_flagged():
     assert "54.56 s" in cold and "OVER budget (<= 20 s)" in cold and "54560000" not in cold
     assert "6.48 us" in closed and "OVER" not in closed
     assert table[-1] == "over a budget (docs/design.md §5): startup.cold"
+
+
+def test_a_run_with_a_video_names_it_in_the_run_folder_on_one_clock(tmp_path):
+    """``rtht run --video``: the video line names DIR/video.mp4 (not the staging folder it was
+    written in), and the render phase's lines go on with the command's clock."""
+    out = tmp_path / "run"
+    proc = rtht("run", "ideal", "--set", "run.duration=0.2", "--video", "--out", str(out),
+                cwd=tmp_path, env={**ENV, "MUJOCO_GL": "egl"})
+    assert proc.returncode == 0, proc.stderr
+    assert f"video: {out / 'video.mp4'} (" in proc.stdout and (out / "video.mp4").is_file()
+    assert ".rtht-stage" not in proc.stdout + proc.stderr
+    stamps = [float(s) for s in re.findall(r"^\s*\[\s*([\d.]+) s\]", proc.stderr, re.M)]
+    assert any("rendering and encoding" in line for line in proc.stderr.splitlines())
+    assert len(stamps) >= 5 and stamps == sorted(stamps), proc.stderr
