@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from bench.analysis import results
 from bench.config import CONTROL_RATE_HZ
@@ -23,9 +24,10 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 LONG_RUN = 60
 
 
-def rtht(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
+def rtht(*args: str, cwd: Path, env: dict | None = None,
+         timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "bench", *args], cwd=cwd, env=env or ENV,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=timeout)
 
 
 def wait_for_progress(proc: subprocess.Popen, timeout: float = 60.0) -> str:
@@ -328,8 +330,6 @@ def test_a_run_exports_its_time_series_as_csv_and_mat(tmp_path):
 def test_execute_takes_a_scenario_name_and_refuses_a_used_folder(tmp_path):
     """``runner.execute("ideal")`` as ``rtht run ideal``; a second run into the same out_dir
     is refused, as the CLI refuses it, unless force=True."""
-    import pytest
-
     from bench.app import runner
     from bench.errors import ConfigError
 
@@ -375,3 +375,33 @@ def test_a_run_with_a_video_names_it_in_the_run_folder_on_one_clock(tmp_path):
     stamps = [float(s) for s in re.findall(r"^\s*\[\s*([\d.]+) s\]", proc.stderr, re.M)]
     assert any("rendering and encoding" in line for line in proc.stderr.splitlines())
     assert len(stamps) >= 5 and stamps == sorted(stamps), proc.stderr
+
+
+@pytest.mark.slow  # compiles every kernel of a run from nothing: 30-90 s on 2 cores
+def test_a_cold_first_run_speaks_while_it_compiles_and_a_warm_one_does_not_say_so(tmp_path):
+    """In an empty numba cache the first run says it compiles and prints heartbeat lines
+    naming kernels (at least one: the compilation takes far longer than a period); the
+    second run, in the same cache, says it loads them and compiles nothing."""
+    env = {**ENV, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    args = ("run", "ideal", "--set", "run.duration=0.2")
+    cold = rtht(*args, "--out", str(tmp_path / "cold"), cwd=tmp_path, env=env, timeout=900)
+    warm = rtht(*args, "--out", str(tmp_path / "warm"), cwd=tmp_path, env=env, timeout=900)
+    assert cold.returncode == 0 and warm.returncode == 0, cold.stderr + warm.stderr
+    assert "compiling the numba kernels into an empty cache" in cold.stderr
+    assert re.search(r"\] \.\.\. compiling [\w.]+ \(\d+ s; \d+ kernels compiled so far\)",
+                     cold.stderr), cold.stderr
+    assert "empty cache" not in warm.stderr and "... compiling" not in warm.stderr
+    assert "loading the compiled kernels" in warm.stderr
+
+
+def test_a_progress_line_is_not_taken_for_the_phase():
+    from bench.app.heartbeat import Heartbeat
+
+    lines: list[str] = []
+    say = Heartbeat(lines.append)
+    say("loading the cases' kernels (on a first run: compiling them)")
+    assert say.status() == "... still loading the cases' kernels"
+    say.note("  [1/5] baseline: completed", phase="running the cases (1 of 5 done)")
+    assert say.status() == "... still running the cases (1 of 5 done)"
+    assert lines == ["loading the cases' kernels (on a first run: compiling them)",
+                     "  [1/5] baseline: completed"]

@@ -426,10 +426,10 @@ def cmd_sweep(args) -> int:
     need = sum(limits.output_bytes(s) for s in sweep.scenarios)
     from bench.app.heartbeat import Heartbeat
 
-    printer = None if args.quiet else _sweep_printer(sweep)
+    printer = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     with outdir.OutputFolder(out, force=args.force, need=need) as folder, \
             Heartbeat(printer) as beat:
-        log = beat if printer is not None else None
+        log = None if args.quiet else _sweep_log(sweep, beat)
         if log is not None:
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler
                      else f"{args.workers} worker processes")
@@ -460,21 +460,26 @@ def cmd_sweep(args) -> int:
 LABEL_WIDTH = 44
 
 
-def _sweep_printer(sweep):
-    """The sweep's log lines on stderr; a case's progress line (``[7/12] 006: ...``) also
-    names the case's swept values (its label)."""
+def _sweep_log(sweep, beat):
+    """The sweep's log (bench/app/sweeps/execute.py) through the heartbeat ``beat``: a case's
+    progress line (``[7/12] 006: ...``) also names the case's swept values (its label) and
+    makes the heartbeat's phase "running the cases"; any other line is a phase."""
     import re
 
     labels = {case.id: case.label for case in sweep.cases}
-    pattern = re.compile(r"^(\s*\[\d+/\d+\] )(\S+)(: .*)$")
+    pattern = re.compile(r"^(\s*\[(\d+)/(\d+)\] )(\S+)(: .*)$")
 
-    def printer(line: str) -> None:
+    def log(line: str) -> None:
         match = pattern.match(line)
-        if match and match.group(2) in labels:
-            line = f"{match.group(1)}{match.group(2)} ({labels[match.group(2)]}){match.group(3)}"
-        print(line, file=sys.stderr, flush=True)
+        if match is None:
+            beat(line)
+            return
+        head, done, total, case, tail = match.groups()
+        if case in labels:
+            line = f"{head}{case} ({labels[case]}){tail}"
+        beat.note(line, phase=f"running the cases ({done} of {total} done)")
 
-    return printer
+    return log
 
 
 def _sweep_table(sweep, rows) -> str:

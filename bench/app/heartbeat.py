@@ -62,11 +62,19 @@ class Heartbeat:
 
     # -- what the command prints ---------------------------------------------------------
     def __call__(self, line: str) -> None:
-        self.phase = line.strip()
+        # A phase line names what it does; its parenthesised remarks need not be repeated.
+        self.phase = line.strip().split(" (", 1)[0].rstrip(".")
         self._print(line)
 
     def beat(self) -> None:
         self._last = time.perf_counter()
+
+    def note(self, line: str, phase: str | None = None) -> None:
+        """Print ``line`` (a progress line) without making it the phase; ``phase``, if
+        given, becomes what the heartbeat says is being done."""
+        if phase is not None:
+            self.phase = phase
+        self._print(line)
 
     def progress(self, inner: Callable | None) -> Callable | None:
         """A progress callback that calls ``inner`` and counts as a printed line."""
@@ -95,9 +103,7 @@ class Heartbeat:
             name, since = compiling[-1]
             return (f"... compiling {name} ({time.perf_counter() - since:.0f} s; "
                     f"{self.compiled} kernels compiled so far)")
-        # A phase line names what it does; its parenthesised remarks need not be repeated.
-        what = self.phase.split(" (", 1)[0].rstrip(".") if self.phase else "working"
-        return f"... still {what}"
+        return f"... still {self.phase or 'working'}"
 
     def _run(self) -> None:
         while not self._stop.wait(TICK):
