@@ -405,3 +405,18 @@ def test_a_progress_line_is_not_taken_for_the_phase():
     assert say.status() == "... still running the cases (1 of 5 done)"
     assert lines == ["loading the cases' kernels (on a first run: compiling them)",
                      "  [1/5] baseline: completed"]
+
+
+def test_a_dask_sweep_keeps_dask_to_its_errors(monkeypatch):
+    """--scheduler: Dask's own log lines (distributed.nanny warnings) are errors only, in
+    this process and the workers it starts, unless the user set DASK_LOGGING__DISTRIBUTED."""
+    import os
+
+    from bench.app import cli
+
+    monkeypatch.delenv("DASK_LOGGING__DISTRIBUTED", raising=False)
+    assert cli.main(["sweep", "no-such-sweep", "--scheduler", "local"]) == 2
+    assert os.environ["DASK_LOGGING__DISTRIBUTED"] == "error"
+    monkeypatch.setenv("DASK_LOGGING__DISTRIBUTED", "info")
+    assert cli.main(["sweep", "no-such-sweep", "--scheduler", "local"]) == 2
+    assert os.environ["DASK_LOGGING__DISTRIBUTED"] == "info"

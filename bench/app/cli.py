@@ -434,8 +434,8 @@ def cmd_sweep(args) -> int:
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler
                      else f"{args.workers} worker processes")
             log(f"rtht sweep {sweep.name}: {len(sweep.cases)} cases on {where} -> {out}")
-            log("loading (on a first run: compiling) the cases' kernels and simulating the "
-                "shared monolithic truths before the first case")
+            log("loading the cases' kernels and simulating their shared monolithic truths "
+                "before the first case (on a first run: compiling the kernels)")
         try:
             rows = sweeps.run_sweep(sweep, folder.stage, workers=args.workers,
                                     scheduler=args.scheduler, log=log,
