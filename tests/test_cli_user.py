@@ -401,10 +401,9 @@ def test_a_progress_line_is_not_taken_for_the_phase():
     say = Heartbeat(lines.append)
     say("loading the cases' kernels (on a first run: compiling them)")
     assert say.status() == "... still loading the cases' kernels"
-    say.note("  [1/5] baseline: completed", phase="running the cases (1 of 5 done)")
+    say.note("running the cases (1 of 5 done)")            # the caller printed a line
     assert say.status() == "... still running the cases (1 of 5 done)"
-    assert lines == ["loading the cases' kernels (on a first run: compiling them)",
-                     "  [1/5] baseline: completed"]
+    assert lines == ["loading the cases' kernels (on a first run: compiling them)"]
 
 
 def test_a_dask_sweep_keeps_dask_to_its_errors(monkeypatch):

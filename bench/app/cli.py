@@ -426,14 +426,14 @@ def cmd_sweep(args) -> int:
     need = sum(limits.output_bytes(s) for s in sweep.scenarios)
     from bench.app.heartbeat import Heartbeat
 
-    printer = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     with outdir.OutputFolder(out, force=args.force, need=need) as folder, \
-            Heartbeat(printer) as beat:
+            Heartbeat(_phase_printer(args.quiet)) as beat:
         log = None if args.quiet else _sweep_log(sweep, beat)
         if log is not None:
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler
                      else f"{args.workers} worker processes")
-            log(f"rtht sweep {sweep.name}: {len(sweep.cases)} cases on {where} -> {out}")
+            print(f"rtht sweep {sweep.name}: {len(sweep.cases)} cases on {where} -> {out}",
+                  file=sys.stderr, flush=True)
             log("loading the cases' kernels and simulating their shared monolithic truths "
                 "before the first case (on a first run: compiling the kernels)")
         try:
@@ -462,8 +462,9 @@ LABEL_WIDTH = 44
 
 def _sweep_log(sweep, beat):
     """The sweep's log (bench/app/sweeps/execute.py) through the heartbeat ``beat``: a case's
-    progress line (``[7/12] 006: ...``) also names the case's swept values (its label) and
-    makes the heartbeat's phase "running the cases"; any other line is a phase."""
+    progress line (``[7/12] 006: ...``) is printed as it is, naming the case's swept values
+    (its label), and makes the heartbeat's phase "running the cases"; any other line is a
+    phase (printed with the command's elapsed time)."""
     import re
 
     labels = {case.id: case.label for case in sweep.cases}
@@ -477,7 +478,8 @@ def _sweep_log(sweep, beat):
         head, done, total, case, tail = match.groups()
         if case in labels:
             line = f"{head}{case} ({labels[case]}){tail}"
-        beat.note(line, phase=f"running the cases ({done} of {total} done)")
+        print(line, file=sys.stderr, flush=True)
+        beat.note(f"running the cases ({done} of {total} done)")
 
     return log
 
@@ -545,12 +547,13 @@ def cmd_bench(args) -> int:
         raise ConfigError("--repeat", f"must be at least 1, got {args.repeat}")
     settings = dataclasses.replace(benchmarks.SMOKE if args.smoke else benchmarks.FULL,
                                    repeat=args.repeat)
-    printer = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     from bench.app.heartbeat import Heartbeat
 
-    with Heartbeat(printer) as beat:
-        log = beat if printer is not None else None
+    with Heartbeat(_phase_printer(args.quiet)) as beat:
+        log = None if args.quiet else beat
         if args.scaling:
+            if log is not None:
+                log("cost against the horizon N and the number of cords")
             rows = benchmarks.scaling_rows(settings)
         elif args.sweep:
             rows = benchmarks.sweep_rows(settings, log=log)
@@ -560,8 +563,8 @@ def cmd_bench(args) -> int:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
-        if log is not None:
-            log(f"rows in {args.json}")
+        if not args.quiet:
+            print(f"rows in {args.json}", file=sys.stderr)
     return EXIT_OK
 
 

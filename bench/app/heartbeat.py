@@ -69,12 +69,11 @@ class Heartbeat:
     def beat(self) -> None:
         self._last = time.perf_counter()
 
-    def note(self, line: str, phase: str | None = None) -> None:
-        """Print ``line`` (a progress line) without making it the phase; ``phase``, if
-        given, becomes what the heartbeat says is being done."""
-        if phase is not None:
-            self.phase = phase
-        self._print(line)
+    def note(self, phase: str) -> None:
+        """Something was printed (a progress line, by the caller) and ``phase`` is now what
+        the heartbeat says is being done."""
+        self.phase = phase
+        self.beat()
 
     def progress(self, inner: Callable | None) -> Callable | None:
         """A progress callback that calls ``inner`` and counts as a printed line."""
