@@ -419,3 +419,35 @@ def test_a_dask_sweep_keeps_dask_to_its_errors(monkeypatch):
     monkeypatch.setenv("DASK_LOGGING__DISTRIBUTED", "info")
     assert cli.main(["sweep", "no-such-sweep", "--scheduler", "local"]) == 2
     assert os.environ["DASK_LOGGING__DISTRIBUTED"] == "info"
+
+
+def test_a_heartbeat_line_is_printed_under_the_lock_a_fork_takes():
+    """bench/app/heartbeat.py: the thread prints holding ``_PRINTING``, which ``os.fork``
+    takes first (``os.register_at_fork``), so a child is never forked in the middle of a
+    heartbeat line; a fork while the heartbeat runs gives a child that can print and exit."""
+    import threading
+
+    from bench.app import heartbeat
+
+    inside = threading.Event()
+    release = threading.Event()
+    held: list[bool] = []
+
+    def slow_print(line: str) -> None:
+        held.append(heartbeat._PRINTING.locked())
+        inside.set()
+        release.wait(60)
+
+    with heartbeat.Heartbeat(slow_print, period=0.05) as say:
+        say.phase = "waiting"
+        assert inside.wait(60)
+        assert held == [True]
+        release.set()
+        pid = os.fork()
+        if pid == 0:                                    # the child: print, and leave at once
+            try:
+                print("child", file=sys.stderr, flush=True)
+            finally:
+                os._exit(0)
+        _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0

@@ -12,22 +12,30 @@ name and for how long it has compiled::
     ... still simulating the monolithic truth
 
 Every line goes through the wrapped printer, so it carries the command's elapsed time. The
-thread only reads what the phase lines and the compile listener record, and prints.
+thread only reads what the phase lines and the compile listener record, and prints, holding
+:data:`_PRINTING`; a fork (the truth's child, a sweep's workers) waits for that lock, so a
+child never inherits a stream locked by a print of this thread that it will not finish.
 """
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Callable
 
 from numba.core import event
 
-#: Longest silence, in seconds, before a heartbeat line (the issue's "at least every 10 s",
-#: with a margin for a machine under load: the thread wakes every TICK).
+#: Longest silence, in seconds, before a heartbeat line (assumed: a command silent for 10 s
+#: looks hung; the margin covers a machine under load, and the thread wakes every TICK).
 PERIOD = 8.0
 #: Seconds between two checks of the silence by the thread.
 TICK = 0.5
+#: Held by a heartbeat thread while it prints, and by :func:`os.fork` around a fork.
+_PRINTING = threading.Lock()
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(before=_PRINTING.acquire, after_in_parent=_PRINTING.release,
+                        after_in_child=_PRINTING.release)
 
 
 def kernel_name(dispatcher) -> str:
@@ -107,7 +115,8 @@ class Heartbeat:
     def _run(self) -> None:
         while not self._stop.wait(TICK):
             if time.perf_counter() - self._last >= self.period:
-                self._print(self.status())
+                with _PRINTING:
+                    self._print(self.status())
 
     def __enter__(self) -> "Heartbeat":
         if self._log is None:
