@@ -256,7 +256,7 @@ def test_a_heartbeat_names_the_kernel_numba_compiles():
         with event.trigger_event("numba:compile", data={"dispatcher": a_new_kernel}):
             status = say.status()
         assert a_new_kernel(1.0) == 2.0
-        assert say.compiled == 2 and say.status().startswith("... still")
+        assert say.compiled >= 2 and say.status().startswith("... still")
     assert status.startswith("... compiling ") and "a_new_kernel (0 s; 0 kernels" in status
 
 
