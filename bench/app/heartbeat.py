@@ -28,7 +28,7 @@ from numba.core import event
 
 #: Longest silence, in seconds, before a heartbeat line (assumed: a command silent for 10 s
 #: looks hung; the margin covers a machine under load, and the thread wakes every TICK).
-PERIOD = 8.0
+PERIOD = 7.0
 #: Seconds between two checks of the silence by the thread.
 TICK = 0.5
 #: Held by a heartbeat thread while it prints, and by :func:`os.fork` around a fork.
