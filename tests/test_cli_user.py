@@ -30,8 +30,9 @@ def rtht(*args: str, cwd: Path, env: dict | None = None,
                           capture_output=True, text=True, timeout=timeout)
 
 
-def wait_for_progress(proc: subprocess.Popen, timeout: float = 60.0) -> str:
-    """Read the run's stderr until its first progress line (the loop is running)."""
+def wait_for_progress(proc: subprocess.Popen, timeout: float = 600.0) -> str:
+    """Read the run's stderr until its first progress line (the loop is running); a cold
+    numba cache compiles first, 1-2 minutes on a loaded 2-core machine."""
     seen = ""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
