@@ -186,8 +186,9 @@ def _finish_grid(fig, legend_ax, title: str | None, out_dir: str | os.PathLike,
 
 
 def cell_names(series: Mapping[str, Any]) -> tuple[str, ...]:
-    """The load cells' names of a run's series: its ``cell_names`` entry (written by the
-    runner), else "1".."n" for the width of ``lam_ps`` / ``lam_ns`` (the paper's P1..P4)."""
+    """The load cells' names of a run's series: its ``cell_names`` entry (the runner hands
+    the specimen's names with the series it draws), else "1".."n" for the width of
+    ``lam_ps`` / ``lam_ns`` (the paper's P1..P4)."""
     names = series.get("cell_names")
     if names is not None:
         return tuple(str(n) for n in np.asarray(names).ravel())

@@ -148,7 +148,9 @@ def execute(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathLike |
             from bench.app import plots as plots_mod
 
             try:
-                plots_mod.draw_figures(out_dir, series, out, plot_format,
+                # The cells' names label the force panels (not an array of the npz file).
+                named = {**series, "cell_names": scenario.links.cell_names}
+                plots_mod.draw_figures(out_dir, named, out, plot_format,
                                        scenario.interlocks.max_spurious_energy,
                                        parallel=fork_helps(parallel_plots, False))
             except KeyboardInterrupt:

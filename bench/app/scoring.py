@@ -74,7 +74,6 @@ def score(scenario: Scenario, result: LoopResult,
     if truth is not None:
         q_ref = truth["q"][: result.completed_steps]
         series["q_ref"] = q_ref
-    series["cell_names"] = np.array(scenario.links.cell_names)
     if len(series["q_ps"]):
         # From the measured pose: filtered like the load cells, so the loop of Fig. 15 shows
         # the cords' dissipation, not the conditioning filter's lag.
