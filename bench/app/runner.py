@@ -21,13 +21,13 @@ from bench.app.signals import Interrupts, NoInterrupts
 from bench.app.truth import (MONOLITHIC, TruthJob, cached_truth, truth_file,  # noqa: F401
                              truth_key, truth_name, truth_of)
 from bench.config import DT, Scenario
-from bench.errors import BenchError
+from bench.errors import BenchError, ConfigError
 from bench.loop import realtime
 from bench.loop.hybrid import LoopResult, StepHook, run_hybrid
 
 Progress = Callable[[int, int, float], None]
 
-def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
+def execute(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathLike | None = None,
             progress: Progress | None = None, plots: bool = True,
             on_step: StepHook | None = None,
             pacer: realtime.Pacer | None = None, coordinator: Any = None,
@@ -35,16 +35,23 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             truth_cache: str | os.PathLike | None = None,
             log: Callable[[str], None] | None = None,
             plot_format: str = "png", parallel_truth: bool | None = None,
-            parallel_plots: bool | None = None) -> dict[str, Any]:
+            parallel_plots: bool | None = None, force: bool = False) -> dict[str, Any]:
     """Simulate ``scenario``; write ``out_dir`` (metrics.json, timeseries.npz, plots) if given.
 
     This is the one public call for a whole run, with the same metrics as ``rtht run``:
+    ``scenario`` is a :class:`bench.config.Scenario`, or what ``rtht run`` takes (a built-in
+    name such as ``"ideal"``, or a TOML file), loaded by :func:`bench.scenarios.load`.
     ``coordinator`` (any object with ``reset()`` and the eight-argument ``step`` of
     :mod:`controllers.base`) replaces the one ``controller.kind`` names, e.g. from a notebook::
 
-        metrics = runner.execute(scenarios.load("mujoco"), coordinator=MyCoordinator(),
-                                 out_dir="runs/mine")
+        metrics = runner.execute("mujoco", coordinator=MyCoordinator(), out_dir="runs/mine",
+                                 log=print)
         print(metrics["status"], metrics["J2"]["overall"], metrics["reference_error"])
+
+    ``log=print`` prints what ``rtht run`` prints of its phases (below); without it a run is
+    silent. An ``out_dir`` that exists and is not empty is refused (ConfigError "out_dir"),
+    as ``rtht run --out`` refuses it, unless ``force=True``, which writes into it over the
+    files of the same names.
 
     ``on_step(k, plant, ns)`` is passed to :func:`bench.loop.hybrid.run_hybrid` (e.g. a video
     recorder); monolithic plants have no loop and never call it. A ``pacer``
@@ -81,6 +88,12 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
 
     Returns the metrics dict (with "status", "scenario", "wall_s", "realtime_factor").
     """
+    if isinstance(scenario, (str, os.PathLike)):
+        from bench import scenarios
+
+        scenario = scenarios.load(scenario)
+    if out_dir is not None and not force:
+        _check_empty(Path(out_dir))
     say = log if log is not None else (lambda line: None)
     interrupts = interrupts if interrupts is not None else NoInterrupts()
     stages: dict[str, str] = {}
@@ -102,8 +115,7 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                 say(f"simulating the monolithic truth ({truth_name(scenario)}) beside the "
                     "loop, in a second process")
         try:
-            say("building the plant and the coordinator, loading the compiled kernels (the "
-                "first run compiles them: 20-30 s)")
+            say(_building_line())
             result = run_hybrid(scenario, progress=_watching(progress, interrupts),
                                 on_step=realtime.chain(on_step, pacer), coordinator=coordinator)
             status, steps, wall = result.status, result.completed_steps, result.wall_s
@@ -136,7 +148,9 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
             from bench.app import plots as plots_mod
 
             try:
-                plots_mod.draw_figures(out_dir, series, out, plot_format,
+                # The cells' names label the force panels (not an array of the npz file).
+                named = {**series, "cell_names": scenario.links.cell_names}
+                plots_mod.draw_figures(out_dir, named, out, plot_format,
                                        scenario.interlocks.max_spurious_energy,
                                        parallel=fork_helps(parallel_plots, False))
             except KeyboardInterrupt:
@@ -148,6 +162,24 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                 with interrupts.deferred():
                     results.write_metrics(out_dir, out)
     return out
+
+
+def _check_empty(out_dir: Path) -> None:
+    """ConfigError ("out_dir") unless ``out_dir`` is missing or an empty folder."""
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        raise ConfigError("out_dir", f"{str(out_dir)!r} exists and is not empty: a run there "
+                                     "would overwrite it; pass force=True to write into it")
+
+
+def _building_line() -> str:
+    """The phase line of the plant's construction: a cold numba cache (no kernel compiled
+    yet, controllers/numba_cache.py) is said to compile, a warm one to load."""
+    from controllers import numba_cache
+
+    if numba_cache.holds_kernels():
+        return "building the plant and the coordinator, loading the compiled kernels"
+    return ("building the plant and the coordinator, compiling the numba kernels into an "
+            "empty cache (once: about 20 s on an idle 2-core machine)")
 
 
 def _watching(progress: Progress | None, interrupts: Interrupts) -> Progress:
