@@ -272,3 +272,17 @@ def test_bad_damper_input_exits_2_naming_the_link_and_field(tmp_path, link, key,
     assert len(lines) == 1, proc.stderr
     assert key in lines[0] and message in lines[0] and "'d'" in lines[0], lines[0]
     assert not out.exists()
+
+
+def test_damper_design_script_gives_the_scenarios_ratio(capsys):
+    """scripts/damper_design.py: its smoke mode runs, and the scenario's c give its
+    linearization the stated 0.20 in both pendulum modes (the c are its output, rounded to
+    0.01 N s/m: measured 0.20000 +- 1e-5)."""
+    design = _design()
+    assert design.main(["--smoke"]) == 0
+    assert "no dampers" in capsys.readouterr().out
+    sc = load("mujoco-damper")
+    for dof in (0, 1):
+        frequency, zeta = design.pendulum_ratio(sc, dof)
+        assert 0.44 < frequency < 0.45
+        assert zeta == pytest.approx(0.20, abs=1e-4)
