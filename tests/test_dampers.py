@@ -286,3 +286,38 @@ def test_damper_design_script_gives_the_scenarios_ratio(capsys):
         frequency, zeta = design.pendulum_ratio(sc, dof)
         assert 0.44 < frequency < 0.45
         assert zeta == pytest.approx(0.20, abs=1e-4)
+
+
+def test_cord_law_steps_the_dampers_as_linklaws_does():
+    """CordLaw on a specimen of cords, an MR damper with a voltage schedule and a power-law
+    damper (alpha 0.5): the dampers' tensions are linklaws.LinkLaws' on the same samples (the
+    MR one on x0 + delta), the command switches at the scheduled time, and the offset closes
+    the native split T = k_n delta + c_n v + offset on the link's own delta."""
+    links = paper_cords() + (
+        {"name": "mr", "anchor": (0.6, 0.0, 0.0), "fixed": (1.6, 0.0, 0.0), "law": "mr_damper",
+         "voltage": 0.5, "voltage_schedule": ((0.5, 2.0),), "force_scale": 0.1},
+        {"name": "fv", "anchor": (0.0, 0.6, 0.0), "fixed": (0.0, 1.6, 0.0), "law": "viscous",
+         "damping": 400.0, "alpha": 0.5})
+    sc = load("twin", extra={"specimen": {"links": links}})
+    law = CordLaw(sc)
+    mr, fv = 4, 5
+    ref = linklaws.LinkLaws([linklaws.build_law("mr_damper", sc.links.law_fields[mr], "a"),
+                             linklaws.build_law("viscous", sc.links.law_fields[fv], "b")])
+    shift = np.array([ref.laws[0].x0, 0.0])
+    t = np.arange(round(1.0 / DT)) * DT
+    delta = np.zeros((len(t), 6))
+    delta[:, mr] = 0.01 * np.sin(2 * np.pi * 2.0 * t)
+    delta[:, fv] = 0.005 * np.sin(2 * np.pi * 1.5 * t)
+    rate = np.gradient(delta, DT, axis=0)
+    got, want, commands = np.empty((len(t), 2)), np.empty((len(t), 2)), np.empty(len(t))
+    for k in range(len(t)):
+        got[k] = law.step(delta[k], rate[k])[[mr, fv]]
+        commands[k] = law.dampers.command[0]
+        sample = delta[k, [mr, fv]] + shift
+        want[k] = (ref.reset if k == 0 else ref.step)(sample, rate[k, [mr, fv]])
+        split = (law.native_k * delta[k] + law.native_c * rate[k] + law.offset)[[mr, fv]]
+        assert np.allclose(split, got[k], rtol=0, atol=1e-9)
+    assert np.array_equal(got, want)  # the same kernels on the same samples
+    # the command of step k + 1 is the schedule's at k DT: 2 V from the step after 0.5 s
+    assert commands[round(0.5 / DT)] == 0.5 and commands[round(0.5 / DT) + 1] == 2.0
+    assert np.ptp(got, axis=0).min() > 1.0
