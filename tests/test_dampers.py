@@ -85,9 +85,11 @@ def test_slack_check_covers_the_cord_laws_only():
     sc = load("mujoco-damper")
     fields = interlocks.state_fields(sc.interlocks, 1e4, np.zeros(0, dtype=np.int64),
                                      sc.links.laws)
-    low = fields["min_tension"]
+    low, floor = fields["min_tension"], fields["ns_force_floor"]
     for i, law in enumerate(sc.links.laws):
         assert (low[i] == -np.inf) == (law in rig.DAMPER_LAWS)
+        # the NS link force -u_ns: a cord's in [0, 1e4] N, a damper's in [-1e4, 1e4] N
+        assert floor[i] == (-1e4 if law in rig.DAMPER_LAWS else 0.0)
     interlocks.check_scenario(sc)  # a damper's 0 N at rest is no slack cord
     assert set(interlocks.SLACK_CHECKED_LAWS) == set(rig.CORD_LAWS)
 
