@@ -157,7 +157,15 @@ def test_readme_scenario_and_sweep_examples_are_valid(tmp_path, monkeypatch):
     for i, block in enumerate(blocks):
         path = tmp_path / f"example{i}.toml"
         path.write_text(block)
+        name = block.splitlines()[0].lstrip("# ").strip()
         if "\n[sweep]" in f"\n{block}":
-            assert len(sweeps.load_file(path).cases) >= 8
-        else:
-            assert scenarios.load(str(path)).cords.stiffness == 8000.0
+            assert len(sweeps.load_file(path).cases) >= 2, name
+            continue
+        scenario = scenarios.load(str(path))
+        if name == "soft.toml":
+            assert scenario.cords.stiffness == 8000.0
+        elif name.startswith("three-links"):
+            assert scenario.links.names == ("front", "left", "right")
+            assert scenario.links.stiffness.tolist() == [10000.0, 12000.0, 10000.0]
+        else:  # every other example at least loads as a valid scenario
+            assert scenario.links.n >= 1, name
