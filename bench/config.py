@@ -592,6 +592,11 @@ class ControllerConfig(Section):
                                   doc="regulation_adaptive: horizon N of the multi-rate "
                                       "regulation QP (1 = separable, clipped closed form; "
                                       "N > 1 solved by controller.backend)", ge=1, le=50)
+    plugin_step_budget: float = param(1.0, unit="s", source="assumed (2048 control periods: "
+                                      "generous for any coordinator meant to run in real time)",
+                                      doc="wall-clock budget of one step() of a plug-in "
+                                          "coordinator; a step that takes longer aborts the run "
+                                          "with its results written", gt=0, le=3600)
 
     def check(self) -> None:
         kind = self.kind

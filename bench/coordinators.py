@@ -24,7 +24,11 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import inspect
+import os
+import signal
 import sys
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -36,8 +40,9 @@ from bench.errors import ConfigError
 from controllers.base import CoordinatorBase, NSTerms, RunInfo, StepClock
 from controllers.params import RegulationParams
 
-__all__ = ["BUILDERS", "CoordinatorError", "PluginCoordinator", "adaptive_params",
-           "as_coordinator", "make_coordinator", "regulation_params", "run_info"]
+__all__ = ["BUILDERS", "CoordinatorError", "PluginCoordinator", "USER_ERRORS", "adaptive_params",
+           "as_coordinator", "describe", "is_builtin", "make_coordinator", "regulation_params",
+           "run_info"]
 
 
 class CoordinatorError(ValueError):
@@ -173,16 +178,15 @@ def _load_class(spec: str) -> type:
             module = importlib.util.module_from_spec(loader_spec)
             try:
                 loader_spec.loader.exec_module(module)
-            except Exception as exc:  # the user's code: report, never a traceback
-                raise ConfigError(key, f"importing {target!r} raised {type(exc).__name__}: "
-                                       f"{exc}") from exc
+            except USER_ERRORS as exc:  # the user's code: report, never a traceback
+                raise ConfigError(key, f"importing {target!r} raised {describe(exc)}") from None
             sys.modules[module_name] = module
     else:
         try:
             module = importlib.import_module(target)
-        except Exception as exc:
+        except USER_ERRORS as exc:
             raise ConfigError(key, f"cannot import plug-in module {target!r}: "
-                                   f"{type(exc).__name__}: {exc}") from exc
+                                   f"{describe(exc)}") from None
     cls = getattr(module, name, None)
     if cls is None:
         raise ConfigError(key, f"{target!r} has no attribute {name!r}")
@@ -202,55 +206,186 @@ def make_coordinator(scenario: Scenario):
     if kind in BUILDERS:
         return BUILDERS[kind][1](scenario)
     cls = _load_class(kind)
+    pid = os.getpid()
     try:
-        return cls(scenario)
-    except Exception as exc:
+        made = cls(scenario)
+    except USER_ERRORS as exc:
+        _leave_a_forked_child(pid)
         raise ConfigError("controller.kind", f"{cls.__name__}(scenario) raised "
-                                             f"{type(exc).__name__}: {exc}") from exc
+                                             f"{describe(exc)}") from None
+    _leave_a_forked_child(pid)
+    return made
 
 
-def as_coordinator(obj: Any) -> CoordinatorBase:
-    """``obj`` with the whole protocol: a built-in as it is, anything else wrapped."""
-    if isinstance(obj, CoordinatorBase):
+def is_builtin(obj: Any) -> bool:
+    """Whether ``obj`` is one of the bench's own coordinators (a
+    :class:`controllers.base.CoordinatorBase` defined in the ``controllers`` package), which
+    the loop runs as it is; a subclass of one's own is a plug-in like any other."""
+    module = getattr(type(obj), "__module__", "") or ""
+    return isinstance(obj, CoordinatorBase) and (module == "controllers"
+                                                 or module.startswith("controllers."))
+
+
+def as_coordinator(obj: Any, step_budget: float | None = None) -> CoordinatorBase:
+    """``obj`` with the whole protocol: a built-in as it is, anything else wrapped in a
+    :class:`PluginCoordinator` (``step_budget``: its wall-clock seconds per ``step``, None
+    for no budget)."""
+    if is_builtin(obj) or isinstance(obj, PluginCoordinator):
         return obj
-    return PluginCoordinator(obj)
+    return PluginCoordinator(obj, step_budget)
+
+
+#: What a call into a plug-in may raise that ends the run as the plug-in's error (exit 1, or 2
+#: at load time): any exception, ``sys.exit()`` included (a plug-in never ends the bench).
+#: KeyboardInterrupt is a signal to the bench (bench/app/signals.py) and passes through.
+USER_ERRORS = (Exception, SystemExit)
+
+
+def describe(exc: BaseException) -> str:
+    """``"Type: first line of the message"`` of an exception raised by user code, whatever
+    its ``__str__`` does (raise, return a non-string, run to megabytes)."""
+    try:
+        name = type(exc).__name__
+    except Exception:  # noqa: BLE001 - a hostile metaclass
+        name = "an exception"
+    try:
+        text = str(exc)
+    except Exception:  # noqa: BLE001 - its __str__ raised
+        text = "(its message could not be read)"
+    if not isinstance(text, str):
+        text = ""
+    if isinstance(exc, SystemExit):
+        return f"SystemExit({text})" if text else "SystemExit"
+    line = text.splitlines()[0] if text.strip() else ""
+    return f"{name}: {line}"[:300] if line else name
+
+
+def _leave_a_forked_child(pid: int) -> None:
+    """End this process at once if it is a child the plug-in forked (``os.fork()`` in user
+    code returns twice): the bench runs once, in the process that started it; the copy in
+    the child must not go on running the loop, the truth or the writes."""
+    if os.getpid() != pid:
+        os._exit(0)
+
+
+class StepOverBudget(BaseException):
+    """Raised inside a plug-in's ``step`` when it exceeds its wall-clock budget (a
+    BaseException, so that a plug-in's ``except Exception`` does not swallow it)."""
 
 
 def _command(name: str, value: Any, size: int, who: str) -> np.ndarray:
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+        arr = np.array(value, dtype=float)
+    except Exception as exc:  # noqa: BLE001 - a hostile __array__, __len__, __float__
         raise CoordinatorError(f"{who}.step returned {name} that is not numeric "
-                               f"({type(value).__name__})") from exc
+                               f"({_type_name(value)}: {describe(exc)})") from None
     if arr.shape != (size,):
         raise CoordinatorError(f"{who}.step returned {name} of shape {arr.shape}, "
                                f"expected ({size},)")
     return arr
 
 
+def _type_name(value: Any) -> str:
+    try:
+        return type(value).__name__
+    except Exception:  # noqa: BLE001
+        return "an object"
+
+
+#: Depth of nesting, and number of entries, of a plug-in's diagnostics summary that is kept
+#: (assumed: plenty for estimates and counters; a summary is read by people).
+SUMMARY_MAX_DEPTH = 16
+SUMMARY_MAX_ITEMS = 10_000
+#: Integers of a summary are kept up to 64 bits (JSON readers take them as int64 or float).
+SUMMARY_MAX_INT_BITS = 64
+
+
+def _plain(value: Any, depth: int = 0, budget: list | None = None) -> Any:
+    """``value`` as plain JSON data (None, bool, int, float, str, lists, string-keyed dicts;
+    numpy scalars and arrays unwrapped, tuples as lists); TypeError saying what is not."""
+    budget = [SUMMARY_MAX_ITEMS] if budget is None else budget
+    budget[0] -= 1
+    if budget[0] < 0:
+        raise TypeError(f"more than {SUMMARY_MAX_ITEMS} entries")
+    if depth > SUMMARY_MAX_DEPTH:
+        raise TypeError(f"nested more than {SUMMARY_MAX_DEPTH} deep")
+    if value is None or type(value) in (bool, str):
+        return value
+    if type(value) is int or isinstance(value, np.integer):
+        number = int(value)
+        if number.bit_length() > SUMMARY_MAX_INT_BITS - 1:
+            raise TypeError(f"an integer of {number.bit_length()} bits (at most "
+                            f"{SUMMARY_MAX_INT_BITS})")
+        return number
+    if type(value) is float or isinstance(value, np.floating):
+        number = float(value)
+        return number if np.isfinite(number) else None
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "biuf":
+            raise TypeError(f"an array of dtype {value.dtype}")
+        return _plain(value.tolist(), depth, budget)
+    if type(value) in (list, tuple):
+        return [_plain(v, depth + 1, budget) for v in value]
+    if type(value) is dict:
+        out = {}
+        for k, v in value.items():
+            if type(k) is not str:
+                raise TypeError(f"a key of type {_type_name(k)}")
+            out[k] = _plain(v, depth + 1, budget)
+        return out
+    raise TypeError(f"a value of type {_type_name(value)}")
+
+
 class PluginCoordinator(CoordinatorBase):
     """A coordinator of one's own, with the protocol's defaults and its outputs checked.
 
     Each ``step`` hands the wrapped object fresh copies of the measurement, the NS state,
-    the NS model and G (so it may keep them), and checks its return: ``(u_ps, u_ns)`` with 6
-    and 4 numbers (arrays, lists or tuples). Anything else, or an exception, raises
-    :class:`CoordinatorError`, which the loop turns into an abort with its results written.
+    the NS model and G (so it may keep or write them), and checks its return: ``(u_ps,
+    u_ns)`` with 6 and 4 numbers (arrays, lists or tuples; the sizes are those of the
+    buffers the loop hands it). Anything else, an exception (``sys.exit()`` included), a
+    ``solver_failures`` or ``last_status`` that cannot be read, or a step longer than
+    ``step_budget`` seconds of wall clock raises :class:`CoordinatorError`, which the loop
+    turns into an abort with its results written. ``diagnostics`` keeps only numeric series
+    of one row per step and plain-data summaries; what it drops is named with the reason
+    under the summary's ``"dropped"``.
+
+    The budget is enforced with ``SIGALRM`` where the loop runs in the main thread (a step
+    that hangs, in Python or in a sleep, is interrupted), and by the step's measured wall
+    time elsewhere (a Dask worker's thread), where a step that never returns cannot be cut.
     """
 
-    def __init__(self, inner: Any) -> None:
+    def __init__(self, inner: Any, step_budget: float | None = None) -> None:
         self.inner = inner
-        self.name = type(inner).__name__
+        self.name = _type_name(inner)
+        self.step_budget = step_budget
+        self._pid = os.getpid()
+        self._failures = 0
+        self._status = "solved"
         self.u_ps = np.zeros(6)
-        self.u_ns = np.zeros(4)
+        self.u_ns = np.zeros(0)  # sized from lam_ns at the first step (one per interface force)
 
     @property
     def solver_failures(self) -> int:
-        value = getattr(self.inner, "solver_failures", 0)
-        return value if isinstance(value, int) else 0
+        return self._failures
 
     @property
     def last_status(self) -> str:
-        return str(getattr(self.inner, "last_status", "solved"))
+        return self._status
+
+    def _read_solver_state(self) -> None:
+        """The plug-in's ``solver_failures`` and ``last_status`` (defaults 0 and "solved"),
+        read once per step; CoordinatorError if reading them raises."""
+        for attr in ("solver_failures", "last_status"):
+            try:
+                value = getattr(self.inner, attr, None)
+                if attr == "solver_failures":
+                    self._failures = value if type(value) is int else 0
+                else:
+                    self._status = "solved" if value is None else str(value)[:300]
+            except USER_ERRORS as exc:
+                raise CoordinatorError(f"{self.name}.{attr} raised {describe(exc)}") from None
 
     def bind(self, info: RunInfo) -> None:
         self.info = info
@@ -260,32 +395,112 @@ class PluginCoordinator(CoordinatorBase):
 
     def reset(self) -> None:
         self._call(self.inner.reset, "reset")
+        self._failures, self._status = 0, "solved"
 
     def diagnostics(self, steps: int) -> tuple[dict[str, np.ndarray], dict]:
         method = getattr(self.inner, "diagnostics", None)
         if not callable(method):
             return {}, {}
         try:
-            series, summary = method(steps)
-            return ({str(k): np.asarray(v) for k, v in dict(series).items()}, dict(summary))
-        except Exception as exc:  # diagnostics never cost the run its results
-            return {}, {"error": f"{self.name}.diagnostics raised {type(exc).__name__}: {exc}"}
+            found = self._call(method, "diagnostics", steps)
+            series, summary = found
+            series, summary = dict(series), dict(summary)
+        except (CoordinatorError, *USER_ERRORS) as exc:  # never costs the run its results
+            text = str(exc) if isinstance(exc, CoordinatorError) else (
+                f"{self.name}.diagnostics returned no (series, summary) pair: {describe(exc)}")
+            return {}, {"error": text}
+        dropped: dict[str, dict[str, str]] = {}
+        kept_series = {}
+        for key, value in series.items():
+            name = key if type(key) is str else _type_name(key)
+            try:
+                array = np.array(value)
+                if array.dtype.kind not in "biuf":
+                    raise TypeError(f"dtype {array.dtype} is not numeric")
+                if array.ndim == 0 or len(array) != steps:
+                    raise TypeError(f"shape {array.shape}, expected {steps} rows (one per step)")
+                if type(key) is not str or not key.isidentifier():
+                    raise TypeError("its name is not an identifier")
+            except Exception as exc:  # noqa: BLE001 - a hostile value
+                dropped.setdefault("series", {})[name[:100]] = describe(exc)
+                continue
+            kept_series[key] = array
+        kept_summary = {}
+        for key, value in summary.items():
+            name = key if type(key) is str else _type_name(key)
+            try:
+                if type(key) is not str:
+                    raise TypeError(f"a key of type {_type_name(key)}")
+                kept_summary[key] = _plain(value)
+            except Exception as exc:  # noqa: BLE001
+                dropped.setdefault("summary", {})[name[:100]] = describe(exc)
+        if dropped:
+            kept_summary["dropped"] = dropped
+        return kept_series, kept_summary
 
     def _call(self, method, what: str, *args):
         try:
             return method(*args)
-        except Exception as exc:  # the user's code: any exception aborts the run cleanly
-            text = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__
-            raise CoordinatorError(f"{self.name}.{what} raised {text}") from exc
+        except StepOverBudget:
+            raise CoordinatorError(f"{self.name}.{what} took longer than its budget of "
+                                   f"{self.step_budget:g} s (controller.plugin_step_budget)"
+                                   ) from None
+        except USER_ERRORS as exc:  # the user's code: any exception aborts the run cleanly
+            raise CoordinatorError(f"{self.name}.{what} raised {describe(exc)}") from None
+        finally:
+            _leave_a_forked_child(self._pid)
+
+    def _timed_step(self, *args):
+        budget = self.step_budget
+        if budget is None:
+            return self._call(self.inner.step, "step", *args)
+        over = CoordinatorError(f"{self.name}.step took longer than its budget of {budget:g} s "
+                                "(controller.plugin_step_budget)")
+        alarm = threading.current_thread() is threading.main_thread()
+        start = time.perf_counter()
+        try:
+            if alarm:
+                previous = signal.signal(signal.SIGALRM, _over_budget)
+                # the first alarm at the budget, then every tenth of it: a plug-in that
+                # catches one StepOverBudget is interrupted again
+                signal.setitimer(signal.ITIMER_REAL, budget, budget / 10)
+            try:
+                out = self._call(self.inner.step, "step", *args)
+            finally:
+                if alarm:
+                    signal.setitimer(signal.ITIMER_REAL, 0)
+                    signal.signal(signal.SIGALRM, previous)
+        except StepOverBudget:  # an alarm that landed in the bench's own lines of this call
+            raise over from None
+        if time.perf_counter() - start > budget:
+            raise over
+        return out
 
     def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
+        if self.u_ps.shape != np.shape(q_ns):
+            self.u_ps = np.zeros(np.shape(q_ns))
+        if self.u_ns.shape != np.shape(lam_ns):
+            self.u_ns = np.zeros(np.shape(lam_ns))
         terms = NSTerms(*(np.array(a) for a in ns_terms))
-        out = self._call(self.inner.step, "step", np.array(q_ps), np.array(qd_ps),
-                         np.array(lam_ps), np.array(q_ns), np.array(qd_ns), np.array(lam_ns),
-                         terms, np.array(G))
-        if not isinstance(out, (tuple, list)) or len(out) != 2:
+        out = self._timed_step(np.array(q_ps), np.array(qd_ps), np.array(lam_ps),
+                               np.array(q_ns), np.array(qd_ns), np.array(lam_ns), terms,
+                               np.array(G))
+        try:
+            pair = isinstance(out, (tuple, list)) and len(out) == 2
+            first, second = (out[0], out[1]) if pair else (None, None)
+        except Exception as exc:  # noqa: BLE001 - a sequence whose len or items raise
+            raise CoordinatorError(f"{self.name}.step returned a {_type_name(out)} that cannot "
+                                   f"be read: {describe(exc)}") from None
+        if not pair:
             raise CoordinatorError(f"{self.name}.step must return (u_ps, u_ns), got "
-                                   f"{type(out).__name__}")
-        self.u_ps[:] = _command("u_ps", out[0], 6, self.name)
-        self.u_ns[:] = _command("u_ns", out[1], 4, self.name)
+                                   f"{_type_name(out)}")
+        u_ps = _command("u_ps", first, len(self.u_ps), self.name)
+        u_ns = _command("u_ns", second, len(self.u_ns), self.name)
+        self._read_solver_state()
+        self.u_ps[:] = u_ps
+        self.u_ns[:] = u_ns
         return self.u_ps, self.u_ns
+
+
+def _over_budget(signum, frame) -> None:
+    raise StepOverBudget

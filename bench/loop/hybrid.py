@@ -171,7 +171,7 @@ def run_hybrid(scenario: Scenario, progress: ProgressCallback | None = None,
     check_scenario(scenario)
     plant = make_plant(scenario) if plant is None else plant
     coordinator = as_coordinator(make_coordinator(scenario) if coordinator is None
-                                 else coordinator)
+                                 else coordinator, scenario.controller.plugin_step_budget)
     ns = NumericalSubstructure(scenario)
     cords = PredictiveCords(scenario)
     terms = NSTerms(M=ns.M, f=ns.f, J=ns.J, K_ns=ns.K, C_ns=ns.C)
