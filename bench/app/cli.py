@@ -7,6 +7,7 @@ written); 2 bad input, with a one-line message naming the key and no traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -397,6 +398,7 @@ def cmd_sweep(args) -> int:
         except KeyboardInterrupt:
             with args.interrupts.deferred():  # the summary of what finished is written
                 folder.commit()
+                args.written = out
             raise
         with args.interrupts.deferred():
             folder.commit()
@@ -466,14 +468,71 @@ COMMANDS = {"list": cmd_list, "run": cmd_run, "identify": cmd_identify, "render"
             "sweep": cmd_sweep, "view": cmd_view, "bench": cmd_bench}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from bench.app.signals import Interrupts
-
-    interrupts = Interrupts()
+def _thread_raised(args) -> None:
+    """``threading.excepthook`` during a command: a thread (a plug-in's own) that raises is
+    named in one line on stderr, with no traceback; the command's outcome is its own."""
+    if args.exc_type is SystemExit:
+        return
     try:
+        text = str(args.exc_value).splitlines()[0][:200]
+    except Exception:  # noqa: BLE001 - a hostile __str__
+        text = ""
+    name = getattr(args.thread, "name", "?")
+    print(f"rtht: warning: thread {name!r} raised {args.exc_type.__name__}"
+          + (f": {text}" if text else ""), file=sys.stderr, flush=True)
+
+
+def _threads_left() -> list[str]:
+    """Names of the non-daemon threads still running besides this one (a plug-in's)."""
+    import threading
+
+    return [t.name for t in threading.enumerate()
+            if t is not threading.current_thread() and not t.daemon and t.is_alive()]
+
+
+def _interrupted_line(args) -> str:
+    written = getattr(args, "written", None) if args is not None else None
+    if written:
+        return f"rtht: interrupted; what had finished is written in {written}"
+    return "rtht: interrupted; nothing was written (an earlier --out folder is unchanged)"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one ``rtht`` command; its exit status (0, 1, 2; the module docstring).
+
+    Called without ``argv`` it is the program (the ``rtht`` script, ``python -m bench``): once
+    the command has ended and its output is flushed, a non-daemon thread left running (a
+    plug-in's) does not keep the process alive: it ends with the command's status.
+    """
+    import threading
+
+    hook = threading.excepthook
+    threading.excepthook = _thread_raised
+    try:
+        code = _main(argv)
+    finally:
+        threading.excepthook = hook
+    if argv is None:
+        left = _threads_left()
+        if left:
+            print(f"rtht: note: {len(left)} thread(s) left running by user code "
+                  f"({', '.join(left)[:200]}) end with the process", file=sys.stderr)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = None
+    try:
+        from bench.app.signals import Interrupts
+
+        interrupts = Interrupts()
         with interrupts:  # SIGINT, SIGTERM and SIGHUP alike (bench/app/signals.py)
             args = build_parser().parse_args(argv)
             args.interrupts = interrupts
+            args.written = None
             return COMMANDS[args.command](args)
     except ConfigError as exc:
         print(f"rtht: error: {exc}", file=sys.stderr)
@@ -482,7 +541,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rtht: error: {exc}", file=sys.stderr)
         return EXIT_ABORTED
     except KeyboardInterrupt:
-        print("rtht: interrupted", file=sys.stderr)
+        print(_interrupted_line(args), file=sys.stderr)
         return EXIT_ABORTED
     except OSError as exc:  # e.g. the disk filled up while writing (the old results are kept)
         print(f"rtht: error: {exc.filename or 'output'}: {exc.strerror or exc}".splitlines()[0],

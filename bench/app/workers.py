@@ -259,6 +259,10 @@ def fork_helps(asked: bool | None, paced: bool) -> bool:
         return asked and "fork" in multiprocessing.get_all_start_methods()
     if paced or multiprocessing.parent_process() is not None:
         return False
+    import threading
+
+    if threading.active_count() > 1:
+        return False  # another thread (a plug-in's) may hold a lock the forked child would wait on
     if "fork" not in multiprocessing.get_all_start_methods():
         return False
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
