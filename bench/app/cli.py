@@ -162,11 +162,17 @@ def default_out_dir(name: str) -> Path:
                                "with --out")
 
 
-def _target(args, name: str) -> Path:
-    """``--out``, or without it the first free default folder runs/NAME[-N]."""
+def _target(args, name: str, key: str = "name") -> Path:
+    """``--out``, or without it the first free default folder runs/NAME[-N]. NAME must be
+    one folder inside runs/ (``key`` names the field it came from, exit 2 otherwise): a
+    default folder, ``--force`` included, never reaches outside runs/."""
     if args.out is not None:
         return args.out
-    return Path("runs") / name if args.force else default_out_dir(name)
+    runs = Path("runs")
+    if name in ("", ".", "..") or "/" in name or "\\" in name or "\0" in name:
+        raise ConfigError(key, f"{name!r:.120} cannot name a folder inside runs/; rename it or "
+                               "give --out")
+    return runs / name if args.force else default_out_dir(name)
 
 
 def _out_folder(args, scenario, suffix: str = ""):
@@ -382,7 +388,7 @@ def cmd_sweep(args) -> int:
             limits.check_cost(scenario, args.allow_large)
         except ConfigError as exc:
             raise ConfigError(f"case {case.id}", str(exc)) from None
-    out = _target(args, f"sweep-{sweep.name}")
+    out = _target(args, f"sweep-{sweep.name}", "sweep.name")
     need = sum(limits.output_bytes(s) for s in sweep.scenarios)
     log = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     with outdir.OutputFolder(out, force=args.force, need=need) as folder:

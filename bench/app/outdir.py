@@ -28,6 +28,7 @@ import fcntl
 import hashlib
 import os
 import shutil
+import stat
 import sys
 import tempfile
 from pathlib import Path
@@ -74,6 +75,46 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(code, os.strerror(code), str(b))
 
 
+def _where(given: Path) -> Path:
+    """The folder a run really writes for ``--out given``; ConfigError (``--out``) for a
+    folder that cannot be swapped in whole.
+
+    - a symbolic link to a folder: the folder it points to (the link is kept and then
+      shows the new run); a link to anything else, or to nothing, is refused;
+    - ``.``, ``..`` and names ending in them: the folder they name (absolute);
+    - refused: a mount point (a container volume, a tmpfs: it cannot be renamed, so a
+      staging folder cannot be swapped onto it; give a folder inside it), a folder on a
+      read-only filesystem, and the working directory or a folder holding it (swapping it
+      would take the working directory from under the command and its shell).
+    """
+    target = given
+    if given.is_symlink():
+        real = Path(os.path.realpath(given))
+        if not real.is_dir():
+            raise ConfigError("--out", f"{str(given)!r} is a symbolic link to {str(real)!r}, "
+                                       "which is not a directory")
+        target = real
+    elif given.name in ("", ".", ".."):
+        target = Path(os.path.abspath(given))
+    if target.is_dir():
+        try:
+            read_only = bool(os.statvfs(target).f_flag & os.ST_RDONLY)
+        except OSError:
+            read_only = False
+        if read_only:
+            raise ConfigError("--out", f"{str(given)!r} is on a read-only filesystem")
+        if os.path.ismount(target):
+            raise ConfigError("--out", f"{str(given)!r} is a mount point, which a finished run "
+                                       "cannot be swapped onto; give a folder inside it, e.g. "
+                                       f"{str(given / 'run')!r}")
+        here, there = os.path.realpath(os.getcwd()), os.path.realpath(target)
+        if os.path.commonpath([here, there]) == there:
+            raise ConfigError("--out", f"{str(given)!r} is the working directory or holds it; "
+                                       "a run is swapped in whole and would take it from under "
+                                       "you; give a folder inside it")
+    return target
+
+
 class OutputFolder:
     """The output folder ``path`` of one writer; see the module docstring.
 
@@ -82,7 +123,7 @@ class OutputFolder:
     """
 
     def __init__(self, path: str | os.PathLike, force: bool = False, need: int = 0) -> None:
-        self.target = Path(path)
+        self.target = _where(Path(path))
         self.force = force
         self._lock_fd: int | None = None
         self.stage: Path | None = None
@@ -135,11 +176,25 @@ class OutputFolder:
 
     def _lock(self) -> None:
         path = _lock_path(self.target)
+        # Never through a link, never a FIFO or device, never a file with other names: a lock
+        # file planted in a shared folder (/tmp) must not make this run write someone's file.
+        flags = (os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_NOCTTY
+                 | os.O_CLOEXEC)
         try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            fd = os.open(path, flags, 0o644)
         except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise ConfigError("--out", f"the lock file {str(path)!r} is a symbolic link; "
+                                           "refusing to follow it (remove it if it is yours)"
+                                  ) from None
             raise ConfigError("--out", f"cannot write in {str(self.target.parent)!r}: "
                                        f"{exc.strerror}") from None
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_nlink != 1:
+            os.close(fd)
+            raise ConfigError("--out", f"the lock file {str(path)!r} is not a plain file of its "
+                                       "own (a special file or a hard link); refusing to write "
+                                       "it (remove it if it is yours)")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import re
 import typing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -20,6 +21,10 @@ from bench import limits, scenarios
 from bench.analysis.paper import TABLE_3
 from bench.config import SECTIONS, Scenario
 from bench.errors import ConfigError
+
+#: A sweep's name (it names the default output folder, runs/sweep-<name>): the rule of
+#: scenario names in bench/scenarios.py, one path component that cannot climb out of runs/.
+NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
 
 SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, SWEEP_JSON = ("summary.csv", "summary.md", "summary.png",
                                                     "sweep.json")
@@ -358,6 +363,10 @@ def load_file(path: Path, duration: float | None = None, allow_large: bool = Fal
     for key, value in (("sweep.name", name), ("sweep.description", description)):
         if not isinstance(value, str):
             raise ConfigError(key, f"must be a string, got {value!r}")
+    if not NAME.fullmatch(name):
+        # The name is the default output folder, runs/sweep-<name>: one path component.
+        raise ConfigError("sweep.name", f"must be letters, digits, '.', '_' or '-' (not starting "
+                          f"with '.'), at most 100 characters, in {path}; got {name!r:.120}")
     if duration is not None and (isinstance(duration, bool) or not isinstance(duration, (int, float))):
         raise ConfigError("sweep.duration", f"must be a number of seconds, got {duration!r}")
     return build(name, description, base, cases, keys, duration, fixed)
