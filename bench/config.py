@@ -592,7 +592,8 @@ class ControllerConfig(Section):
                                   doc="regulation_adaptive: horizon N of the multi-rate "
                                       "regulation QP (1 = separable, clipped closed form; "
                                       "N > 1 solved by controller.backend)", ge=1, le=50)
-    plugin_step_budget: float = param(1.0, unit="s", source="assumed (2048 control periods: "
+    plugin_step_budget: float = param(limits.PLUGIN_STEP_BUDGET, unit="s",
+                                      source="assumed (bench/limits.py: 2048 control periods, "
                                       "generous for any coordinator meant to run in real time)",
                                       doc="wall-clock budget of one step() of a plug-in "
                                           "coordinator; a step that takes longer aborts the run "

@@ -27,6 +27,15 @@ MAX_STEP_COST_S          estimated controller cost per control step before      
 MAX_FILTER_ORDER         order of the conditioning filter (cheb2ord); beyond it the   16
                          filter's group delay is many control periods and the
                          second-order sections lose precision
+MAX_LOAD_BYTES           a load history file (``ns.load_kind = "file"``): a CSV on    64 MiB
+                         disk, each array of an npz once inflated (checked from the
+                         zip and .npy headers before reading: no zip bomb or header
+                         claiming 1e12 samples is allocated); 64 MiB is 2.8 M
+                         samples, 23 min at the DT/2 the load is tabulated at
+PLUGIN_STEP_BUDGET       ``controller.plugin_step_budget`` (its default): wall-clock  1 s
+                         seconds one step() of a plug-in coordinator may take before
+                         the run aborts (2048 control periods; a plug-in that hangs
+                         must not hang the bench or a sweep)
 =======================  ==========================================================  ========
 """
 
@@ -49,6 +58,8 @@ MAX_SWEEP_CASES = 1000
 MAX_LOG_BYTES = 512 << 20
 MAX_STEP_COST_S = 0.010
 MAX_FILTER_ORDER = 16
+MAX_LOAD_BYTES = 64 << 20
+PLUGIN_STEP_BUDGET = 1.0
 #: Dense floating-point rate the horizon cost estimate assumes, flop/s (assumed: one core).
 FLOPS = 1.0e9
 #: Logged float64 columns per control step of a hybrid run (RunLog, q_ref, elongation, the

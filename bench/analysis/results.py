@@ -166,10 +166,15 @@ def load(out_dir: str | os.PathLike) -> RunResult:
     if not metrics_path.is_file():
         raise ResultsNotFound(f"{str(path)!r} holds no run results (no {METRICS_FILE})")
     try:
-        metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+        # Strict JSON, as write_metrics writes it: NaN and Infinity literals are corruption.
+        metrics = json.loads(metrics_path.read_text(encoding="utf-8"),
+                             parse_constant=_no_constant)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ResultsCorrupt(f"{metrics_path}: not a readable JSON file "
-                             f"({type(exc).__name__}: {exc})".splitlines()[0]) from None
+                             f"({type(exc).__name__}: {exc})".splitlines()[0][:300]) from None
+    except RecursionError:
+        raise ResultsCorrupt(f"{metrics_path}: not a readable JSON file (nested too deep)"
+                             ) from None
     if not isinstance(metrics, dict) or not isinstance(metrics.get("status"), str):
         raise ResultsCorrupt(f"{metrics_path}: not the metrics of a run (no status)")
     scenario = metrics.get("scenario") or {}
@@ -198,6 +203,10 @@ def load(out_dir: str | os.PathLike) -> RunResult:
                     raise ResultsCorrupt(f"{series_path}: series {key!r} has "
                                          f"{arrays[key].shape} rows, 't' has {rows}")
     return RunResult(path=path, metrics=metrics, arrays=arrays, scenario=scenario)
+
+
+def _no_constant(name: str) -> None:
+    raise ValueError(f"{name} is not strict JSON (metrics.json is written with null for it)")
 
 
 def prepare_out_dir(path: str | os.PathLike, force: bool = False) -> Path:
