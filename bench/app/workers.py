@@ -217,8 +217,18 @@ def warm_kernels(scenarios, truth_dir: str | None = None) -> None:
     from bench.app.runner import MONOLITHIC, cached_truth, truth_key
     from bench.loop.hybrid import run_hybrid
 
+    import dataclasses
+
+    from bench.coordinators import BUILDERS
+
     seen: set[tuple] = set()
     for scenario in scenarios:
+        if scenario.controller.kind not in BUILDERS:
+            # A plug-in is the user's code: it runs only in the workers, where it cannot take
+            # the sweep down (sys.exit, os._exit, a crash, a hang). The plant's and the NS's
+            # kernels are warmed with a built-in coordinator instead.
+            scenario = dataclasses.replace(
+                scenario, controller=dataclasses.replace(scenario.controller, kind="naive"))
         key = (scenario.run.plant, scenario.controller.kind, scenario.controller.backend,
                scenario.ns.integrator)
         if key in seen or scenario.run.plant in MONOLITHIC:

@@ -135,11 +135,17 @@ def write_summary(sweep: Sweep, rows: list[dict[str, Any]], out_dir: str | os.Pa
             writer.writerow(["" if full.get(c) is None else
                              format_value(full[c]) if c in keys else full[c]
                              for c in columns])
-    (out / SUMMARY_MD).write_text(format_markdown(sweep, rows) + "\n")
-    if sweep.league:
-        plot_league(sweep, rows, figure_path(out, SUMMARY_PNG, plot_format))
-    else:
-        plot_summary(sweep, rows, figure_path(out, SUMMARY_PNG, plot_format))
+    markdown = format_markdown(sweep, rows) + "\n"
+    (out / SUMMARY_MD).write_text(markdown)
+    figure = figure_path(out, SUMMARY_PNG, plot_format)
+    try:
+        if sweep.league:
+            plot_league(sweep, rows, figure)
+        else:
+            plot_summary(sweep, rows, figure)
+    except Exception as exc:  # noqa: BLE001 - the tables are written; say what is missing
+        line = f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+        (out / SUMMARY_MD).write_text(markdown + f"\n{figure.name} not drawn: {line}\n")
 
 
 def _metric_cells(row: dict[str, Any]) -> list[str]:
@@ -293,7 +299,8 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
             top = max(finite) * 3 if finite else 1.0
             for x, v, i in zip(xs, values, members):
                 if rows[i].get("stable"):
-                    ax.plot(x, v, "o", color=colour, ms=6)
+                    if v is not None:  # a stable case without this metric (e.g. no load yet)
+                        ax.plot(x, v, "o", color=colour, ms=6)
                 else:
                     ax.plot(x, v if v is not None else top, "x", color="tab:red", ms=9, mew=2)
             if (finite and len(finite) == len([v for v in values if v is not None])
