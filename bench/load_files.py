@@ -90,9 +90,9 @@ def _read_npz(file: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
                                     "(np.savez(file, t=t, force=force) writes one)")
     if not head.startswith(ZIP_MAGIC[:len(head)]) or not zipfile.is_zipfile(file):
         raise ConfigError(KEY_FILE, f"{name!r} is not an npz archive (not a zip file)")
-    out = []
+    members = []
     with zipfile.ZipFile(file) as archive:
-        for key in ("t", "force"):
+        for key in ("t", "force"):  # every header checked before any data is read
             try:
                 info = archive.getinfo(f"{key}.npy")
             except KeyError:
@@ -113,6 +113,9 @@ def _read_npz(file: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
             if count * dtype.itemsize > info.file_size:  # the header claims more than is there
                 raise ConfigError(KEY_FILE, f"{name!r}: array {key!r} claims shape {shape} but "
                                             f"holds at most {info.file_size} bytes")
+            members.append(info)
+        out = []
+        for info in members:
             with archive.open(info) as member:
                 out.append(np.asarray(np.lib.format.read_array(member, allow_pickle=False),
                                       dtype=float))

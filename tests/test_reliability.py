@@ -454,3 +454,211 @@ def test_only_one_signal_of_a_burst_raises():
         signal.signal(sig, handler)
     assert raised == 1
     assert interrupts.names == ["SIGTERM", "SIGINT", "SIGINT", "SIGTERM", "SIGHUP"]
+
+
+# -- issue 26: hostile load files ---------------------------------------------------------------
+
+def _npy_header(shape: tuple, descr: str = "<f8") -> bytes:
+    """A version 1.0 .npy header for ``shape`` (numpy's format, without the data)."""
+    text = "{'descr': '%s', 'fortran_order': False, 'shape': %r, }" % (descr, shape)
+    text += " " * (118 - len(text)) + "\n"
+    return b"\x93NUMPY\x01\x00" + len(text).to_bytes(2, "little") + text.encode()
+
+
+def _zip_bomb(path: Path) -> None:
+    """An npz whose arrays claim their true shapes but inflate past MAX_LOAD_BYTES (about
+    100 kB on disk, 80 MiB inflated)."""
+    import zipfile
+
+    rows = (80 << 20) // 16
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for key, shape in (("t", (rows,)), ("force", (rows, 2))):
+            with archive.open(f"{key}.npy", "w", force_zip64=True) as member:
+                member.write(_npy_header(shape))
+                zeros = bytes(1 << 20)
+                for _ in range(int(np.prod(shape)) * 8 >> 20):
+                    member.write(zeros)
+
+
+def _hostile_load_files(folder: Path) -> list[tuple[Path, str]]:
+    import zipfile
+
+    np.save(folder / "array.npy", np.zeros((3, 2)))
+    (folder / "array.npy").rename(folder / "npy.npz")              # a .npy named .npz
+    (folder / "empty.npz").write_bytes(b"")
+    (folder / "text.npz").write_text("t, fx, fy\n")
+    claims = folder / "claims.npz"                                   # 1e12 elements claimed
+    with zipfile.ZipFile(claims, "w") as archive:
+        archive.writestr("t.npy", _npy_header((10 ** 12,)) + bytes(64))
+        archive.writestr("force.npy", _npy_header((10 ** 12, 2)) + bytes(64))
+    objects = folder / "objects.npz"                                 # an object array
+    with zipfile.ZipFile(objects, "w") as archive:
+        archive.writestr("t.npy", _npy_header((2,), "|O") + bytes(16))
+        archive.writestr("force.npy", _npy_header((2, 2)) + bytes(32))
+    _zip_bomb(folder / "bomb.npz")
+    big = folder / "big.csv"
+    with open(big, "wb") as handle:                                  # over the CSV size limit
+        handle.truncate(limits.MAX_LOAD_BYTES + 1)
+    return [(folder / "npy.npz", "is a single .npy array, not an npz archive"),
+            (folder / "empty.npz", "is empty"),
+            (folder / "text.npz", "is not an npz archive"),
+            (claims, "claims shape (1000000000000,) but holds at most"),
+            (objects, "holds object, not numbers"),
+            (folder / "bomb.npz", f"array 'force' inflates to "
+                                  f"{(80 << 20) + len(_npy_header(((80 << 20) // 16, 2)))} bytes; "
+                                  f"at most {limits.MAX_LOAD_BYTES} are read"),
+            (big, f"is {limits.MAX_LOAD_BYTES + 1} bytes")]
+
+
+def test_hostile_load_files_exit_2_naming_ns_load_file(tmp_path, capsys):
+    """Each gave a traceback before (TypeError, EOFError, _ArrayMemoryError); sizes come from
+    the zip and .npy headers, so nothing is allocated for the bomb or the 1e12 claim."""
+    import tracemalloc
+
+    files = tmp_path / "files"
+    files.mkdir()
+    cases = _hostile_load_files(files)
+    tracemalloc.start()  # numpy reports its array allocations to tracemalloc
+    try:
+        for path, words in cases:
+            out = tmp_path / "out"
+            line = _refused(capsys, ["run", "ideal", *SHORT, "--set", "ns.load_kind=file",
+                                     "--set", f"ns.load_file={path}", "--out", str(out)],
+                            "ns.load_file", out)
+            assert line.startswith("rtht: error: ns.load_file: ") and words in line, line
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    # Neither the bomb's 40 MiB t nor its 80 MiB force was allocated (16 MiB: a margin for
+    # the command's own parsing).
+    assert peak < 16 << 20, f"{peak / 2**20:.1f} MiB allocated"
+
+
+def test_a_valid_npz_load_file_still_runs(tmp_path, capsys):
+    t = np.linspace(0.0, 0.05, 50)
+    np.savez(tmp_path / "load.npz", t=t, force=np.column_stack([100 * t, 0 * t]))
+    out = tmp_path / "out"
+    assert main(["run", "ideal", *SHORT, "--quiet", "--set", "ns.load_kind=file", "--set",
+                 f"ns.load_file={tmp_path / 'load.npz'}", "--out", str(out)]) == 0
+    assert results.load(out).status == "completed"
+
+
+# -- issue 26: output folders --------------------------------------------------------------------
+
+def test_a_sweep_name_cannot_escape_runs_and_force_removes_nothing_outside(tmp_path, capsys,
+                                                                          monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    victim = tmp_path / "escaped_sweep"
+    victim.mkdir()
+    (victim / "user.txt").write_text("a user's file")
+    path = tmp_path / "s.toml"
+    path.write_text('[sweep]\nname = "x/../../../escaped_sweep"\nbase = "reference"\n'
+                    '[sweep.set]\n"run.duration" = 0.05\n[sweep.grid]\n"run.seed" = [1]\n')
+    monkeypatch.chdir(work)
+    for force in ([], ["--force"]):
+        _refused(capsys, ["sweep", str(path), "--quiet", *force], "sweep.name")
+    assert sorted(p.name for p in victim.iterdir()) == ["user.txt"]
+    assert not (work / "runs").exists()
+    # A scenario file named so that its stem is "." cannot make runs/ itself the folder.
+    dot = tmp_path / "..toml"
+    dot.write_text('base = "reference"\n[run]\nduration = 0.05\n')
+    (work / "runs").mkdir()
+    (work / "runs" / "keep.txt").write_text("an earlier run")
+    _refused(capsys, ["run", str(dot), "--quiet", "--force"], "name")
+    assert (work / "runs" / "keep.txt").read_text() == "an earlier run"
+
+
+def test_a_planted_lock_symlink_is_refused_and_its_target_untouched(tmp_path, capsys):
+    out = tmp_path / "out"
+    victim = tmp_path / "victim.txt"
+    victim.write_text("someone's file")
+    lock = outdir._lock_path(out)
+    lock.symlink_to(victim)
+    line = _refused(capsys, ["run", "reference", *SHORT, "--out", str(out)], "--out", out)
+    assert "is a symbolic link" in line and str(lock) in line
+    assert victim.read_text() == "someone's file"
+    lock.unlink()
+    os.link(victim, lock)                                  # a hard link to it: refused too
+    line = _refused(capsys, ["run", "reference", *SHORT, "--out", str(out)], "--out", out)
+    assert "hard link" in line
+    assert victim.read_text() == "someone's file"
+
+
+def test_out_a_symlink_with_force_writes_where_it_points_and_keeps_the_link(tmp_path, capsys):
+    real, link = tmp_path / "real", tmp_path / "link"
+    assert main(["run", "reference", *SHORT, "--quiet", "--out", str(real)]) == 0
+    link.symlink_to(real)
+    assert main(["run", "reference", "--set", "run.duration=0.07", "--quiet", "--out", str(link),
+                 "--force"]) == 0
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert results.load(link).scenario["run"]["duration"] == 0.07
+    assert results.load(real).scenario["run"]["duration"] == 0.07
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    _refused(capsys, ["run", "reference", *SHORT, "--out", str(tmp_path / "dangling")], "--out")
+
+
+def test_the_working_directory_as_out_is_refused_up_front(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.txt").write_text("keep")
+    for out in (".", str(tmp_path), ".."):
+        line = _refused(capsys, ["run", "reference", *SHORT, "--out", out, "--force"], "--out")
+        assert "working directory" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
+
+
+@pytest.fixture
+def mounts(tmp_path):
+    """Mount a tmpfs (and a read-only one) under tmp_path; skipped without the privilege."""
+    made = []
+
+    def mount(name: str, read_only: bool = False) -> Path:
+        point = tmp_path / name
+        point.mkdir()
+        options = "ro,size=1m" if read_only else "size=16m"
+        proc = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(point)],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
+        made.append(point)
+        return point
+
+    yield mount
+    for point in made:
+        subprocess.run(["umount", str(point)], capture_output=True)
+
+
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_a_mount_point_or_a_read_only_folder_as_out_exits_2(tmp_path, capsys, mounts, command):
+    """Before: exit 1 "Device or resource busy" after the whole run."""
+    argv = (["run", "reference", *SHORT] if command == "run" else
+            ["sweep", "paper-table3", "--duration", "0.05"])
+    volume = mounts("volume")
+    for force in ([], ["--force"]):
+        line = _refused(capsys, [*argv, "--out", str(volume), *force], "--out")
+        assert "is a mount point" in line and str(volume / "run") in line
+    assert list(volume.iterdir()) == []
+    read_only = mounts("read_only", read_only=True)
+    for out in (read_only, read_only / "sub"):
+        line = _refused(capsys, [*argv, "--out", str(out)], "--out")
+        assert "read-only" in line or "Read-only" in line, line
+    if command == "run":  # a folder inside the volume is written as usual
+        assert main([*argv, "--quiet", "--out", str(volume / "run")]) == 0
+        assert results.load(volume / "run").status == "completed"
+
+
+# -- issue 26: results ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, words", [
+    ('{"status": "completed", "J2": {"overall": NaN}}', "NaN is not strict JSON"),
+    ('{"status": "completed", "wall_s": Infinity}', "Infinity is not strict JSON"),
+    ("[" * 200_000 + "]" * 200_000, "nested too deep"),
+    ('{"a": ' * 200_000 + "1" + "}" * 200_000, "nested too deep"),
+])
+def test_load_refuses_non_strict_or_abysmal_metrics_in_one_line(tmp_path, text, words):
+    path = _run_dir(tmp_path / "run", 0)
+    (path / "metrics.json").write_text(text)
+    with pytest.raises(results.ResultsCorrupt) as info:
+        results.load(path)
+    message = str(info.value)
+    assert words in message and str(path / "metrics.json") in message and "\n" not in message
