@@ -813,6 +813,8 @@ class Scenario:
                               f"{max(self.transfer.delay_steps)} steps is not shorter than the "
                               f"run ({steps} steps)")
         self._check_safety(steps, hybrid)
+        if self.ns.load_kind == "pulse_train":  # the DT/2 load table (bench/ns/loads.py)
+            limits.check_pulse_train(self.ns, self.run.duration, 2 * steps + 1)
         if self.ns.load_kind == "file":
             from bench.load_files import read_history
 

@@ -32,6 +32,11 @@ MAX_LOAD_BYTES           a load history file (``ns.load_kind = "file"``): a CSV 
                          zip and .npy headers before reading: no zip bomb or header
                          claiming 1e12 samples is allocated); 64 MiB is 2.8 M
                          samples, 23 min at the DT/2 the load is tabulated at
+MAX_PULSE_EVALUATIONS    pulse evaluations of a ``pulse_train`` load table (pulses    1e9
+                         that reach the run x table points; about 10 s): only the
+                         pulses within PULSE_REACH widths of the run are evaluated,
+                         so a huge ``ns.load_count`` costs nothing, a tiny
+                         ``ns.load_period`` with many pulses in the run is refused
 PLUGIN_STEP_BUDGET       ``controller.plugin_step_budget`` (its default): wall-clock  1 s
                          seconds one step() of a plug-in coordinator may take before
                          the run aborts (2048 control periods; a plug-in that hangs
@@ -60,6 +65,10 @@ MAX_STEP_COST_S = 0.010
 MAX_FILTER_ORDER = 16
 MAX_LOAD_BYTES = 64 << 20
 PLUGIN_STEP_BUDGET = 1.0
+MAX_PULSE_EVALUATIONS = 1e9
+#: Pulse widths beyond which exp(-x^2 / 2) is exactly 0.0 in float64 (x^2 / 2 > 745.2, below
+#: the smallest subnormal): a pulse farther than this from the run adds nothing to its load.
+PULSE_REACH = 39.0
 #: Dense floating-point rate the horizon cost estimate assumes, flop/s (assumed: one core).
 FLOPS = 1.0e9
 #: Logged float64 columns per control step of a hybrid run (RunLog, q_ref, elongation, the
@@ -180,6 +189,18 @@ def check_output_space(folder: Path, need: int) -> None:
 def output_bytes(scenario) -> int:
     """Estimated bytes a run writes (series plus plots and metrics)."""
     return log_bytes(scenario.steps) + FIXED_OUTPUT_BYTES
+
+
+def check_pulse_train(ns, duration: float, table_points: int) -> None:
+    """Refuse (``ns.load_count``) a pulse train whose pulses reaching the run, times the
+    load table's points, exceed MAX_PULSE_EVALUATIONS."""
+    reach = PULSE_REACH * ns.pulse_width
+    reaching = min(float(ns.load_count), (duration + 2 * reach) / ns.load_period + 1)
+    if reaching * table_points > MAX_PULSE_EVALUATIONS:
+        raise ConfigError("ns.load_count", f"about {reaching:.3g} pulses reach the "
+                          f"{duration:g} s run (ns.load_period = {ns.load_period:g} s): "
+                          f"{reaching * table_points:.3g} evaluations of the load table, limit "
+                          f"{MAX_PULSE_EVALUATIONS:.0e}; lengthen ns.load_period")
 
 
 def check_scheduler(address: str | None) -> None:

@@ -21,9 +21,9 @@ from bench.analysis import results
 from bench.app.signals import Interrupts, NoInterrupts
 from bench.app.workers import ForkedCall, ForkedCallFailed, fork_helps
 from bench.config import DOF_NAMES, DT, Scenario
-from bench.errors import BenchError
 from bench.loop import realtime
 from bench.loop.hybrid import LoopResult, StepHook, run_hybrid
+from bench.loop.interlocks import check_scenario
 from bench.ns import loads, reference
 
 Progress = Callable[[int, int, float], None]
@@ -94,19 +94,27 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
         lam_ns = motion["lam"]
     wall = time.perf_counter() - start
     series = {"t": motion["t"], "q_ns": motion["q"], "qd_ns": motion["qd"], "lam_ns": lam_ns}
+    cells = tuple(str(i + 1) for i in range(np.shape(lam_ns)[1]))
+    scores = _null_scores(cells)
     empty = {name: None for name in (*DOF_NAMES, "overall")}
-    cells = {name: None for name in ("1", "2", "3", "4", "overall")}
-    scores: dict[str, Any] = {"J1": dict(empty), "J2": dict(empty), "J3": dict(cells),
-                              "J3_dynamic": dict(cells), "reference_error": dict(empty)}
-    absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
-    scores.update({"reference_error_rms": dict(absolute), "reference_error_peak": dict(absolute),
-                   "J2_true": dict(empty), "signals": dict(metrics_mod.SIGNALS)})
     if plant == "reference-linear" and scenario.run.compare_reference:
         truth = reference.simulate(scenario)
         series["q_ref"] = truth["q"]
         scores["reference_error"] = metrics_mod.nrms_percent(
             series["q_ns"] - truth["q"], truth["q"], DOF_NAMES)
     return series, scores, wall
+
+
+def _null_scores(cells: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The indices of a run that has none (a monolithic simulation): every entry None;
+    ``cells`` names the load cells of J3."""
+    empty = {name: None for name in (*DOF_NAMES, "overall")}
+    per_cell = {name: None for name in (*cells, "overall")}
+    absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
+    return {"J1": dict(empty), "J2": dict(empty), "J3": dict(per_cell),
+            "J3_dynamic": dict(per_cell), "reference_error": dict(empty),
+            "reference_error_rms": dict(absolute), "reference_error_peak": dict(absolute),
+            "J2_true": dict(empty), "signals": dict(metrics_mod.SIGNALS)}
 
 
 def cord_elongations(scenario: Scenario, q: np.ndarray) -> np.ndarray:
@@ -213,12 +221,17 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
     if scenario.run.plant in MONOLITHIC:
         try:
             series, scores, wall = _monolithic(scenario)
+            status, steps = "completed", scenario.steps
+            stages["simulation"] = "completed"
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-            raise BenchError(f"the {scenario.run.plant} simulation failed: "
-                             f"{_one_line(exc)}") from None
-        status, steps = "completed", scenario.steps
-        stages["simulation"] = "completed"
+            # Aborted, and said so in metrics.json (exit 1): the simulation keeps no series
+            # of its own to write, so the folder holds the status and the scenario.
+            status = f"aborted: the {scenario.run.plant} simulation failed: {_one_line(exc)}"
+            series, scores, wall, steps = {"t": np.zeros(0)}, _null_scores(), 0.0, 0
+            stages["simulation"] = f"failed: {_one_line(exc)}"
+            plots = False
     else:
+        check_scenario(scenario)  # before the truth's child is forked: a refusal is exit 2 here
         if pacer is not None:
             pacer.reset()
         job = None

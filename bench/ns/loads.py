@@ -40,6 +40,7 @@ import math
 import numpy as np
 from numba import njit
 
+from bench import limits
 from bench.config import DT, NSConfig, Scenario
 from bench.load_files import read_history
 
@@ -129,6 +130,21 @@ def band_limited_noise(n: int, h: float, band: tuple[float, float], seed: int) -
     return g / rms if rms > 0 else g
 
 
+#: Pulse widths beyond which a pulse adds exactly nothing (bench/limits.py).
+PULSE_REACH = limits.PULSE_REACH
+#: Pulses of a train evaluated at once (bounds the (table, pulses) temporary).
+PULSE_CHUNK = 64
+
+
+def pulses_reaching(ns, t0: float, t1: float) -> tuple[int, int]:
+    """The first and last index of the ``pulse_train`` pulses that reach [t0, t1] (s); an
+    empty range (first > last) when none does. Never enumerates ``ns.load_count``."""
+    reach = PULSE_REACH * ns.pulse_width
+    first = max(0, math.ceil((t0 - reach - ns.pulse_center) / ns.load_period))
+    last = min(ns.load_count - 1, math.floor((t1 + reach - ns.pulse_center) / ns.load_period))
+    return first, last
+
+
 def shape(scenario: Scenario, t: np.ndarray) -> np.ndarray:
     """Gamma(t) (dimensionless) of every kind but ``file``, on the times t (a table grid)."""
     ns = scenario.ns
@@ -136,8 +152,13 @@ def shape(scenario: Scenario, t: np.ndarray) -> np.ndarray:
     if kind == "pulse":
         return np.exp(-0.5 * ((t - ns.pulse_center) / ns.pulse_width) ** 2)
     if kind == "pulse_train":
-        centres = ns.pulse_center + ns.load_period * np.arange(ns.load_count)
-        return np.exp(-0.5 * ((t[:, None] - centres[None, :]) / ns.pulse_width) ** 2).sum(axis=1)
+        first, last = pulses_reaching(ns, float(t[0]), float(t[-1]))
+        out = np.zeros(len(t))
+        for start in range(first, last + 1, PULSE_CHUNK):  # memory: PULSE_CHUNK columns at most
+            centres = ns.pulse_center + ns.load_period * np.arange(start, min(start + PULSE_CHUNK,
+                                                                              last + 1))
+            out += np.exp(-0.5 * ((t[:, None] - centres[None, :]) / ns.pulse_width) ** 2).sum(axis=1)
+        return out
     if kind == "multisine":
         return fade_in(t, ns.load_ramp) * multisine(t, ns.load_frequencies)
     if kind == "random":
