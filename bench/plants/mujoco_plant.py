@@ -368,8 +368,10 @@ class MujocoPlant:
         self.model = build_model(scenario)
         self.data = mujoco.MjData(self.model)
         m = self.model
-        if abs(m.opt.timestep * self.substeps - DT) > 1e-15:
-            raise ValueError(f"model timestep {m.opt.timestep:g} s x {self.substeps} != DT")
+        # The MJCF text rounds the timestep to 10 digits (DT/3, DT/64 are not exact there);
+        # hexapod.timestep is DT / substeps within 1e-9 (bench/config.py), so the physics
+        # steps are exactly that division of the control period.
+        m.opt.timestep = DT / self.substeps
         self.geometry = hexapod_geometry(hx)
         self.pose_from_legs = hx.pose_from == "legs"
         self.kinematics = HexapodKinematics(self.geometry)

@@ -28,6 +28,25 @@ from models.hexapod import euler_rate_matrix, euler_xyz
 from models.twin import TOP_FACE_HEIGHT, TWIN_SUBSTEPS, build_twin
 
 
+#: Control steps between two looks at MuJoCo's bad-value warnings (1/8 s of simulated time:
+#: a twin that went unstable is stopped within a fraction of a second of wall time).
+BAD_VALUE_CHECK_STEPS = 256
+#: MuJoCo's warnings that mean the simulated state stopped meaning anything ("Nan, Inf or
+#: huge value in ..."; MuJoCo then resets or zeroes it and runs on).
+BAD_VALUE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                      mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+
+
+def _check_bad_values(data, k: int) -> None:
+    """ArithmeticError naming the first bad-value warning MuJoCo raised, if any."""
+    for kind in BAD_VALUE_WARNINGS:
+        if data.warning[kind].number:
+            what = kind.name.removeprefix("mjWARN_BAD").lower()
+            raise ArithmeticError(f"MuJoCo: Nan, Inf or huge value in {what} (warning "
+                                  f"{kind.name} by t = {k * DT:.3f} s); the simulation is "
+                                  "unstable")
+
+
 def simulate_twin(scenario: Scenario, steps: int | None = None,
                   q0: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Simulate the twin for ``steps`` control steps (``scenario.steps`` by default) from rest at
@@ -111,6 +130,9 @@ def simulate_twin(scenario: Scenario, steps: int | None = None,
         xfrc[4] = -c_r * wy - spring * r12
         xfrc[5] = -c_r * wz - spring * r22
         mujoco.mj_step(model, data, TWIN_SUBSTEPS)
+        if k % BAD_VALUE_CHECK_STEPS == 0:
+            _check_bad_values(data, k)
+    _check_bad_values(data, steps)
     # The Euler-angle rates, solved for every step at once: omega = E(angles) d(angles)/dt
     # (the same LAPACK solve per step as one call per step; the rates do not feed back).
     rates = np.empty((steps, 3, 3))
