@@ -160,10 +160,14 @@ def check_cost(scenario, allow_large: bool = False) -> None:
                           f"{size / 2**20:.0f} MiB (limit {MAX_LOG_BYTES / 2**20:.0f} MiB); "
                           "give --allow-large to run it anyway")
     if scenario.run.plant in ("ideal", "mujoco"):
-        cost = step_cost_s(scenario.controller.horizon)
+        c = scenario.controller
+        # the horizon the coordinator solves: regulation_adaptive has its own
+        key, horizon = (("controller.adaptive_horizon", c.adaptive_horizon)
+                        if c.kind == "regulation_adaptive" else ("controller.horizon", c.horizon))
+        cost = step_cost_s(horizon)
         if cost > MAX_STEP_COST_S:
             total = cost * scenario.steps
-            raise ConfigError("controller.horizon", f"N = {scenario.controller.horizon} costs "
+            raise ConfigError(key, f"N = {horizon} costs "
                               f"about {cost * 1e3:.0f} ms per control step (period "
                               f"{1e3 / 2048:.2f} ms; the run about {total / 60:.0f} min; limit "
                               f"{MAX_STEP_COST_S * 1e3:.0f} ms); give --allow-large to run it anyway")

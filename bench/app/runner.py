@@ -278,8 +278,10 @@ def execute(scenario: Scenario, out_dir: str | os.PathLike | None = None,
                 plots_mod.draw_figures(out_dir, series, out, plot_format,
                                        scenario.interlocks.max_spurious_energy,
                                        parallel=fork_helps(parallel_plots, False))
-            except KeyboardInterrupt:
+            except KeyboardInterrupt:  # the results are written; the figures are not all
                 _record(out, stages, "plots", "skipped (interrupted)", None)
+                if out["status"] == "completed":
+                    out["status"] = "aborted: interrupted by the user while drawing the plots"
             except Exception as exc:  # the results are on disk; say what is missing
                 line = str(exc) if isinstance(exc, plots_mod.FigureFailed) else _one_line(exc)
                 _record(out, stages, "plots", f"failed: {line}", "plots")
