@@ -662,3 +662,99 @@ def test_load_refuses_non_strict_or_abysmal_metrics_in_one_line(tmp_path, text, 
         results.load(path)
     message = str(info.value)
     assert words in message and str(path / "metrics.json") in message and "\n" not in message
+
+
+# -- issue 26: values that pass validation but broke the run ---------------------------------------
+
+def test_a_huge_pulse_train_costs_only_the_pulses_that_reach_the_run(tmp_path, capsys):
+    """load_count = 1e6 or 999999999999999 allocated 1.6 GiB to 7 PiB up front before."""
+    import tracemalloc
+
+    from bench.ns import loads
+
+    train = ["ns.load_kind=pulse_train", "ns.pulse_center=0.05", "ns.pulse_width=0.01",
+             "ns.load_period=0.02", "run.duration=0.1"]
+    few = scenarios.load("ideal", [*train, "ns.load_count=10"])
+    many = scenarios.load("ideal", [*train, f"ns.load_count={limits.MAX_INT}"])
+    t = loads.table_times(few.steps)
+    tracemalloc.start()
+    try:
+        shape_many = loads.shape(many, t)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 8 << 20, f"{peak / 2**20:.1f} MiB"
+    # 10 pulses at 0.05 + 0.02 i cover every pulse that reaches the 0.1 s table: the same
+    # load, bit for bit (the others are exactly 0.0 there).
+    np.testing.assert_array_equal(shape_many, loads.shape(few, t))
+    out = tmp_path / "out"
+    assert main(["run", "ideal", "--quiet", *[a for s in train for a in ("--set", s)], "--set",
+                 f"ns.load_count={limits.MAX_INT}", "--out", str(out)]) == 0
+    assert results.load(out).status == "completed"
+    # Many pulses inside the run are refused up front with the estimate.
+    line = _refused(capsys, ["run", "ideal", "--set", "run.duration=1", "--set",
+                             "ns.load_kind=pulse_train", "--set", "ns.load_period=1e-9", "--set",
+                             "ns.load_count=1000000000", "--out", str(tmp_path / "x")],
+                    "ns.load_count", tmp_path / "x")
+    assert "evaluations of the load table" in line
+
+
+@pytest.mark.parametrize("sets, key", [
+    (["cords.pretension=100"], "interlocks.min_tension"),
+    (["ns.gravity=0"], "interlocks.min_tension"),
+    (["ns.mass=1e15"], "interlocks.min_tension"),
+])
+def test_an_at_rest_trip_is_refused_before_the_truth_child_forks(tmp_path, sets, key):
+    """Before: the refusal came after the truth's child was forked: a traceback from the
+    child every time, and now and then a deadlock (parent in join(), child on the pipe)."""
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "bench", "run", "mujoco", "--set",
+                           "run.duration=0.1", *[a for s in sets for a in ("--set", s)],
+                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)   # a guard against the deadlock
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"rtht: error: {key}: "), lines
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("plant, sets, words", [
+    ("reference", ["ns.load_x=1e15", "ns.pulse_center=0.1", "ns.pulse_width=0.05",
+                   "run.duration=0.5"], "NS mass matrix is not positive definite"),
+    ("twin", ["ns.mass=1e15", "run.duration=2"], "MuJoCo: Nan, Inf or huge value in ctrl"),
+])
+def test_a_monolithic_simulation_that_fails_writes_its_metrics(tmp_path, capsys, plant, sets,
+                                                               words):
+    """Before: exit 1 with no metrics.json (reference), exit 0 "completed" after MuJoCo's
+    unstable-simulation warning (twin)."""
+    out = tmp_path / "out"
+    code = main(["run", plant, "--quiet", *[a for s in sets for a in ("--set", s)], "--out",
+                 str(out)])
+    assert code == 1, capsys.readouterr().err
+    run = results.load(out)
+    assert run.status.startswith(f"aborted: the {plant} simulation failed: ") and words in \
+        run.status, run.status
+    assert run.metrics["stages"]["simulation"].startswith("failed: ")
+
+
+@pytest.mark.parametrize("divisor", [3, 16, 64])
+def test_a_timestep_dividing_dt_runs(tmp_path, capsys, divisor):
+    """DT/3, DT/16, DT/64 are rounded in the MJCF text: a traceback before."""
+    from bench.config import DT
+
+    out = tmp_path / "out"
+    code = main(["run", "mujoco", "--quiet", "--set", "run.duration=0.05", "--set",
+                 f"hexapod.timestep={DT / divisor!r}", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    run = results.load(out)
+    assert run.status == "completed" and len(run["t"]) == 102
+    assert run.scenario["hexapod"]["timestep"] == DT / divisor
+
+
+def test_the_cost_refusal_reads_the_adaptive_horizon(capsys, tmp_path):
+    """regulation_adaptive solves controller.adaptive_horizon, not controller.horizon (50 on
+    OSQP ran at 122 ms a step before)."""
+    line = _refused(capsys, ["run", "mujoco-adaptive", "--set", "controller.adaptive_horizon=50",
+                             "--set", "controller.backend=osqp", "--out", str(tmp_path / "o")],
+                    "controller.adaptive_horizon", tmp_path / "o")
+    assert "ms per control step" in line

@@ -280,6 +280,10 @@ def cmd_run(args) -> int:
     started = time.perf_counter()
     scenario = _load(args)
     limits.check_cost(scenario, args.allow_large)
+    if scenario.run.plant not in runner.MONOLITHIC:
+        from bench.loop.interlocks import check_scenario
+
+        check_scenario(scenario)  # a limit the run would trip at rest: exit 2 before anything
     realtime.limit_blas_threads(1)  # the loop's matrices are tiny: a BLAS pool only adds latency
     pacer = None
     if args.realtime:
