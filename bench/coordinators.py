@@ -40,7 +40,7 @@ from bench.errors import ConfigError
 from controllers.base import CoordinatorBase, NSTerms, RunInfo, StepClock
 from controllers.params import RegulationParams
 
-__all__ = ["BUILDERS", "CoordinatorError", "PluginCoordinator", "USER_ERRORS", "adaptive_params",
+__all__ = ["BUILDERS", "USER_ERRORS", "CoordinatorError", "PluginCoordinator", "adaptive_params",
            "as_coordinator", "describe", "is_builtin", "make_coordinator", "regulation_params",
            "run_info"]
 

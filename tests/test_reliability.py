@@ -18,6 +18,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -723,10 +724,11 @@ def test_an_at_rest_trip_is_refused_before_the_truth_child_forks(tmp_path, sets,
                    "run.duration=0.5"], "NS mass matrix is not positive definite"),
     ("twin", ["ns.mass=1e15", "run.duration=2"], "MuJoCo: Nan, Inf or huge value in ctrl"),
 ])
-def test_a_monolithic_simulation_that_fails_writes_its_metrics(tmp_path, capsys, plant, sets,
-                                                               words):
+def test_a_monolithic_simulation_that_fails_writes_its_metrics(tmp_path, capsys, monkeypatch,
+                                                               plant, sets, words):
     """Before: exit 1 with no metrics.json (reference), exit 0 "completed" after MuJoCo's
     unstable-simulation warning (twin)."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT here
     out = tmp_path / "out"
     code = main(["run", plant, "--quiet", *[a for s in sets for a in ("--set", s)], "--out",
                  str(out)])
@@ -758,3 +760,56 @@ def test_the_cost_refusal_reads_the_adaptive_horizon(capsys, tmp_path):
                              "--set", "controller.backend=osqp", "--out", str(tmp_path / "o")],
                     "controller.adaptive_horizon", tmp_path / "o")
     assert "ms per control step" in line
+
+
+# -- issue 26: signals outside rtht run ---------------------------------------------------------
+
+@pytest.mark.parametrize("argv, cue", [
+    (["identify", "mujoco"], None),
+    (["render", "ideal", "--duration", "1", "--width", "160", "--height", "120"],
+     "rendering and encoding"),
+], ids=["identify", "render while encoding"])
+def test_a_signal_during_identify_or_render_says_nothing_was_written(tmp_path, argv, cue):
+    """Before: exit 1 with nothing written, where exit 1 promises results written."""
+    out = tmp_path / "out"
+    proc = _start(argv, out)
+    deadline = time.monotonic() + 240
+    if cue is None:  # identify prints nothing before it ends: wait for its staging folder
+        while time.monotonic() < deadline and not list(tmp_path.glob(".rtht-stage-*")):
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.05)
+        time.sleep(1.0)
+    else:
+        for line in proc.stderr:
+            if cue in line:
+                break
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1] == ("rtht: interrupted; nothing was written (an "
+                                               "earlier --out folder is unchanged)")
+    assert not out.exists()
+
+
+def test_ctrl_c_during_the_imports_of_python_m_bench_is_one_line(tmp_path):
+    """A KeyboardInterrupt while ``python -m bench`` imports the CLI (before its handler is
+    installed) ends in one line and exit 1, not a traceback. The interrupt is raised by an
+    import hook, at the moment a real Ctrl-C would land."""
+    hook = tmp_path / "sitecustomize.py"
+    hook.write_text(textwrap.dedent('''
+        import sys
+
+        class Interrupt:
+            def find_spec(self, name, path=None, target=None):
+                if name == "bench.app.cli":
+                    raise KeyboardInterrupt
+                return None
+
+        sys.meta_path.insert(0, Interrupt())
+    '''))
+    env = dict(os.environ, PYTHONPATH=f"{tmp_path}{os.pathsep}{ROOT}")
+    proc = subprocess.run([sys.executable, "-m", "bench", "list"], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.strip() == "rtht: interrupted; nothing was written"

@@ -96,7 +96,6 @@ def _monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, An
     series = {"t": motion["t"], "q_ns": motion["q"], "qd_ns": motion["qd"], "lam_ns": lam_ns}
     cells = tuple(str(i + 1) for i in range(np.shape(lam_ns)[1]))
     scores = _null_scores(cells)
-    empty = {name: None for name in (*DOF_NAMES, "overall")}
     if plant == "reference-linear" and scenario.run.compare_reference:
         truth = reference.simulate(scenario)
         series["q_ref"] = truth["q"]
