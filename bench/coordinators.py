@@ -275,7 +275,10 @@ class StepOverBudget(BaseException):
 
 def _command(name: str, value: Any, size: int, who: str) -> np.ndarray:
     try:
-        arr = np.array(value, dtype=float)
+        arr = np.array(value)
+        if arr.dtype.kind not in "biuf":  # complex, strings, objects (None, dicts) are refused
+            raise TypeError(f"dtype {arr.dtype}")
+        arr = arr.astype(float)
     except Exception as exc:  # noqa: BLE001 - a hostile __array__, __len__, __float__
         raise CoordinatorError(f"{who}.step returned {name} that is not numeric "
                                f"({_type_name(value)}: {describe(exc)})") from None

@@ -14,6 +14,7 @@ import tempfile
 import typing
 from pathlib import Path
 
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -133,3 +134,165 @@ def test_valid_random_short_runs_complete_and_reload(capsys, plant, seed, mass, 
         assert run.scenario["run"]["seed"] == seed
         assert len(run["t"]) == round(duration * 2048)
         assert math.isclose(run.scenario["ns"]["mass"], mass)
+
+
+# -- issue 26: hostile plug-ins, sweep names, load files and metrics files ------------------------
+
+#: Return values of a plug-in's step, as source text: valid ones and hostile ones.
+_GOOD_RETURNS = ["q_ns.copy(), -lam_ps", "list(q_ns), tuple(-lam_ps)",
+                 "np.zeros(6, dtype=np.float32), np.zeros(len(lam_ps), dtype=int)"]
+_BAD_RETURNS = ["None", "q_ns", "(q_ns,)", "(q_ns, -lam_ps, 0)", "{'u_ps': q_ns}",
+                "np.zeros(7), -lam_ps", "q_ns, np.zeros(len(lam_ps) + 1)", "q_ns[:, None], -lam_ps",
+                "'abcdef', -lam_ps", "q_ns, [None] * len(lam_ps)", "q_ns.astype(complex), -lam_ps",
+                "np.array([q_ns, q_ns], dtype=object), -lam_ps", "BadArray(), -lam_ps",
+                "BadList([q_ns, -lam_ps])", "(x for x in (q_ns, -lam_ps))", "q_ns, {'a': 1}",
+                "Raise(RuntimeError('bug'))", "Raise(SystemExit(4))", "Raise(BadStr())",
+                "Raise(MemoryError())", "Raise(RecursionError())"]
+
+_PLUGIN = '''
+import numpy as np
+
+class BadArray:
+    def __array__(self, *a, **k):
+        raise RuntimeError("no array")
+
+class BadList(list):
+    def __getitem__(self, i):
+        raise RuntimeError("no item")
+
+class BadStr(Exception):
+    def __str__(self):
+        raise RuntimeError("no str")
+
+def Raise(exc):
+    raise exc
+
+class Drawn:
+    def __init__(self, scenario):
+        pass
+    def reset(self):
+        self.k = 0
+    def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
+        self.k += 1
+        if self.k > AFTER:
+            return RETURN
+        return q_ns.copy(), -lam_ps
+'''
+
+
+@settings(max_examples=12)  # each example is a whole (short) run
+@given(ret=st.sampled_from(_GOOD_RETURNS + _BAD_RETURNS), after=st.integers(0, 60))
+def test_any_plugin_return_ends_in_0_or_1_with_loadable_results(capsys, ret, after):
+    """Whatever a plug-in's step returns or raises, after any number of good steps: exit 0
+    (valid commands) or 1 (aborted, naming the plug-in), results written and loadable, one
+    final line on stdout, no traceback."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "drawn.py"
+        path.write_text(_PLUGIN.replace("AFTER", str(after)).replace("RETURN", ret))
+        out = Path(tmp) / "out"
+        code = main(["run", "ideal", "--quiet", *SHORT, "--set",
+                     f"controller.kind={path}:Drawn", "--out", str(out)])
+        captured = capsys.readouterr()
+        assert "Traceback" not in captured.err
+        run = results.load(out)
+        if ret in _GOOD_RETURNS:
+            assert code in (0, 1), captured.err          # naive coupling may trip
+            assert "controller error" not in run.status, run.status
+        else:
+            assert code == 1, captured.err
+            assert run.status.startswith("aborted: divergence controller error"), run.status
+            assert "Drawn." in run.status, run.status
+            assert len(run["t"]) == after   # the steps before the first bad one
+        assert len(captured.out.strip().splitlines()) == 1
+
+
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string, every character outside printable ASCII escaped."""
+    return '"' + "".join(c if " " <= c <= "~" and c not in '"\\' else f"\\U{ord(c):08X}"
+                         for c in text) + '"'
+
+
+@settings(max_examples=200)  # each example reads a sweep file through the CLI
+@given(name=st.text(st.characters(codec="utf-8", exclude_categories=("Cs",)), max_size=40)
+       | st.sampled_from(["..", ".", "a/../../b", "/etc", "x\\\\..", "~", "-", "a" * 101]))
+def test_a_sweep_name_is_refused_or_names_one_folder_inside_runs(capsys, name):
+    """Through the CLI, a bad name is refused first (sweep.name); an accepted one is one
+    path component: runs/sweep-<name> never resolves outside runs/."""
+    from bench.app import sweeps
+    from bench.errors import ConfigError
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "s.toml"
+        path.write_text('[sweep]\nname = ' + _toml_string(name) + '\nbase = "reference"\n'
+                        '[sweep.set]\n"run.duration" = 3600.0\n[sweep.grid]\n"run.seed" = [1]\n')
+        try:
+            sweeps.load(str(path))
+            good = True
+        except ConfigError as exc:
+            assert exc.key == "sweep.name", exc
+            good = False
+        # with a 3600 s case, an accepted name is refused next on the case's log size
+        _assert_refused(capsys, ["sweep", str(path), "--force", "--quiet"],
+                        "case 000" if good else "sweep.name")
+        if good:
+            runs = Path(tmp, "runs").resolve()
+            assert (runs / f"sweep-{name}").resolve().parent == runs
+
+
+def _valid_npz() -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    t = np.linspace(0.0, 0.05, 20)
+    np.savez(buffer, t=t, force=np.column_stack([t, t]))
+    return buffer.getvalue()
+
+
+@st.composite
+def damaged_npz(draw) -> bytes:
+    """A valid npz cut short, with bytes overwritten, or random bytes."""
+    data = bytearray(_valid_npz())
+    kind = draw(st.sampled_from(["cut", "flip", "random"]))
+    if kind == "cut":
+        return bytes(data[:draw(st.integers(0, len(data) - 1))])
+    if kind == "flip":
+        for _ in range(draw(st.integers(1, 8))):
+            data[draw(st.integers(0, len(data) - 1))] = draw(st.integers(0, 255))
+        return bytes(data)
+    return draw(st.binary(max_size=600))
+
+
+@settings(max_examples=200)
+@given(blob=damaged_npz())
+def test_a_damaged_load_file_exits_2_naming_ns_load_file_or_runs(capsys, blob):
+    """Any bytes as an npz load file: refused in one line naming ns.load_file (or, if the
+    damage left a valid history, accepted by the check); never a traceback."""
+    from bench import scenarios
+    from bench.errors import ConfigError
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "load.npz"
+        path.write_bytes(blob)
+        sets = ["ns.load_kind=file", f"ns.load_file={path}", "run.duration=0.05"]
+        try:
+            scenarios.load("ideal", sets)
+        except ConfigError as exc:
+            assert exc.key == "ns.load_file", exc
+            _assert_refused(capsys, ["run", "ideal", *[a for s in sets for a in ("--set", s)],
+                                     "--out", str(Path(tmp) / "out")], "ns.load_file")
+
+
+@settings(max_examples=200)
+@given(text=st.text(max_size=300) | st.builds(lambda d, o: o * d + '{"status": "x"}' + "]" * d,
+                                              st.integers(0, 3000), st.sampled_from(["[", "{\"a\":"])))
+def test_any_metrics_file_loads_or_is_named_corrupt(text):
+    from bench.analysis import results as res
+
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "metrics.json").write_text(text)
+        try:
+            run = res.load(tmp)
+        except res.ResultsCorrupt as exc:
+            assert "metrics.json" in str(exc) and "\n" not in str(exc)
+        else:
+            assert isinstance(run.status, str)
