@@ -87,6 +87,13 @@ def _where(given: Path) -> Path:
       read-only filesystem, and the working directory or a folder holding it (swapping it
       would take the working directory from under the command and its shell).
     """
+    try:
+        return _resolved(given)
+    except OSError as exc:  # a name too long, a part of the path that cannot be read
+        raise ConfigError("--out", f"{str(given)!r:.200}: {exc.strerror or exc}") from None
+
+
+def _resolved(given: Path) -> Path:
     target = given
     if given.is_symlink():
         real = Path(os.path.realpath(given))
