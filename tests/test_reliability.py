@@ -813,3 +813,48 @@ def test_ctrl_c_during_the_imports_of_python_m_bench_is_one_line(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1, proc.stderr
     assert proc.stderr.strip() == "rtht: interrupted; nothing was written"
+
+
+@pytest.mark.parametrize("server", ["mute", "none"])
+def test_a_dask_scheduler_that_does_not_answer_exits_2_with_the_timeout(tmp_path, server):
+    """Before: a server that accepts and never speaks hung the sweep (killed after 300 s);
+    nothing listening took 33 s to exit 2."""
+    pytest.importorskip("distributed")
+    import socket
+    import threading
+
+    from bench.app.sweeps import execute
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    accepted = []
+    if server == "mute":
+        listener.listen(8)
+
+        def accept() -> None:
+            while True:
+                try:
+                    accepted.append(listener.accept()[0])   # and never a word
+                except OSError:
+                    return
+
+        threading.Thread(target=accept, daemon=True).start()
+    else:
+        listener.close()  # the port is free: nothing listens
+    out = tmp_path / "out"
+    try:
+        proc = subprocess.run([sys.executable, "-m", "bench", "sweep", "paper-table3",
+                               "--duration", "0.05", "--quiet", "--scheduler",
+                               f"tcp://127.0.0.1:{port}", "--out", str(out)], cwd=ROOT,
+                              capture_output=True, text=True, timeout=300)  # a hang guard
+    finally:
+        listener.close()
+        for conn in accepted:
+            conn.close()
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rtht: error: --scheduler: "), lines
+    assert f"{execute.SCHEDULER_TIMEOUT:g} s" in lines[0]
+    assert ("did not answer" if server == "mute" else "Connection refused") in lines[0]
+    assert not out.exists()

@@ -167,10 +167,53 @@ def _dask_client(scheduler: str, workers: int):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None)
         return Client(cluster), cluster
+    _probe(scheduler)
+    # The client in a daemon thread, waited for SCHEDULER_TIMEOUT: a server that accepts the
+    # connection and never speaks would otherwise hang the sweep (the thread is left behind).
+    import threading
+
+    made: list = []
+
+    def connect() -> None:
+        try:
+            made.append(Client(scheduler, timeout=SCHEDULER_TIMEOUT))
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            made.append(exc)
+
+    thread = threading.Thread(target=connect, name="rtht-dask-connect", daemon=True)
+    thread.start()
+    thread.join(SCHEDULER_TIMEOUT + 1.0)
+    if not made:
+        raise ConfigError("--scheduler", f"the Dask scheduler {scheduler!r} did not answer within "
+                                         f"{SCHEDULER_TIMEOUT:g} s (is it a Dask scheduler?)")
+    if isinstance(made[0], BaseException):
+        exc = made[0]
+        text = f"{type(exc).__name__}: {exc}".splitlines()[0][:200]
+        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler {scheduler!r} within "
+                                         f"{SCHEDULER_TIMEOUT:g} s: {text}")
+    return made[0], None
+
+
+#: Seconds to connect to a Dask scheduler and hear its answer (assumed: a scheduler on a lab
+#: network answers in well under a second; a slow one may be given --scheduler local instead).
+SCHEDULER_TIMEOUT = 10.0
+
+
+def _probe(scheduler: str) -> None:
+    """Refuse at once a tcp:// scheduler address where nothing listens (ConfigError)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(scheduler)
+    if parts.scheme != "tcp" or parts.hostname is None or parts.port is None:
+        return
     try:
-        return Client(scheduler, timeout=30), None
-    except (OSError, TimeoutError) as exc:
-        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+        with socket.create_connection((parts.hostname, parts.port), timeout=SCHEDULER_TIMEOUT):
+            pass
+    except OSError as exc:
+        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler {scheduler!r} "
+                                         f"(timeout {SCHEDULER_TIMEOUT:g} s): "
+                                         f"{exc.strerror or exc}") from None
 
 
 def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: int,
