@@ -66,11 +66,10 @@ def run_case(scenario: Scenario, out_dir: str | None,
         Path(target).mkdir(parents=True, exist_ok=True)
         try:
             metrics = runner.execute(scenario, target, plots=plots, truth_cache=truth_dir,
-                                     plot_format=plot_format)
+                                     plot_format=plot_format, interrupts=_installed())
             row = summary_row(metrics)
-        except KeyboardInterrupt:  # told to stop (bench/app/workers.py) before its loop ran
-            row = {**failed_row("interrupted before its loop"),
-                   "status": "aborted: interrupted before its loop"}
+        except KeyboardInterrupt:  # told to stop (bench/app/workers.py)
+            row = _as_written(target)
         except Exception as exc:  # a failed case is recorded, never raised
             row = failed_row(f"{type(exc).__name__}: {exc}".splitlines()[0])
             Path(target, "error.txt").write_text(traceback.format_exc())
@@ -82,6 +81,29 @@ def run_case(scenario: Scenario, out_dir: str | None,
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _installed():
+    """The worker's signal handler (bench/app/workers.py init_worker), so that the case's
+    writes are deferred spans a SIGTERM cannot cut; None outside a pool worker."""
+    import signal
+
+    from bench.app.signals import Interrupts
+
+    owner = getattr(signal.getsignal(signal.SIGTERM), "__self__", None)
+    return owner if isinstance(owner, Interrupts) else None
+
+
+def _as_written(target: str) -> dict[str, Any]:
+    """The row of a case stopped by a signal: what its folder holds (the loop's results are
+    written before anything else), else "interrupted before its loop"."""
+    from bench.analysis import results
+
+    try:
+        return summary_row(results.load(target).metrics)
+    except Exception:  # noqa: BLE001 - nothing (readable) was written
+        return {**failed_row("interrupted before its loop"),
+                "status": "aborted: interrupted before its loop"}
 
 
 def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
