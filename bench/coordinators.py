@@ -466,13 +466,16 @@ class PluginCoordinator(CoordinatorBase):
                 previous = signal.signal(signal.SIGALRM, _over_budget)
                 # the first alarm at the budget, then every tenth of it: a plug-in that
                 # catches one StepOverBudget is interrupted again
-                signal.setitimer(signal.ITIMER_REAL, budget, budget / 10)
+                timer = signal.setitimer(signal.ITIMER_REAL, budget, budget / 10)
             try:
                 out = self._call(self.inner.step, "step", *args)
             finally:
                 if alarm:
                     signal.setitimer(signal.ITIMER_REAL, 0)
                     signal.signal(signal.SIGALRM, previous)
+                    if timer[0] > 0:  # a timer of the user's own, re-armed for what was left
+                        left = max(timer[0] - (time.perf_counter() - start), 1e-6)
+                        signal.setitimer(signal.ITIMER_REAL, left, timer[1])
         except StepOverBudget:  # an alarm that landed in the bench's own lines of this call
             raise over from None
         if time.perf_counter() - start > budget:
