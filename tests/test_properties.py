@@ -4,6 +4,12 @@ as ``--set`` values and in scenario files. Each example asserts exit status 2, o
 and the exact key (``section.field`` or ``section.field[i]``) in it. The number of examples
 comes from the Hypothesis profile (tests/conftest.py: 1000 per run in "ci", new ones on
 every run); a few real short runs of valid random scenarios complete and reload.
+
+Issue 26's families, through the same CLI: any return value or exception of a plug-in's
+step (exit 0 or 1, results loadable), any sweep name (refused naming ``sweep.name``, or one
+folder inside runs/), any damaged npz as a load file (exit 2 naming ``ns.load_file``), any
+text as metrics.json (loaded, or named corrupt in one line). These run a stated number of
+examples (a run each, or a file each), not the profile's.
 """
 
 from __future__ import annotations
