@@ -258,6 +258,10 @@ LEAGUE_PANELS = (("reference_error", 1.0, "ref. error overall [%]"),
 MARKERS = "osD^vP*Xh<>"
 
 
+#: Most category labels on a summary figure's x axis (assumed: what stays legible).
+MAX_TICKS = 40
+
+
 def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
     """J2 (top) and J3 dynamic (bottom) overall against each swept key; unstable cases as red
     crosses (drawn at the top edge when their metric is not finite)."""
@@ -289,27 +293,34 @@ def plot_summary(sweep: Sweep, rows: list[dict[str, Any]], path: str | os.PathLi
             xs = [float(v) for v in raw]
             ticks = None
         else:
-            labels = list(dict.fromkeys(format_value(v) for v in raw))
-            xs = [float(labels.index(format_value(v))) for v in raw]
-            ticks = labels
+            position = {label: i for i, label in enumerate(dict.fromkeys(format_value(v)
+                                                                        for v in raw))}
+            xs = [float(position[format_value(v)]) for v in raw]
+            ticks = list(position)
         for row_ax, (metric, colour, label) in enumerate(PLOT_METRICS):
             ax = grid[2 * (col // ncols) + row_ax][col % ncols]
             values = [rows[i].get(metric) for i in members]
             finite = [v for v in values if v is not None and v > 0]
             top = max(finite) * 3 if finite else 1.0
-            for x, v, i in zip(xs, values, members):
-                if rows[i].get("stable"):
-                    if v is not None:  # a stable case without this metric (e.g. no load yet)
-                        ax.plot(x, v, "o", color=colour, ms=6)
-                else:
-                    ax.plot(x, v if v is not None else top, "x", color="tab:red", ms=9, mew=2)
+            # One call per marker kind (a sweep of 10 000 cases draws in a moment); a stable
+            # case without this metric (e.g. no load yet) has no marker.
+            good = [(x, v) for x, v, i in zip(xs, values, members)
+                    if rows[i].get("stable") and v is not None]
+            bad = [(x, v if v is not None else top) for x, v, i in zip(xs, values, members)
+                   if not rows[i].get("stable")]
+            if good:
+                ax.plot(*zip(*good), "o", color=colour, ms=6, linestyle="none")
+            if bad:
+                ax.plot(*zip(*bad), "x", color="tab:red", ms=9, mew=2, linestyle="none")
             if (finite and len(finite) == len([v for v in values if v is not None])
                     and max(finite) > LOG_SPAN * min(finite)):
                 ax.set_yscale("log")
             else:
                 ax.ticklabel_format(axis="y", useOffset=False)
-            if ticks is not None:
-                ax.set_xticks(range(len(ticks)), ticks, rotation=20, fontsize=7)
+            if ticks is not None:  # at most MAX_TICKS labels (every n-th of a long sweep)
+                every = -(-len(ticks) // MAX_TICKS)
+                ax.set_xticks(range(0, len(ticks), every), ticks[::every], rotation=20,
+                              fontsize=7)
             ax.set_ylabel(label, fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(True, alpha=0.3)
