@@ -858,3 +858,20 @@ def test_a_dask_scheduler_that_does_not_answer_exits_2_with_the_timeout(tmp_path
     assert f"{execute.SCHEDULER_TIMEOUT:g} s" in lines[0]
     assert ("did not answer" if server == "mute" else "Connection refused") in lines[0]
     assert not out.exists()
+
+
+def test_ctrl_c_while_the_plots_are_drawn_is_an_aborted_run(tmp_path, monkeypatch, capsys):
+    """Before: exit 0 "completed" with the figures missing. The interrupt is raised where
+    the figures are drawn, as a Ctrl-C there would be."""
+    from bench.app import plots
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plots, "plot_figure", interrupted)
+    out = tmp_path / "out"
+    assert main(["run", *IDEAL, "--out", str(out)]) == 1
+    run = results.load(out)
+    assert run.status == "aborted: interrupted by the user while drawing the plots"
+    assert run.metrics["stages"]["plots"] == "skipped (interrupted)"
+    assert run.metrics["J2"]["overall"] is not None and len(run["t"]) == 205
