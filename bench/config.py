@@ -834,6 +834,12 @@ class ControllerConfig(Section):
                                                  "Initial_parameters.mat P0 diagonal)",
                                           doc="rls_fir: P0 = this I when rls_initial = "
                                               "identity", gt=0)
+    plugin_step_budget: float = param(limits.PLUGIN_STEP_BUDGET, unit="s",
+                                      source="assumed (bench/limits.py: 2048 control periods, "
+                                      "generous for any coordinator meant to run in real time)",
+                                      doc="wall-clock budget of one step() of a plug-in "
+                                          "coordinator; a step that takes longer aborts the run "
+                                          "with its results written", gt=0, le=3600)
 
     def check(self) -> None:
         for name in ("ats_a0_range", "ats_a1_range", "ats_a2_range"):
@@ -1063,6 +1069,8 @@ class Scenario:
                               f"{max(self.transfer.delay_steps)} steps is not shorter than the "
                               f"run ({steps} steps)")
         self._check_safety(steps, hybrid)
+        if self.ns.load_kind == "pulse_train":  # the DT/2 load table (bench/ns/loads.py)
+            limits.check_pulse_train(self.ns, self.run.duration, 2 * steps + 1)
         if self.ns.load_kind == "file":
             from bench.load_files import read_history
 

@@ -27,6 +27,20 @@ MAX_STEP_COST_S          estimated controller cost per control step before      
 MAX_FILTER_ORDER         order of the conditioning filter (cheb2ord); beyond it the   16
                          filter's group delay is many control periods and the
                          second-order sections lose precision
+MAX_LOAD_BYTES           a load history file (``ns.load_kind = "file"``): a CSV on    64 MiB
+                         disk, each array of an npz once inflated (checked from the
+                         zip and .npy headers before reading: no zip bomb or header
+                         claiming 1e12 samples is allocated); 64 MiB is 2.8 M
+                         samples, 23 min at the DT/2 the load is tabulated at
+MAX_PULSE_EVALUATIONS    pulse evaluations of a ``pulse_train`` load table (pulses    1e9
+                         that reach the run x table points; about 10 s): only the
+                         pulses within PULSE_REACH widths of the run are evaluated,
+                         so a huge ``ns.load_count`` costs nothing, a tiny
+                         ``ns.load_period`` with many pulses in the run is refused
+PLUGIN_STEP_BUDGET       ``controller.plugin_step_budget`` (its default): wall-clock  1 s
+                         seconds one step() of a plug-in coordinator may take before
+                         the run aborts (2048 control periods; a plug-in that hangs
+                         must not hang the bench or a sweep)
 =======================  ==========================================================  ========
 """
 
@@ -49,6 +63,12 @@ MAX_SWEEP_CASES = 1000
 MAX_LOG_BYTES = 512 << 20
 MAX_STEP_COST_S = 0.010
 MAX_FILTER_ORDER = 16
+MAX_LOAD_BYTES = 64 << 20
+PLUGIN_STEP_BUDGET = 1.0
+MAX_PULSE_EVALUATIONS = 1e9
+#: Pulse widths beyond which exp(-x^2 / 2) is exactly 0.0 in float64 (x^2 / 2 > 745.2, below
+#: the smallest subnormal): a pulse farther than this from the run adds nothing to its load.
+PULSE_REACH = 39.0
 #: Dense floating-point rate the horizon cost estimate assumes, flop/s (assumed: one core).
 FLOPS = 1.0e9
 #: Logged float64 columns per control step of a hybrid run (RunLog, q_ref, elongation, the
@@ -142,10 +162,14 @@ def check_cost(scenario, allow_large: bool = False) -> None:
     from bench.rig import PLANTS
 
     if PLANTS[scenario.run.plant].hybrid:
-        cost = step_cost_s(scenario.controller.horizon)
+        c = scenario.controller
+        # the horizon the coordinator solves: regulation_adaptive has its own
+        key, horizon = (("controller.adaptive_horizon", c.adaptive_horizon)
+                        if c.kind == "regulation_adaptive" else ("controller.horizon", c.horizon))
+        cost = step_cost_s(horizon)
         if cost > MAX_STEP_COST_S:
             total = cost * scenario.steps
-            raise ConfigError("controller.horizon", f"N = {scenario.controller.horizon} costs "
+            raise ConfigError(key, f"N = {horizon} costs "
                               f"about {cost * 1e3:.0f} ms per control step (period "
                               f"{1e3 / 2048:.2f} ms; the run about {total / 60:.0f} min; limit "
                               f"{MAX_STEP_COST_S * 1e3:.0f} ms); give --allow-large to run it anyway")
@@ -171,6 +195,18 @@ def check_output_space(folder: Path, need: int) -> None:
 def output_bytes(scenario) -> int:
     """Estimated bytes a run writes (series plus plots and metrics)."""
     return log_bytes(scenario.steps) + FIXED_OUTPUT_BYTES
+
+
+def check_pulse_train(ns, duration: float, table_points: int) -> None:
+    """Refuse (``ns.load_count``) a pulse train whose pulses reaching the run, times the
+    load table's points, exceed MAX_PULSE_EVALUATIONS."""
+    reach = PULSE_REACH * ns.pulse_width
+    reaching = min(float(ns.load_count), (duration + 2 * reach) / ns.load_period + 1)
+    if reaching * table_points > MAX_PULSE_EVALUATIONS:
+        raise ConfigError("ns.load_count", f"about {reaching:.3g} pulses reach the "
+                          f"{duration:g} s run (ns.load_period = {ns.load_period:g} s): "
+                          f"{reaching * table_points:.3g} evaluations of the load table, limit "
+                          f"{MAX_PULSE_EVALUATIONS:.0e}; lengthen ns.load_period")
 
 
 def check_scheduler(address: str | None) -> None:

@@ -7,6 +7,7 @@ written); 2 bad input, with a one-line message naming the key and no traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -165,11 +166,17 @@ def default_out_dir(name: str) -> Path:
                                "with --out")
 
 
-def _target(args, name: str) -> Path:
-    """``--out``, or without it the first free default folder runs/NAME[-N]."""
+def _target(args, name: str, key: str = "name") -> Path:
+    """``--out``, or without it the first free default folder runs/NAME[-N]. NAME must be
+    one folder inside runs/ (``key`` names the field it came from, exit 2 otherwise): a
+    default folder, ``--force`` included, never reaches outside runs/."""
     if args.out is not None:
         return args.out
-    return Path("runs") / name if args.force else default_out_dir(name)
+    runs = Path("runs")
+    if name in ("", ".", "..") or "/" in name or "\\" in name or "\0" in name:
+        raise ConfigError(key, f"{name!r:.120} cannot name a folder inside runs/; rename it or "
+                               "give --out")
+    return runs / name if args.force else default_out_dir(name)
 
 
 def _out_folder(args, scenario, suffix: str = ""):
@@ -299,6 +306,10 @@ def cmd_run(args) -> int:
         exports = export.parse_formats(args.export)
     scenario = _load(args)
     limits.check_cost(scenario, args.allow_large)
+    if scenario.run.plant not in runner.MONOLITHIC:
+        from bench.loop.interlocks import check_scenario
+
+        check_scenario(scenario)  # a limit the run would trip at rest: exit 2 before anything
     realtime.limit_blas_threads(1)  # the loop's matrices are tiny: a BLAS pool only adds latency
     pacer = None
     if args.realtime:
@@ -423,7 +434,7 @@ def cmd_sweep(args) -> int:
             limits.check_cost(scenario, args.allow_large)
         except ConfigError as exc:
             raise ConfigError(f"case {case.id}", str(exc)) from None
-    out = _target(args, f"sweep-{sweep.name}")
+    out = _target(args, f"sweep-{sweep.name}", "sweep.name")
     need = sum(limits.output_bytes(s) for s in sweep.scenarios)
     from bench.app.heartbeat import Heartbeat
 
@@ -445,6 +456,7 @@ def cmd_sweep(args) -> int:
         except KeyboardInterrupt:
             with args.interrupts.deferred():  # the summary of what finished is written
                 folder.commit()
+                args.written = out
             raise
         with args.interrupts.deferred():
             folder.commit()
@@ -573,14 +585,71 @@ COMMANDS = {"list": cmd_list, "run": cmd_run, "identify": cmd_identify, "render"
             "sweep": cmd_sweep, "view": cmd_view, "bench": cmd_bench}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from bench.app.signals import Interrupts
-
-    interrupts = Interrupts()
+def _thread_raised(args) -> None:
+    """``threading.excepthook`` during a command: a thread (a plug-in's own) that raises is
+    named in one line on stderr, with no traceback; the command's outcome is its own."""
+    if args.exc_type is SystemExit:
+        return
     try:
+        text = str(args.exc_value).splitlines()[0][:200]
+    except Exception:  # noqa: BLE001 - a hostile __str__
+        text = ""
+    name = getattr(args.thread, "name", "?")
+    print(f"rtht: warning: thread {name!r} raised {args.exc_type.__name__}"
+          + (f": {text}" if text else ""), file=sys.stderr, flush=True)
+
+
+def _threads_left() -> list[str]:
+    """Names of the non-daemon threads still running besides this one (a plug-in's)."""
+    import threading
+
+    return [t.name for t in threading.enumerate()
+            if t is not threading.current_thread() and not t.daemon and t.is_alive()]
+
+
+def _interrupted_line(args) -> str:
+    written = getattr(args, "written", None) if args is not None else None
+    if written:
+        return f"rtht: interrupted; what had finished is written in {written}"
+    return "rtht: interrupted; nothing was written (an earlier --out folder is unchanged)"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one ``rtht`` command; its exit status (0, 1, 2; the module docstring).
+
+    Called without ``argv`` it is the program (the ``rtht`` script, ``python -m bench``): once
+    the command has ended and its output is flushed, a non-daemon thread left running (a
+    plug-in's) does not keep the process alive: it ends with the command's status.
+    """
+    import threading
+
+    hook = threading.excepthook
+    threading.excepthook = _thread_raised
+    try:
+        code = _main(argv)
+    finally:
+        threading.excepthook = hook
+    if argv is None:
+        left = _threads_left()
+        if left:
+            print(f"rtht: note: {len(left)} thread(s) left running by user code "
+                  f"({', '.join(left)[:200]}) end with the process", file=sys.stderr)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = None
+    try:
+        from bench.app.signals import Interrupts
+
+        interrupts = Interrupts()
         with interrupts:  # SIGINT, SIGTERM and SIGHUP alike (bench/app/signals.py)
             args = build_parser().parse_args(argv)
             args.interrupts = interrupts
+            args.written = None
             return COMMANDS[args.command](args)
     except ConfigError as exc:
         print(f"rtht: error: {exc}", file=sys.stderr)
@@ -589,7 +658,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rtht: error: {exc}", file=sys.stderr)
         return EXIT_ABORTED
     except KeyboardInterrupt:
-        print("rtht: interrupted", file=sys.stderr)
+        print(_interrupted_line(args), file=sys.stderr)
         return EXIT_ABORTED
     except BrokenPipeError:  # the reader left (rtht list | head -2): nothing more to say
         import os

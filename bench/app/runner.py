@@ -16,14 +16,15 @@ import numpy as np
 
 from bench.analysis import results
 from bench.app.processes import ForkedCallFailed, fork_helps
-from bench.app.scoring import cord_elongations, monolithic, score  # noqa: F401 (the API)
+from bench.app.scoring import cord_elongations, monolithic, null_scores, score  # noqa: F401
 from bench.app.signals import Interrupts, NoInterrupts
 from bench.app.truth import (MONOLITHIC, TruthJob, cached_truth, truth_file,  # noqa: F401
                              truth_key, truth_name, truth_of)
 from bench.config import DT, Scenario
-from bench.errors import BenchError, ConfigError
+from bench.errors import ConfigError
 from bench.loop import realtime
 from bench.loop.hybrid import LoopResult, StepHook, run_hybrid
+from bench.loop.interlocks import check_scenario
 
 Progress = Callable[[int, int, float], None]
 
@@ -100,12 +101,18 @@ def execute(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathLike |
     if scenario.run.plant in MONOLITHIC:
         try:
             series, scores, wall = monolithic(scenario)
+            status, steps = "completed", scenario.steps
+            stages["simulation"] = "completed"
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-            raise BenchError(f"the {scenario.run.plant} simulation failed: "
-                             f"{_one_line(exc)}") from None
-        status, steps = "completed", scenario.steps
-        stages["simulation"] = "completed"
+            # Aborted, and said so in metrics.json (exit 1): the simulation keeps no series
+            # of its own to write, so the folder holds the status and the scenario.
+            status = f"aborted: the {scenario.run.plant} simulation failed: {_one_line(exc)}"
+            series, scores, wall, steps = ({"t": np.zeros(0)},
+                                           null_scores(scenario.links.cell_names), 0.0, 0)
+            stages["simulation"] = f"failed: {_one_line(exc)}"
+            plots = False
     else:
+        check_scenario(scenario)  # before the truth's child is forked: a refusal is exit 2 here
         if pacer is not None:
             pacer.reset()
         job = None
@@ -153,8 +160,10 @@ def execute(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathLike |
                 plots_mod.draw_figures(out_dir, named, out, plot_format,
                                        scenario.interlocks.max_spurious_energy,
                                        parallel=fork_helps(parallel_plots, False))
-            except KeyboardInterrupt:
+            except KeyboardInterrupt:  # the results are written; the figures are not all
                 _record(out, stages, "plots", "skipped (interrupted)", None)
+                if out["status"] == "completed":
+                    out["status"] = "aborted: interrupted by the user while drawing the plots"
             except Exception as exc:  # the results are on disk; say what is missing
                 line = str(exc) if isinstance(exc, plots_mod.FigureFailed) else _one_line(exc)
                 _record(out, stages, "plots", f"failed: {line}", "plots")

@@ -24,13 +24,7 @@ def monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, Any
     lam_ns = -np.asarray(motion["lam"]) if kind.lam_is_tension else motion["lam"]
     wall = time.perf_counter() - start
     series = {"t": motion["t"], "q_ns": motion["q"], "qd_ns": motion["qd"], "lam_ns": lam_ns}
-    empty = {name: None for name in (*DOF_NAMES, "overall")}
-    cells = {name: None for name in (*scenario.links.cell_names, "overall")}
-    scores: dict[str, Any] = {"J1": dict(empty), "J2": dict(empty), "J3": dict(cells),
-                              "J3_dynamic": dict(cells), "reference_error": dict(empty)}
-    absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
-    scores.update({"reference_error_rms": dict(absolute), "reference_error_peak": dict(absolute),
-                   "J2_true": dict(empty), "signals": dict(metrics_mod.SIGNALS)})
+    scores = null_scores(scenario.links.cell_names)
     q_ref = None
     if kind.truth is not None and scenario.run.compare_reference:
         truth = plants.simulate(scenario, kind.truth)
@@ -39,6 +33,18 @@ def monolithic(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, Any
             series["q_ns"] - truth["q"], truth["q"], DOF_NAMES)
     _add_community_indices(scores, series, series["q_ns"], None, q_ref, loads.onset(scenario))
     return series, scores, wall
+
+
+def null_scores(cells: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The indices of a run that has none (a monolithic simulation): every entry None;
+    ``cells`` names the load cells of J3."""
+    empty = {name: None for name in (*DOF_NAMES, "overall")}
+    per_cell = {name: None for name in (*cells, "overall")}
+    absolute = {name: None for name in (*DOF_NAMES, "translation", "rotation")}
+    return {"J1": dict(empty), "J2": dict(empty), "J3": dict(per_cell),
+            "J3_dynamic": dict(per_cell), "reference_error": dict(empty),
+            "reference_error_rms": dict(absolute), "reference_error_peak": dict(absolute),
+            "J2_true": dict(empty), "signals": dict(metrics_mod.SIGNALS)}
 
 
 def _add_community_indices(scores: dict[str, Any], series: dict[str, np.ndarray],

@@ -66,11 +66,11 @@ def run_case(scenario: Scenario, out_dir: str | None,
         Path(target).mkdir(parents=True, exist_ok=True)
         try:
             metrics = runner.execute(scenario, target, plots=plots, truth_cache=truth_dir,
-                                     plot_format=plot_format, force=True)  # its case folder
+                                     plot_format=plot_format, force=True,  # its case folder
+                                     interrupts=_installed())
             row = summary_row(metrics)
-        except KeyboardInterrupt:  # told to stop (bench/app/workers.py) before its loop ran
-            row = {**failed_row("interrupted before its loop"),
-                   "status": "aborted: interrupted before its loop"}
+        except KeyboardInterrupt:  # told to stop (bench/app/workers.py)
+            row = _as_written(target)
         except Exception as exc:  # a failed case is recorded, never raised
             row = failed_row(f"{type(exc).__name__}: {exc}".splitlines()[0])
             Path(target, "error.txt").write_text(traceback.format_exc())
@@ -82,6 +82,29 @@ def run_case(scenario: Scenario, out_dir: str | None,
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _installed():
+    """The worker's signal handler (bench/app/workers.py init_worker), so that the case's
+    writes are deferred spans a SIGTERM cannot cut; None outside a pool worker."""
+    import signal
+
+    from bench.app.signals import Interrupts
+
+    owner = getattr(signal.getsignal(signal.SIGTERM), "__self__", None)
+    return owner if isinstance(owner, Interrupts) else None
+
+
+def _as_written(target: str) -> dict[str, Any]:
+    """The row of a case stopped by a signal: what its folder holds (the loop's results are
+    written before anything else), else "interrupted before its loop"."""
+    from bench.analysis import results
+
+    try:
+        return summary_row(results.load(target).metrics)
+    except Exception:  # noqa: BLE001 - nothing (readable) was written
+        return {**failed_row("interrupted before its loop"),
+                "status": "aborted: interrupted before its loop"}
 
 
 def _run_pool(jobs: list[tuple[int, Scenario, str]], workers: int,
@@ -167,10 +190,53 @@ def _dask_client(scheduler: str, workers: int):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None)
         return Client(cluster), cluster
+    _probe(scheduler)
+    # The client in a daemon thread, waited for SCHEDULER_TIMEOUT: a server that accepts the
+    # connection and never speaks would otherwise hang the sweep (the thread is left behind).
+    import threading
+
+    made: list = []
+
+    def connect() -> None:
+        try:
+            made.append(Client(scheduler, timeout=SCHEDULER_TIMEOUT))
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            made.append(exc)
+
+    thread = threading.Thread(target=connect, name="rtht-dask-connect", daemon=True)
+    thread.start()
+    thread.join(SCHEDULER_TIMEOUT + 1.0)
+    if not made:
+        raise ConfigError("--scheduler", f"the Dask scheduler {scheduler!r} did not answer within "
+                                         f"{SCHEDULER_TIMEOUT:g} s (is it a Dask scheduler?)")
+    if isinstance(made[0], BaseException):
+        exc = made[0]
+        text = f"{type(exc).__name__}: {exc}".splitlines()[0][:200]
+        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler {scheduler!r} within "
+                                         f"{SCHEDULER_TIMEOUT:g} s: {text}")
+    return made[0], None
+
+
+#: Seconds to connect to a Dask scheduler and hear its answer (assumed: a scheduler on a lab
+#: network answers in well under a second; a slow one may be given --scheduler local instead).
+SCHEDULER_TIMEOUT = 10.0
+
+
+def _probe(scheduler: str) -> None:
+    """Refuse at once a tcp:// scheduler address where nothing listens (ConfigError)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(scheduler)
+    if parts.scheme != "tcp" or parts.hostname is None or parts.port is None:
+        return
     try:
-        return Client(scheduler, timeout=30), None
-    except (OSError, TimeoutError) as exc:
-        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+        with socket.create_connection((parts.hostname, parts.port), timeout=SCHEDULER_TIMEOUT):
+            pass
+    except OSError as exc:
+        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler {scheduler!r} "
+                                         f"(timeout {SCHEDULER_TIMEOUT:g} s): "
+                                         f"{exc.strerror or exc}") from None
 
 
 def _run_dask(jobs: list[tuple[int, Scenario, str]], scheduler: str, workers: int,

@@ -24,6 +24,10 @@ from bench.analysis.paper import TABLE_3
 from bench.config import SECTIONS, Scenario
 from bench.errors import ConfigError
 
+#: A sweep's name (it names the default output folder, runs/sweep-<name>): the rule of
+#: scenario names in bench/scenarios.py, one path component that cannot climb out of runs/.
+NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
+
 SUMMARY_CSV, SUMMARY_MD, SUMMARY_PNG, SWEEP_JSON = ("summary.csv", "summary.md", "summary.png",
                                                     "sweep.json")
 #: The statistics of an uncertainty sweep (one row per coordinator and index) and its figure.
@@ -637,6 +641,10 @@ def load_file(path: Path, duration: float | None = None, allow_large: bool = Fal
     for key, value in (("sweep.name", name), ("sweep.description", description)):
         if not isinstance(value, str):
             raise ConfigError(key, f"must be a string, got {value!r}")
+    if not NAME.fullmatch(name):
+        # The name is the default output folder, runs/sweep-<name>: one path component.
+        raise ConfigError("sweep.name", f"must be letters, digits, '.', '_' or '-' (not starting "
+                          f"with '.'), at most 100 characters, in {path}; got {name!r:.120}")
     _check_duration(duration)
     return build(name, description, base, cases, keys, duration, fixed)
 
