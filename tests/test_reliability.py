@@ -27,7 +27,7 @@ import pytest
 
 from bench import limits, scenarios
 from bench.analysis import results
-from bench.app import outdir, runner
+from bench.app import outdir, runner, truth
 from bench.app.cli import main
 from bench.errors import ConfigError
 
@@ -185,7 +185,7 @@ def test_a_failing_truth_keeps_the_loop_results_and_exits_1(tmp_path, monkeypatc
     def boom(scenario, steps=None):
         raise OverflowError("math range error")
 
-    monkeypatch.setattr(runner, "truth_of", boom)
+    monkeypatch.setattr(truth, "truth_of", boom)  # what runner.cached_truth calls
     out = tmp_path / "out"
     assert main(["run", *IDEAL, "--out", str(out)]) == 1
     run = results.load(out)
@@ -702,7 +702,8 @@ def test_a_huge_pulse_train_costs_only_the_pulses_that_reach_the_run(tmp_path, c
 
 @pytest.mark.parametrize("sets, key", [
     (["cords.pretension=100"], "interlocks.min_tension"),
-    (["ns.gravity=0"], "interlocks.min_tension"),
+    # no weight to carry: the solved pretension is 0, a tension-only cord would hang slack
+    (["ns.gravity=0"], "specimen.links[0].pretension"),
     (["ns.mass=1e15"], "interlocks.min_tension"),
 ])
 def test_an_at_rest_trip_is_refused_before_the_truth_child_forks(tmp_path, sets, key):
