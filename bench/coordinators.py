@@ -10,9 +10,10 @@ protocol of :mod:`controllers.base` (``reset()`` and the eight-argument ``step``
 Every coordinator the loop runs goes through :func:`as_coordinator`: a built-in (a
 :class:`controllers.base.CoordinatorBase`) is used as it is; anything else is wrapped in
 :class:`PluginCoordinator`, which gives it the optional members' defaults, hands it copies
-of its inputs (safe to store), and checks what it returns (two arrays of 6 and 4 numbers); a
-plug-in that raises or returns anything else ends the run with a clear "aborted: divergence
-controller error ..." status, its results written. A non-finite command is caught by the
+of its inputs (safe to store), and checks what it returns (two arrays of 6 and n_links
+numbers, n_links = ``scenario.links.n``); a plug-in that raises or returns anything else
+ends the run with a clear "aborted: divergence controller error ..." status, its results
+written. A non-finite command is caught by the
 interlocks like any other ("non-finite command", naming the channel).
 
 The loop is the only other module that knows what a coordinator is; this is the only one
@@ -33,6 +34,7 @@ import numpy as np
 
 from bench.config import DT, ControllerConfig, Scenario
 from bench.errors import ConfigError
+from bench.rig import PAPER_LINK_NAMES
 from controllers.base import CoordinatorBase, NSTerms, RunInfo, StepClock
 from controllers.params import RegulationParams
 
@@ -44,29 +46,37 @@ class CoordinatorError(ValueError):
     """A coordinator raised, or returned something that is not a command; the run aborts."""
 
 
-def regulation_params(cfg: ControllerConfig, dt: float = DT) -> RegulationParams:
-    """The regulation coordinator's parameters from ``controller.*``."""
-    names = [f for f in RegulationParams.__dataclass_fields__ if f != "dt"]
-    return RegulationParams(dt=dt, **{name: getattr(cfg, name) for name in names})
+def _links(n_links: int | None) -> int:
+    """``n_links``, or the paper's four cords when None (a caller without a scenario)."""
+    return len(PAPER_LINK_NAMES) if n_links is None else int(n_links)
+
+
+def regulation_params(cfg: ControllerConfig, dt: float = DT,
+                      n_links: int | None = None) -> RegulationParams:
+    """The regulation coordinator's parameters from ``controller.*`` for a specimen of
+    ``n_links`` links (``scenario.links.n``; None: the paper's four cords)."""
+    names = [f for f in RegulationParams.__dataclass_fields__ if f not in ("dt", "n_links")]
+    return RegulationParams(dt=dt, n_links=_links(n_links),
+                            **{name: getattr(cfg, name) for name in names})
 
 
 def _regulation(scenario: Scenario):
     from controllers.mpc import make_regulation
 
-    return make_regulation(regulation_params(scenario.controller))
+    return make_regulation(regulation_params(scenario.controller, n_links=scenario.links.n))
 
 
 def _naive(scenario: Scenario):
     from controllers.naive import NaiveCoordinator
 
-    return NaiveCoordinator()
+    return NaiveCoordinator(scenario.links.n)
 
 
 def _horiuchi(scenario: Scenario):
     from controllers.horiuchi import HoriuchiCoordinator, HoriuchiParams
 
     c = scenario.controller
-    return HoriuchiCoordinator(HoriuchiParams(order=c.horiuchi_order,
+    return HoriuchiCoordinator(HoriuchiParams(n_links=scenario.links.n, order=c.horiuchi_order,
                                               sample_spacing=c.horiuchi_sample_spacing),
                                c.delay_steps)
 
@@ -75,7 +85,8 @@ def _model_based(scenario: Scenario):
     from controllers.model_based import ModelBasedCoordinator, ModelBasedParams
 
     c = scenario.controller
-    return ModelBasedCoordinator(ModelBasedParams(height=scenario.ns.height,
+    return ModelBasedCoordinator(ModelBasedParams(n_links=scenario.links.n,
+                                                  height=scenario.ns.height,
                                                   known_load=c.model_based_known_load),
                                  DT, c.delay_steps)
 
@@ -85,13 +96,14 @@ def _tracking_mpc(scenario: Scenario):
 
     c = scenario.controller
     return TrackingMPC(TrackingParams(
-        dt=DT, backend=c.backend, horizon=c.tracking_mpc_horizon,
+        dt=DT, n_links=scenario.links.n, backend=c.backend, horizon=c.tracking_mpc_horizon,
         prediction_steps=c.prediction_steps, ts_model=c.ts_model, tau_model=c.tau_model,
         weight_increment=c.tracking_mpc_weight_increment,
         bound_displacement=c.bound_displacement, bound_rotation=c.bound_rotation,
         height=scenario.ns.height), c.delay_steps)
-def adaptive_params(cfg: ControllerConfig, dt: float = DT):
-    """The adaptive regulation coordinator's parameters from ``controller.*``: the TS model
+def adaptive_params(cfg: ControllerConfig, dt: float = DT, n_links: int | None = None):
+    """The adaptive regulation coordinator's parameters from ``controller.*`` for a specimen of
+    ``n_links`` links (``scenario.links.n``; None: the paper's four cords): the TS model
     from ``ts_model_file`` if given, else ``delay_steps`` and ``ts_lag``."""
     from controllers.regulation_adaptive import AdaptiveParams
 
@@ -105,7 +117,8 @@ def adaptive_params(cfg: ControllerConfig, dt: float = DT):
         raise ConfigError("controller.delay_steps", "regulation_adaptive needs every delay "
                                                     ">= 2 control steps (the force of eq. (A1)"
                                                     " uses commands already sent)")
-    return AdaptiveParams(dt=dt, delay_steps=delay, lag=lag, adapt=cfg.adapt,
+    return AdaptiveParams(dt=dt, n_links=_links(n_links), delay_steps=delay, lag=lag,
+                          adapt=cfg.adapt,
                           adapt_start=cfg.adapt_start, memory=cfg.adapt_memory,
                           delay_range=cfg.adapt_delay_range, delay_rate=cfg.adapt_delay_rate,
                           stiffness_rate=cfg.adapt_stiffness_rate, gain_rate=cfg.adapt_gain_rate,
@@ -119,7 +132,7 @@ def adaptive_params(cfg: ControllerConfig, dt: float = DT):
 def _regulation_adaptive(scenario: Scenario):
     from controllers.regulation_adaptive import RegulationAdaptive
 
-    return RegulationAdaptive(adaptive_params(scenario.controller))
+    return RegulationAdaptive(adaptive_params(scenario.controller, n_links=scenario.links.n))
 
 
 #: Built-in kinds: name -> (one line for ``rtht list``, builder(scenario)). Keep in step with
@@ -141,7 +154,10 @@ BUILDERS: dict[str, tuple[str, Callable[[Scenario], Any]]] = {
 
 
 def run_info(scenario: Scenario, clock: StepClock | None = None) -> RunInfo:
-    """What a run tells its coordinator before it starts (:class:`controllers.base.RunInfo`)."""
+    """What a run tells its coordinator before it starts (:class:`controllers.base.RunInfo`):
+    the load (steps + 1, 3) at C (F_x, F_y from the load case, F_z = 0) and the specimen's
+    layout from ``scenario.links`` (names, pretensions, the predictive model's stiffness
+    ``controller.stiffness_scale`` times each link's)."""
     from bench.ns.loads import external_load, load_vector
 
     steps = scenario.steps
@@ -150,9 +166,11 @@ def run_info(scenario: Scenario, clock: StepClock | None = None) -> RunInfo:
     for k in range(steps + 1):
         load[k, 0], load[k, 1] = external_load(lp, k * DT)
     load.flags.writeable = False
+    links = scenario.links
     return RunInfo(dt=DT, steps=steps, delay_steps=tuple(scenario.controller.delay_steps),
-                   load=load, mass=scenario.ns.mass, pretension=scenario.pretension,
-                   cord_stiffness=scenario.controller.stiffness_scale * scenario.cords.stiffness,
+                   load=load, mass=scenario.ns.mass, link_names=links.names,
+                   pretension=links.pretension,
+                   link_stiffness=scenario.controller.stiffness_scale * links.stiffness,
                    clock=StepClock() if clock is None else clock)
 
 
@@ -233,7 +251,7 @@ class PluginCoordinator(CoordinatorBase):
 
     Each ``step`` hands the wrapped object fresh copies of the measurement, the NS state,
     the NS model and G (so it may keep them), and checks its return: ``(u_ps, u_ns)`` with 6
-    and 4 numbers (arrays, lists or tuples). Anything else, or an exception, raises
+    and n_links numbers (arrays, lists or tuples). Anything else, or an exception, raises
     :class:`CoordinatorError`, which the loop turns into an abort with its results written.
     """
 
@@ -241,7 +259,7 @@ class PluginCoordinator(CoordinatorBase):
         self.inner = inner
         self.name = type(inner).__name__
         self.u_ps = np.zeros(6)
-        self.u_ns = np.zeros(4)
+        self.u_ns = np.zeros(0)               # one per link, sized by bind (RunInfo.n_links)
 
     @property
     def solver_failures(self) -> int:
@@ -254,6 +272,7 @@ class PluginCoordinator(CoordinatorBase):
 
     def bind(self, info: RunInfo) -> None:
         self.info = info
+        self.u_ns = np.zeros(info.n_links)
         bind = getattr(self.inner, "bind", None)
         if callable(bind):
             self._call(bind, "bind", info)
@@ -287,5 +306,5 @@ class PluginCoordinator(CoordinatorBase):
             raise CoordinatorError(f"{self.name}.step must return (u_ps, u_ns), got "
                                    f"{type(out).__name__}")
         self.u_ps[:] = _command("u_ps", out[0], 6, self.name)
-        self.u_ns[:] = _command("u_ns", out[1], 4, self.name)
+        self.u_ns[:] = _command("u_ns", out[1], self.u_ns.shape[0], self.name)
         return self.u_ps, self.u_ns

@@ -31,16 +31,23 @@ import numpy as np
 from numba import njit
 
 from controllers.base import CoordinatorBase, RunInfo
+from controllers.params import link_count
+from controllers.prediction import NQ
 
 __all__ = ["HoriuchiCoordinator", "HoriuchiParams", "lagrange_weights"]
 
 
 @dataclass(frozen=True)
 class HoriuchiParams:
-    """``order`` p of the polynomial; ``sample_spacing`` s between its samples (control steps)."""
+    """``n_links`` the specimen's links (lam and u_NS (n_links,)); ``order`` p of the
+    polynomial; ``sample_spacing`` s between its samples (control steps)."""
 
+    n_links: int
     order: int = 3
     sample_spacing: int = 31
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_links", link_count(self.n_links))
 
 
 def lagrange_weights(order: int, spacing: int, ahead: np.ndarray) -> np.ndarray:
@@ -73,7 +80,7 @@ def extrapolate_into(history: np.ndarray, head: int, spacing: int, weights: np.n
 
 
 class HoriuchiCoordinator(CoordinatorBase):
-    """Lagrange extrapolation of q_NS by delay_steps[i] per DOF; u_NS = -lam_PS.
+    """Lagrange extrapolation of q_NS by delay_steps[i] per DOF; u_NS = -lam_PS (n_links,).
 
     ``weights`` (6, p + 1) after :meth:`bind`; ``step`` returns internal buffers.
     """
@@ -81,9 +88,9 @@ class HoriuchiCoordinator(CoordinatorBase):
     def __init__(self, params: HoriuchiParams, delay_steps=(0, 0, 0, 0, 0, 0)) -> None:
         self.params = params
         p, s = params.order, params.sample_spacing
-        self.history = np.zeros((p * s + 1, 6))
-        self.u_ps = np.zeros(6)
-        self.u_ns = np.zeros(4)
+        self.history = np.zeros((p * s + 1, NQ))
+        self.u_ps = np.zeros(NQ)
+        self.u_ns = np.zeros(params.n_links)
         self._set_delays(delay_steps)
         self.reset()
 

@@ -38,18 +38,24 @@ from numba import njit
 from controllers.base import CoordinatorBase, RunInfo
 from controllers.closed_form import _ns_arrays
 from controllers.linalg import cholesky_solve_mat
-from controllers.prediction import NLAM, NQ, NX, fill_ns_continuous
+from controllers.params import link_count
+from controllers.prediction import NQ, NX, fill_ns_continuous, ns_work_shape
 
 __all__ = ["ModelBasedCoordinator", "ModelBasedParams", "NSPredictor", "load_map"]
 
 
 @dataclass(frozen=True)
 class ModelBasedParams:
-    """``height`` h of the NS box (m, ns.height: C lies h/2 below the top face);
-    ``known_load``: use the known future external load (False: hold the load at F(t_k))."""
+    """``n_links`` the specimen's links (J (n_links, 6), lam and u_NS (n_links,)); ``height``
+    h of the NS box (m, ns.height: C lies h/2 below the top face); ``known_load``: use the
+    known future external load (False: hold the load at F(t_k))."""
 
+    n_links: int
     height: float = 0.5
     known_load: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_links", link_count(self.n_links))
 
 
 @njit(cache=True)
@@ -90,7 +96,7 @@ def _derivative_lower(at, bt, ct, minv_l, x, lam, df, out):
         v = ct[NQ + r]
         for s in range(NX):
             v += at[NQ + r, s] * x[s]
-        for s in range(NLAM):
+        for s in range(lam.shape[0]):
             v += bt[NQ + r, s] * lam[s]
         for c in range(3):
             v += minv_l[r, c] * df[c]
@@ -102,11 +108,12 @@ def predict_into(m, f, j, k_ns, c_ns, q, qd, lam0, lam1, load, k, dt, height, us
                  targets, at, bt, ct, work, minv_l, x, xt, k1, k2, df0, df1, out) -> bool:
     """Poses ``out[r, i] = q_i(t_k + targets[r, i] dt)`` of the linearized NS (eq. (35)).
 
-    ``m, f, j, k_ns, c_ns`` the NS terms at (q, qd) (6,); interface force from ``lam0`` to
-    ``lam1`` (4,) over the first step, then held; ``load`` (rows, 3) the known external force
-    at C, row k at t_k (held after the last row); ``targets`` (n, 6) step counts >= 0. Scratch:
-    at (12, 12), bt (12, 4), ct (12,), work (6, 23), minv_l (6, 3), x, xt, k1, k2 (12,),
-    df0, df1 (3,). Returns False if M is not positive definite.
+    ``m, f, j, k_ns, c_ns`` the NS terms at (q, qd) (6,), J (n_l, 6) for n_l links; interface
+    force from ``lam0`` to ``lam1`` (n_l,) over the first step, then held; ``load`` (rows, 3)
+    the known external force at C, row k at t_k (held after the last row); ``targets`` (n, 6)
+    step counts >= 0. Scratch: at (12, 12), bt (12, n_l), ct (12,), work (6, 19 + n_l),
+    minv_l (6, 3), x, xt, k1, k2 (12,), df0, df1 (3,). Returns False if M is not positive
+    definite.
     """
     if not fill_ns_continuous(m, f, j, k_ns, c_ns, q, qd, at, bt, ct, work):
         return False
@@ -147,26 +154,39 @@ def predict_into(m, f, j, k_ns, c_ns, q, qd, lam0, lam1, load, k, dt, height, us
     return True
 
 
-class NSPredictor:
-    """Preallocated :func:`predict_into` for fixed ``targets`` (n, 6) step counts."""
+#: The (12,) scratch vectors of :func:`predict_into`, rows of ``NSPredictor._vec``.
+_STATE_SCRATCH = ("x", "xt", "k1", "k2")
 
-    def __init__(self, targets: np.ndarray, dt: float, height: float, known_load: bool) -> None:
+
+class NSPredictor:
+    """Preallocated :func:`predict_into` for fixed ``targets`` (n, 6) step counts and
+    ``n_links`` links."""
+
+    def __init__(self, targets: np.ndarray, dt: float, height: float, known_load: bool,
+                 n_links: int) -> None:
         self.targets = np.ascontiguousarray(targets, dtype=np.int64)
         self.dt = float(dt)
         self.height = float(height)
         self.known_load = bool(known_load)
+        self.n_links = n = link_count(n_links)
         self.load = np.zeros((1, 3))
         self.out = np.zeros((self.targets.shape[0], NQ))
-        self.lam1 = np.zeros(NLAM)
-        self._at, self._bt, self._ct = np.zeros((NX, NX)), np.zeros((NX, NLAM)), np.zeros(NX)
-        self._work = np.zeros((NQ, 3 * NQ + NLAM + 1))
+        self.lam1 = np.zeros(n)
+        self._at, self._bt, self._ct = np.zeros((NX, NX)), np.zeros((NX, n)), np.zeros(NX)
+        self._work = np.zeros(ns_work_shape(n))
         self._minv_l = np.zeros((NQ, 3))
-        self._vec = np.zeros((4, NX))
+        self._vec = np.zeros((len(_STATE_SCRATCH), NX))
         self._df = np.zeros((2, 3))
 
     def predict(self, q, qd, lam0, lam1, ns_terms, k: int) -> bool:
-        """Fill ``out`` (n, 6); False if the NS mass matrix is not positive definite."""
+        """Fill ``out`` (n, 6); False if the NS mass matrix is not positive definite.
+        ValueError unless J is (n_links, 6) and ``lam0``, ``lam1`` (n_links,)."""
         m, f, j, k_ns, c_ns = _ns_arrays(ns_terms)
+        n = self.n_links
+        if np.shape(j) != (n, NQ) or np.shape(lam0) != (n,) or np.shape(lam1) != (n,):
+            raise ValueError(f"NSPredictor is built for {n} links: J must be ({n}, 6) and the "
+                             f"interface forces ({n},), got {np.shape(j)}, {np.shape(lam0)}, "
+                             f"{np.shape(lam1)}")
         v, d = self._vec, self._df
         return predict_into(m, f, j, k_ns, c_ns, q, qd, lam0, lam1, self.load, k, self.dt,
                             self.height, self.known_load, self.targets, self._at, self._bt,
@@ -192,7 +212,7 @@ class PredictingCoordinator(CoordinatorBase):
 
 
 class ModelBasedCoordinator(PredictingCoordinator):
-    """u_PS,i = the NS model's q_i one delay d_i ahead; u_NS = -lam_PS.
+    """u_PS,i = the NS model's q_i one delay d_i ahead; u_NS = -lam_PS (n_links,).
 
     If the NS mass matrix is not positive definite the last command is held and
     ``solver_failures`` counts it. ``step`` returns internal buffers.
@@ -203,7 +223,7 @@ class ModelBasedCoordinator(PredictingCoordinator):
         self.params = params
         self.dt = dt
         self.u_ps = np.zeros(NQ)
-        self.u_ns = np.zeros(NLAM)
+        self.u_ns = np.zeros(params.n_links)
         self._clock = None
         self._make_predictor(delay_steps)
         self.reset()
@@ -211,7 +231,7 @@ class ModelBasedCoordinator(PredictingCoordinator):
     def _make_predictor(self, delay_steps) -> None:
         targets = np.asarray(delay_steps, dtype=np.int64).reshape(1, NQ)
         self.predictor = NSPredictor(targets, self.dt, self.params.height,
-                                     self.params.known_load)
+                                     self.params.known_load, self.params.n_links)
 
     def reset(self) -> None:
         self.reset_outputs()

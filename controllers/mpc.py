@@ -2,7 +2,8 @@
 
 At every control step (Sec. 3.4): the PS-TS and NS prediction models are built at the
 current states (eqs (29)-(35)), the regulation cost of eq. (22) is condensed into the dense
-QP of eq. (42) with Hessian 10N x 10N (condensing.py), and the QP is solved under
+QP of eq. (42) with Hessian (6 + n_l) N square for n_l links (condensing.py; 10N for the
+paper's four cords), and the QP is solved under
 
     |u_PS,j| <= bound_displacement (x, y, z) / bound_rotation (angles),
     |u_NS,j| <= bound_force,                                  j = 0 .. N-1,
@@ -24,37 +25,41 @@ import numpy as np
 
 from controllers.base import Coordinator, CoordinatorBase
 from controllers.closed_form import ClosedFormCoordinator, _ns_arrays
-from controllers.condensing import NU, NU_PS
+from controllers.condensing import NU_PS, input_size
 from controllers.params import RegulationParams
 from controllers.qp import QPBackend, QPStatus, make_backend
-from controllers.regulation import MASS_NOT_PD, assemble, input_scale, parameters, workspace
+from controllers.regulation import (MASS_NOT_PD, SIZE_MISMATCH, assemble, input_scale, parameters,
+                                    workspace)
 
 
 class RegulationMPC(CoordinatorBase):
-    """Box-constrained regulation MPC of eq. (27) over horizon N at prediction step n DT.
+    """Box-constrained regulation MPC of eq. (27) over horizon N at prediction step n DT, for
+    ``cfg.n_links`` links (nu = 6 + n_links inputs per step).
 
-    ``step`` returns internal buffers (u_ps (6,) m / rad, u_ns (4,) N). Attributes:
+    ``step`` returns internal buffers (u_ps (6,) m / rad, u_ns (n_links,) N). Attributes:
     ``solver_failures`` (int), ``last_status`` (str), ``solution`` (the last scaled,
-    time-major input sequence v (10N,), u = scale * v), ``H``, ``g`` (the last QP, scaled).
+    time-major input sequence v (nu N,), u = scale * v), ``H``, ``g`` (the last QP, scaled).
     """
 
     def __init__(self, cfg: RegulationParams, backend: QPBackend | None = None) -> None:
         self.cfg = cfg
         self.horizon = n_h = cfg.horizon
+        self.n_links = cfg.n_links
+        self._nu = nu = input_size(cfg.n_links)
         self._par = parameters(cfg)
         self._scale = input_scale(cfg)
-        self._ws = workspace(n_h)
-        self.H = np.zeros((NU * n_h, NU * n_h))
-        self.g = np.zeros(NU * n_h)
-        self.solution = np.zeros(NU * n_h)
-        self.lb = -np.ones(NU * n_h)      # bounds of the scaled variables: |u| <= bound
-        self.ub = np.ones(NU * n_h)
+        self._ws = workspace(n_h, cfg.n_links)
+        self.H = np.zeros((nu * n_h, nu * n_h))
+        self.g = np.zeros(nu * n_h)
+        self.solution = np.zeros(nu * n_h)
+        self.lb = -np.ones(nu * n_h)      # bounds of the scaled variables: |u| <= bound
+        self.ub = np.ones(nu * n_h)
         if backend is None and cfg.backend != "closed_form":
             backend = make_backend(cfg.backend)
         self.backend = backend
         self.u_ps = np.zeros(NU_PS)
-        self.u_ns = np.zeros(NU - NU_PS)
-        self._last_good = np.zeros(NU)
+        self.u_ns = np.zeros(cfg.n_links)
+        self._last_good = np.zeros(nu)
         self.reset()
 
     def reset(self) -> None:
@@ -76,10 +81,13 @@ class RegulationMPC(CoordinatorBase):
         return bool(np.all(np.isfinite(self.solution)))
 
     def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G) -> tuple[np.ndarray, np.ndarray]:  # noqa: E501
-        """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
+        """returns (u_ps (6,), u_ns (n_links,)) — internal buffers"""
         m, f, j, k_ns, c_ns = _ns_arrays(ns_terms)
         status = assemble(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, G,
                           self._par, self._ws, self.H, self.g)
+        if status == SIZE_MISMATCH:
+            raise ValueError(f"RegulationMPC is built for {self.n_links} links: G must be "
+                             f"({self.n_links}, 6) and lam_ps, lam_ns ({self.n_links},)")
         ok = False
         if status == MASS_NOT_PD:
             self.last_status = "NS mass matrix not positive definite"
@@ -112,7 +120,7 @@ class RegulationMPC(CoordinatorBase):
         return self.u_ps, self.u_ns
 
     def _commit(self) -> None:
-        first = self.solution[:NU] * self._scale
+        first = self.solution[:self._nu] * self._scale
         self._last_good[:] = first
         self.u_ps[:] = first[:NU_PS]
         self.u_ns[:] = first[NU_PS:]

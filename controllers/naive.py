@@ -15,16 +15,19 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.base import CoordinatorBase
+from controllers.params import link_count
+from controllers.prediction import NQ
 
 __all__ = ["NaiveCoordinator"]
 
 
 class NaiveCoordinator(CoordinatorBase):
-    """u_PS = q_NS, u_NS = -lam_PS; ``step`` returns internal buffers (m / rad, N)."""
+    """u_PS = q_NS (6,), u_NS = -lam_PS (n_links,); ``step`` returns internal buffers (m / rad,
+    N)."""
 
-    def __init__(self) -> None:
-        self.u_ps = np.zeros(6)
-        self.u_ns = np.zeros(4)
+    def __init__(self, n_links: int) -> None:
+        self.u_ps = np.zeros(NQ)
+        self.u_ns = np.zeros(link_count(n_links))
 
     def reset(self) -> None:
         self.reset_outputs()

@@ -13,7 +13,8 @@ but evaluates each channel at the instant its input takes effect (a multi-rate p
 
       u_NS = -lam_PS(k+1),   lam_PS(k+1) = lam_PS(k) - s G a (w(k+1-D) - w(k-D))      (A1)
 
-  with G (4, 6) the predictive cord gain of eq. (30) at the measured pose, s the online
+  with G (n_l, 6) the predictive cord gain of eq. (30) at the measured pose (n_l links), s
+  the online
   stiffness factor (below) and w the TS model output (below) of the commands already sent.
   The paper predicts the same force over dtp = 45 ms (the "force lead").
 * **Table command, over the transfer-system delay, per DOF.** The TS model of DOF i is a
@@ -69,7 +70,7 @@ The cost is eq. (27)'s with the eq. (19) weights and the increments of the input
 
 z(-1) the inputs applied at k-1 (no increment term at the first step), subject to the same
 box bounds as the regulation MPC (|u| <= bound_displacement, bound_rotation, bound_force).
-It is a dense condensed QP in the 10 N inputs (:func:`stacked_problem` gives it as least
+It is a dense condensed QP in the (6 + n_l) N inputs (:func:`stacked_problem` gives it as least
 squares |R z - b|^2, H = R^T R, g = -R^T b), scaled to |v| <= 1 on the box and max diag H =
 1 as controllers/qp.py expects, solved by ``backend`` (daqp, osqp; closed_form = the
 unconstrained solve clipped to the box). Only the first input is applied; a failed solve
@@ -121,7 +122,8 @@ from numba.core import types
 from numba.experimental import structref
 
 from controllers.base import CoordinatorBase, RunInfo
-from controllers.prediction import NLAM, NQ, NX, fill_ns_continuous
+from controllers.params import link_count
+from controllers.prediction import NQ, NX, fill_ns_continuous, ns_work_shape
 
 __all__ = ["AdaptiveConfiguration", "AdaptiveParams", "AdaptiveState", "RegulationAdaptive",
            "configuration", "configuration_fields", "state_scalars", "state_shapes",
@@ -153,6 +155,7 @@ MIN_DELAY = 2.0
 class AdaptiveParams:
     """Settings of :class:`RegulationAdaptive` (SI units; the bench's ``controller.*``).
 
+    ``n_links`` the specimen's links (G (n_links, 6), lam and u_NS (n_links,));
     ``delay_steps`` (6,) D_i, control steps (the initial model); ``lag`` (6,) tau_i, s;
     ``adapt`` estimate online; ``adapt_start`` s; ``memory`` T, s; ``delay_range`` steps
     searched either side of the initial delay; ``delay_rate`` steps/s; ``stiffness_rate``
@@ -163,6 +166,7 @@ class AdaptiveParams:
     """
 
     dt: float
+    n_links: int
     delay_steps: tuple[float, ...] = (103.0, 97.0, 92.0, 84.0, 89.0, 90.0)
     lag: tuple[float, ...] = (0.0,) * 6
     adapt: bool = True
@@ -231,32 +235,32 @@ def state_scalars() -> dict[str, object]:
             "stiffness_denominator": 0.0, "force_increment_power": 0.0}
 
 
-def state_shapes(history_rows: int, lags: int, horizon: int, log_steps: int
+def state_shapes(history_rows: int, lags: int, horizon: int, log_steps: int, n_links: int
                  ) -> dict[str, tuple[int, ...]]:
     """Name -> shape of every state array (the one table of its layout) for ring buffers of
-    ``history_rows``, ``lags`` = 2 delay_range + 1 candidate delays, horizon N and logs of
-    ``log_steps`` rows.
+    ``history_rows``, ``lags`` = 2 delay_range + 1 candidate delays, horizon N, logs of
+    ``log_steps`` rows and ``n_links`` links.
 
     Estimates ``delay`` D_i, ``gain`` a_i and ``pose_increment_power`` sum b^(k-j) dy(j)^2
     (6,); ring buffers ``command_output_history`` w (A2), ``pose_history`` y,
     ``force_history`` lam_PS; the delay fit's ``correlation`` C_L and ``power`` P_L (6, lags);
     work: the continuous NS model ``at``, ``bt``, ``ct`` and its scratch ``ns_work``, the
     coupled model ``ac``, ``cc`` and the ``series`` of its derivatives; outputs ``u_ps``,
-    ``u_ns``, the stacked predictions ``target_ps`` (N, 6) p_i(j) of (A4) and ``target_ns``
-    (N, 4) lam_PS(k+1+j) of (A5); logs ``log_delay``, ``log_gain``, ``log_stiffness``.
+    ``u_ns`` (n_links,), the stacked predictions ``target_ps`` (N, 6) p_i(j) of (A4) and
+    ``target_ns`` (N, n_links) lam_PS(k+1+j) of (A5); logs ``log_delay``, ``log_gain``, ``log_stiffness``.
     """
     return {"delay": (NQ,), "gain": (NQ,), "pose_increment_power": (NQ,),
             "command_output_history": (history_rows, NQ), "pose_history": (history_rows, NQ),
-            "force_history": (history_rows, NLAM), "correlation": (NQ, lags),
-            "power": (NQ, lags), "at": (NX, NX), "bt": (NX, NLAM), "ct": (NX,),
-            "ns_work": (NQ, 3 * NQ + NLAM + 1), "ac": (NX, NX), "cc": (NX,),
-            "series": (SERIES_ORDER + 1, NX), "u_ps": (NQ,), "u_ns": (NLAM,),
-            "target_ps": (horizon, NQ), "target_ns": (horizon, NLAM),
+            "force_history": (history_rows, n_links), "correlation": (NQ, lags),
+            "power": (NQ, lags), "at": (NX, NX), "bt": (NX, n_links), "ct": (NX,),
+            "ns_work": ns_work_shape(n_links), "ac": (NX, NX), "cc": (NX,),
+            "series": (SERIES_ORDER + 1, NX), "u_ps": (NQ,), "u_ns": (n_links,),
+            "target_ps": (horizon, NQ), "target_ns": (horizon, n_links),
             "log_delay": (log_steps, NQ), "log_gain": (log_steps, NQ),
             "log_stiffness": (log_steps,)}
 
 
-STATE_FIELDS = tuple(state_scalars()) + tuple(state_shapes(1, 1, 1, 0))
+STATE_FIELDS = tuple(state_scalars()) + tuple(state_shapes(1, 1, 1, 0, 1))
 structref.define_proxy(AdaptiveState, _AdaptiveStateType, list(STATE_FIELDS))
 
 @njit(cache=True)
@@ -367,7 +371,8 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                   st) -> bool:
     """One control step (equations in the module docstring); False if M is not SPD.
 
-    Measurements and NS terms as :meth:`RegulationAdaptive.step`, ``g_ps`` (4, 6) G; the
+    Measurements and NS terms as :meth:`RegulationAdaptive.step`, ``g_ps`` (n_l, 6) G (n_l
+    the length of ``st.u_ns``; the caller checks that every input has it); the
     settings ``par`` (:class:`AdaptiveConfiguration`) and the state ``st``
     (:class:`AdaptiveState`), updated in place: the estimates, the ring buffers at row k, the
     outputs ``u_ps``, ``u_ns``, ``target_ps``, ``target_ns`` and row k of the logs. With
@@ -396,12 +401,13 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
     target_ps = st.target_ps
     target_ns = st.target_ns
     log_stiff = st.log_stiffness
+    n_lam = u_ns.shape[0]
     k = st.step
     size = hist_w.shape[0]
     row = k % size
     for i in range(NQ):
         hist_y[row, i] = q_ps[i]
-    for r in range(NLAM):
+    for r in range(n_lam):
         hist_lam[row, r] = lam_ps[r]
     s = st.stiffness
     # -- online estimates ----------------------------------------------------------------
@@ -463,7 +469,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
             num = 0.0
             lam2 = 0.0
             den = 0.0
-            for r in range(NLAM):
+            for r in range(n_lam):
                 gq = 0.0
                 for c in range(NQ):
                     gq += g_ps[r, c] * (q_ps[c] - hist_y[old, c])
@@ -493,13 +499,13 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
         for c in range(NX):
             ac[r, c] = at[r, c]
         v = ct[r]
-        for p in range(NLAM):
+        for p in range(n_lam):
             v += bt[r, p] * lam_ns[p]
         cc[r] = v
     for r in range(NQ, NX):
         for c in range(NQ):
             v = 0.0
-            for p in range(NLAM):
+            for p in range(n_lam):
                 v += bt[r, p] * g_ps[p, c]
             ac[r, c] += s * v
             cc[r] -= s * v * q_ns[c]
@@ -533,7 +539,7 @@ def adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, g_ps, 
                 lim = lim_d if i < 3 else lim_r
                 u_ps[i] = min(lim, max(-lim, u))
     # -- NS interface force at t_{k+1+j}, (A1) and (A5) ----------------------------------
-    for r in range(NLAM):
+    for r in range(n_lam):
         for jj in range(n_h):
             v = lam_ps[r]
             for c in range(NQ):
@@ -563,14 +569,15 @@ def stacked_problem(target_ps: np.ndarray, target_ns: np.ndarray, gain: np.ndarr
                     u_prev: np.ndarray | None, params: AdaptiveParams
                     ) -> tuple[np.ndarray, np.ndarray]:
     """The N-step problem (A6) as weighted least squares, minimize |R z - b|^2, z the stacked
-    inputs [u_PS(k+j) (6), u_NS(k+j) (4)] for j = 0..N-1 (SI units).
+    inputs [u_PS(k+j) (6), u_NS(k+j) (n_l)] for j = 0..N-1 (SI units), n_l links.
 
-    ``target_ps`` (N, 6) p_i(j) of (A4), ``target_ns`` (N, 4) lam_PS(k+1+j) of (A5),
+    ``target_ps`` (N, 6) p_i(j) of (A4), ``target_ns`` (N, n_l) lam_PS(k+1+j) of (A5),
     ``gain`` (6,) a_i, ``u_prev`` (10,) the inputs applied at k-1 (None: no increment
-    penalty on j = 0). Returns R (rows, 10 N), b (rows,).
+    penalty on j = 0). Returns R (rows, (6 + n_l) N), b (rows,).
     """
     n_h = target_ps.shape[0]
-    nu = NQ + NLAM
+    n_lam = target_ns.shape[1]
+    nu = NQ + n_lam
     wq = math.sqrt(params.weight_state)
     wf = math.sqrt(params.weight_state * params.weight_force)
     ww = math.sqrt(params.weight_increment)
@@ -578,7 +585,7 @@ def stacked_problem(target_ps: np.ndarray, target_ns: np.ndarray, gain: np.ndarr
     for jj in range(n_h):
         block = np.zeros((nu, nu * n_h))
         block[:NQ, jj * nu:jj * nu + NQ] = np.diag(wq * gain)
-        block[NQ:, jj * nu + NQ:(jj + 1) * nu] = wf * np.eye(NLAM)
+        block[NQ:, jj * nu + NQ:(jj + 1) * nu] = wf * np.eye(n_lam)
         rows_r.append(block)
         rows_b.append(np.concatenate([wq * target_ps[jj], -wf * target_ns[jj]]))
     if ww > 0.0:
@@ -605,7 +612,8 @@ def _history_size(params: AdaptiveParams) -> int:
 class RegulationAdaptive(CoordinatorBase):
     """The multi-rate, identified, adaptive regulation coordinator (module docstring).
 
-    ``step`` returns internal buffers (u_ps (6,) m / rad, u_ns (4,) N). ``delay`` (6,) and
+    ``step`` returns internal buffers (u_ps (6,) m / rad, u_ns (n_links,) N). ``delay`` (6,)
+    and
     ``stiffness`` are the current estimates; ``solution`` the last input scaled by the box
     bounds (|v| = 1 on a bound). :meth:`diagnostics` returns their histories. The compiled
     kernels read the settings from ``configuration`` (:class:`AdaptiveConfiguration`) and
@@ -622,12 +630,13 @@ class RegulationAdaptive(CoordinatorBase):
             raise ValueError("horizon must be at least 1")
         self.params = params
         p = params
+        self.n_links = n = link_count(p.n_links)
         self.configuration = configuration(p)
         self._delay0 = np.array(p.delay_steps, dtype=float)
         self._lag = np.array(p.lag, dtype=float)
         self._scale = np.array([p.bound_displacement] * 3 + [p.bound_rotation] * 3
-                               + [p.bound_force] * NLAM)
-        shapes = state_shapes(_history_size(p), 2 * p.delay_range + 1, p.horizon, 0)
+                               + [p.bound_force] * n)
+        shapes = state_shapes(_history_size(p), 2 * p.delay_range + 1, p.horizon, 0, n)
         self.arrays = {name: np.zeros(shape) for name, shape in shapes.items()}
         self.state = _state(state_scalars(), self.arrays)
         self.delay = self.arrays["delay"]
@@ -636,8 +645,8 @@ class RegulationAdaptive(CoordinatorBase):
         self.u_ns = self.arrays["u_ns"]
         self._target_ps = self.arrays["target_ps"]
         self._target_ns = self.arrays["target_ns"]
-        self.solution = np.zeros(NQ + NLAM)
-        self._u_prev = np.zeros(NQ + NLAM)
+        self.solution = np.zeros(NQ + n)
+        self._u_prev = np.zeros(NQ + n)
         self._has_prev = False
         # N > 1: the QP in scaled inputs v = z / bound (|v| <= 1 on the box, as qp.py expects)
         self._scale_h = np.tile(self._scale, p.horizon)
@@ -651,7 +660,7 @@ class RegulationAdaptive(CoordinatorBase):
 
     def bind(self, info: RunInfo) -> None:
         self.info = info
-        for name, shape in state_shapes(1, 1, 1, info.steps + 1).items():
+        for name, shape in state_shapes(1, 1, 1, info.steps + 1, self.n_links).items():
             if name.startswith("log_"):
                 self.arrays[name] = np.zeros(shape)
         self.state = _state(self.state.scalars(), self.arrays)
@@ -669,8 +678,15 @@ class RegulationAdaptive(CoordinatorBase):
         self.last_status = "solved"
 
     def step(self, q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, ns_terms, G):
-        """returns (u_ps (6,), u_ns (4,)) — internal buffers"""
+        """returns (u_ps (6,), u_ns (n_links,)) — internal buffers; ValueError unless G and J
+        are (n_links, 6) and lam_ps, lam_ns (n_links,) (the compiled step does not check
+        bounds)."""
         m, f, j, k_ns, c_ns = ns_terms
+        n = self.n_links
+        if (np.shape(G) != (n, NQ) or np.shape(j) != (n, NQ) or np.shape(lam_ps) != (n,)
+                or np.shape(lam_ns) != (n,)):
+            raise ValueError(f"RegulationAdaptive is built for {n} links: G and J must be "
+                             f"({n}, 6), lam_ps and lam_ns ({n},)")
         ok = adaptive_step(q_ps, lam_ps, q_ns, qd_ns, lam_ns, m, f, j, k_ns, c_ns, G,
                            self.configuration, self.state)
         if not ok:
@@ -714,7 +730,7 @@ class RegulationAdaptive(CoordinatorBase):
                 self.last_status = f"QP {getattr(status, 'name', status)}"
                 return
             v = np.clip(v, -1.0, 1.0)                  # solver tolerance on the box
-        nu = NQ + NLAM
+        nu = NQ + self.n_links
         self.u_ps[:] = v[:NQ] * self._scale[:NQ]
         self.u_ns[:] = v[NQ:nu] * self._scale[NQ:]
 

@@ -39,7 +39,8 @@ import numpy as np
 
 from controllers.condensing import condense
 from controllers.model_based import NSPredictor, PredictingCoordinator
-from controllers.prediction import NLAM, NQ, NZ, ps_delay_model, ps_lag_model
+from controllers.params import link_count
+from controllers.prediction import NQ, ps_delay_model, ps_lag_model, state_size
 from controllers.qp import QPBackend, QPStatus, make_backend
 
 __all__ = ["TrackingMPC", "TrackingParams", "reference_steps"]
@@ -49,13 +50,15 @@ __all__ = ["TrackingMPC", "TrackingParams", "reference_steps"]
 class TrackingParams:
     """The tracking MPC's settings (SI units; names as ``controller.*``).
 
-    ``dt`` control period (s); ``backend`` closed_form | osqp | daqp; ``horizon`` N;
+    ``dt`` control period (s); ``n_links`` the specimen's links (lam and u_NS (n_links,));
+    ``backend`` closed_form | osqp | daqp; ``horizon`` N;
     ``prediction_steps`` n; ``ts_model`` delay | lag, ``tau_model`` (s); ``weight_increment``
     R (Q = I); box bounds ``bound_displacement`` (m), ``bound_rotation`` (rad); ``height``
     of the NS box (m, for the load map of the reference prediction).
     """
 
     dt: float
+    n_links: int
     backend: str = "closed_form"
     horizon: int = 5
     prediction_steps: int = 92
@@ -65,6 +68,9 @@ class TrackingParams:
     bound_displacement: float = 0.2
     bound_rotation: float = 0.35
     height: float = 0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_links", link_count(self.n_links))
 
 
 def reference_steps(params: TrackingParams, delay_steps) -> np.ndarray:
@@ -77,7 +83,7 @@ def reference_steps(params: TrackingParams, delay_steps) -> np.ndarray:
 
 
 class TrackingMPC(PredictingCoordinator):
-    """Box-constrained tracking MPC of the table pose; u_NS = -lam_PS.
+    """Box-constrained tracking MPC of the table pose; u_NS = -lam_PS (n_links,).
 
     Attributes: ``H`` (6N, 6N) the scaled, normalized Hessian (fixed), ``g`` (6N,) the last
     gradient, ``solution`` (6N,) the last scaled input sequence (u_j = scale * v_j),
@@ -89,14 +95,16 @@ class TrackingMPC(PredictingCoordinator):
         self.params = params
         n_h = self.horizon = params.horizon
         dtp = params.prediction_steps * params.dt
-        zeros_g = np.zeros((NLAM, NQ))      # the pose rows do not depend on G
+        n_links = params.n_links
+        nz = state_size(n_links)
+        zeros_g = np.zeros((n_links, NQ))   # the pose rows do not depend on G
         if params.ts_model == "delay":
             a, b, c = ps_delay_model(zeros_g, dtp)
         else:
             a, b, c = ps_lag_model(zeros_g, dtp, params.tau_model)
         cal_a, cal_b, cal_c = condense(a, b, c, n_h)
-        rows = np.concatenate([NZ * j + np.arange(NQ) for j in range(n_h)])
-        self.pred_free = cal_a[rows]                 # (6N, 16) on z_0 = [q; qd; lam]
+        rows = np.concatenate([nz * j + np.arange(NQ) for j in range(n_h)])
+        self.pred_free = cal_a[rows]                 # (6N, nz) on z_0 = [q; qd; lam]
         self.pred_const = cal_c[rows]                # (6N,)
         self.pred_input = cal_b[rows]                # (6N, 6N), unscaled inputs
         bounds = [params.bound_displacement] * 3 + [params.bound_rotation] * 3
@@ -112,20 +120,21 @@ class TrackingMPC(PredictingCoordinator):
         self.solution = np.zeros(NQ * n_h)
         self.lb = -np.ones(NQ * n_h)
         self.ub = np.ones(NQ * n_h)
-        self._z0 = np.zeros(NZ)
+        self._z0 = np.zeros(nz)
         self._prev_term = np.zeros(NQ * n_h)
         if backend is None and params.backend != "closed_form":
             backend = make_backend(params.backend)
         self.backend = backend
         self.u_ps = np.zeros(NQ)
-        self.u_ns = np.zeros(NLAM)
+        self.u_ns = np.zeros(n_links)
         self._clock = None
         self._make_predictor(delay_steps)
         self.reset()
 
     def _make_predictor(self, delay_steps) -> None:
         self.predictor = NSPredictor(reference_steps(self.params, delay_steps), self.params.dt,
-                                     self.params.height, known_load=True)
+                                     self.params.height, known_load=True,
+                                     n_links=self.params.n_links)
         self.reference = self.predictor.out
 
     def reset(self) -> None:

@@ -73,11 +73,12 @@ def _new(*fields):
     return LoopBuffers(*fields)
 
 
-def _no_kernel_state() -> tuple:
-    """Placeholders of a closed-form coordinator's kernel state, of its types (so that a run
-    with another coordinator shares the compiled loop kernels of a closed-form run)."""
-    return (parameters(RegulationParams(dt=DT)), workspace(1), np.zeros((1, 1)), np.zeros(1),
-            np.zeros(6), np.zeros(4))
+def _no_kernel_state(n_links: int) -> tuple:
+    """Placeholders of a closed-form coordinator's kernel state for ``n_links`` links, of its
+    types (so that a run with another coordinator shares the compiled loop kernels of a
+    closed-form run of the same specimen: the parameters' type carries the link count)."""
+    return (parameters(RegulationParams(dt=DT, n_links=n_links)), workspace(1, n_links),
+            np.zeros((1, 1)), np.zeros(1), np.zeros(6), np.zeros(n_links))
 
 
 def _no_energy():
@@ -90,7 +91,8 @@ def make(log, plant, ns, cords, dt: float, guard, kernel_state=None,
     """Bundle the arrays of a run; ``kernel_state`` is a closed-form coordinator's, or None;
     ``energy`` the run's :class:`bench.loop.energy.EnergyMonitor` (updated by :func:`log_step`),
     or None (not updated)."""
-    par, ws, h, v, u_ps, u_ns = kernel_state if kernel_state is not None else _no_kernel_state()
+    par, ws, h, v, u_ps, u_ns = (kernel_state if kernel_state is not None
+                                 else _no_kernel_state(cords.G.shape[0]))
     monitor = energy if energy is not None else _no_energy()
     fields = {
         "log": (log.q_ps, log.qd_ps, log.lam_ps, log.q_ps_true, log.lam_ps_true, log.q_ns,
