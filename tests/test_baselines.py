@@ -42,14 +42,15 @@ EPS = np.finfo(float).eps
 def _info(delays=DELAYS, load=None, steps=4096) -> RunInfo:
     load = np.zeros((steps + 1, 3)) if load is None else load
     return RunInfo(dt=DT, steps=steps, delay_steps=tuple(delays), load=load, mass=550.0,
-                   pretension=1742.0, cord_stiffness=1e4)
+                   link_names=("1", "2", "3", "4"), pretension=np.full(4, 1742.0),
+                   link_stiffness=np.full(4, 1e4))
 
 
 # ---------------------------------------------------------------- naive
 
 
 def test_naive_commands_the_ns_pose_and_the_measured_force():
-    c = NaiveCoordinator()
+    c = NaiveCoordinator(4)
     c.reset()
     q_ns, lam_ps = np.arange(6.0), np.array([1.0, 2.0, 3.0, 4.0])
     u_ps, u_ns = c.step(ZERO6, ZERO6, lam_ps, q_ns, ZERO6, ZERO4, None, None)
@@ -89,7 +90,7 @@ def _extrapolation_rounding(weights, sample, head: int, spacing: int) -> np.ndar
 
 def test_horiuchi_is_exact_on_polynomials_up_to_its_order():
     p, s = 3, 31
-    c = HoriuchiCoordinator(HoriuchiParams(order=p, sample_spacing=s))
+    c = HoriuchiCoordinator(HoriuchiParams(n_links=4, order=p, sample_spacing=s))
     c.bind(_info())
     c.reset()
     rng = np.random.default_rng(3)
@@ -125,7 +126,7 @@ def test_horiuchi_is_exact_on_polynomials_up_to_its_order():
 
 
 def test_horiuchi_starts_from_a_constant_history():
-    c = HoriuchiCoordinator(HoriuchiParams(order=3, sample_spacing=31))
+    c = HoriuchiCoordinator(HoriuchiParams(n_links=4, order=3, sample_spacing=31))
     c.bind(_info())
     c.reset()
     q0 = np.full(6, 0.01)
@@ -178,7 +179,7 @@ def test_model_based_matches_the_matrix_exponential_of_a_linear_ns():
     m, k, c, j, q0, qd0, bias, lam = _linear_ns(5)
     f = k @ q0 + c @ qd0 + bias
     terms = NSTerms(M=m, f=f, J=j, K_ns=k, C_ns=c)
-    coord = ModelBasedCoordinator(ModelBasedParams(known_load=True), DT)
+    coord = ModelBasedCoordinator(ModelBasedParams(n_links=4, known_load=True), DT)
     coord.bind(_info())
     coord.reset()
     u_ps, _ = coord.step(ZERO6, ZERO6, -lam, q0, qd0, lam, terms, None)
@@ -211,7 +212,8 @@ def test_model_based_uses_the_known_future_load():
     terms = NSTerms(M=m, f=f, J=j, K_ns=k, C_ns=c)
     results = {}
     for known in (True, False):
-        coord = ModelBasedCoordinator(ModelBasedParams(height=height, known_load=known), DT)
+        coord = ModelBasedCoordinator(ModelBasedParams(n_links=4, height=height, known_load=known),
+                                      DT)
         clock = StepClock()
         info = _info(load=load, steps=steps)
         coord.bind(RunInfo(**{**info.__dict__, "clock": clock}))
@@ -271,7 +273,7 @@ def _tracking_oracle(params: TrackingParams, q_ps, ref, u_prev):
 
 @pytest.mark.parametrize("ts_model", ["delay", "lag"])
 def test_tracking_qp_equals_least_squares_with_inactive_bounds(ts_model):
-    params = TrackingParams(dt=DT, horizon=4, prediction_steps=40, ts_model=ts_model,
+    params = TrackingParams(dt=DT, n_links=4, horizon=4, prediction_steps=40, ts_model=ts_model,
                             weight_increment=0.3)
     rng = np.random.default_rng(7)
     q_ps, u_prev = rng.normal(0, 0.01, 6), rng.normal(0, 0.01, 6)
@@ -288,7 +290,7 @@ def test_tracking_qp_equals_least_squares_with_inactive_bounds(ts_model):
 
 
 def test_tracking_qp_respects_an_active_bound_like_quadprog():
-    params = TrackingParams(dt=DT, horizon=3, prediction_steps=40, ts_model="lag",
+    params = TrackingParams(dt=DT, n_links=4, horizon=3, prediction_steps=40, ts_model="lag",
                             weight_increment=0.05, bound_displacement=0.02,
                             bound_rotation=0.05)
     rng = np.random.default_rng(11)

@@ -34,7 +34,7 @@ def test_closed_form_equals_eq46(cfg, coordinator_inputs):
     n = cfg.horizon
     # the literal H has condition ~1e13 (unscaled units): agreement to ~1e-7 relative
     np.testing.assert_allclose(u_ps, u[:6], rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(u_ns, u[6 * n:6 * n + 4], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(u_ns, u[6 * n:6 * n + cfg.n_links], rtol=1e-6, atol=1e-6)
 
 
 def test_step_returns_internal_buffers_and_matches_the_mpc_closed_form(coordinator_inputs):

@@ -7,7 +7,7 @@ import pytest
 
 from bench.config import ControllerConfig
 from bench.coordinators import regulation_params
-from controllers.condensing import (NU, condense, regulation_qp, regulation_qp_reference,
+from controllers.condensing import (condense, input_size, regulation_qp, regulation_qp_reference,
                                     time_major_to_paper)
 from controllers.regulation import model_views, parameter_fields
 
@@ -43,11 +43,11 @@ def test_structured_qp_equals_the_literal_eq42(horizon, model, w, assembled_qp):
                                            v["b_ns"], v["c_ns"], v["z_ns"], q, w, horizon)
     # undo the scaling: H_u = sigma D^-1 H D^-1 in the paper's order
     h2, g2, sigma = regulation_qp(v["a_ps"], v["b_ps"], v["c_ps"], v["z_ps"], v["a_ns"], v["b_ns"],
-                                  v["c_ns"], v["z_ns"], fields["state_weight"], np.full(NU, w),
+                                  v["c_ns"], v["z_ns"], fields["state_weight"], np.full(input_size(cfg.n_links), w),
                                   fields["input_scale"], horizon)
     np.testing.assert_array_equal(h2, h)
     d = np.tile(fields["input_scale"], horizon)
-    p = time_major_to_paper(horizon)
+    p = time_major_to_paper(horizon, cfg.n_links)
     h_u = (sigma * h / np.outer(d, d))[np.ix_(p, p)]
     g_u = (sigma * g / d)[p]
     # entries span ~1e6 .. 1e15; compare relative to the largest entry of each

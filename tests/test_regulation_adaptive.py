@@ -42,7 +42,7 @@ def test_command_is_the_coupled_ns_prediction_over_each_delay(seed, ns_sample):
     g_ps = rng.normal(size=(4, 6)) * 2e3
     lam_ns = -1742.0 + rng.normal(size=4) * 20
     lag = (0.0, 0.004, 0.0, 0.01, 0.0, 0.002)
-    coord = RegulationAdaptive(AdaptiveParams(dt=DT, delay_steps=DELAYS, lag=lag, adapt=False,
+    coord = RegulationAdaptive(AdaptiveParams(dt=DT, n_links=4, delay_steps=DELAYS, lag=lag, adapt=False,
                                               bound_displacement=10.0, bound_rotation=10.0))
     u_ps, _ = coord.step(q, qd, -lam_ns, q, qd, lam_ns, NSTerms(m, f, j, k, c), g_ps)
     for i in range(6):
@@ -62,7 +62,7 @@ def _free_terms():
 def test_force_is_predicted_one_control_step_ahead():
     """(A1) with a pure-delay model: u_NS = -(lam_PS - G (u(k+1-D) - u(k-D)))."""
     d = (5.0, 6.0, 7.0, 8.0, 9.0, 10.0)
-    coord = RegulationAdaptive(AdaptiveParams(dt=DT, delay_steps=d, adapt=False,
+    coord = RegulationAdaptive(AdaptiveParams(dt=DT, n_links=4, delay_steps=d, adapt=False,
                                               delay_range=1))
     terms = _free_terms()
     rng = np.random.default_rng(3)
@@ -109,12 +109,12 @@ def _closed_loop(coord, true_delay, true_scale, steps, g_ps, seed=0):
 def test_delay_and_stiffness_estimates_converge_and_can_be_frozen():
     true_delay = tuple(d + s for d, s in zip(DELAYS, (15, -15, 10, -10, 5, 0)))
     g_ps = np.abs(np.random.default_rng(1).normal(size=(4, 6))) * 2e3
-    params = AdaptiveParams(dt=DT, delay_steps=DELAYS, adapt_start=0.2, memory=1.0,
+    params = AdaptiveParams(dt=DT, n_links=4, delay_steps=DELAYS, adapt_start=0.2, memory=1.0,
                             delay_rate=20.0, stiffness_rate=0.5)
     coord = RegulationAdaptive(params)
     coord.bind(RunInfo(dt=DT, steps=8192, delay_steps=tuple(map(int, DELAYS)),
-                       load=np.zeros((8193, 3)), mass=550.0, pretension=1742.0,
-                       cord_stiffness=1e4))
+                       load=np.zeros((8193, 3)), mass=550.0, link_names=("1", "2", "3", "4"),
+                       pretension=np.full(4, 1742.0), link_stiffness=np.full(4, 1e4)))
     coord.reset()
     _closed_loop(coord, true_delay, 1.3, 8192, g_ps)
     # measured: delays within 0.02 steps, stiffness factor within 4e-4 after 4 s
@@ -126,7 +126,7 @@ def test_delay_and_stiffness_estimates_converge_and_can_be_frozen():
     assert np.all(np.abs(np.diff(series["stiffness_factor"])) <= 0.5 * DT + 1e-12)
     # the summary's final x delay, within 0.01 step of the true one (measured: 0.0049)
     assert summary["delay_final_steps"]["x"] == pytest.approx(true_delay[0], rel=0, abs=0.01)
-    frozen = _closed_loop(RegulationAdaptive(AdaptiveParams(dt=DT, delay_steps=DELAYS,
+    frozen = _closed_loop(RegulationAdaptive(AdaptiveParams(dt=DT, n_links=4, delay_steps=DELAYS,
                                                             adapt=False)),
                           true_delay, 1.3, 2048, g_ps)
     np.testing.assert_array_equal(frozen.delay, DELAYS)
@@ -243,7 +243,7 @@ def test_default_horizon_is_one_and_the_n1_path_is_the_kernel():
 def test_horizon_with_zero_increment_weight_reproduces_n1(backend):
     """W = 0: (A6) is separable, so its first input is the N = 1 step's, every step
     (the table's later targets (A4) and the held forces (A5) change nothing)."""
-    base = dict(dt=DT, delay_steps=SHORT, lag=(0.0, 0.004, 0.0, 0.01, 0.0, 0.002),
+    base = dict(dt=DT, n_links=4, delay_steps=SHORT, lag=(0.0, 0.004, 0.0, 0.01, 0.0, 0.002),
                 adapt=False, delay_range=1)
     _, one = _horizon_run(AdaptiveParams(**base))
     coord, three = _horizon_run(AdaptiveParams(**base, horizon=3, backend=backend))
@@ -281,7 +281,7 @@ def test_horizon_qp_matches_the_least_squares_oracle(backend):
     """W > 0, inactive bounds: the first input of the backend's QP equals numpy.linalg.lstsq
     of the stacked residuals (A6), and the later inputs really differ from N = 1."""
     stacked_problem, target_ps, target_ns, gain, u_prev = _stacked_case(0)
-    params = AdaptiveParams(dt=DT, delay_steps=SHORT, horizon=4, backend=backend,
+    params = AdaptiveParams(dt=DT, n_links=4, delay_steps=SHORT, horizon=4, backend=backend,
                             weight_increment=1e5)
     coord = _solved_horizon(params, target_ps, target_ns, gain, u_prev)
     r, b = stacked_problem(target_ps, target_ns, gain, u_prev, params)
@@ -303,7 +303,7 @@ def test_horizon_qp_respects_an_active_bound(backend):
     stacked_problem, target_ps, target_ns, gain, u_prev = _stacked_case(1, n_h=3)
     target_ps[:, 0] = 0.3                       # beyond bound_displacement = 0.2 m
     target_ps[:, 4] = -0.5                      # beyond bound_rotation = 0.35 rad
-    params = AdaptiveParams(dt=DT, delay_steps=SHORT, horizon=3, backend=backend,
+    params = AdaptiveParams(dt=DT, n_links=4, delay_steps=SHORT, horizon=3, backend=backend,
                             weight_increment=1e5)
     coord = _solved_horizon(params, target_ps, target_ns, gain, u_prev)
     assert coord.solver_failures == 0
@@ -330,7 +330,7 @@ def test_a_failed_horizon_solve_keeps_the_clipped_n1_inputs():
         def solve(self, h, g, lb, ub):
             return np.zeros(g.shape[0]), 5
 
-    base = dict(dt=DT, delay_steps=SHORT, adapt=False, delay_range=1)
+    base = dict(dt=DT, n_links=4, delay_steps=SHORT, adapt=False, delay_range=1)
     _, one = _horizon_run(AdaptiveParams(**base), steps=5)
     coord = RegulationAdaptive(AdaptiveParams(**base, horizon=3, backend="daqp"))
     coord._qp = Failing()
