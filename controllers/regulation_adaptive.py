@@ -132,6 +132,8 @@ __all__ = ["AdaptiveConfiguration", "AdaptiveParams", "AdaptiveState", "Regulati
 #: Span of the stiffness estimate's increments, control steps (assumed: 8 ms, long against
 #: the sensor noise, short against the 0.4-2.2 Hz motion).
 STIFFNESS_SPAN = 16
+#: Spare ring-buffer rows beyond the longest lag the fits read, control steps (assumed).
+HISTORY_MARGIN = 4
 #: Bounds of the stiffness factor s (assumed).
 STIFFNESS_MIN = 0.2
 STIFFNESS_MAX = 5.0
@@ -572,7 +574,7 @@ def stacked_problem(target_ps: np.ndarray, target_ns: np.ndarray, gain: np.ndarr
     inputs [u_PS(k+j) (6), u_NS(k+j) (n_l)] for j = 0..N-1 (SI units), n_l links.
 
     ``target_ps`` (N, 6) p_i(j) of (A4), ``target_ns`` (N, n_l) lam_PS(k+1+j) of (A5),
-    ``gain`` (6,) a_i, ``u_prev`` (10,) the inputs applied at k-1 (None: no increment
+    ``gain`` (6,) a_i, ``u_prev`` (6 + n_l,) the inputs applied at k-1 (None: no increment
     penalty on j = 0). Returns R (rows, (6 + n_l) N), b (rows,).
     """
     n_h = target_ps.shape[0]
@@ -605,7 +607,7 @@ def stacked_problem(target_ps: np.ndarray, target_ns: np.ndarray, gain: np.ndarr
 
 def _history_size(params: AdaptiveParams) -> int:
     """Ring-buffer rows: a power of two above the longest delay searched plus a margin."""
-    longest = max(params.delay_steps) + params.delay_range + STIFFNESS_SPAN + 4
+    longest = max(params.delay_steps) + params.delay_range + STIFFNESS_SPAN + HISTORY_MARGIN
     return 1 << int(math.ceil(math.log2(longest)))
 
 

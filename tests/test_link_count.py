@@ -63,7 +63,8 @@ def rig_inputs(n_links: int, seed: int, offset: float = 1e-3):
 
 def params(n_links: int, horizon: int, **kw) -> RegulationParams:
     """The regulation MPC with the delay model of the rig's table (n = its delay)."""
-    base = dict(dt=DT, n_links=n_links, horizon=horizon, prediction_steps=SCRIPT.RIG_DELAY)
+    base = {"dt": DT, "n_links": n_links, "horizon": horizon,
+            "prediction_steps": SCRIPT.RIG_DELAY}
     return RegulationParams(**{**base, **kw})
 
 
@@ -84,7 +85,7 @@ def test_closed_form_equals_daqp_and_osqp_without_active_bounds(n_links, horizon
         # scaled inputs (|v| <= 1 on the box). DAQP returns the same Cholesky solve of the
         # same H when the minimiser is inside the box (measured: 0); OSQP's iterate is
         # refined on its active set with numpy's Cholesky, cond(H) ~ 1e7 of the scaled QP
-        # times eps ~ 2e-9 (measured: < 1e-10)
+        # times eps ~ 2e-9 (measured: 5e-11)
         np.testing.assert_allclose(mpc.solution, v_cf, rtol=0, atol=tol, err_msg=backend)
         np.testing.assert_allclose(w_ps, u_ps, rtol=0, atol=tol * cfg.bound_displacement)
         np.testing.assert_allclose(w_ns, u_ns, rtol=0, atol=tol * cfg.bound_force)
@@ -128,7 +129,7 @@ def test_daqp_equals_quadprog_with_bounds_active(n_links):
     x, status = make_backend("quadprog").solve(mpc.H, mpc.g, mpc.lb, mpc.ub)
     assert status == QPStatus.SOLVED
     # two exact active-set methods on the same scaled QP; DAQP's primal_tol is 1e-8 and
-    # cond(H) ~ 1e7 scales rounding to ~1e-9 (measured: < 1e-9)
+    # cond(H) ~ 1e7 scales rounding to ~1e-9 (measured: 7e-10)
     np.testing.assert_allclose(v, x, rtol=0, atol=1e-7)
     assert np.all(np.abs(v) <= 1.0 + 1e-8)
 
@@ -230,6 +231,7 @@ def test_a_plug_in_gets_and_must_return_n_link_arrays(tmp_path):
     wrapped.bind(info)
     wrapped.reset()
     u_ps, u_ns = wrapped.step(*states, terms, G)
+    np.testing.assert_array_equal(u_ps, states[3])
     np.testing.assert_array_equal(u_ns, -states[2])
     bad = coordinators.as_coordinator(FourAlways())
     bad.bind(info)
