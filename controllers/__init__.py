@@ -5,9 +5,10 @@ arrays only. The bench chooses and builds coordinators (``controller.kind``) in
 :mod:`bench.coordinators`. Public entry points::
 
     from controllers import RegulationParams, make_regulation, NSTerms
-    coord = make_regulation(RegulationParams(dt=2**-11))   # closed form, or the QP MPC
+    n_links = G.shape[0]                                   # G (n_links, 6): one row per link
+    coord = make_regulation(RegulationParams(dt=2**-11, n_links=n_links))  # closed form, or QP
     terms = NSTerms(M, f, J, K_ns, C_ns)                   # the NS at its current state
-    u_ps, u_ns = coord.step(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, terms, G)
+    u_ps, u_ns = coord.step(q_ps, qd_ps, lam_ps, q_ns, qd_ns, lam_ns, terms, G)  # (6,), (n,)
 
 Modules: base (the Coordinator protocol, NSTerms, RunInfo), params (RegulationParams),
 prediction (eqs (29)-(35)), condensing (eqs (39)-(45)), regulation (assembly of the QP of

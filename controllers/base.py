@@ -24,9 +24,10 @@ it (their parameters' ``n_links``).
 Optional, with the defaults of :class:`CoordinatorBase`: ``bind(info)`` is called once per
 run before ``reset()`` with a :class:`RunInfo` (the control period, the run length, the
 configured per-DOF delays, the known external load, the NS mass, the specimen's layout: its
-link names and per-link pretension and model stiffness, and a live :class:`StepClock`); ``solver_failures`` (int) and ``last_status`` (str) feed the
-solver-failure interlock; ``kernel_state`` lets the loop fuse a compiled step into its own;
-``diagnostics(steps)`` returns what it recorded (e.g. online estimates) for the run's files.
+link names and per-link pretension and model stiffness, and a live :class:`StepClock`);
+``solver_failures`` (int) and ``last_status`` (str) feed the solver-failure interlock;
+``kernel_state`` lets the loop fuse a compiled step into its own; ``diagnostics(steps)``
+returns what it recorded (e.g. online estimates) for the run's files.
 """
 
 from __future__ import annotations

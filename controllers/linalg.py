@@ -1,9 +1,10 @@
 """Small dense factorizations compiled with numba, for the controller's hot path.
 
 The coordinator solves a 6 x 6 system with the NS mass matrix and a (6 + n_l) N square
-system (n_l links, horizon N) with the condensed Hessian at every control step. Calling ``np.linalg`` from Python for such
-tiny systems costs more in dispatch than in arithmetic, so these kernels work in place on
-preallocated arrays and are called from other ``@njit`` kernels.
+system (n_l links, horizon N) with the condensed Hessian at every control step. Calling
+``np.linalg`` from Python for such tiny systems costs more in dispatch than in arithmetic,
+so these kernels work in place on preallocated arrays and are called from other ``@njit``
+kernels.
 
 Both matrices are symmetric positive definite by construction (the Kane mass matrix; the
 Gauss-Newton Hessian of a least-squares cost), so a Cholesky factorization is used; it

@@ -249,7 +249,8 @@ def state_shapes(history_rows: int, lags: int, horizon: int, log_steps: int, n_l
     work: the continuous NS model ``at``, ``bt``, ``ct`` and its scratch ``ns_work``, the
     coupled model ``ac``, ``cc`` and the ``series`` of its derivatives; outputs ``u_ps``,
     ``u_ns`` (n_links,), the stacked predictions ``target_ps`` (N, 6) p_i(j) of (A4) and
-    ``target_ns`` (N, n_links) lam_PS(k+1+j) of (A5); logs ``log_delay``, ``log_gain``, ``log_stiffness``.
+    ``target_ns`` (N, n_links) lam_PS(k+1+j) of (A5); logs ``log_delay``, ``log_gain``,
+    ``log_stiffness``.
     """
     return {"delay": (NQ,), "gain": (NQ,), "pose_increment_power": (NQ,),
             "command_output_history": (history_rows, NQ), "pose_history": (history_rows, NQ),
