@@ -267,3 +267,41 @@ def test_input_scale_has_one_force_bound_per_link():
     scale = input_scale(cfg)
     assert scale.shape == (13,) and np.all(scale[6:] == 123.0)
     assert len(parameter_fields(cfg)["state_weight"]) == 19
+
+
+def _direct_coordinators(n_links: int):
+    """Every built-in constructed directly for ``n_links`` links (no scenario: one link cannot
+    hold the box, sixteen is the specimen's limit, bench/rig.py MAX_LINKS)."""
+    from controllers.horiuchi import HoriuchiCoordinator, HoriuchiParams
+    from controllers.model_based import ModelBasedCoordinator, ModelBasedParams
+    from controllers.naive import NaiveCoordinator
+    from controllers.regulation_adaptive import AdaptiveParams, RegulationAdaptive
+    from controllers.tracking_mpc import TrackingMPC, TrackingParams
+
+    delays = (SCRIPT.RIG_DELAY,) * 6
+    yield ClosedFormCoordinator(params(n_links, 1))
+    yield RegulationMPC(params(n_links, 3, backend="daqp", weight_increment=1e-3))
+    yield RegulationAdaptive(AdaptiveParams(dt=DT, n_links=n_links, delay_steps=delays))
+    yield NaiveCoordinator(n_links)
+    yield HoriuchiCoordinator(HoriuchiParams(n_links=n_links), delays)
+    yield ModelBasedCoordinator(ModelBasedParams(n_links=n_links), DT, delays)
+    yield TrackingMPC(TrackingParams(dt=DT, n_links=n_links, horizon=3, ts_model="delay",
+                                     prediction_steps=SCRIPT.RIG_DELAY), delays)
+
+
+@pytest.mark.parametrize("n_links", [1, 16])
+def test_the_extreme_link_counts_step_every_coordinator(n_links):
+    rig = SCRIPT.SyntheticRig(n_links, DT, seed=7)
+    for coordinator in _direct_coordinators(n_links):
+        u_ps, u_ns = rig.run(coordinator, 100)
+        name = type(coordinator).__name__
+        assert u_ns.shape == (100, n_links), name
+        assert np.all(np.isfinite(u_ps)) and np.all(np.isfinite(u_ns)), name
+        assert coordinator.solver_failures == 0, (name, coordinator.last_status)
+
+
+def test_a_link_count_below_one_is_refused():
+    with pytest.raises(ValueError, match="n_links"):
+        params(0, 1)
+    with pytest.raises(ValueError, match="n_links"):
+        RegulationParams(dt=DT, n_links=2.5)
