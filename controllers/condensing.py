@@ -25,9 +25,11 @@ P_m = [A_PS^m B_PS D_PS, S A_NS^m B_NS D_NS] (nz, nu) the sensitivity of y_{j+1}
 block j - m, the Hessian blocks obey ``H_{a,b} = H_{a+1,b+1} + P_{N-1-a}^T Q P_{N-1-b}``,
 so H costs O(N^2) block products instead of the O(N^3) of forming calB^T Q calB.
 
-Sizes: nz = 12 + n_l rows of z = [q; qdot; lam] (prediction.py), nu = 6 + n_l; every kernel
-takes n_l from the shapes of the models it is handed (``b_ns`` (nz, n_l)), so one compiled
-kernel serves every specimen (the paper's four cords: nz = 16, nu = 10).
+Sizes: nz = 12 + n_l rows of z = [q; qdot; lam] (prediction.py), nu = 6 + n_l for n_l
+links (the paper's four cords: nz = 16, nu = 10). :func:`condense_into` reads them from the
+shapes of the models it is handed; :func:`regulation_qp_into` from the length of its Q
+diagonal, a tuple, so that numba compiles it once per link count with constant loop bounds
+(its docstring says why).
 """
 
 from __future__ import annotations
@@ -119,8 +121,9 @@ def condense(a: np.ndarray, b: np.ndarray, c: np.ndarray, horizon: int
 @njit(cache=True, fastmath=FAST)
 def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_ps: np.ndarray,
                        a_ns: np.ndarray, b_ns: np.ndarray, c_ns: np.ndarray, z_ns: np.ndarray,
-                       qdiag: np.ndarray, wdiag: np.ndarray, scale: np.ndarray, h: np.ndarray,
-                       g: np.ndarray, p_blk: np.ndarray, r0: np.ndarray, tmp: np.ndarray) -> float:
+                       qdiag: tuple[float, ...], wdiag: np.ndarray, scale: np.ndarray,
+                       h: np.ndarray, g: np.ndarray, p_blk: np.ndarray, r0: np.ndarray,
+                       tmp: np.ndarray) -> float:
     """Scaled, normalized dense QP of eq. (42) into ``h`` (nu N, nu N), ``g`` (nu N,); returns
     sigma. nz = 12 + n_l for n_l links, nu = 6 + n_l.
 
@@ -131,8 +134,8 @@ def regulation_qp_into(a_ps: np.ndarray, b_ps: np.ndarray, c_ps: np.ndarray, z_p
     constant and each link count gets its own specialised machine code, as fast as code
     written for that count, and (with the reassociating FAST flags) with the rounding of
     code written for it (the paper's four cords: the bits of the kernel that had 16 and 10
-    as constants). Scratch: ``p_blk`` (N, nu, nz) (left holding P_m^T Q^1/2),
-    ``r0`` (N, nz) (left holding Q^1/2 y_j of the free response), ``tmp`` (QP_SCRATCH_ROWS, nz). The
+    as constants). Scratch: ``p_blk`` (N, nu, nz) (left holding P_m^T Q^1/2), ``r0`` (N, nz)
+    (left holding Q^1/2 y_j of the free response), ``tmp`` (QP_SCRATCH_ROWS, nz). The
     unscaled problem is H_u = sigma D^-1 H D^-1, g_u = sigma D^-1 g.
     """
     nz = len(qdiag)

@@ -13,8 +13,9 @@ weight_force (lam, n_l)) on y_j, paper Sec. 4.2 (Q = 1e6 I); W = weight_incremen
 first input u_0 is not tied to the previously applied input, so W has no effect for N = 1.
 
 Sizes: n_l = ``RegulationParams.n_links`` links; the parameters and the workspace are built
-for it (:func:`parameters`, :func:`workspace`) and the kernels read it from the shapes of G
-(n_l, 6) and of the workspace, so one compiled kernel serves every specimen.
+for it (:func:`parameters`, :func:`workspace`), and the kernels read it from the shapes of G
+(n_l, 6) and of the workspace, and from the length of the Q diagonal (a tuple: the parameters'
+type, and so the compiled code, is specialised to the link count).
 """
 
 from __future__ import annotations
