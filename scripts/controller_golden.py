@@ -9,8 +9,14 @@ the (steps, 6) table commands and (steps, n_links) NS forces (bit-for-bit identi
 every ``DECIMATE``-th row (to see where a mismatch starts), plus the numpy and numba versions
 it was made with.
 
-tests/test_link_count.py compares the current coordinators against it: the file was made at
-commit 90c8dd5, before the coordinators took the link count from the shapes of their
+Record and compare with ``--fresh-cache`` (numba compiles everything in this process, in
+the order of the cases): the machine code numba makes for a kernel depends on what the
+compiling process had compiled before (a callee compiled in the same process can be inlined
+into its caller, one loaded from the on-disk cache is not, and under the kernels' fast-math
+flags the two round differently in the last bits), so only the same compile history gives
+the same bits. tests/test_link_count.py compares the current coordinators against the file,
+bit for bit in a fresh-cache child and to a tolerance in its own process: the file was made
+at commit 90c8dd5, before the coordinators took the link count from the shapes of their
 inputs, so it proves that the 4-link path kept its bits. Regenerate only when a change of a
 coordinator's numbers is intended, and say why in the commit.
 """
@@ -19,6 +25,9 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -152,7 +161,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="control steps per case")
     parser.add_argument("--smoke", action="store_true", help="20 steps per case, write nothing")
+    parser.add_argument("--fresh-cache", action="store_true",
+                        help="compile every kernel in this process (an empty numba cache)")
     args = parser.parse_args(argv)
+    cache = None
+    if args.fresh_cache:                  # before numba is imported (bench and controllers)
+        cache = tempfile.mkdtemp(prefix="controller-golden-numba-")
+        os.environ["NUMBA_CACHE_DIR"] = cache
+    try:
+        return _write(args)
+    finally:
+        if cache is not None:
+            shutil.rmtree(cache, ignore_errors=True)
+
+
+def _write(args) -> int:
     import numba
 
     steps = 20 if args.smoke else args.steps

@@ -6,7 +6,7 @@ solutions of the condensed QP (eq. (27)) when no bound is active, and the litera
 QP. Every built-in coordinator, built from a scenario with a [specimen] of n links, steps a
 synthetic rig for a few hundred steps. For the paper's four cords every coordinator gives,
 bit for bit, the commands of the code before the change (tests/data/controller_golden.npz,
-made by scripts/controller_golden.py at 90c8dd5).
+made by scripts/controller_golden.py --fresh-cache at 90c8dd5).
 """
 
 from __future__ import annotations
@@ -14,6 +14,9 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numba
@@ -240,26 +243,49 @@ def test_a_plug_in_gets_and_must_return_n_link_arrays(tmp_path):
 
 
 # -- the paper's four cords: bit for bit as before ---------------------------------------------
+def _same_versions(golden) -> bool:
+    return (str(golden["numpy_version"]) == np.__version__
+            and str(golden["numba_version"]) == numba.__version__)
+
+
+def test_four_links_give_the_bits_of_the_code_before_the_change(tmp_path):
+    """Every case of scripts/controller_golden.py, recorded by this code in a child with an
+    empty numba cache, bit for bit against tests/data/controller_golden.npz, recorded the same
+    way (``--fresh-cache``) by the code of commit 90c8dd5, written for four cords. (The bits
+    of a fast-math kernel depend on the compile history of the process that compiled it, see
+    the script; the fresh cache makes it the script's own, the same on both sides.)"""
+    golden = np.load(GOLDEN)
+    if not _same_versions(golden):
+        pytest.skip("numpy or numba differ from the golden run's: "
+                    "test_four_links_match_the_golden_rows compares within a tolerance")
+    out = tmp_path / "golden.npz"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "controller_golden.py"),
+                           "--fresh-cache", "--steps", str(int(golden["steps"])), "--out",
+                           str(out)], capture_output=True, text=True, cwd=ROOT, env=env,
+                          timeout=1200, check=False)
+    assert proc.returncode == 0, proc.stderr
+    mine = np.load(out)
+    differ = [key for key in golden.files if key.endswith("/sha256")
+              and str(mine[key]) != str(golden[key])]
+    assert not differ, f"not bit-identical to 90c8dd5: {differ}"
+
+
 @pytest.mark.parametrize("case", list(SCRIPT.CASES))
-def test_four_links_match_the_commands_of_the_code_before_the_change(case):
-    """Bit for bit against tests/data/controller_golden.npz, made by
-    scripts/controller_golden.py at commit 90c8dd5 (the coordinators written for four cords),
-    with the numpy and numba it was made with; with other versions, row for row within 1e-9
-    of each array's largest magnitude (assumed: last-bit differences of another build, grown
-    over 400 steps of a stable loop, stay far below it; a changed coordinator moves them by
-    1e-6 and more)."""
+def test_four_links_match_the_golden_rows(case):
+    """Each case in this process (whatever it compiled before) against the golden rows, to
+    1e-12 of each array's largest magnitude (measured: 4e-17 between two compile histories of
+    this code, 9e-7 for the condensed QP with runtime loop bounds, a change of its rounding
+    only); with other numpy or numba versions than
+    the golden run's, to 1e-9 (assumed: last-bit differences of another build, grown over 400
+    steps of a stable loop, stay far below it)."""
     golden = np.load(GOLDEN)
     out = SCRIPT.record(case, int(golden["steps"]))
-    same = (str(golden["numpy_version"]) == np.__version__
-            and str(golden["numba_version"]) == numba.__version__)
+    tol = 1e-12 if _same_versions(golden) else 1e-9
     for name, a in out.items():
         rows = golden[f"{case}/{name}/rows"]
-        if same:
-            np.testing.assert_array_equal(a[::SCRIPT.DECIMATE], rows, err_msg=name)
-            assert SCRIPT.digest(a) == str(golden[f"{case}/{name}/sha256"]), name
-        else:
-            np.testing.assert_allclose(a[::SCRIPT.DECIMATE], rows, rtol=0,
-                                       atol=1e-9 * float(np.max(np.abs(rows))), err_msg=name)
+        np.testing.assert_allclose(a[::SCRIPT.DECIMATE], rows, rtol=0,
+                                   atol=tol * float(np.max(np.abs(rows))), err_msg=name)
 
 
 def test_input_scale_has_one_force_bound_per_link():
