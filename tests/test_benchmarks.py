@@ -22,6 +22,7 @@ EXPECTED = ["ns.eval", "ns.linearize", "ns.step", "plant.ideal.step", "plant.muj
             "controller.tracking_mpc",
             "loop.mujoco.closed_form", "loop.mujoco.closed_form.plant_step",
             "loop.mujoco.closed_form.controller", "loop.mujoco.closed_form.other",
+            "loop.mujoco.eight_links.closed_form",
             "loop.ideal.closed_form", "loop.ideal.daqp", "run.end_to_end", "startup.cold"]
 
 
@@ -52,9 +53,12 @@ def test_smoke_json_has_every_row_with_finite_positive_times(smoke_rows):
 def test_loop_rows_carry_realtime_factor_and_mujoco_ratio(smoke_rows):
     rows, _ = smoke_rows
     by_name = {r["name"]: r for r in rows}
-    for name in ("loop.mujoco.closed_form", "loop.ideal.closed_form", "loop.ideal.daqp"):
+    for name in ("loop.mujoco.closed_form", "loop.mujoco.eight_links.closed_form",
+                 "loop.ideal.closed_form", "loop.ideal.daqp"):
         assert _positive(by_name[name]["realtime_factor"]), name
         assert by_name[name]["status"] == "completed"
+    eight = by_name["loop.mujoco.eight_links.closed_form"]
+    assert eight["links"] == 8 and _positive(eight["ratio_to_mj_step_bare"])
     mujoco = by_name["loop.mujoco.closed_form"]
     assert _positive(mujoco["ratio_to_mj_step_bare"])
     assert mujoco["substeps"] >= 1

@@ -384,7 +384,8 @@ class _StepClock:
         self._clock = time.perf_counter_ns
 
     def __call__(self, k: int, plant: Any, ns: Any) -> None:
-        self.ends[k] = self._clock()
+        if k < self.ends.shape[0]:  # the steps of a safe stop after a trip are not timed
+            self.ends[k] = self._clock()
 
 
 def loop_row(scenario_name: str, backend: str, settings: Settings,
