@@ -16,8 +16,8 @@ than under constrained layout, which measured every tick label again on each dra
 :data:`RUN_FIGURES`, one figure's failure never losing the others, optionally drawn by two
 processes (a forked child draws :data:`CHILD_FIGURES`; the files are the same, byte for byte).
 
-Optional series: ``q_ref`` (T, 6) reference motion; ``lam_ref`` (T, 4) reference interface
-force; ``elongation`` (T, 4) m, cord elongation for the hysteresis loops (otherwise lam_PS
+Optional series: ``q_ref`` (T, 6) reference motion; ``lam_ref`` (T, n_links) reference interface
+force; ``elongation`` (T, n_links) m, link elongation for the hysteresis loops (otherwise lam_PS
 is drawn against the table's z); ``controller_time_us`` (T,) for the timing histogram;
 ``tracking_indicator`` (T, 6) for :func:`plot_tracking_indicator`.
 """
