@@ -452,3 +452,17 @@ def test_a_heartbeat_line_is_printed_under_the_lock_a_fork_takes():
                 os._exit(0)
         _, status = os.waitpid(pid, 0)
     assert os.waitstatus_to_exitcode(status) == 0
+
+
+def test_the_whole_command_time_counts_from_the_process_start():
+    """Issue 25 item 3: the printed whole-command time includes the interpreter's start-up and
+    the imports. Oracle: a process that sleeps 1 s before asking is at least that old (less one
+    clock tick of /proc, 10 ms) and no older than its parent saw it run."""
+    code = ("import time; time.sleep(1.0); from bench.app.cli import process_age; "
+            "print(process_age())")
+    start = time.monotonic()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, cwd=ROOT, check=True)
+    wall = time.monotonic() - start
+    age = float(out.stdout.strip())
+    assert 1.0 - 0.011 <= age <= wall + 0.011, (age, wall)

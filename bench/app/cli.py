@@ -212,11 +212,29 @@ def _heartbeat(quiet: bool, start: float | None = None):
     return Heartbeat(_phase_printer(quiet, start))
 
 
+def process_age() -> float | None:
+    """Seconds since this process started (the interpreter's start-up and the imports
+    included), from Linux's /proc (None elsewhere, or if /proc cannot be read)."""
+    try:
+        fields = Path("/proc/self/stat").read_text().rpartition(")")[2].split()
+        started_ticks = int(fields[19])  # field 22 of stat(5): starttime, after pid and comm
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        import os
+
+        return max(0.0, uptime - started_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def _timing_line(metrics: dict, started: float) -> str:
-    """The whole command's wall time and the loop's real-time factor, each labelled."""
+    """The whole command's wall time (from the process's start where the system says when:
+    the interpreter's start-up and imports included) and the loop's real-time factor."""
     import time
 
     whole = time.perf_counter() - started
+    age = process_age()
+    if age is not None and age >= whole:
+        whole = age
     factor = metrics.get("realtime_factor")
     loop = (f"; loop {metrics['wall_s']:.2f} s, {factor:.1f}x real time"
             if factor and metrics.get("wall_s") else "")
