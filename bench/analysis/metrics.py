@@ -45,7 +45,7 @@ the signals each index uses.
 record). A channel whose denominator is zero, or whose data are not finite, gets None
 (JSON null) and is left out of "overall"; an "overall" with no channel left is None.
 
-The RTHS community's indices (:func:`community_indices`, issue 22; each function's docstring
+The RTHS community's indices (:func:`community_indices`; each function's docstring
 gives its formula, its source and where we differ from it): the vRTHS / maRTHS benchmarks'
 std NRMS, peak error and tracking delay (:func:`std_nrms_percent`,
 :func:`peak_error_percent`, :func:`benchmark_delay_steps`), the tracking indicator of Mercan
@@ -332,7 +332,7 @@ def timing_summary(controller_time_us: np.ndarray,
     return summary, int(np.count_nonzero(times > deadline_us))
 
 
-# -- the RTHS community's indices (issue 22) --------------------------------------------------
+# -- the RTHS community's indices ---------------------------------------------------------------
 #: Which signals the community's indices compare (merged into metrics.json "signals").
 COMMUNITY_SIGNALS = {
     "benchmark_indices": "tracking: measured q_ps (noisy, filtered) against q_ns, std NRMS and "

@@ -1,5 +1,5 @@
 """Rate-dependent force laws of one link: viscous (linear and power-law) dampers, Kelvin-Voigt
-links and Spencer et al.'s MR damper (issue 21, items 1 and 6).
+links and Spencer et al.'s MR damper.
 
 A *link* joins two anchors; its elongation delta (m) is its length minus its reference length
 and its rate d(delta)/dt (m/s). Each law returns the axial force T (N, positive = tension,
