@@ -25,7 +25,6 @@ from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
-from controllers.base import NSTerms
 from controllers.condensing import (NU_PS, QP_SCRATCH_ROWS, input_size, regulation_qp_into,
                                     weight_tuple)
 from controllers.params import RegulationParams, link_count

@@ -7,7 +7,6 @@ import pytest
 
 from bench.config import ControllerConfig
 from bench.coordinators import regulation_params
-from controllers.base import NSTerms
 from controllers.closed_form import ClosedFormCoordinator
 from controllers.condensing import regulation_qp_reference
 from controllers.mpc import RegulationMPC
